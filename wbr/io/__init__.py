@@ -1,0 +1,1 @@
+"""Readers and writers for human clips and robot trajectories."""

@@ -1,0 +1,240 @@
+"""Load a real robot model (pinocchio, with its collision geometry) from example-robot-data.
+
+``package://`` URIs are resolved against the installed example-robot-data package, found on
+``sys.path`` (its cmeel prefix) or in ``$EXAMPLE_ROBOT_DATA_DIR``; no machine path is hard-coded.
+"""
+
+from __future__ import annotations
+
+import functools
+import logging
+import os
+
+import sys
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from wbr.errors import RobotModelError
+from wbr.robot.problem import Problem, load_problem
+
+log = logging.getLogger(__name__)
+
+
+@functools.lru_cache(maxsize=1)
+def erd_share_dir() -> Path:
+    """The directory holding ``example-robot-data/robots`` (what ``package://`` resolves against)."""
+    env = os.environ.get("EXAMPLE_ROBOT_DATA_DIR")
+    candidates = [Path(env)] if env else []
+    for entry in sys.path:
+        if entry:
+            candidates.append(Path(entry) / "cmeel.prefix" / "share")
+    candidates.append(Path(sys.prefix) / "share")
+    for c in candidates:
+        if (c / "example-robot-data" / "robots").is_dir():
+            return c
+    raise RobotModelError(
+        "example-robot-data not found: install it (pip install example-robot-data) or set "
+        "EXAMPLE_ROBOT_DATA_DIR to the directory that contains example-robot-data/robots"
+    )
+
+
+def robots_dir() -> Path:
+    """example-robot-data's ``robots/`` directory."""
+    return erd_share_dir() / "example-robot-data" / "robots"
+
+
+def resolved_urdf_text(urdf_path: Path) -> str:
+    """URDF text with every ``package://`` URI replaced by an absolute path."""
+    share = str(erd_share_dir())
+    return urdf_path.read_text().replace("package://", share + "/")
+
+
+@dataclass(frozen=True)
+class RobotModel:
+    """A robot's kinematic model, collision geometry and nominal pose.
+
+    Attributes:
+        problem: the robot's problem file.
+        urdf_path: absolute URDF path.
+        model: pinocchio Model with a free-flyer root (nq = 7 + n, nv = 6 + n).
+        collision_model: pinocchio GeometryModel; meshes replaced by their convex hulls, the links
+            of ``problem.collision_from_visual`` given their visual meshes; collision pairs are the
+            non-adjacent link pairs not disabled by the SRDF and not touching in the nominal pose.
+        joint_names: (n,) actuated joint names in configuration order.
+        q_nominal: (nq,) nominal configuration, feet on the ground (z = 0).
+    """
+
+    problem: Problem
+    urdf_path: Path
+    model: object
+    collision_model: object
+    joint_names: tuple[str, ...]
+    q_nominal: NDArray[np.float64]
+
+    @property
+    def name(self) -> str:
+        """Robot name."""
+        return self.problem.name
+
+    @property
+    def lower(self) -> NDArray[np.float64]:
+        """(n,) lower joint limits (rad)."""
+        return np.asarray(self.model.lowerPositionLimit[7:], dtype=np.float64)  # type: ignore[attr-defined]
+
+    @property
+    def upper(self) -> NDArray[np.float64]:
+        """(n,) upper joint limits (rad)."""
+        return np.asarray(self.model.upperPositionLimit[7:], dtype=np.float64)  # type: ignore[attr-defined]
+
+    @property
+    def velocity_limit(self) -> NDArray[np.float64]:
+        """(n,) joint velocity limits (rad/s) from the URDF."""
+        return np.asarray(self.model.velocityLimit[6:], dtype=np.float64)  # type: ignore[attr-defined]
+
+    def q_from(self, root_pos: NDArray, root_quat_xyzw: NDArray, dof_pos: NDArray) -> NDArray[np.float64]:
+        """Configuration(s) from root position (.., 3), quaternion xyzw (.., 4), joints (.., n)."""
+        return np.concatenate([root_pos, root_quat_xyzw, dof_pos], axis=-1).astype(np.float64)
+
+    def height_m(self) -> float:
+        """Standing height in the nominal pose: highest visual-free keypoint estimate (head keypoint z)."""
+        import pinocchio as pin
+
+        data = self.model.createData()  # type: ignore[attr-defined]
+        pin.framesForwardKinematics(self.model, data, self.q_nominal)
+        kp = self.problem.keypoint("head")
+        fid = self.model.getFrameId(kp.frame)  # type: ignore[attr-defined]
+        return float(data.oMf[fid].act(np.asarray(kp.offset))[2])
+
+
+def _srdf_disabled_pairs(srdf: Path) -> set[frozenset[str]]:
+    root = ET.parse(srdf).getroot()
+    return {frozenset((e.get("link1", ""), e.get("link2", ""))) for e in root.iter("disable_collisions")}
+
+
+def _srdf_state(srdf: Path, state: str) -> dict[str, list[float]]:
+    root = ET.parse(srdf).getroot()
+    for gs in root.iter("group_state"):
+        if gs.get("name") == state:
+            return {j.get("name", ""): [float(x) for x in (j.get("value") or "").split()] for j in gs.iter("joint")}
+    raise RobotModelError(f"{srdf}: no group_state named '{state}'")
+
+
+def _convex(geom: object) -> object:
+    import coal
+
+    if isinstance(geom, coal.BVHModelBase):
+        geom.buildConvexHull(True, "Qt")
+        return geom.convex
+    return geom
+
+
+def _link_of_geometry(model: object, go: object) -> str:
+    return str(model.frames[go.parentFrame].name)  # type: ignore[attr-defined]
+
+
+@functools.lru_cache(maxsize=8)
+def load_robot(robot: str) -> RobotModel:
+    """Load the robot named ``robot`` (or a problem TOML path). Cached per process.
+
+    Raises:
+        UnknownRobotError, ProblemFileError: see ``load_problem``.
+        RobotModelError: the URDF, SRDF or a frame named in the problem file is missing.
+    """
+    import pinocchio as pin
+
+    problem = load_problem(robot)
+    urdf = robots_dir() / problem.urdf
+    if not urdf.is_file():
+        raise RobotModelError(f"{problem.path}: [model] urdf '{problem.urdf}' not found under {robots_dir()}")
+    package_dirs = [str(erd_share_dir())]
+    model = pin.buildModelFromUrdf(str(urdf), pin.JointModelFreeFlyer())
+    for kp in problem.keypoints:
+        if not model.existFrame(kp.frame):
+            raise RobotModelError(f"{problem.path} [keypoints.{kp.name}]: frame '{kp.frame}' not in {urdf.name}")
+    for foot in problem.feet:
+        if not model.existFrame(foot.frame):
+            raise RobotModelError(f"{problem.path} [feet]: frame '{foot.frame}' not in {urdf.name}")
+    for name, links in problem.collision_groups.items():
+        for link in links:
+            if not model.existFrame(link):
+                raise RobotModelError(f"{problem.path} [self_collision.groups.{name}]: link '{link}' not in {urdf.name}")
+    coll = pin.buildGeomFromUrdf(model, str(urdf), pin.GeometryType.COLLISION, package_dirs=package_dirs)
+    if problem.collision_from_visual:
+        vis = pin.buildGeomFromUrdf(model, str(urdf), pin.GeometryType.VISUAL, package_dirs=package_dirs)
+        swap = set(problem.collision_from_visual)
+        kept = pin.GeometryModel()
+        for go in coll.geometryObjects:
+            if _link_of_geometry(model, go) not in swap:
+                kept.addGeometryObject(go)
+        for go in vis.geometryObjects:
+            if _link_of_geometry(model, go) in swap:
+                kept.addGeometryObject(go)
+        coll = kept
+    for go in coll.geometryObjects:
+        go.geometry = _convex(go.geometry)
+
+    q = pin.neutral(model)
+    srdf = robots_dir() / problem.srdf if problem.srdf else None
+    if srdf is not None and not srdf.is_file():
+        raise RobotModelError(f"{problem.path}: [model] srdf '{problem.srdf}' not found under {robots_dir()}")
+    if srdf is not None and problem.nominal_state:
+        for jname, vals in _srdf_state(srdf, problem.nominal_state).items():
+            if model.existJointName(jname):
+                j = model.joints[model.getJointId(jname)]
+                if j.nq == len(vals) and jname != "root_joint":
+                    q[j.idx_q : j.idx_q + j.nq] = vals
+    for jname, val in problem.nominal_joints.items():
+        if not model.existJointName(jname):
+            raise RobotModelError(f"{problem.path} [nominal]: joint '{jname}' not in {urdf.name}")
+        q[model.joints[model.getJointId(jname)].idx_q] = val
+    q[3:7] = [0.0, 0.0, 0.0, 1.0]
+    data = model.createData()
+    # Put the soles on the ground.
+    pin.framesForwardKinematics(model, data, q)
+    sole_z = [data.oMf[model.getFrameId(f.frame)].act(np.asarray(f.sole_offset))[2] for f in problem.feet]
+    q[2] -= float(np.mean(sole_z))
+
+    _set_collision_pairs(model, coll, q, srdf)
+    joint_names = tuple(model.names[j] for j in range(2, model.njoints))
+    if any(model.joints[j].nq != 1 for j in range(2, model.njoints)):
+        raise RobotModelError(f"{urdf}: only 1-DoF actuated joints are supported")
+    log.info("loaded %s: %d joints, %d collision pairs", problem.name, len(joint_names), len(coll.collisionPairs))
+    return RobotModel(problem, urdf, model, coll, joint_names, q)
+
+
+def _set_collision_pairs(model: object, coll: object, q: NDArray, srdf: Path | None) -> None:
+    import pinocchio as pin
+
+    disabled = _srdf_disabled_pairs(srdf) if srdf is not None else set()
+    # Adjacent: links whose joints are parent and child (or the same joint).
+    def joint_of(go: object) -> int:
+        return int(go.parentJoint)  # type: ignore[attr-defined]
+
+    n = len(coll.geometryObjects)  # type: ignore[attr-defined]
+    objs = coll.geometryObjects  # type: ignore[attr-defined]
+    for i in range(n):
+        for k in range(i + 1, n):
+            ji, jk = joint_of(objs[i]), joint_of(objs[k])
+            if ji == jk or model.parents[ji] == jk or model.parents[jk] == ji:  # type: ignore[attr-defined]
+                continue
+            li, lk = _link_of_geometry(model, objs[i]), _link_of_geometry(model, objs[k])
+            if frozenset((li, lk)) in disabled:
+                continue
+            coll.addCollisionPair(pin.CollisionPair(i, k))  # type: ignore[attr-defined]
+    # Pairs already touching in the nominal pose are structural overlaps of the meshes.
+    gdata = pin.GeometryData(coll)
+    data = model.createData()  # type: ignore[attr-defined]
+    pin.computeDistances(model, data, coll, gdata, q)
+    touching = [
+        cp for cp, res in zip(coll.collisionPairs, gdata.distanceResults) if res.min_distance < 1e-3  # type: ignore[attr-defined]
+    ]
+    for cp in touching:
+        coll.removeCollisionPair(cp)  # type: ignore[attr-defined]
+    if touching:
+        log.debug("removed %d collision pairs touching in the nominal pose", len(touching))
+
+
