@@ -94,8 +94,14 @@ class BvhData:
 
     @property
     def fps(self) -> float:
-        """Frame rate from the header, 1 / Frame Time."""
-        return 1.0 / self.frame_time_s
+        """Frame rate from the header: 1 / Frame Time, snapped to the nearest integer when within 0.01 %.
+
+        Headers write Frame Time with 5-7 digits (``.0083333`` is 120.0005 fps; 60_10's ``0.008333``
+        is 120.005): the snap undoes that truncation only, it never changes a stated rate.
+        """
+        fps = 1.0 / self.frame_time_s
+        nearest = round(fps)
+        return float(nearest) if nearest > 0 and abs(fps - nearest) <= 1e-4 * fps else fps
 
 
 class _Tokens:
