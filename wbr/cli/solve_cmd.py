@@ -1,0 +1,71 @@
+"""``wbr solve``: retarget a human clip (npz or BVH) to a robot and write the trajectory."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import click
+
+from wbr.cli.common import clip_options, load_clip_from_options, progress_bar
+
+
+@click.command("solve")
+@click.argument("clip", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--robot", "-r", default="talos", show_default=True, help="Robot name (see `wbr robots`) or a problem TOML.")
+@click.option(
+    "--prior",
+    type=click.Choice(["ik-only", "rotation-copy", "learned"]),
+    default="rotation-copy",
+    show_default=True,
+    help="How human motion becomes keypoint targets.",
+)
+@click.option("--model", "model_path", default=None, help="Learned-prior checkpoint directory (with --prior learned).")
+@click.option(
+    "--balance",
+    type=click.Choice(["static", "zmp", "off"]),
+    default="static",
+    show_default=True,
+    help="CoM (static) or ZMP over the support polygon while a foot is down, or off.",
+)
+@click.option(
+    "--refine",
+    type=click.Choice(["none", "sqp", "nlp"]),
+    default="none",
+    show_default=True,
+    help="Whole-clip refinement after the per-frame QP.",
+)
+@click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path), default=None, help="Output file (default: <clip>_<robot>.npz next to the clip).")
+@click.option("--format", "fmt", type=click.Choice(["npz", "csv"]), default="npz", show_default=True, help="Output format.")
+@click.option("--quiet", "-q", is_flag=True, help="No progress bar and no summary.")
+@clip_options
+def solve_cmd(
+    clip: Path,
+    robot: str,
+    prior: str,
+    model_path: str | None,
+    balance: str,
+    refine: str,
+    output: Path | None,
+    fmt: str,
+    quiet: bool,
+    **clip_kw: object,
+) -> None:
+    """Retarget CLIP (a human clip .npz or a .bvh file) to ROBOT and write the trajectory."""
+    from wbr.io.trajectory import save_trajectory_csv, save_trajectory_npz
+    from wbr.metrics_summary import summarize
+    from wbr.pipeline import solve_clip
+    from wbr.robot.model import load_robot
+
+    human = load_clip_from_options(clip, clip_kw)
+    model = load_robot(robot)
+    out = output or clip.with_name(f"{clip.stem}_{model.name}.{fmt}")
+    t0 = time.perf_counter()
+    with progress_bar(human.num_frames, f"solve {clip.name} → {model.name}", disable=quiet or human.duration_s < 3.0) as bar:
+        traj = solve_clip(human, robot, prior, balance=balance, refine=refine, model_path=model_path, progress=bar.update)
+    (save_trajectory_csv if fmt == "csv" else save_trajectory_npz)(traj, out)
+    if not quiet:
+        click.echo(summarize(traj, model, time.perf_counter() - t0, out))
+
+
+COMMANDS = [solve_cmd]

@@ -1,0 +1,39 @@
+"""The short summary ``wbr solve`` prints: frames, speed, worst violations measured on the result."""
+
+from __future__ import annotations
+
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+
+from wbr.robot.model import RobotModel
+from wbr.types import RobotTrajectory
+
+
+def summarize(traj: RobotTrajectory, robot: RobotModel, total_s: float, out: Path) -> str:
+    """Human-readable summary of a solved trajectory (limits and velocities measured on the result)."""
+    q = traj.dof_pos
+    beyond = float(np.max(np.maximum(robot.lower - q, q - robot.upper).clip(min=0.0)))
+    vel = np.abs(np.diff(q, axis=0)) * traj.fps / robot.velocity_limit
+    lines = [
+        f"wrote {out}",
+        f"  {traj.num_frames} frames at {traj.fps:g} fps, prior {traj.prior}, robot {traj.robot}",
+        f"  solve {traj.wall_time_s:.2f} s ({traj.num_frames / max(traj.wall_time_s, 1e-9):.0f} frames/s), total {total_s:.2f} s",
+        f"  joint limits: worst {beyond:.2e} rad beyond; velocity: worst {float(vel.max(initial=0.0)):.2f} x limit",
+    ]
+    try:
+        from wbr.metrics import evaluate
+
+        m = evaluate(traj, robot)
+        wanted = [k for k in ("ground_penetration_max_m", "foot_slip_mean_m_s", "self_collision_max_depth_m", "balance_outside_fraction") if k in m]
+        if wanted:
+            lines.append("  " + ", ".join(f"{k} {m[k]:.4g}" for k in wanted))
+    except Exception:  # noqa: BLE001 - the summary must never fail the solve
+        pass
+    if traj.relaxations:
+        counts = Counter(r.constraint for r in traj.relaxations)
+        lines.append("  relaxed: " + ", ".join(f"{c} on {n} frame(s)" for c, n in counts.items()))
+    else:
+        lines.append("  every hard constraint held on every frame")
+    return "\n".join(lines)

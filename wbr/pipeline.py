@@ -1,0 +1,82 @@
+"""The main job as one function: canonical clip -> contacts -> prior -> per-frame QP -> refinement."""
+
+from __future__ import annotations
+
+import functools
+import logging
+from collections.abc import Callable
+
+from wbr.contacts import detect_contacts
+from wbr.priors import get_prior
+from wbr.robot.model import RobotModel, load_robot
+from wbr.skeleton import CANONICAL_JOINTS
+from wbr.solve.config import SolverConfig
+from wbr.solve.frame_solver import FrameSolver
+from wbr.types import HumanClip, RobotTrajectory
+
+log = logging.getLogger(__name__)
+
+REFINE_METHODS = ("none", "sqp", "nlp")
+
+
+@functools.lru_cache(maxsize=4)
+def get_solver(robot: str, config: SolverConfig) -> FrameSolver:
+    """A per-frame solver for ``robot``, built once per process and configuration."""
+    return FrameSolver(load_robot(robot), config)
+
+
+def canonical(clip: HumanClip) -> HumanClip:
+    """The clip on the canonical skeleton (passed through when it already is)."""
+    if tuple(clip.joint_names) == CANONICAL_JOINTS:
+        return clip
+    from wbr.io.load import to_canonical
+
+    return to_canonical(clip)
+
+
+def solve_clip(
+    clip: HumanClip,
+    robot: RobotModel | str,
+    prior: str = "rotation-copy",
+    *,
+    balance: str = "static",
+    refine: str = "none",
+    model_path: str | None = None,
+    progress: Callable[[int], None] | None = None,
+    config: SolverConfig | None = None,
+) -> RobotTrajectory:
+    """Retarget a human clip to a robot.
+
+    Args:
+        clip: human clip (any skeleton with a preset; mapped to canonical here).
+        robot: robot name, problem TOML path, or a loaded model.
+        prior: "ik-only", "rotation-copy" or "learned".
+        balance: "static", "zmp" or "off" (ignored when ``config`` is given).
+        refine: "none", "sqp" or "nlp" whole-clip refinement.
+        model_path: checkpoint directory for the learned prior (default: the shipped one).
+        progress: called with the number of frames done since the last call.
+        config: full solver configuration (overrides ``balance``).
+
+    Returns:
+        The robot trajectory (``wall_time_s`` covers the prior, the solve and the refinement).
+    """
+    import time
+
+    name = robot if isinstance(robot, str) else str(robot.problem.path)
+    model = load_robot(name)
+    cfg = config or SolverConfig(balance=balance)
+    if refine not in REFINE_METHODS:
+        raise ValueError(f"refine must be one of {REFINE_METHODS}, found {refine!r}")
+    solver = get_solver(name, cfg)
+    human = canonical(clip)
+    t0 = time.perf_counter()
+    contacts = detect_contacts(human)
+    targets = get_prior(prior, model_path)(human, model, contacts)
+    traj = solver.solve(targets, contacts, progress=progress)
+    if refine != "none":
+        from wbr.refine import refine as refine_fn
+
+        traj = refine_fn(traj, model, targets, contacts, method=refine)
+    import dataclasses
+
+    return dataclasses.replace(traj, wall_time_s=time.perf_counter() - t0)

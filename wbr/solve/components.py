@@ -1,0 +1,348 @@
+"""Tasks and constraints of the per-frame QP, one small class each, with one contract.
+
+A component is attached once to a placo ``KinematicsSolver`` (``attach``), given each frame's
+input (``update``), and, when the hard problem is infeasible, asked to relax (``relax``: make its
+hard part soft, return whether it did) and later to tighten again (``tighten``). The solver only
+stacks components; adding a constraint never edits the solver.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from wbr.robot.model import RobotModel
+from wbr.skeleton import JOINT_INDEX
+from wbr.solve.config import SolverConfig
+from wbr.solve.geometry import convex_polygon_clockwise, frame_from_points, sole_corners, yaw_rotation
+from wbr.solve.placo_robot import SOLE_FRAMES, keypoint_frame
+
+GRAVITY = 9.81
+_FREE_POLYGON = [np.array([-100.0, 100.0]), np.array([100.0, 100.0]), np.array([100.0, -100.0]), np.array([-100.0, -100.0])]
+
+
+@dataclass(frozen=True)
+class FrameInput:
+    """One frame's input.
+
+    Attributes:
+        index: frame index t.
+        targets: (K, 3) keypoint targets (metres), canonical order.
+        contacts: (2,) bool, left and right foot planted.
+        fps: frame rate (frames per second).
+    """
+
+    index: int
+    targets: NDArray[np.float64]
+    contacts: NDArray[np.bool_]
+    fps: float
+
+
+class Component(Protocol):
+    """Contract of a task or constraint of the per-frame QP."""
+
+    name: str
+
+    def attach(self, solver: object, robot: object) -> None:
+        """Create the placo tasks/constraints on ``solver`` (robot: the placo RobotWrapper)."""
+
+    def update(self, frame: FrameInput, robot: object) -> None:
+        """Set this frame's targets (called before each solve)."""
+
+    def relax(self) -> bool:
+        """Make the hard part soft; return True if anything changed."""
+
+    def tighten(self) -> None:
+        """Restore the hard part."""
+
+
+class KeypointTracking:
+    """Soft position tasks pulling each keypoint frame toward its target."""
+
+    name = "keypoints"
+
+    def __init__(self, model: RobotModel, weights: NDArray[np.float64]) -> None:
+        self._names = [k.name for k in model.problem.keypoints]
+        self._weights = weights * model.problem.weights.keypoint
+        self._tasks: list[object] = []
+
+    def attach(self, solver: object, robot: object) -> None:
+        for name, w in zip(self._names, self._weights):
+            task = solver.add_position_task(keypoint_frame(name), np.zeros(3))  # type: ignore[attr-defined]
+            task.configure(f"kp_{name}", "soft", float(w))
+            self._tasks.append(task)
+
+    def update(self, frame: FrameInput, robot: object) -> None:
+        for task, target in zip(self._tasks, frame.targets):
+            task.target_world = target  # type: ignore[attr-defined]
+
+    def relax(self) -> bool:
+        return False
+
+    def tighten(self) -> None:
+        pass
+
+
+class BodyOrientation:
+    """Soft orientation tasks: pelvis from the hips and spine, torso from the shoulders and neck."""
+
+    name = "orientation"
+
+    def __init__(self, model: RobotModel) -> None:
+        p = model.problem
+        self._frames = (p.pelvis_frame, p.torso_frame)
+        self._weights = (p.weights.pelvis_orientation, p.weights.torso_orientation)
+        self._tasks: list[object] = []
+
+    def attach(self, solver: object, robot: object) -> None:
+        for frame, w in zip(self._frames, self._weights):
+            task = solver.add_orientation_task(frame, np.eye(3))  # type: ignore[attr-defined]
+            task.configure(f"orient_{frame}", "soft", float(w))
+            self._tasks.append(task)
+
+    def update(self, frame: FrameInput, robot: object) -> None:
+        t = frame.targets
+        j = JOINT_INDEX
+        pelvis = frame_from_points(t[j["left_hip"]], t[j["right_hip"]], t[j["pelvis"]], t[j["spine"]])
+        torso = frame_from_points(t[j["left_shoulder"]], t[j["right_shoulder"]], t[j["spine"]], t[j["neck"]])
+        self._tasks[0].R_world_frame = pelvis  # type: ignore[attr-defined]
+        self._tasks[1].R_world_frame = torso  # type: ignore[attr-defined]
+
+    def relax(self) -> bool:
+        return False
+
+    def tighten(self) -> None:
+        pass
+
+
+class Posture:
+    """Soft regulariser of every joint toward the robot's nominal stance."""
+
+    name = "posture"
+
+    def __init__(self, model: RobotModel) -> None:
+        self._targets = dict(zip(model.joint_names, model.q_nominal[7:].tolist()))
+        self._weight = model.problem.weights.posture
+
+    def attach(self, solver: object, robot: object) -> None:
+        task = solver.add_joints_task()  # type: ignore[attr-defined]
+        task.set_joints(self._targets)
+        task.configure("posture", "soft", self._weight)
+
+    def update(self, frame: FrameInput, robot: object) -> None:
+        pass
+
+    def relax(self) -> bool:
+        return False
+
+    def tighten(self) -> None:
+        pass
+
+
+class FootContacts:
+    """A foot in contact is flat on the ground and does not move until the contact ends (hard).
+
+    At the first frame of a contact the foot's pose is frozen: its horizontal position and yaw as
+    reached, its sole on the ground and flat. A free foot's task is switched off (weight 0).
+    """
+
+    name = "foot_contact"
+
+    def __init__(self, model: RobotModel, clearance_m: tuple[float, float]) -> None:
+        self._clearance = clearance_m
+        self._weight = model.problem.weights.foot_orientation
+        self._tasks: list[object] = []
+        self._active = [False, False]
+        self._hard = True
+        self.poses: list[NDArray[np.float64] | None] = [None, None]
+
+    def attach(self, solver: object, robot: object) -> None:
+        for frame in SOLE_FRAMES:
+            task = solver.add_frame_task(frame, np.eye(4))  # type: ignore[attr-defined]
+            task.configure(frame, "soft", 0.0, 0.0)
+            self._tasks.append(task)
+
+    def update(self, frame: FrameInput, robot: object) -> None:
+        for i, (task, frame_name) in enumerate(zip(self._tasks, SOLE_FRAMES)):
+            if frame.contacts[i]:
+                if not self._active[i]:
+                    current = np.asarray(robot.get_T_world_frame(frame_name))  # type: ignore[attr-defined]
+                    pose = np.eye(4)
+                    pose[:3, :3] = yaw_rotation(current[:3, :3])
+                    pose[:2, 3] = current[:2, 3]
+                    pose[2, 3] = max(self._clearance[i], 0.0) + 1e-4
+                    self.poses[i] = pose
+                    self._active[i] = True
+                task.T_world_frame = self.poses[i]  # type: ignore[attr-defined]
+                self._configure(task, frame_name, hard=self._hard)
+            else:
+                if self._active[i]:
+                    self._active[i] = False
+                    self.poses[i] = None
+                task.T_world_frame = np.asarray(robot.get_T_world_frame(frame_name))  # type: ignore[attr-defined]
+                task.configure(frame_name, "soft", 0.0, 0.0)
+
+    def _configure(self, task: object, name: str, hard: bool) -> None:
+        if hard:
+            task.configure(name, "hard", 1.0, 1.0)  # type: ignore[attr-defined]
+        else:
+            task.configure(name, "soft", 1e3, 1e3 * self._weight)  # type: ignore[attr-defined]
+
+    def support_polygon(self, model: RobotModel) -> list[NDArray[np.float64]]:
+        """Clockwise support polygon (ground plane) of the feet in contact; [] if none."""
+        corners = [
+            sole_corners(pose, f.half_length, f.half_width)
+            for pose, f in zip(self.poses, model.problem.feet)
+            if pose is not None
+        ]
+        return convex_polygon_clockwise(np.concatenate(corners)) if corners else []
+
+    def relax(self) -> bool:
+        if not self._hard or not any(self._active):
+            return False
+        self._hard = False
+        for i, (task, name) in enumerate(zip(self._tasks, SOLE_FRAMES)):
+            if self._active[i]:
+                self._configure(task, name, hard=False)
+        return True
+
+    def tighten(self) -> None:
+        self._hard = True
+
+
+class SelfCollisionAndGround:
+    """Hard avoidance of the solver's collision pairs: limb capsules and bodies against the ground."""
+
+    name = "self_collision"
+
+    def __init__(self, config: SolverConfig, model: RobotModel) -> None:
+        self._margin = model.problem.margin_m
+        self._trigger = model.problem.trigger_distance_m
+        self._constraint: object | None = None
+        self._hard = True
+
+    def attach(self, solver: object, robot: object) -> None:
+        c = solver.add_avoid_self_collisions_constraint()  # type: ignore[attr-defined]
+        c.configure("self_collisions", "hard", 1.0)
+        c.self_collisions_margin = self._margin
+        c.self_collisions_trigger = self._trigger
+        self._constraint = c
+
+    def update(self, frame: FrameInput, robot: object) -> None:
+        pass
+
+    def relax(self) -> bool:
+        if not self._hard:
+            return False
+        self._hard = False
+        self._constraint.configure("self_collisions", "soft", 1e4)  # type: ignore[union-attr]
+        return True
+
+    def tighten(self) -> None:
+        if not self._hard:
+            self._hard = True
+            self._constraint.configure("self_collisions", "hard", 1.0)  # type: ignore[union-attr]
+
+
+class VelocityLimits:
+    """Hard joint velocity limits (URDF) at the clip's frame rate; relaxed last, before holding."""
+
+    name = "velocity_limits"
+
+    def __init__(self, enabled: bool) -> None:
+        self._enabled = enabled
+        self._solver: object | None = None
+        self._hard = True
+
+    def attach(self, solver: object, robot: object) -> None:
+        self._solver = solver
+        solver.enable_velocity_limits(self._enabled)  # type: ignore[attr-defined]
+
+    def update(self, frame: FrameInput, robot: object) -> None:
+        pass
+
+    def relax(self) -> bool:
+        if not (self._enabled and self._hard):
+            return False
+        self._hard = False
+        self._solver.enable_velocity_limits(False)  # type: ignore[union-attr]
+        return True
+
+    def tighten(self) -> None:
+        if self._enabled and not self._hard:
+            self._hard = True
+            self._solver.enable_velocity_limits(True)  # type: ignore[union-attr]
+
+
+class Balance:
+    """While a foot is in contact, the CoM (static) or the ZMP (zmp) stays over the support polygon.
+
+    The ZMP is c − (c_z/g)·c̈ with c̈ = (c_t − 2c_{t−h} + c_{t−2h}) / (h·dt)², a finite difference
+    over the previous frames with a stencil of h frames (``config.zmp_stencil_s``; a one-frame
+    stencil at 30 fps makes k = c_z/(g·dt²) ≈ 80 and the constraint pins the CoM to its
+    extrapolation). Linear in c_t, so the ZMP polygon maps to a polygon for the CoM, which
+    placo's CoM-polygon constraint enforces.
+    """
+
+    name = "com_polygon"
+
+    def __init__(self, config: SolverConfig, model: RobotModel, feet: FootContacts) -> None:
+        self._mode = config.balance
+        self._margin = config.balance_margin_m
+        self._model = model
+        self._feet = feet
+        self._constraint: object | None = None
+        self._hard = True
+        self._stencil_s = config.zmp_stencil_s
+        self._history: list[NDArray[np.float64]] = []
+
+    def attach(self, solver: object, robot: object) -> None:
+        # Always attached and hard; with no foot in contact its polygon is a 200 m square, i.e.
+        # inactive. (A zero-weight soft constraint leaves placo's QP a free slack variable, which
+        # it reports as infeasible; removing and re-adding constraints is not safe in placo.)
+        c = solver.add_com_polygon_constraint(_FREE_POLYGON, 0.0)  # type: ignore[attr-defined]
+        c.configure("com_polygon", "hard", 1.0)
+        self._constraint = c
+
+    def record(self, com: NDArray[np.float64]) -> None:
+        """Store the CoM reached at a solved frame (the ZMP mode differentiates it)."""
+        self._history.append(np.asarray(com, dtype=float))
+        if len(self._history) > 64:
+            del self._history[:-64]
+
+    def update(self, frame: FrameInput, robot: object) -> None:
+        c = self._constraint
+        poly = self._feet.support_polygon(self._model)
+        if len(poly) < 3:
+            c.polygon = _FREE_POLYGON  # type: ignore[union-attr]
+            return
+        pts = np.asarray(poly)
+        centre = pts.mean(axis=0)
+        # Shrink by the margin towards the centroid (placo's own margin is applied as well).
+        pts = centre + (pts - centre) * np.maximum(0.0, 1.0 - self._margin / np.maximum(np.linalg.norm(pts - centre, axis=1), 1e-9))[:, None]
+        h = max(1, min(int(round(self._stencil_s * frame.fps)), 32))
+        if self._mode == "zmp" and len(self._history) >= 2 * h:
+            c1, c2 = self._history[-h], self._history[-2 * h]
+            # c_t lies h frames after c1: c̈ = (c_t - 2 c1 + c2) / (h dt)^2.
+            k = c1[2] * (frame.fps / h) ** 2 / GRAVITY
+            b = 2.0 * c1[:2] - c2[:2]
+            pts = (pts - k * b) / (1.0 - k)
+        c.polygon = convex_polygon_clockwise(pts)  # type: ignore[union-attr]
+        c.margin = 0.0  # type: ignore[union-attr]
+        if self._hard:
+            c.configure("com_polygon", "hard", 1.0)  # type: ignore[union-attr]
+        else:
+            c.configure("com_polygon", "soft", 1e3)  # type: ignore[union-attr]
+
+    def relax(self) -> bool:
+        if not self._hard:
+            return False
+        self._hard = False
+        self._constraint.configure("com_polygon", "soft", 1e3)  # type: ignore[union-attr]
+        return True
+
+    def tighten(self) -> None:
+        self._hard = True

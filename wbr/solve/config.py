@@ -1,0 +1,37 @@
+"""Configuration of the per-frame whole-body solver."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+BALANCE_MODES = ("static", "zmp", "off")
+
+
+@dataclass(frozen=True)
+class SolverConfig:
+    """Per-frame solver options.
+
+    Attributes:
+        balance: "static" (CoM over the support polygon), "zmp" (zero-moment point, with the CoM
+            acceleration from finite differences over the previous frames) or "off".
+        self_collision: enforce self-collision avoidance (capsules fitted around the hulls).
+        ground: keep every collision body above the ground (z = 0).
+        velocity_limits: enforce URDF joint velocity limits at the clip's frame rate.
+        balance_margin_m: margin of the CoM (or ZMP) inside the support polygon (metres).
+        ground_margin_m: clearance the ground constraint keeps (metres).
+        initial_iterations: QP iterations to converge onto the first frame from the nominal pose.
+        zmp_stencil_s: time step of the finite-difference CoM acceleration in the zmp mode (s).
+    """
+
+    balance: str = "static"
+    self_collision: bool = True
+    ground: bool = True
+    velocity_limits: bool = True
+    balance_margin_m: float = 0.01
+    ground_margin_m: float = 0.002
+    initial_iterations: int = 60
+    zmp_stencil_s: float = 0.1
+
+    def __post_init__(self) -> None:
+        if self.balance not in BALANCE_MODES:
+            raise ValueError(f"balance must be one of {BALANCE_MODES}, found {self.balance!r}")

@@ -1,0 +1,196 @@
+"""The per-frame whole-body QP: placo's KinematicsSolver stacking the components.
+
+Hard: joint position limits, joint velocity limits at the clip's rate, feet in contact flat and
+fixed, every listed body above the ground, no self-collision, CoM (or ZMP) over the support.
+Soft: keypoint tracking, pelvis/torso orientation, posture.
+
+A frame that cannot meet every hard constraint is re-solved with the hard set relaxed in this
+order, one more at a time, and reported: self-collision/ground, balance, foot contacts, velocity
+limits. Joint limits are never relaxed. If even the fully relaxed problem fails, the previous configuration is
+kept for that frame and reported as ``"hold"``.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from wbr.robot.model import RobotModel
+from wbr.solve.collision_model import build_solver_collision_model
+from wbr.solve.components import (
+    Balance,
+    BodyOrientation,
+    Component,
+    FootContacts,
+    FrameInput,
+    KeypointTracking,
+    Posture,
+    SelfCollisionAndGround,
+    VelocityLimits,
+)
+from wbr.solve.config import SolverConfig
+from wbr.solve.geometry import frame_from_points
+from wbr.solve.placo_robot import keypoint_frame, make_placo_robot
+from wbr.skeleton import JOINT_INDEX
+from wbr.types import Contacts, Relaxation, RobotTrajectory, Targets
+
+log = logging.getLogger(__name__)
+
+
+class FrameSolver:
+    """Solve a clip frame by frame on one robot (build once, solve many clips).
+
+    Args:
+        robot: the robot model.
+        config: solver options.
+    """
+
+    def __init__(self, robot: RobotModel, config: SolverConfig | None = None) -> None:
+        import placo
+
+        self.robot = robot
+        self.config = config or SolverConfig()
+        self._placo = placo
+        self.placo_robot = make_placo_robot(robot)
+        self.collision_info = build_solver_collision_model(robot, self.placo_robot, robot.problem.margin_m)
+
+    def _build(self, weights: NDArray[np.float64], fps: float) -> tuple[object, list[Component], FootContacts, Balance | None]:
+        solver = self._placo.KinematicsSolver(self.placo_robot)
+        solver.dt = 1.0 / fps
+        solver.enable_joint_limits(True)
+        feet = FootContacts(self.robot, self.collision_info.foot_clearance_m)
+        comps: list[Component] = [KeypointTracking(self.robot, weights), BodyOrientation(self.robot), Posture(self.robot), feet]
+        comps.append(VelocityLimits(self.config.velocity_limits))
+        balance = None
+        if self.config.self_collision or self.config.ground:
+            comps.append(SelfCollisionAndGround(self.config, self.robot))
+        if self.config.balance != "off":
+            balance = Balance(self.config, self.robot, feet)
+            comps.append(balance)
+        for c in comps:
+            c.attach(solver, self.placo_robot)
+        return solver, comps, feet, balance
+
+    def _initial_state(self, targets: NDArray[np.float64]) -> None:
+        """Nominal pose placed under the first frame's pelvis, facing the same way."""
+        j = JOINT_INDEX
+        rot = frame_from_points(targets[j["left_hip"]], targets[j["right_hip"]], targets[j["pelvis"]], targets[j["spine"]])
+        yaw = float(np.arctan2(rot[1, 0], rot[0, 0]))
+        q = self.robot.q_nominal.copy()
+        q[0:2] = targets[j["pelvis"], :2]
+        q[3:7] = [0.0, 0.0, np.sin(yaw / 2.0), np.cos(yaw / 2.0)]
+        self.placo_robot.state.q = q  # type: ignore[attr-defined]
+        self.placo_robot.state.qd = np.zeros(self.robot.model.nv)  # type: ignore[attr-defined]
+        self.placo_robot.update_kinematics()  # type: ignore[attr-defined]
+
+    def solve(
+        self,
+        targets: Targets,
+        contacts: Contacts,
+        progress: Callable[[int], None] | None = None,
+    ) -> RobotTrajectory:
+        """Solve every frame of ``targets``.
+
+        Args:
+            targets: (T, 18, 3) keypoint targets from a prior.
+            contacts: (T,) left/right foot contacts.
+            progress: called with the number of frames done since the last call.
+
+        Returns:
+            The trajectory, with ``keypoints`` reached, ``contacts`` enforced and ``relaxations``.
+        """
+        pos = targets.positions
+        n_frames = pos.shape[0]
+        cts = contacts.as_array()
+        solver, comps, feet, balance = self._build(targets.weights, targets.fps)
+        robot = self.placo_robot
+        self._initial_state(pos[0])
+        qs = np.empty((n_frames, self.robot.model.nq))  # type: ignore[attr-defined]
+        kps = np.empty_like(pos)
+        enforced = np.zeros((n_frames, 2), dtype=bool)
+        relaxations: list[Relaxation] = []
+        kp_frames = [keypoint_frame(k.name) for k in self.robot.problem.keypoints]
+        t0 = time.perf_counter()
+        for t in range(n_frames):
+            frame = FrameInput(t, pos[t], cts[t], targets.fps)
+            if t == 0:
+                self._converge_first(solver, comps, FrameInput(0, pos[0], np.zeros(2, dtype=bool), targets.fps))
+            for c in comps:
+                c.update(frame, robot)
+            self._solve_with_relaxation(solver, comps, frame, relaxations)
+            q = np.asarray(robot.state.q).copy()  # type: ignore[attr-defined]
+            qs[t] = q
+            for k, name in enumerate(kp_frames):
+                kps[t, k] = np.asarray(robot.get_T_world_frame(name))[:3, 3]  # type: ignore[attr-defined]
+            enforced[t] = [p is not None for p in feet.poses]
+            if balance is not None:
+                balance.record(np.asarray(robot.com_world()))  # type: ignore[attr-defined]
+            if progress is not None and (t + 1) % 50 == 0:
+                progress(50)
+        wall = time.perf_counter() - t0
+        if progress is not None and n_frames % 50:
+            progress(n_frames % 50)
+        quat = qs[:, 3:7] / np.linalg.norm(qs[:, 3:7], axis=1, keepdims=True)
+        return RobotTrajectory(
+            root_pos=qs[:, 0:3],
+            root_quat_xyzw=quat,
+            joint_names=self.robot.joint_names,
+            dof_pos=qs[:, 7:],
+            fps=targets.fps,
+            robot=self.robot.name,
+            targets=pos.copy(),
+            keypoints=kps,
+            keypoint_names=targets.names,
+            contacts=enforced,
+            prior=targets.prior,
+            wall_time_s=wall,
+            relaxations=tuple(relaxations),
+        )
+
+    def _converge_first(self, solver: object, comps: list[Component], frame: FrameInput) -> None:
+        """Converge onto the first frame without velocity limits (the clip starts at rest)."""
+        solver.enable_velocity_limits(False)  # type: ignore[attr-defined]
+        for c in comps:
+            c.update(frame, self.placo_robot)
+        for _ in range(self.config.initial_iterations):
+            try:
+                solver.solve(True)  # type: ignore[attr-defined]
+            except RuntimeError:
+                break
+            self.placo_robot.update_kinematics()  # type: ignore[attr-defined]
+        solver.enable_velocity_limits(self.config.velocity_limits)  # type: ignore[attr-defined]
+
+    def _solve_with_relaxation(
+        self, solver: object, comps: list[Component], frame: FrameInput, relaxations: list[Relaxation]
+    ) -> None:
+        robot = self.placo_robot
+        relaxed: list[Component] = []
+        order = [c for name in ("self_collision", "com_polygon", "foot_contact", "velocity_limits") for c in comps if c.name == name]
+        while True:
+            try:
+                solver.solve(True)  # type: ignore[attr-defined]
+                # The QP meets the limits to solver tolerance; a joint left 1e-16 beyond its limit
+                # makes the next hard QP infeasible, so clamp into the limits exactly.
+                q = np.asarray(robot.state.q)  # type: ignore[attr-defined]
+                q[7:] = np.clip(q[7:], self.robot.lower, self.robot.upper)
+                robot.state.q = q  # type: ignore[attr-defined]
+                robot.update_kinematics()  # type: ignore[attr-defined]
+                break
+            except RuntimeError as exc:
+                nxt = next((c for c in order if c not in relaxed and c.relax()), None)
+                if nxt is None:
+                    log.warning("frame %d: infeasible even relaxed (%s); holding the previous pose", frame.index, exc)
+                    if log.isEnabledFor(logging.DEBUG):
+                        solver.dump_status()  # type: ignore[attr-defined]
+                    relaxations.append(Relaxation(frame.index, "hold"))
+                    break
+                relaxed.append(nxt)
+                relaxations.append(Relaxation(frame.index, nxt.name))
+                for c in comps:
+                    c.update(frame, robot)
+        for c in relaxed:
+            c.tighten()

@@ -1,0 +1,80 @@
+"""Small geometric helpers of the solver: frames from keypoints, support polygons."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+
+def frame_from_points(left: NDArray, right: NDArray, low: NDArray, high: NDArray) -> NDArray[np.float64]:
+    """(3, 3) rotation with z along low->high, y along right->left (made orthogonal), x = y × z.
+
+    Used for the pelvis (hips + spine) and torso (shoulders + neck) orientation targets; the robot's
+    base and torso frames follow the same convention (x forward, y left, z up).
+    """
+    z = np.asarray(high, dtype=float) - np.asarray(low, dtype=float)
+    z /= max(np.linalg.norm(z), 1e-9)
+    y = np.asarray(left, dtype=float) - np.asarray(right, dtype=float)
+    y -= (y @ z) * z
+    ny = np.linalg.norm(y)
+    if ny < 1e-9:
+        y = np.array([0.0, 1.0, 0.0]) - z[1] * z
+        ny = np.linalg.norm(y)
+    y /= ny
+    x = np.cross(y, z)
+    return np.column_stack([x, y, z])
+
+
+def yaw_rotation(rot: NDArray) -> NDArray[np.float64]:
+    """(3, 3) rotation about z with the yaw of ``rot``'s x axis (a flat foot keeps its heading)."""
+    yaw = np.arctan2(rot[1, 0], rot[0, 0])
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def sole_corners(pose: NDArray, half_length: float, half_width: float) -> NDArray[np.float64]:
+    """(4, 2) ground projection of a sole rectangle's corners, given the sole's (4, 4) pose."""
+    local = np.array(
+        [[half_length, half_width, 0.0], [half_length, -half_width, 0.0], [-half_length, -half_width, 0.0], [-half_length, half_width, 0.0]]
+    )
+    world = local @ pose[:3, :3].T + pose[:3, 3]
+    return world[:, :2]
+
+
+def convex_polygon_clockwise(points: NDArray) -> list[NDArray[np.float64]]:
+    """Convex hull of (N, 2) points as a clockwise list of (2,) vertices (placo's convention)."""
+    pts = np.unique(np.round(np.asarray(points, dtype=float), 12), axis=0)
+    if len(pts) < 3:
+        return [p for p in pts]
+    pts = pts[np.lexsort((pts[:, 1], pts[:, 0]))]
+
+    def cross(o: NDArray, a: NDArray, b: NDArray) -> float:
+        return float((a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]))
+
+    lower: list[NDArray] = []
+    for p in pts:
+        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
+            lower.pop()
+        lower.append(p)
+    upper: list[NDArray] = []
+    for p in pts[::-1]:
+        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
+            upper.pop()
+        upper.append(p)
+    ccw = lower[:-1] + upper[:-1]
+    return ccw[::-1]
+
+
+def point_in_convex_polygon(point: NDArray, polygon_cw: list[NDArray], margin: float = 0.0) -> bool:
+    """Whether a (2,) point lies inside a clockwise convex polygon, at least ``margin`` from its edges."""
+    n = len(polygon_cw)
+    if n < 3:
+        return False
+    for i in range(n):
+        a, b = polygon_cw[i], polygon_cw[(i + 1) % n]
+        edge = b - a
+        # For a clockwise polygon the interior is on the right of each edge.
+        cross = edge[0] * (point[1] - a[1]) - edge[1] * (point[0] - a[0])
+        if cross / max(np.linalg.norm(edge), 1e-12) > -margin:
+            return False
+    return True
