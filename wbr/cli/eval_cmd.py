@@ -1,0 +1,201 @@
+"""``wbr eval`` (compare priors on clips, or judge trajectories from any tool) and ``wbr plot``."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import click
+
+CLIP_SUFFIXES = (".npz", ".bvh")
+
+
+def expand_clips(paths: Sequence[str]) -> list[Path]:
+    """Files as given; directories replaced by their ``.npz`` and ``.bvh`` files (sorted, not recursive)."""
+    out: list[Path] = []
+    for p in map(Path, paths):
+        if p.is_dir():
+            found = sorted(f for f in p.iterdir() if f.is_file() and f.suffix.lower() in CLIP_SUFFIXES)
+            if not found:
+                raise click.UsageError(f"{p}: directory holds no {' or '.join(CLIP_SUFFIXES)} clips")
+            out.extend(found)
+        else:
+            out.append(p)
+    return out
+
+
+def _load_clip(path: Path, skeleton: str | None, units: str | None):  # type: ignore[no-untyped-def]
+    from wbr.io.load import load_clip
+
+    return load_clip(path, skeleton=skeleton, units=units)
+
+
+def _human_contacts(clip):  # type: ignore[no-untyped-def]
+    """(T, 2) contacts detected from the human clip, or None when contact detection is unavailable."""
+    try:
+        from wbr.contacts import detect_contacts
+    except ImportError:
+        return None
+    return detect_contacts(clip).as_array()
+
+
+def _finish(results, robot, out: str, plots: bool, contacts) -> None:  # type: ignore[no-untyped-def]
+    from wbr.report import write_report
+    from wbr.report.tables import aggregate_table, clip_tables
+
+    files = write_report(results, robot, out, human_contacts=contacts, plots=plots)
+    for clip, table in clip_tables(results).items():
+        click.echo(f"\n{clip} ({robot.name})\n{table}")
+    clips = {r.clip for r in results}
+    if len(clips) > 1:
+        click.echo(f"\nmean over {len(clips)} clips ({robot.name})\n{aggregate_table(results)}")
+    click.echo(f"\nwrote {files.report_md}, {files.metrics_csv.name}, {files.metrics_json.name}"
+               f" and {len(files.figures)} figure(s) in {Path(out)}")
+
+
+@click.command("eval")
+@click.argument("clips", nargs=-1, type=click.Path(exists=True, path_type=str))
+@click.option("-r", "--robot", default=None, help="Robot name or problem TOML (default for --trajectory: the file's robot).")
+@click.option("--priors", default="ik-only,rotation-copy", show_default=True, help="Comma-separated priors to compare.")
+@click.option("--balance", default=None, help="Balance mode passed to the solver (static, zmp, off).")
+@click.option("--refine", default="none", show_default=True, help="Whole-clip refinement (none, sqp, nlp).")
+@click.option("--model", "model_path", default=None, help="Learned-prior checkpoint directory.")
+@click.option("--skeleton", default=None, help="Skeleton preset of the clips (detected if omitted).")
+@click.option("--units", default=None, help="BVH length unit (auto, cm, m, ...).")
+@click.option("--trajectory", "trajectories", multiple=True, type=click.Path(exists=True, dir_okay=False),
+              help="Evaluate this trajectory npz (any tool, documented layout) instead of solving; repeatable.")
+@click.option("--clip", "clip_path", default=None, type=click.Path(exists=True, dir_okay=False),
+              help="With --trajectory: the human clip it was made from (enables fidelity metrics).")
+@click.option("-o", "--out", default="wbr_eval", show_default=True, help="Output directory.")
+@click.option("--plots/--no-plots", default=True, show_default=True, help="Write the PNG figures.")
+@click.option("--save-trajectories/--no-save-trajectories", default=True, show_default=True,
+              help="Also write each solved trajectory to OUT/trajectories/<clip>_<prior>.npz.")
+def eval_cmd(
+    clips: tuple[str, ...],
+    robot: str | None,
+    priors: str,
+    balance: str | None,
+    refine: str,
+    model_path: str | None,
+    skeleton: str | None,
+    units: str | None,
+    trajectories: tuple[str, ...],
+    clip_path: str | None,
+    out: str,
+    plots: bool,
+    save_trajectories: bool,
+) -> None:
+    """Solve each CLIP (files or directories of .npz/.bvh) with each prior and compare the metrics.
+
+    Writes OUT/report.md (a table per clip and a mean table; metrics as rows, priors as columns,
+    best value in bold), metrics.csv, metrics.json and PNG plots. With --trajectory, evaluates
+    existing trajectories without solving.
+    """
+    if trajectories:
+        if clips:
+            raise click.UsageError("give either CLIPS to solve or --trajectory files to evaluate, not both")
+        _eval_trajectories(trajectories, robot, clip_path, skeleton, units, out, plots)
+        return
+    if not clips:
+        raise click.UsageError("give CLIP files or directories, or --trajectory FILE")
+    if robot is None:
+        raise click.UsageError("--robot is required when solving clips (e.g. --robot talos)")
+    prior_list = [p.strip() for p in priors.split(",") if p.strip()]
+    if not prior_list:
+        raise click.UsageError("--priors is empty")
+    _eval_clips(expand_clips(clips), robot, prior_list, balance, refine, model_path, skeleton, units, out,
+                plots, save_trajectories)
+
+
+def _eval_clips(paths, robot_name, prior_list, balance, refine, model_path, skeleton, units, out, plots,  # type: ignore[no-untyped-def]
+                save_trajectories) -> None:
+    import time
+
+    from tqdm import tqdm
+
+    from wbr.io.trajectory import save_trajectory_npz
+    from wbr.metrics import evaluate
+    from wbr.pipeline import solve_clip
+    from wbr.report import EvalResult, slug
+    from wbr.robot.model import load_robot
+
+    robot = load_robot(robot_name)
+    kwargs: dict[str, object] = {"refine": refine}
+    if balance is not None:
+        kwargs["balance"] = balance
+    if model_path is not None:
+        kwargs["model_path"] = model_path
+    loaded = [(p.stem, _load_clip(p, skeleton, units)) for p in paths]
+    results, contacts = [], {}
+    with tqdm(total=len(loaded) * len(prior_list), desc="clips × priors", unit="solve", leave=False) as bar:
+        for name, clip in loaded:
+            contacts[name] = _human_contacts(clip)
+            for prior in prior_list:
+                bar.set_postfix_str(f"{name} / {prior}")
+                t0 = time.perf_counter()
+                traj = solve_clip(clip, robot_name, prior, **kwargs)  # type: ignore[arg-type]
+                elapsed = time.perf_counter() - t0
+                if save_trajectories:
+                    save_trajectory_npz(traj, Path(out) / "trajectories" / f"{slug(name)}_{slug(prior)}.npz")
+                metrics = evaluate(traj, robot, clip)
+                results.append(EvalResult(name, prior, metrics, traj, traj.wall_time_s or elapsed))
+                bar.update(1)
+    _finish(results, robot, out, plots, contacts)
+
+
+def _eval_trajectories(paths, robot_name, clip_path, skeleton, units, out, plots) -> None:  # type: ignore[no-untyped-def]
+    from wbr.io.trajectory import load_trajectory_npz
+    from wbr.metrics import evaluate
+    from wbr.report import EvalResult
+    from wbr.robot.model import load_robot
+
+    clip = _load_clip(Path(clip_path), skeleton, units) if clip_path else None
+    trajs = [(Path(p), load_trajectory_npz(p)) for p in paths]
+    names = {robot_name} if robot_name else {t.robot for _, t in trajs}
+    if not robot_name and "" in names:
+        raise click.UsageError("a trajectory file names no robot: give --robot")
+    if len(names) != 1:
+        raise click.UsageError(f"trajectories are for different robots {sorted(names)}: evaluate them separately")
+    robot = load_robot(names.pop())
+    results = []
+    labels: set[str] = set()
+    for path, traj in trajs:
+        label = traj.prior or path.stem
+        if label in labels:
+            label = path.stem
+        labels.add(label)
+        clip_label = Path(clip_path).stem if clip_path else path.stem
+        results.append(EvalResult(clip_label, label, evaluate(traj, robot, clip), traj, traj.wall_time_s))
+    contacts = {results[0].clip: _human_contacts(clip)} if clip is not None else None
+    _finish(results, robot, out, plots, contacts)
+
+
+@click.command("plot")
+@click.argument("trajectory", type=click.Path(exists=True, dir_okay=False))
+@click.option("-r", "--robot", default=None, help="Robot (default: the one named in the file).")
+@click.option("--clip", "clip_path", default=None, type=click.Path(exists=True, dir_okay=False),
+              help="Human clip, for its contact timeline.")
+@click.option("-o", "--out", default=".", show_default=True, help="Output directory.")
+def plot_cmd(trajectory: str, robot: str | None, clip_path: str | None, out: str) -> None:
+    """Write the PNG plots of one TRAJECTORY: joints against limits, foot height with contacts."""
+    from wbr.io.trajectory import load_trajectory_npz
+    from wbr.metrics import evaluate
+    from wbr.report import EvalResult, trajectory_plots
+    from wbr.robot.model import load_robot
+
+    traj = load_trajectory_npz(trajectory)
+    name = robot or traj.robot
+    if not name:
+        raise click.UsageError(f"{trajectory} names no robot: give --robot")
+    model = load_robot(name)
+    clip = _load_clip(Path(clip_path), None, None) if clip_path else None
+    hc = _human_contacts(clip) if clip is not None else None
+    stem = Path(trajectory).stem
+    result = EvalResult(stem, traj.prior or "trajectory", evaluate(traj, model, clip), traj)
+    for p in trajectory_plots(result, model, out, hc):
+        click.echo(f"wrote {p}")
+
+
+COMMANDS = [eval_cmd, plot_cmd]
+
+__all__ = ["COMMANDS", "eval_cmd", "expand_clips", "plot_cmd"]

@@ -1,0 +1,149 @@
+"""PNG plots (matplotlib, Agg backend): metric bars by prior, joints against limits, foot heights.
+
+The plotted quantities come from ``wbr.metrics.analyse``, the same per-frame arrays the metrics are
+computed from, so a figure and its table never disagree on a definition.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from wbr.io.atomic import atomic_open
+from wbr.metrics import TrajectoryAnalysis
+from wbr.metrics.spec import METRIC_SPECS, TOUCH_HEIGHT_M
+from wbr.report.tables import EvalResult, unique
+from wbr.robot.model import RobotModel
+
+
+def _pyplot():  # type: ignore[no-untyped-def]
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig: object, path: str | os.PathLike[str]) -> Path:
+    with atomic_open(path, "wb") as fh:
+        fig.savefig(fh, format="png", dpi=80)  # type: ignore[attr-defined]
+    _pyplot().close(fig)
+    return Path(path)
+
+
+def plot_metric_bars(results: Sequence[EvalResult], path: str | os.PathLike[str]) -> Path:
+    """One panel per metric: a bar per prior (mean over clips), one dot per clip.
+
+    Returns:
+        The PNG path written.
+    """
+    plt = _pyplot()
+    priors = unique([r.prior for r in results])
+    clips = unique([r.clip for r in results])
+    ncol = 5
+    nrow = math.ceil(len(METRIC_SPECS) / ncol)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(3.2 * ncol, 2.6 * nrow), squeeze=False)
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    markers = "ovs^Dp*hx+"
+    for ax, spec in zip(axes.flat, METRIC_SPECS):
+        for i, prior in enumerate(priors):
+            vals = np.array([r.metrics.values[spec.name] for r in results if r.prior == prior], dtype=float)
+            finite = vals[~np.isnan(vals)]
+            if finite.size:
+                ax.bar(i, finite.mean(), color=colours[i % len(colours)], alpha=0.7)
+            for r in results:
+                if r.prior == prior and not math.isnan(r.metrics.values[spec.name]):
+                    ax.plot(i, r.metrics.values[spec.name], markers[clips.index(r.clip) % len(markers)],
+                            color="k", ms=4)
+        ax.set_xticks(range(len(priors)), priors, fontsize=7)
+        arrow = "↓" if spec.better == "lower" else "↑"
+        ax.set_title(f"{spec.label} [{spec.unit}] {arrow}", fontsize=8)
+        ax.tick_params(axis="y", labelsize=7)
+    for ax in list(axes.flat)[len(METRIC_SPECS):]:
+        ax.axis("off")
+    handles = [plt.Line2D([], [], marker=markers[i % len(markers)], color="k", ls="", label=c)
+               for i, c in enumerate(clips)]
+    fig.legend(handles=handles, loc="lower right", fontsize=8, title="clips (dots); bars: mean")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_joint_limits(an: TrajectoryAnalysis, robot: RobotModel, path: str | os.PathLike[str], title: str = "") -> Path:
+    """Every joint's angle normalised to its URDF range (0 = lower, 1 = upper limit) over time.
+
+    Legs and the upper body are drawn in two panels; joints that come within 1 % of a limit, or go
+    beyond it, are drawn thick and named.
+    """
+    plt = _pyplot()
+    dof = an.kin.qs[:, 7:]
+    lo, hi = robot.lower, robot.upper
+    span = np.where(hi - lo > 1e-9, hi - lo, 1.0)
+    norm = (dof - lo) / span
+    t = np.arange(dof.shape[0]) / an.kin.fps
+    names = robot.joint_names
+    legs = [i for i, n in enumerate(names) if any(k in n for k in ("leg", "hip", "knee", "ankle"))]
+    upper = [i for i in range(len(names)) if i not in legs]
+    fig, axes = plt.subplots(2, 1, figsize=(12, 7), sharex=True)
+    for ax, idx, label in ((axes[0], legs, "legs"), (axes[1], upper, "torso, arms, head")):
+        for i in idx:
+            # Joints that reach within 1 % of a limit (or beyond) are drawn thick and named.
+            near = bool(np.any((norm[:, i] < 0.01) | (norm[:, i] > 0.99)))
+            ax.plot(t, norm[:, i], lw=1.6 if near else 0.6, alpha=1.0 if near else 0.5,
+                    label=names[i] if near else None)
+        ax.axhline(0.0, color="k", ls="--", lw=1)
+        ax.axhline(1.0, color="k", ls="--", lw=1)
+        ax.set_ylabel(f"{label}\n(q - lower) / (upper - lower)", fontsize=8)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=6, loc="center left", bbox_to_anchor=(1.0, 0.5), title="at a limit (1 %)")
+    axes[1].set_xlabel("time (s)")
+    fig.suptitle(title or "joint angles against their URDF limits (dashed)", fontsize=10)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_foot_heights(
+    an: TrajectoryAnalysis,
+    path: str | os.PathLike[str],
+    human_contacts: NDArray[np.bool_] | None = None,
+    title: str = "",
+) -> Path:
+    """Height of each foot's lowest collision point over time, with the contact timeline below.
+
+    Timeline rows: robot touching (lowest point < 1 cm, the metrics' rule), the trajectory's
+    contacts (what the solver enforced) and the human's contacts, for each foot.
+    """
+    plt = _pyplot()
+    t = np.arange(an.kin.num_frames) / an.kin.fps
+    fig, (ax, tl) = plt.subplots(2, 1, figsize=(11, 6), sharex=True, gridspec_kw={"height_ratios": [2, 1]})
+    for f, side in enumerate(("left", "right")):
+        ax.plot(t, an.feet.height[:, f] * 100.0, label=f"{side} foot")
+    ax.axhline(TOUCH_HEIGHT_M * 100.0, color="k", ls="--", lw=1, label="touch threshold (1 cm)")
+    ax.axhline(0.0, color="0.5", lw=0.8)
+    ax.set_ylabel("lowest point height (cm)")
+    ax.legend(fontsize=8, loc="upper right")
+    rows: list[tuple[str, NDArray[np.bool_]]] = [("robot touching", an.touching)]
+    if an.contacts is not an.touching:
+        rows.append(("trajectory contacts", an.contacts))
+    if human_contacts is not None:
+        rows.append(("human contacts", np.asarray(human_contacts, bool)))
+    dt = 1.0 / an.kin.fps
+    labels = []
+    y = 0
+    for name, mask in rows:
+        for f, side in enumerate(("L", "R")):
+            starts = np.flatnonzero(mask[:, f])
+            tl.broken_barh([(s * dt, dt) for s in starts], (y + 0.1, 0.8), color=f"C{f}")
+            labels.append(f"{name} {side}")
+            y += 1
+    tl.set_yticks(np.arange(y) + 0.5, labels, fontsize=7)
+    tl.set_ylim(0, y)
+    tl.set_xlabel("time (s)")
+    fig.suptitle(title or "foot height and contact timeline", fontsize=10)
+    fig.tight_layout()
+    return _save(fig, path)
