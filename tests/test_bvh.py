@@ -66,16 +66,24 @@ def stick_bvh(
         lines.append(f"{ind}{kind} {names.get(name, name)}")
         lines.append(f"{ind}{{")
         lines.append(f"{ind}  OFFSET {off[0] * k:.6f} {off[1] * k:.6f} {off[2] * k:.6f}")
-        chans = "6 Xposition Yposition Zposition Zrotation Yrotation Xrotation" if parent is None else (
-            "3 Zrotation Yrotation Xrotation"
+        chans = (
+            "6 Xposition Yposition Zposition Zrotation Yrotation Xrotation"
+            if parent is None
+            else ("3 Zrotation Yrotation Xrotation")
         )
         lines.append(f"{ind}  CHANNELS {chans}")
         for child in (s[0] for s in STICK if s[1] == joint):
             emit(child, depth + 1)
         if joint in END_SITES:
             e = END_SITES[joint]
-            lines.extend([f"{ind}  End Site", f"{ind}  {{",
-                          f"{ind}    OFFSET {e[0] * k:.6f} {e[1] * k:.6f} {e[2] * k:.6f}", f"{ind}  }}"])
+            lines.extend(
+                [
+                    f"{ind}  End Site",
+                    f"{ind}  {{",
+                    f"{ind}    OFFSET {e[0] * k:.6f} {e[1] * k:.6f} {e[2] * k:.6f}",
+                    f"{ind}  }}",
+                ]
+            )
         lines.append(f"{ind}}}")
 
     emit("Hips", 0)
@@ -205,6 +213,19 @@ def test_second_all_zero_rest_frame_is_dropped_too(tmp_path: Path) -> None:
     assert result.dropped_frames == 2 and result.clip.num_frames == 4
 
 
+def test_daz_root_reset_frame_is_dropped(tmp_path: Path) -> None:
+    # DAZ 10_01..10_03: frame 0 has root rotation exactly 0, frame 1 turns the root by ~40 degrees.
+    lines = stick_bvh(frames=5, tpose=False).splitlines()
+    first = lines.index("Frame Time: .0083333") + 1
+    for f, yaw in ((0, 0.0), (1, 40.25), (2, 40.5), (3, 40.75), (4, 41.0)):
+        vals = lines[first + f].split()
+        vals[3:6] = [f"{yaw:.5f}", "0", "0"] if f else ["0", "0", "0"]
+        lines[first + f] = " ".join(vals)
+    path = write(tmp_path, "\n".join(lines) + "\n")
+    assert read_bvh_full(path).dropped_frames == 1
+    assert read_bvh_full(path, keep_tpose=True).clip.num_frames == 5
+
+
 def test_fps_from_header_and_override(tmp_path: Path) -> None:
     path = write(tmp_path, stick_bvh())
     assert read_bvh(path).fps == 120.0  # Frame Time .0083333 -> 120.0005, snapped
@@ -242,8 +263,14 @@ def _bad_variants() -> dict[str, tuple[str, str]]:
     out["no_motion"] = ("\n".join(lines[:m]), "missing MOTION")
     short = lines.copy()
     short[first + 1] = " ".join(short[first + 1].split()[:-1])
-    out["channel_count"] = ("\n".join(short), rf"line {first + 2}: frame 1 has {NUM_CHANNELS - 1} channel values")
-    out["fewer_frames"] = ("\n".join(lines[:-1]), "fewer frames than declared: header says Frames: 4, found 3")
+    out["channel_count"] = (
+        "\n".join(short),
+        rf"line {first + 2}: frame 1 has {NUM_CHANNELS - 1} channel values",
+    )
+    out["fewer_frames"] = (
+        "\n".join(lines[:-1]),
+        "fewer frames than declared: header says Frames: 4, found 3",
+    )
     word = lines.copy()
     word[first + 2] = word[first + 2].replace(word[first + 2].split()[5], "abc", 1)
     out["non_numeric"] = ("\n".join(word), rf"line {first + 3}: .*expects a number, found 'abc'")
@@ -256,7 +283,9 @@ def _bad_variants() -> dict[str, tuple[str, str]]:
         out[label] = ("\n".join(ft), "Frame Time must be > 0")
     single = lines[: m + 1] + ["Frames: 1", lines[m + 2], lines[first]]
     out["single_frame"] = ("\n".join(single), "at least 2 frames")
-    chan = good.replace("CHANNELS 3 Zrotation Yrotation Xrotation", "CHANNELS 3 Zrotation Yrotation Wrotation", 1)
+    chan = good.replace(
+        "CHANNELS 3 Zrotation Yrotation Xrotation", "CHANNELS 3 Zrotation Yrotation Wrotation", 1
+    )
     out["unknown_channel"] = (chan, "unknown channel 'Wrotation'")
     out["empty_hierarchy"] = ("HIERARCHY\nMOTION\nFrames: 2\nFrame Time: 0.1\n\n\n", "empty hierarchy")
     out["empty_file"] = ("", "HIERARCHY")

@@ -1,4 +1,4 @@
-"""Skeleton presets, canonical mapping, load_clip on real CMU / Bandai files, shipped clips, ``wbr import``."""
+"""Skeleton presets, canonical mapping, load_clip on CMU / Bandai files, shipped clips, ``wbr import``."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ from click.testing import CliRunner
 
 from wbr.cli import cli
 from wbr.errors import ClipFormatError, UnknownJointError
-from wbr.io.canonical import SOLE_THICKNESS_M, to_canonical
 from wbr.io.bvh import read_bvh
+from wbr.io.canonical import SOLE_THICKNESS_M, to_canonical
 from wbr.io.clip_npz import load_clip_npz, save_clip_npz
 from wbr.io.load import import_clip, load_clip
 from wbr.io.presets import CMU_ACKNOWLEDGEMENT, PRESETS, detect_preset, get_preset
@@ -26,6 +26,7 @@ def write(tmp_path: Path, text: str, name: str) -> Path:
     path = tmp_path / name
     path.write_text(text)
     return path
+
 
 MOCAP = Path("/work/shared/data/mocap")
 CLIPS = Path(__file__).resolve().parents[1] / "examples" / "clips"
@@ -47,12 +48,16 @@ def _head_of_file(src: Path, dst: Path, frames: int) -> Path:
     lines = src.read_text().splitlines()
     m = next(i for i, line in enumerate(lines) if line.strip() == "MOTION")
     start = m + 3
-    dst.write_text("\n".join([*lines[: m + 1], f"Frames: {frames}", lines[m + 2], *lines[start : start + frames]]))
+    dst.write_text(
+        "\n".join([*lines[: m + 1], f"Frames: {frames}", lines[m + 2], *lines[start : start + frames]])
+    )
     return dst
 
 
 @pytest.mark.parametrize(("rel", "preset", "units"), REAL_FILES)
-def test_real_files_detect_preset_units_and_plausible_body(tmp_path: Path, rel: str, preset: str, units: str) -> None:
+def test_real_files_detect_preset_units_and_plausible_body(
+    tmp_path: Path, rel: str, preset: str, units: str
+) -> None:
     src = MOCAP / rel
     if not src.exists():
         pytest.skip(f"shared mocap data not present ({src})")
@@ -64,7 +69,9 @@ def test_real_files_detect_preset_units_and_plausible_body(tmp_path: Path, rel: 
     assert np.all(np.isfinite(clip.positions))
     assert 1.2 < report.height_m < 1.9  # head joint above the floor
     p = clip.positions
-    feet = p[:, [JOINT_INDEX[n] for n in ("left_ankle", "left_toe", "right_ankle", "right_toe")], 2].min(axis=1)
+    feet = p[:, [JOINT_INDEX[n] for n in ("left_ankle", "left_toe", "right_ankle", "right_toe")], 2].min(
+        axis=1
+    )
     assert np.percentile(feet, 5) == pytest.approx(SOLE_THICKNESS_M, abs=1e-9)
     assert np.all(p[:, JOINT_INDEX["head"], 2] > p[:, JOINT_INDEX["pelvis"], 2])
     # left is +y of right in the body frame: the left hip lies left of the walking/facing direction
@@ -117,8 +124,16 @@ def test_preset_conventions() -> None:
     assert get_preset("cmu-3dsmax").mapping()["left_shoulder"] == "LeftShoulder"
     assert get_preset("cmu-daz").mapping()["right_shoulder"] == "rShldr"
     assert get_preset("bandai").mapping()["left_shoulder"] == "UpperArm_L"
-    assert {p.name for p in PRESETS} >= {"canonical", "cmu-mb", "cmu-3dsmax", "cmu-daz", "bandai", "lafan1",
-                                         "mixamo", "smpl"}
+    assert {p.name for p in PRESETS} >= {
+        "canonical",
+        "cmu-mb",
+        "cmu-3dsmax",
+        "cmu-daz",
+        "bandai",
+        "lafan1",
+        "mixamo",
+        "smpl",
+    }
     for p in PRESETS:
         assert len(p.joints) == len(CANONICAL_JOINTS)
 
@@ -126,7 +141,9 @@ def test_preset_conventions() -> None:
 def test_unknown_names_raise_with_found_joints_and_closest_preset() -> None:
     names = _names("bandai")
     names.remove("Toes_L")
-    with pytest.raises(UnknownJointError, match=r"myclip\.bvh.*Hand_R.*closest preset 'bandai' misses \['Toes_L'\]"):
+    with pytest.raises(
+        UnknownJointError, match=r"myclip\.bvh.*Hand_R.*closest preset 'bandai' misses \['Toes_L'\]"
+    ):
         detect_preset(names, "myclip.bvh")
 
 
@@ -243,7 +260,9 @@ def test_cli_help() -> None:
         ("missing", [], "not found"),
     ],
 )
-def test_cli_bad_input_exits_2_and_writes_nothing(tmp_path: Path, make: str, args: list[str], message: str) -> None:
+def test_cli_bad_input_exits_2_and_writes_nothing(
+    tmp_path: Path, make: str, args: list[str], message: str
+) -> None:
     good = STICK.read_text()
     src = {
         "truncated": lambda: write(tmp_path, good[: len(good) // 3], "bad.bvh"),

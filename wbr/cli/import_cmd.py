@@ -28,16 +28,30 @@ def _parse_units(value: str) -> str | float:
 
 @click.command("import")
 @click.argument("motion", type=click.Path(dir_okay=False, path_type=Path))
-@click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path), required=True,
-              help="Canonical clip .npz to write.")
-@click.option("--skeleton", type=click.Choice(PRESET_NAMES, case_sensitive=False), default=None,
-              help="Skeleton preset of the input; detected from the joint names when omitted.")
+@click.option(
+    "-o",
+    "--output",
+    type=click.Path(dir_okay=False, path_type=Path),
+    required=True,
+    help="Canonical clip .npz to write.",
+)
+@click.option(
+    "--skeleton",
+    type=click.Choice(PRESET_NAMES, case_sensitive=False),
+    default=None,
+    help="Skeleton preset of the input; detected from the joint names when omitted.",
+)
 @click.option("--units", default="auto", show_default=True, help=_UNITS_HELP)
-@click.option("--fps", type=float, default=None,
-              help="Frame rate override (headers can be wrong: CMU 60_10/61_10 say 120, were captured at 60).")
+@click.option(
+    "--fps",
+    type=float,
+    default=None,
+    help="Frame rate override (headers can be wrong: CMU 60_10/61_10 say 120, were captured at 60).",
+)
 @click.option("--keep-tpose", is_flag=True, help="Keep the leading calibration frame(s) (CMU T-pose).")
-def import_cmd(motion: Path, output: Path, skeleton: str | None, units: str, fps: float | None,
-               keep_tpose: bool) -> None:
+def import_cmd(
+    motion: Path, output: Path, skeleton: str | None, units: str, fps: float | None, keep_tpose: bool
+) -> None:
     """Import MOTION (.bvh, or a clip .npz) as a canonical clip: 18 joints, metres, z up, feet on z = 0.
 
     Prints one summary line: frames, fps, joints, head height, preset, units.

@@ -45,7 +45,10 @@ UNIT_SCALES: dict[str, float] = {
 #: Body height (metres) the unit detection aims at; candidates are ranked by |log(h * s / this)|.
 TYPICAL_HEIGHT_M = 1.7
 #: Range of plausible detected heights (metres); outside it the detection logs a warning.
-PLAUSIBLE_HEIGHT_M = (1.2, 2.2)
+PLAUSIBLE_HEIGHT_M = (1.0, 2.3)
+
+#: A root rotation change above this between frames 0 and 1 (degrees) marks a reset frame 0.
+ROOT_RESET_JUMP_DEG = 10.0
 
 _ROTATION_AXES = {"Xrotation": 0, "Yrotation": 1, "Zrotation": 2}
 _POSITION_AXES = {"Xposition": 0, "Yposition": 1, "Zposition": 2}
@@ -127,7 +130,8 @@ class _Tokens:
     def next(self, expected: str) -> tuple[str, int]:
         if self.pos >= len(self.items):
             raise ClipFormatError(
-                f"{self.where}: file truncated at line {self.last_line}: expected {expected}, found end of file"
+                f"{self.where}: file truncated at line {self.last_line}: "
+                f"expected {expected}, found end of file"
             )
         item = self.items[self.pos]
         self.pos += 1
@@ -167,7 +171,9 @@ def _parse_hierarchy(tokens: _Tokens) -> BvhSkeleton:
         else:
             tok, lineno = tokens.next(f"a name after {kind}")
             if tok in ("{", "}"):
-                raise ClipFormatError(f"{where}, line {lineno}: expected a joint name after {kind}, found '{tok}'")
+                raise ClipFormatError(
+                    f"{where}, line {lineno}: expected a joint name after {kind}, found '{tok}'"
+                )
             name = tok
         index = len(names)
         names.append(name)
@@ -182,7 +188,8 @@ def _parse_hierarchy(tokens: _Tokens) -> BvhSkeleton:
             if tok == "}":
                 break
             if tok == "OFFSET":
-                offsets[index] = tuple(tokens.number(f"OFFSET of '{name}'") for _ in range(3))  # type: ignore[assignment]
+                x, y, z = (tokens.number(f"OFFSET of '{name}'") for _ in range(3))
+                offsets[index] = (x, y, z)
                 seen_offset = True
             elif tok == "CHANNELS" and kind != "End":
                 count_tok, count_line = tokens.next(f"the channel count of '{name}'")
@@ -190,11 +197,13 @@ def _parse_hierarchy(tokens: _Tokens) -> BvhSkeleton:
                     count = int(count_tok)
                 except ValueError:
                     raise ClipFormatError(
-                        f"{where}, line {count_line}: CHANNELS of '{name}' expects a count, found '{count_tok}'"
+                        f"{where}, line {count_line}: CHANNELS of '{name}' expects a count, "
+                        f"found '{count_tok}'"
                     ) from None
                 if count < 0 or count > 6:
                     raise ClipFormatError(
-                        f"{where}, line {count_line}: CHANNELS of '{name}' expects 0 to 6 channels, found {count}"
+                        f"{where}, line {count_line}: CHANNELS of '{name}' expects 0 to 6 channels, "
+                        f"found {count}"
                     )
                 chans = []
                 for _ in range(count):
@@ -206,7 +215,9 @@ def _parse_hierarchy(tokens: _Tokens) -> BvhSkeleton:
                         )
                     chans.append(ch)
                 if len(set(chans)) != len(chans):
-                    raise ClipFormatError(f"{where}, line {count_line}: joint '{name}' repeats a channel: {chans}")
+                    raise ClipFormatError(
+                        f"{where}, line {count_line}: joint '{name}' repeats a channel: {chans}"
+                    )
                 channels[index] = tuple(chans)
             elif tok in ("JOINT", "End") and kind != "End":
                 parse_joint(index, tok)
@@ -227,7 +238,9 @@ def _parse_hierarchy(tokens: _Tokens) -> BvhSkeleton:
     tokens.next("ROOT")
     parse_joint(-1, "ROOT")
     if tokens.peek() == "ROOT":
-        raise ClipFormatError(f"{where}, line {tokens.line()}: more than one ROOT; wbr reads single-root files")
+        raise ClipFormatError(
+            f"{where}, line {tokens.line()}: more than one ROOT; wbr reads single-root files"
+        )
     return BvhSkeleton(
         names=tuple(names),
         parents=np.asarray(parents, dtype=np.int64),
@@ -258,16 +271,21 @@ def parse_bvh(path: str | os.PathLike[str]) -> BvhData:
     tokens = _Tokens(header, where)
     if tokens.peek() != "HIERARCHY":
         found = "an empty file" if tokens.peek() is None else f"'{tokens.peek()}'"
-        raise ClipFormatError(f"{where}, line {tokens.line()}: expected 'HIERARCHY' at the start, found {found}")
+        raise ClipFormatError(
+            f"{where}, line {tokens.line()}: expected 'HIERARCHY' at the start, found {found}"
+        )
     tokens.next("HIERARCHY")
     if motion_line is None:
         # Parse what is there first, so a file cut inside the hierarchy says so.
         _parse_hierarchy(tokens)
-        raise ClipFormatError(f"{where}: missing MOTION section after the hierarchy (file ends at line {len(lines)})")
+        raise ClipFormatError(
+            f"{where}: missing MOTION section after the hierarchy (file ends at line {len(lines)})"
+        )
     skeleton = _parse_hierarchy(tokens)
     if tokens.peek() is not None:
         raise ClipFormatError(
-            f"{where}, line {tokens.line()}: unexpected '{tokens.peek()}' after the hierarchy; expected MOTION"
+            f"{where}, line {tokens.line()}: unexpected '{tokens.peek()}' after the hierarchy; "
+            "expected MOTION"
         )
     values, frame_time = _parse_motion(lines, motion_line, skeleton.num_channels, where)
     return BvhData(skeleton=skeleton, values=values, frame_time_s=frame_time, path=where)
@@ -282,7 +300,7 @@ def _header_value(lines: list[str], i: int, key: str, where: str) -> tuple[str, 
     line = lines[i].strip()
     if not line.startswith(key):
         raise ClipFormatError(f"{where}, line {i + 1}: expected '{key} <value>', found '{line[:40]}'")
-    return line[len(key):].strip(), i + 1
+    return line[len(key) :].strip(), i + 1
 
 
 def _parse_motion(
@@ -292,16 +310,22 @@ def _parse_motion(
     try:
         declared = int(frames_txt)
     except ValueError:
-        raise ClipFormatError(f"{where}, line {i}: field Frames expects an integer, found '{frames_txt}'") from None
+        raise ClipFormatError(
+            f"{where}, line {i}: field Frames expects an integer, found '{frames_txt}'"
+        ) from None
     time_txt, i = _header_value(lines, i, "Frame Time:", where)
     try:
         frame_time = float(time_txt)
     except ValueError:
-        raise ClipFormatError(f"{where}, line {i}: field Frame Time expects a number, found '{time_txt}'") from None
+        raise ClipFormatError(
+            f"{where}, line {i}: field Frame Time expects a number, found '{time_txt}'"
+        ) from None
     if not math.isfinite(frame_time) or frame_time <= 0:
         raise ClipFormatError(f"{where}, line {i}: field Frame Time must be > 0 seconds, found {time_txt}")
     if declared < 2:
-        raise ClipFormatError(f"{where}, line {i - 1}: field Frames is {declared}; a clip needs at least 2 frames")
+        raise ClipFormatError(
+            f"{where}, line {i - 1}: field Frames is {declared}; a clip needs at least 2 frames"
+        )
     rows: list[list[str]] = []
     row_lines: list[int] = []
     for lineno in range(i, len(lines)):
@@ -321,7 +345,9 @@ def _parse_motion(
             "(file truncated?)"
         )
     if len(rows) > declared:
-        log.warning("%s: %d frame lines after the %d declared; ignoring them", where, len(rows) - declared, declared)
+        log.warning(
+            "%s: %d frame lines after the %d declared; ignoring them", where, len(rows) - declared, declared
+        )
         rows, row_lines = rows[:declared], row_lines[:declared]
     try:
         values = np.array(rows, dtype=np.float64)
@@ -332,7 +358,8 @@ def _parse_motion(
                     float(tok)
                 except ValueError:
                     raise ClipFormatError(
-                        f"{where}, line {row_lines[r]}: frame {r}, channel {c} expects a number, found '{tok}'"
+                        f"{where}, line {row_lines[r]}: frame {r}, channel {c} expects a number, "
+                        f"found '{tok}'"
                     ) from None
         raise
     if not np.all(np.isfinite(values)):
@@ -398,29 +425,39 @@ def forward_kinematics(
 
 
 def detect_rest_frames(values: NDArray[np.float64], skeleton: BvhSkeleton, max_frames: int = 3) -> int:
-    """Number of leading calibration frames (CMU T-pose, 07_12's all-zero frame) to drop.
+    """Number of leading calibration frames to drop (CMU T-pose, 07_12's zero frame, DAZ reset frame).
 
-    A leading frame is a rest frame when every rotation value is a whole number of degrees (the
-    converters write 0, 21, -16 ...; recorded motion never does) and the pose jumps to the first
-    recorded frame (mean rotation change > 2 degrees). Never drops a frame of a clip whose frames are
-    all whole-degree, nor so many that fewer than 2 frames remain.
+    Two kinds of leading frame are calibration, not motion:
+
+    - every rotation value is a whole number of degrees (the converters write 0, 21, -16 ...;
+      recorded motion never does) and the pose jumps to the next frame (mean rotation change
+      > 2 degrees): the MotionBuilder T-pose, and 07_12's all-zero second frame;
+    - frame 0's root rotation is exactly (0, 0, 0) and frame 1's differs by more than
+      ``ROOT_RESET_JUMP_DEG`` in some channel: the DAZ conversions 10_01..10_03 reset the root
+      orientation in frame 0 (heading jumps 37-50 degrees in 1/120 s).
+
+    Never drops a frame of a clip whose frames are all whole-degree, nor so many that fewer than 2
+    frames remain.
     """
-    rot_cols = [
-        c
-        for c, name in enumerate(ch for chans in skeleton.channels for ch in chans)
-        if name in _ROTATION_AXES
-    ]
-    if not rot_cols:
+    flat = [ch for chans in skeleton.channels for ch in chans]
+    rot_cols = [c for c, name in enumerate(flat) if name in _ROTATION_AXES]
+    if not rot_cols or values.shape[0] < 3:
         return 0
     rot = values[:, rot_cols]
     whole = np.all(np.abs(rot - np.round(rot)) < 1e-6, axis=1)
     n = 0
     while n < min(max_frames, values.shape[0] - 2) and whole[n]:
         n += 1
-    if n == 0 or whole[n]:
-        return 0
-    jump = float(np.mean(np.abs(rot[n - 1] - rot[n])))
-    return n if jump > 2.0 else 0
+    if n > 0 and not whole[n]:
+        jump = float(np.mean(np.abs(rot[n - 1] - rot[n])))
+        if jump > 2.0:
+            return n
+    root_rot = [c for c in range(len(skeleton.channels[0])) if skeleton.channels[0][c] in _ROTATION_AXES]
+    if root_rot and not np.all(whole):
+        r = values[:2, root_rot]
+        if np.all(r[0] == 0.0) and float(np.max(np.abs(r[1] - r[0]))) > ROOT_RESET_JUMP_DEG:
+            return 1
+    return 0
 
 
 def estimate_height(positions: NDArray[np.float64], up_axis: int = 1) -> float:
@@ -453,7 +490,12 @@ def resolve_scale(units: str | float | None, height_raw: float, where: str = "")
         name = min(UNIT_SCALES, key=lambda k: abs(math.log(height_raw * UNIT_SCALES[k] / TYPICAL_HEIGHT_M)))
         h = height_raw * UNIT_SCALES[name]
         if not PLAUSIBLE_HEIGHT_M[0] <= h <= PLAUSIBLE_HEIGHT_M[1]:
-            log.warning("%s: detected units '%s' give a body height of %.2f m; pass units= to override", where, name, h)
+            log.warning(
+                "%s: detected units '%s' give a body height of %.2f m; pass units= to override",
+                where,
+                name,
+                h,
+            )
         return UNIT_SCALES[name], f"auto:{name}"
     if isinstance(units, str):
         key = units.lower()

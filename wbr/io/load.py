@@ -62,7 +62,9 @@ def import_clip(
     where = str(path)
     suffix = Path(where).suffix.lower()
     if suffix not in SUFFIXES:
-        raise ClipFormatError(f"{where}: unsupported clip format '{suffix}'; expected one of {list(SUFFIXES)}")
+        raise ClipFormatError(
+            f"{where}: unsupported clip format '{suffix}'; expected one of {list(SUFFIXES)}"
+        )
     if fps is not None and not (fps > 0 and math.isfinite(fps)):
         raise ClipFormatError(f"{where}: fps override must be a number > 0, found {fps}")
     dropped = 0
@@ -84,7 +86,12 @@ def import_clip(
     report = ImportReport(canonical, preset.name, unit_name, dropped, _head_height(canonical))
     log.info(
         "%s: %d frames at %g fps, preset %s, units %s, head height %.2f m",
-        where, canonical.num_frames, canonical.fps, preset.name, unit_name, report.height_m,
+        where,
+        canonical.num_frames,
+        canonical.fps,
+        preset.name,
+        unit_name,
+        report.height_m,
     )
     return report
 

@@ -94,54 +94,96 @@ PRESETS: tuple[SkeletonPreset, ...] = (
     SkeletonPreset(
         "cmu-mb",
         "CMU mocap, cgspeed MotionBuilder-friendly BVH (31 joints)",
-        _lr("Hips", ("{s}UpLeg", "{s}Leg", "{s}Foot", "{s}ToeBase"), ("Spine", "Neck", "Head"),
-            ("{s}Arm", "{s}ForeArm", "{s}Hand"), "Left", "Right"),
+        _lr(
+            "Hips",
+            ("{s}UpLeg", "{s}Leg", "{s}Foot", "{s}ToeBase"),
+            ("Spine", "Neck", "Head"),
+            ("{s}Arm", "{s}ForeArm", "{s}Hand"),
+            "Left",
+            "Right",
+        ),
         signature=("LHipJoint", "RHipJoint", "LowerBack", "Spine1", "Neck1"),
         licence=CMU_ACKNOWLEDGEMENT,
     ),
     SkeletonPreset(
         "cmu-3dsmax",
         "CMU mocap, cgspeed 3dsMax-friendly BVH (131_02: LeftHip, Chest, lowerneck ...)",
-        _lr("Hips", ("{s}Hip", "{s}Knee", "{s}Ankle", "{s}Toe"), ("Chest", "lowerneck", "Head"),
-            ("{s}Shoulder", "{s}Elbow", "{s}Wrist"), "Left", "Right"),
+        _lr(
+            "Hips",
+            ("{s}Hip", "{s}Knee", "{s}Ankle", "{s}Toe"),
+            ("Chest", "lowerneck", "Head"),
+            ("{s}Shoulder", "{s}Elbow", "{s}Wrist"),
+            "Left",
+            "Right",
+        ),
         signature=("LeftCollar", "RightCollar", "Chest2", "lowerback"),
         licence=CMU_ACKNOWLEDGEMENT,
     ),
     SkeletonPreset(
         "cmu-daz",
         "CMU mocap, cgspeed DAZ-friendly BVH (hip, lThigh, lShin, lFoot, abdomen, chest ...)",
-        _lr("hip", ("{s}Thigh", "{s}Shin", "{s}Foot", "{s}Foot_end"), ("chest", "neck", "head"),
-            ("{s}Shldr", "{s}ForeArm", "{s}Hand"), "l", "r"),
+        _lr(
+            "hip",
+            ("{s}Thigh", "{s}Shin", "{s}Foot", "{s}Foot_end"),
+            ("chest", "neck", "head"),
+            ("{s}Shldr", "{s}ForeArm", "{s}Hand"),
+            "l",
+            "r",
+        ),
         signature=("abdomen", "lCollar", "rCollar", "lButtock", "rButtock"),
         licence=CMU_ACKNOWLEDGEMENT,
     ),
     SkeletonPreset(
         "bandai",
         "Bandai Namco Research Motiondataset (joint_Root, UpperLeg_L, LowerArm_R ...)",
-        _lr("Hips", ("UpperLeg_{s}", "LowerLeg_{s}", "Foot_{s}", "Toes_{s}"), ("Chest", "Neck", "Head"),
-            ("UpperArm_{s}", "LowerArm_{s}", "Hand_{s}"), "L", "R"),
+        _lr(
+            "Hips",
+            ("UpperLeg_{s}", "LowerLeg_{s}", "Foot_{s}", "Toes_{s}"),
+            ("Chest", "Neck", "Head"),
+            ("UpperArm_{s}", "LowerArm_{s}", "Hand_{s}"),
+            "L",
+            "R",
+        ),
         signature=("joint_Root", "Shoulder_L", "Shoulder_R", "Spine"),
         licence=BANDAI_LICENCE,
     ),
     SkeletonPreset(
         "lafan1",
         "Ubisoft LAFAN1 BVH (Hips, LeftUpLeg, LeftToe, Spine2 ...)",
-        _lr("Hips", ("{s}UpLeg", "{s}Leg", "{s}Foot", "{s}Toe"), ("Spine2", "Neck", "Head"),
-            ("{s}Arm", "{s}ForeArm", "{s}Hand"), "Left", "Right"),
+        _lr(
+            "Hips",
+            ("{s}UpLeg", "{s}Leg", "{s}Foot", "{s}Toe"),
+            ("Spine2", "Neck", "Head"),
+            ("{s}Arm", "{s}ForeArm", "{s}Hand"),
+            "Left",
+            "Right",
+        ),
         signature=("Spine", "Spine1", "LeftShoulder", "RightShoulder"),
     ),
     SkeletonPreset(
         "mixamo",
         "Mixamo rig (mixamorig:Hips, mixamorig:LeftToeBase, Spine2 ...)",
-        _lr("Hips", ("{s}UpLeg", "{s}Leg", "{s}Foot", "{s}ToeBase"), ("Spine2", "Neck", "Head"),
-            ("{s}Arm", "{s}ForeArm", "{s}Hand"), "Left", "Right"),
+        _lr(
+            "Hips",
+            ("{s}UpLeg", "{s}Leg", "{s}Foot", "{s}ToeBase"),
+            ("Spine2", "Neck", "Head"),
+            ("{s}Arm", "{s}ForeArm", "{s}Hand"),
+            "Left",
+            "Right",
+        ),
         signature=("Spine", "Spine1", "HeadTop_End", "LeftShoulder", "RightShoulder"),
     ),
     SkeletonPreset(
         "smpl",
         "SMPL / SMPL-X body joints (pelvis, left_hip, spine3, left_foot ...)",
-        _lr("pelvis", ("{s}_hip", "{s}_knee", "{s}_ankle", "{s}_foot"), ("spine3", "neck", "head"),
-            ("{s}_shoulder", "{s}_elbow", "{s}_wrist"), "left", "right"),
+        _lr(
+            "pelvis",
+            ("{s}_hip", "{s}_knee", "{s}_ankle", "{s}_foot"),
+            ("spine3", "neck", "head"),
+            ("{s}_shoulder", "{s}_elbow", "{s}_wrist"),
+            "left",
+            "right",
+        ),
         signature=("spine1", "spine2", "left_collar", "right_collar"),
     ),
 )
@@ -193,11 +235,14 @@ def detect_preset(joint_names: Sequence[str], where: str = "") -> SkeletonPreset
     prefix = f"{where}: " if where else ""
     raise UnknownJointError(
         f"{prefix}joint names match no skeleton preset {list(PRESET_NAMES)}; found joints: "
-        f"{_describe(joint_names)}; closest preset '{closest.name}' misses {missing_joints(closest, joint_names)}"
+        f"{_describe(joint_names)}; closest preset '{closest.name}' misses "
+        f"{missing_joints(closest, joint_names)}"
     )
 
 
-def resolve_preset(joint_names: Sequence[str], preset: str | SkeletonPreset | None, where: str = "") -> SkeletonPreset:
+def resolve_preset(
+    joint_names: Sequence[str], preset: str | SkeletonPreset | None, where: str = ""
+) -> SkeletonPreset:
     """The preset to use: detected when ``preset`` is None, else the named one checked for completeness.
 
     Raises:
@@ -218,7 +263,7 @@ def resolve_preset(joint_names: Sequence[str], preset: str | SkeletonPreset | No
 
 def joint_indices(preset: SkeletonPreset, joint_names: Sequence[str]) -> list[int]:
     """Index in ``joint_names`` of each canonical joint's source joint (CANONICAL_JOINTS order)."""
-    index = {}
+    index: dict[str, int] = {}
     for i, n in enumerate(joint_names):
         index.setdefault(normalise_name(n), i)
     return [index[normalise_name(n)] for n in preset.joints]
