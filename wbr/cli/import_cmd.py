@@ -54,7 +54,8 @@ def import_cmd(
 ) -> None:
     """Import MOTION (.bvh, or a clip .npz) as a canonical clip: 18 joints, metres, z up, feet on z = 0.
 
-    Prints one summary line: frames, fps, joints, head height, preset, units.
+    Prints one summary line: frames, fps, joints, body height (vertical joint extent) and head
+    joint height, preset, units.
     """
     if output.suffix.lower() != ".npz":
         raise ClipFormatError(f"{output}: output must be a .npz file, found suffix '{output.suffix}'")
@@ -64,7 +65,8 @@ def import_cmd(
     dropped = f", dropped {report.dropped_frames} calibration frame(s)" if report.dropped_frames else ""
     click.echo(
         f"{output}: {clip.num_frames} frames at {clip.fps:g} fps ({clip.duration_s:.2f} s), "
-        f"{len(clip.joint_names)} joints, head height {report.height_m:.2f} m, "
+        f"{len(clip.joint_names)} joints, height {report.body_height_m:.2f} m "
+        f"(head joint {report.height_m:.2f} m), "
         f"preset {report.preset}, units {report.units}{dropped}"
     )
 

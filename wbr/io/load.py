@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from wbr.errors import ClipFormatError
-from wbr.io.bvh import read_bvh_full, resolve_scale
+from wbr.io.bvh import estimate_height, read_bvh_full, resolve_scale
 from wbr.io.canonical import to_canonical
 from wbr.io.clip_npz import load_clip_npz
 from wbr.io.presets import resolve_preset
@@ -35,8 +35,11 @@ class ImportReport:
         preset: skeleton preset used for the mapping.
         units: unit name or scale used ("auto:cmu", "cm", "x0.5", "m" for npz).
         dropped_frames: leading calibration frames dropped (BVH only).
-        height_m: standing height of the head joint above the floor (metres): the 90th
-            percentile over frames of head z, the ground at z = 0.
+        height_m: height of the head joint above the floor (metres): the 90th percentile over
+            frames of head z, the ground at z = 0.
+        body_height_m: body height estimate (metres): median over frames of the vertical extent
+            of all joints of the file's skeleton (End Sites included for BVH, so up to the head
+            End Site where the skeleton has one); what unit detection uses.
     """
 
     clip: HumanClip
@@ -44,6 +47,7 @@ class ImportReport:
     units: str
     dropped_frames: int
     height_m: float
+    body_height_m: float
 
 
 def _head_height(clip: HumanClip) -> float:
@@ -71,6 +75,7 @@ def import_clip(
     if suffix == ".bvh":
         raw = read_bvh_full(where, units=units, fps=fps, keep_tpose=keep_tpose)
         clip, unit_name, dropped = raw.clip, raw.units, raw.dropped_frames
+        body_height = raw.height_m
     else:
         clip = load_clip_npz(where)
         unit_name = "m"
@@ -81,16 +86,18 @@ def import_clip(
             clip = replace(clip, fps=float(fps))
         if not clip.source:
             clip = replace(clip, source=Path(where).name)
+        body_height = estimate_height(clip.positions, up_axis=2)
     preset = resolve_preset(clip.joint_names, skeleton, where)
     canonical = to_canonical(clip, preset)
-    report = ImportReport(canonical, preset.name, unit_name, dropped, _head_height(canonical))
+    report = ImportReport(canonical, preset.name, unit_name, dropped, _head_height(canonical), body_height)
     log.info(
-        "%s: %d frames at %g fps, preset %s, units %s, head height %.2f m",
+        "%s: %d frames at %g fps, preset %s, units %s, body height %.2f m, head height %.2f m",
         where,
         canonical.num_frames,
         canonical.fps,
         preset.name,
         unit_name,
+        body_height,
         report.height_m,
     )
     return report
