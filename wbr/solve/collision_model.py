@@ -70,6 +70,7 @@ class SolverCollisionInfo:
     num_pairs: int
     num_ground_pairs: int
     foot_clearance_m: tuple[float, float]
+    num_hulls: int = 0
 
 
 def build_solver_collision_model(robot: RobotModel, placo_robot: object, margin_m: float) -> SolverCollisionInfo:
@@ -88,61 +89,37 @@ def build_solver_collision_model(robot: RobotModel, placo_robot: object, margin_
     src = robot.collision_model
     pmodel = placo_robot.model  # type: ignore[attr-defined]
     dst = placo_robot.collision_model  # type: ignore[attr-defined]
-    for name in [str(dst.geometryObjects[i].name) for i in range(dst.ngeoms)]:
-        dst.removeGeometryObject(name)
-    dst.removeAllCollisionPairs()
-
     group_of: dict[str, str] = {}
     for gname, links in problem.collision_groups.items():
         for link in links:
             group_of[link] = gname
     foot_joints = {robot.model.frames[robot.model.getFrameId(f.frame)].parentJoint for f in problem.feet}  # type: ignore[attr-defined]
 
-    ids: dict[str, list[int]] = {g: [] for g in problem.collision_groups}
-    ground_ids: list[int] = []
-    n_caps = 0
-    for go in src.geometryObjects:
-        link = robot.model.frames[go.parentFrame].name  # type: ignore[attr-defined]
-        if link not in group_of:
-            continue
-        pts = geometry_points(go.geometry)
-        pts_joint = pts @ np.asarray(go.placement.rotation).T + np.asarray(go.placement.translation)
-        if go.parentJoint in foot_joints:  # feet keep their hulls: flat soles on a flat ground
-            geom, placement = go.geometry, go.placement
-        else:
-            geom, placement = _capsule_geometry(fit_capsule(pts_joint))
-            n_caps += 1
-        new = pin.GeometryObject(go.name, int(go.parentJoint), pmodel.getFrameId(link), placement, geom)
-        gid = dst.addGeometryObject(new)
-        ids[group_of[link]].append(gid)
-        if group_of[link] not in ("torso", "head", "pelvis"):
-            ground_ids.append(gid)
+    # Hull world placements in the nominal pose, to tell a capsule overlap from a real one.
+    rdata = robot.model.createData()  # type: ignore[attr-defined]
+    src_gdata = pin.GeometryData(src)
+    pin.updateGeometryPlacements(robot.model, rdata, src, src_gdata, robot.q_nominal)
+    src_index = {str(go.name): i for i, go in enumerate(src.geometryObjects)}
 
-    plane = coal.Halfspace(np.array([0.0, 0.0, 1.0]), 0.0)
-    ground = pin.GeometryObject(GROUND_NAME, 0, 0, pin.SE3(np.eye(3), np.array([0.0, 0.0, -margin_m - 1e-3])), plane)
-    ground_id = dst.addGeometryObject(ground)
+    def hull_distance(name_a: str, name_b: str) -> float:
+        ia, ib = src_index[name_a], src_index[name_b]
+        res = coal.DistanceResult()
+        return float(
+            coal.distance(
+                src.geometryObjects[ia].geometry, coal.Transform3s(src_gdata.oMg[ia]),
+                src.geometryObjects[ib].geometry, coal.Transform3s(src_gdata.oMg[ib]),
+                coal.DistanceRequest(), res,
+            )
+        )
 
-    pairs: set[tuple[int, int]] = set()
-    for g1, g2 in problem.collision_pairs:
-        for a in ids[g1]:
-            for b in ids[g2]:
-                if a != b and dst.geometryObjects[a].parentJoint != dst.geometryObjects[b].parentJoint:
-                    pairs.add((min(a, b), max(a, b)))
-    # Pairs already within the margin in the nominal pose would make the hard QP infeasible at once.
-    data = pmodel.createData()
-    pin.forwardKinematics(pmodel, data, robot.q_nominal)
-    kept = []
-    for a, b in sorted(pairs):
-        dst.addCollisionPair(pin.CollisionPair(a, b))
-    gdata = pin.GeometryData(dst)
-    pin.updateGeometryPlacements(pmodel, data, dst, gdata)
-    pin.computeDistances(dst, gdata)
-    for cp, res in zip(list(dst.collisionPairs), gdata.distanceResults):
-        if res.min_distance > margin_m + 0.01:
-            kept.append((cp.first, cp.second))
-    dst.removeAllCollisionPairs()
-    for a, b in kept:
-        dst.addCollisionPair(pin.CollisionPair(a, b))
+    use_hull: set[str] = set()
+    for _ in range(3):  # capsules first; a pair whose capsules overlap at rest but hulls do not -> hulls
+        kept, pruned, ground_ids, n_caps = _populate(robot, dst, pmodel, group_of, foot_joints, use_hull, margin_m)
+        switch = {n for pair in pruned if hull_distance(*pair) > margin_m + 0.01 for n in pair} - use_hull
+        if not switch:
+            break
+        use_hull |= switch
+    ground_id = dst.ngeoms - 1
     for gid in ground_ids:
         dst.addCollisionPair(pin.CollisionPair(gid, ground_id))
 
@@ -161,6 +138,73 @@ def build_solver_collision_model(robot: RobotModel, placo_robot: object, margin_
                 z = (pts @ np.asarray(world.rotation).T + np.asarray(world.translation))[:, 2]
                 lowest = min(lowest, float(z.min()))
         clearance.append(float(sole[2] - lowest) if np.isfinite(lowest) else 0.0)
-    info = SolverCollisionInfo(n_caps, len(kept), len(ground_ids), (clearance[0], clearance[1]))
+    info = SolverCollisionInfo(n_caps, len(kept), len(ground_ids), (clearance[0], clearance[1]), len(use_hull))
     log.info("solver collision model: %s", info)
     return info
+
+
+def _populate(
+    robot: RobotModel,
+    dst: object,
+    pmodel: object,
+    group_of: dict[str, str],
+    foot_joints: set[int],
+    use_hull: set[str],
+    margin_m: float,
+) -> tuple[list[tuple[int, int]], list[tuple[str, str]], list[int], int]:
+    """Fill ``dst`` with the group links' shapes, a ground plane last, and the group pairs.
+
+    Returns the kept pairs, the pairs pruned because they are within ``margin_m + 1 cm`` in the
+    nominal pose (by geometry name), the geometries to pair with the ground, and the capsule count.
+    """
+    import coal
+    import pinocchio as pin
+
+    for name in [str(dst.geometryObjects[i].name) for i in range(dst.ngeoms)]:  # type: ignore[attr-defined]
+        dst.removeGeometryObject(name)  # type: ignore[attr-defined]
+    dst.removeAllCollisionPairs()  # type: ignore[attr-defined]
+    problem = robot.problem
+    ids: dict[str, list[int]] = {g: [] for g in problem.collision_groups}
+    ground_ids: list[int] = []
+    n_caps = 0
+    for go in robot.collision_model.geometryObjects:  # type: ignore[attr-defined]
+        link = robot.model.frames[go.parentFrame].name  # type: ignore[attr-defined]
+        if link not in group_of:
+            continue
+        if go.parentJoint in foot_joints or str(go.name) in use_hull:  # feet keep hulls: flat soles
+            geom, placement = go.geometry, go.placement
+        else:
+            pts = geometry_points(go.geometry)
+            pts_joint = pts @ np.asarray(go.placement.rotation).T + np.asarray(go.placement.translation)
+            geom, placement = _capsule_geometry(fit_capsule(pts_joint))
+            n_caps += 1
+        gid = dst.addGeometryObject(pin.GeometryObject(go.name, int(go.parentJoint), pmodel.getFrameId(link), placement, geom))  # type: ignore[attr-defined]
+        ids[group_of[link]].append(gid)
+        if group_of[link] not in ("torso", "head", "pelvis"):
+            ground_ids.append(gid)
+    pairs: set[tuple[int, int]] = set()
+    objs = dst.geometryObjects  # type: ignore[attr-defined]
+    for g1, g2 in problem.collision_pairs:
+        for a in ids[g1]:
+            for b in ids[g2]:
+                if a != b and objs[a].parentJoint != objs[b].parentJoint:
+                    pairs.add((min(a, b), max(a, b)))
+    for a, b in sorted(pairs):
+        dst.addCollisionPair(pin.CollisionPair(a, b))  # type: ignore[attr-defined]
+    data = pmodel.createData()  # type: ignore[attr-defined]
+    gdata = pin.GeometryData(dst)
+    pin.updateGeometryPlacements(pmodel, data, dst, gdata, robot.q_nominal)
+    pin.computeDistances(dst, gdata)
+    kept, pruned = [], []
+    for cp, res in zip(list(dst.collisionPairs), gdata.distanceResults):  # type: ignore[attr-defined]
+        if res.min_distance > margin_m + 0.01:
+            kept.append((cp.first, cp.second))
+        else:
+            pruned.append((str(objs[cp.first].name), str(objs[cp.second].name)))
+    dst.removeAllCollisionPairs()  # type: ignore[attr-defined]
+    for a, b in kept:
+        dst.addCollisionPair(pin.CollisionPair(a, b))  # type: ignore[attr-defined]
+    plane = coal.Halfspace(np.array([0.0, 0.0, 1.0]), 0.0)
+    ground = pin.GeometryObject(GROUND_NAME, 0, 0, pin.SE3(np.eye(3), np.array([0.0, 0.0, -margin_m - 1e-3])), plane)
+    dst.addGeometryObject(ground)  # type: ignore[attr-defined]
+    return kept, pruned, ground_ids, n_caps

@@ -191,6 +191,15 @@ class FootContacts:
         else:
             task.configure(name, "soft", 1e3, 1e3 * self._weight)  # type: ignore[attr-defined]
 
+    def residual_m(self, robot: object) -> float:
+        """Largest distance (metres) of an active contact sole from its frozen pose."""
+        worst = 0.0
+        for pose, frame_name in zip(self.poses, SOLE_FRAMES):
+            if pose is not None and self._hard:
+                current = np.asarray(robot.get_T_world_frame(frame_name))  # type: ignore[attr-defined]
+                worst = max(worst, float(np.linalg.norm(current[:3, 3] - pose[:3, 3])))
+        return worst
+
     def support_polygon(self, model: RobotModel) -> list[NDArray[np.float64]]:
         """Clockwise support polygon (ground plane) of the feet in contact; [] if none."""
         corners = [

@@ -40,6 +40,9 @@ from wbr.types import Contacts, Relaxation, RobotTrajectory, Targets
 
 log = logging.getLogger(__name__)
 
+#: Share of a frame's velocity budget given to the main QP step; the rest is for the correction pass.
+_FIRST_PASS = 0.85
+
 
 class FrameSolver:
     """Solve a clip frame by frame on one robot (build once, solve many clips).
@@ -121,7 +124,16 @@ class FrameSolver:
                 self._converge_first(solver, comps, FrameInput(0, pos[0], np.zeros(2, dtype=bool), targets.fps))
             for c in comps:
                 c.update(frame, robot)
+            solver.dt = _FIRST_PASS / targets.fps  # type: ignore[attr-defined]
             self._solve_with_relaxation(solver, comps, frame, relaxations)
+            for _ in range(2):
+                if feet.residual_m(robot) <= 5e-4:
+                    break
+                # One linearised step leaves a second-order residual on the hard contacts (~1 cm
+                # after 0.2 rad joint steps); up to two correction passes, each within half of
+                # the frame's remaining velocity budget, remove it.
+                solver.dt = 0.5 * (1.0 - _FIRST_PASS) / targets.fps  # type: ignore[attr-defined]
+                self._solve_with_relaxation(solver, comps, frame, relaxations, report=False)
             q = np.asarray(robot.state.q).copy()  # type: ignore[attr-defined]
             qs[t] = q
             for k, name in enumerate(kp_frames):
@@ -165,7 +177,12 @@ class FrameSolver:
         solver.enable_velocity_limits(self.config.velocity_limits)  # type: ignore[attr-defined]
 
     def _solve_with_relaxation(
-        self, solver: object, comps: list[Component], frame: FrameInput, relaxations: list[Relaxation]
+        self,
+        solver: object,
+        comps: list[Component],
+        frame: FrameInput,
+        relaxations: list[Relaxation],
+        report: bool = True,
     ) -> None:
         robot = self.placo_robot
         relaxed: list[Component] = []
@@ -182,6 +199,8 @@ class FrameSolver:
                 break
             except RuntimeError as exc:
                 nxt = next((c for c in order if c not in relaxed and c.relax()), None)
+                if nxt is None and not report:
+                    break
                 if nxt is None:
                     log.warning("frame %d: infeasible even relaxed (%s); holding the previous pose", frame.index, exc)
                     if log.isEnabledFor(logging.DEBUG):
@@ -189,7 +208,10 @@ class FrameSolver:
                     relaxations.append(Relaxation(frame.index, "hold"))
                     break
                 relaxed.append(nxt)
-                relaxations.append(Relaxation(frame.index, nxt.name))
+                if report:
+                    relaxations.append(Relaxation(frame.index, nxt.name))
+                else:  # a correction pass never relaxes: keep the first pass's result
+                    break
                 for c in comps:
                     c.update(frame, robot)
         for c in relaxed:

@@ -1,0 +1,141 @@
+"""The per-frame solver on real robots: hard constraints hold on the shipped clips."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from wbr.contacts import detect_contacts
+from wbr.io.clip_npz import load_clip_npz
+from wbr.pipeline import solve_clip
+from wbr.priors import get_prior
+from wbr.robot.kinematics import rest_keypoints, trajectory_configurations
+from wbr.robot.model import load_robot
+from wbr.skeleton import bone_lengths, leg_length
+from wbr.solve.capsules import fit_capsule
+from wbr.solve.geometry import convex_polygon_clockwise, point_in_convex_polygon
+
+CLIPS = Path(__file__).resolve().parents[1] / "examples" / "clips"
+
+
+@pytest.fixture(scope="module", params=["talos", "g1"])
+def robot(request: pytest.FixtureRequest):
+    return load_robot(request.param)
+
+
+@pytest.fixture(scope="module")
+def walk():
+    return load_clip_npz(CLIPS / "walk.npz")
+
+
+@pytest.fixture(scope="module")
+def solved(robot, walk):
+    return solve_clip(walk, robot.name, "rotation-copy")
+
+
+def test_capsule_contains_points() -> None:
+    rng = np.random.default_rng(0)
+    pts = rng.normal(size=(200, 3)) * [0.2, 0.05, 0.03]
+    cap = fit_capsule(pts)
+    assert cap.contains(pts)
+    assert cap.radius < 0.2  # the axis follows the long direction
+
+
+def test_polygon_is_clockwise_and_contains_centre() -> None:
+    square = np.array([[0, 0], [1, 0], [1, 1], [0, 1], [0.5, 0.5]], dtype=float)
+    poly = convex_polygon_clockwise(square)
+    assert len(poly) == 4
+    area2 = sum(poly[i][0] * poly[(i + 1) % 4][1] - poly[(i + 1) % 4][0] * poly[i][1] for i in range(4))
+    assert area2 < 0  # clockwise
+    assert point_in_convex_polygon(np.array([0.5, 0.5]), poly, margin=0.4)
+    assert not point_in_convex_polygon(np.array([1.5, 0.5]), poly)
+
+
+def test_rotation_copy_has_robot_bone_lengths(robot, walk) -> None:
+    targets = get_prior("rotation-copy")(walk, robot, detect_contacts(walk))
+    np.testing.assert_allclose(bone_lengths(targets.positions), np.tile(bone_lengths(rest_keypoints(robot)), (walk.num_frames, 1)), atol=1e-9)
+
+
+def test_ik_only_is_a_uniform_scaling(robot, walk) -> None:
+    targets = get_prior("ik-only")(walk, robot, detect_contacts(walk))
+    ratio = targets.positions[1:] / np.where(np.abs(walk.positions[1:]) > 1e-3, walk.positions[1:], np.nan)
+    assert np.nanstd(ratio) < 1e-9
+
+
+def test_joint_and_velocity_limits_hold(robot, solved) -> None:
+    q = solved.dof_pos
+    assert np.all(q >= robot.lower - 1e-9) and np.all(q <= robot.upper + 1e-9)
+    speed = np.abs(np.diff(q, axis=0)) * solved.fps
+    assert np.all(speed <= robot.velocity_limit * (1 + 1e-6))
+
+
+def test_contact_feet_are_planted_and_flat(robot, solved) -> None:
+    """While the solver enforces a contact (and did not relax it) the sole does not move."""
+    import pinocchio as pin
+
+    relaxed = {r.frame for r in solved.relaxations}
+    qs = trajectory_configurations(robot, solved)
+    data = robot.model.createData()
+    poses = {0: [], 1: []}
+    for t, q in enumerate(qs):
+        pin.framesForwardKinematics(robot.model, data, q)
+        for i, foot in enumerate(robot.problem.feet):
+            m = data.oMf[robot.model.getFrameId(foot.frame)]
+            poses[i].append((m.act(np.asarray(foot.sole_offset)), np.array(m.rotation, copy=True)))
+    moves, heights, flat = [], [], []
+    for i in (0, 1):
+        c = solved.contacts[:, i]
+        for t in range(1, len(c)):
+            if c[t] and c[t - 1] and t not in relaxed and t - 1 not in relaxed:
+                (p0, _), (p1, r1) = poses[i][t - 1], poses[i][t]
+                moves.append(np.linalg.norm(p1[:2] - p0[:2]))
+                heights.append(abs(p1[2]))
+                flat.append(r1[2, 2])
+    moves_a = np.asarray(moves)
+    assert len(moves_a) > 20
+    # A hard contact held since the previous frame does not move; right after a relaxed frame the
+    # foot converges back over a few frames (linearised task), hence the 90% and the mean speed.
+    assert np.mean(moves_a < 2e-3) > 0.9
+    assert moves_a.mean() * solved.fps < 0.02
+    assert np.median(heights) < 2e-3
+    assert np.min(flat) > np.cos(np.radians(5.0))
+
+
+def test_relaxations_are_rare_and_reported(solved) -> None:
+    frames = {r.frame for r in solved.relaxations}
+    assert len(frames) <= 0.15 * solved.num_frames
+    assert all(r.constraint in {"self_collision", "com_polygon", "foot_contact", "velocity_limits", "hold"} for r in solved.relaxations)
+
+
+def test_tracking_is_close_on_a_walk(solved, walk, robot) -> None:
+    err = np.linalg.norm(solved.keypoints - solved.targets, axis=-1).mean()
+    assert err < 0.25 * leg_length(rest_keypoints(robot))
+
+
+def test_static_balance_keeps_com_over_support(robot, solved) -> None:
+    import pinocchio as pin
+
+    from wbr.solve.geometry import sole_corners
+
+    relaxed = {r.frame for r in solved.relaxations}
+    qs = trajectory_configurations(robot, solved)
+    data = robot.model.createData()
+    inside = total = 0
+    for t, q in enumerate(qs):
+        if t in relaxed or not solved.contacts[t].any():
+            continue
+        com = pin.centerOfMass(robot.model, data, q)
+        pin.framesForwardKinematics(robot.model, data, q)
+        corners = []
+        for i, foot in enumerate(robot.problem.feet):
+            if solved.contacts[t, i]:
+                m = data.oMf[robot.model.getFrameId(foot.frame)]
+                pose = np.eye(4)
+                pose[:3, :3] = np.array(m.rotation, copy=True)
+                pose[:3, 3] = m.act(np.asarray(foot.sole_offset))
+                corners.append(sole_corners(pose, foot.half_length + 2e-3, foot.half_width + 2e-3))
+        total += 1
+        inside += point_in_convex_polygon(com[:2], convex_polygon_clockwise(np.concatenate(corners)))
+    assert total > 0 and inside / total > 0.97
