@@ -48,7 +48,11 @@ def _parse_units(value: str) -> str | float:
     default=None,
     help="Frame rate override (headers can be wrong: CMU 60_10/61_10 say 120, were captured at 60).",
 )
-@click.option("--keep-tpose", is_flag=True, help="Keep the leading calibration frame(s) (CMU T-pose).")
+@click.option(
+    "--keep-tpose",
+    is_flag=True,
+    help="Keep the leading calibration frame(s): CMU T-pose, 07_12 zero frame, DAZ root-reset frame.",
+)
 def import_cmd(
     motion: Path, output: Path, skeleton: str | None, units: str, fps: float | None, keep_tpose: bool
 ) -> None:

@@ -117,9 +117,11 @@ def load_clip(
         path: a ``.bvh`` file, or a clip ``.npz`` (canonical, or any skeleton with a preset).
         skeleton: skeleton preset name (wbr.io.presets.PRESET_NAMES); detected from joint names if None.
         units: BVH length unit: None/"auto" (from body height), "cm", "m", "mm", "inch", "cmu",
-            "daz-scaled", or metres per unit. For an npz (already metres) only an explicit factor applies.
+            "daz-scaled", or metres per unit. An npz is already in metres: only an explicit unit
+            or factor (not "auto") rescales it.
         fps: frame-rate override (BVH headers can be wrong; never guessed).
-        keep_tpose: keep leading calibration frames (CMU T-pose) of a BVH.
+        keep_tpose: keep a BVH's leading calibration frames (CMU T-pose, 07_12's zero frame, the
+            DAZ root-reset frame; see wbr.io.bvh.detect_rest_frames).
 
     Returns:
         Canonical clip; the ground is at z = 0 with the planted feet's lowest joint 2 cm above it
