@@ -1,0 +1,81 @@
+"""`wbr solve` end to end: outputs, formats, and bad input failing cleanly with no output file."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from wbr.cli import cli
+from wbr.io.trajectory import load_trajectory_npz
+
+CLIPS = Path(__file__).resolve().parents[1] / "examples" / "clips"
+
+
+def _write_clip(path: Path, **overrides: object) -> Path:
+    with np.load(CLIPS / "walk.npz") as d:
+        data = {k: d[k] for k in d.files}
+    data.update(overrides)
+    data = {k: v for k, v in data.items() if v is not None}
+    np.savez(path, **data)
+    return path
+
+
+def test_solve_writes_npz_and_csv(tmp_path: Path) -> None:
+    out = tmp_path / "walk_talos.npz"
+    res = CliRunner().invoke(cli, ["solve", str(CLIPS / "walk.npz"), "--robot", "talos", "-o", str(out), "--quiet"])
+    assert res.exit_code == 0, res.output
+    traj = load_trajectory_npz(out)
+    assert traj.robot == "talos" and traj.dof_pos.shape[1] == 32
+    assert traj.keypoints is not None and traj.keypoints.shape == (traj.num_frames, 18, 3)
+    csv = tmp_path / "walk.csv"
+    res = CliRunner().invoke(cli, ["solve", str(CLIPS / "walk.npz"), "--robot", "g1", "-o", str(csv), "--format", "csv", "--quiet"])
+    assert res.exit_code == 0, res.output
+    rows = csv.read_text().splitlines()
+    assert rows[0].startswith("root_x,root_y,root_z,root_qx,root_qy,root_qz,root_qw,")
+    assert len(rows[0].split(",")) == 7 + 29 and len(rows) == traj.num_frames + 1
+
+
+@pytest.mark.parametrize(
+    "overrides, fragment",
+    [
+        ({"positions": None}, "positions"),
+        ({"positions": np.zeros((1, 18, 3))}, "at least 2 frames"),
+        ({"positions": np.full((10, 18, 3), np.nan)}, "NaN"),
+        ({"fps": np.float64(0.0)}, "fps"),
+        ({"fps": np.float64(-30.0)}, "fps"),
+        ({"positions": np.zeros((10, 18))}, "positions"),
+    ],
+)
+def test_bad_clip_fails_cleanly(tmp_path: Path, overrides: dict, fragment: str) -> None:
+    clip = _write_clip(tmp_path / "bad.npz", **overrides)
+    out = tmp_path / "out.npz"
+    res = CliRunner().invoke(cli, ["solve", str(clip), "--robot", "talos", "-o", str(out)])
+    assert res.exit_code == 2
+    assert "bad.npz" in res.output and fragment in res.output
+    assert not out.exists() and list(tmp_path.iterdir()) == [clip]
+
+
+def test_unknown_robot_and_truncated_bvh(tmp_path: Path) -> None:
+    out = tmp_path / "out.npz"
+    res = CliRunner().invoke(cli, ["solve", str(CLIPS / "walk.npz"), "--robot", "asimo", "-o", str(out)])
+    assert res.exit_code == 2 and "asimo" in res.output and "talos" in res.output
+    bvh = tmp_path / "cut.bvh"
+    bvh.write_text("HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n  CHANNELS 6 Xposition")
+    res = CliRunner().invoke(cli, ["solve", str(bvh), "--robot", "talos", "-o", str(out)])
+    assert res.exit_code == 2 and "cut.bvh" in res.output
+    assert not out.exists()
+
+
+def test_non_learned_solve_does_not_import_torch(tmp_path: Path) -> None:
+    code = (
+        "import sys; from click.testing import CliRunner; from wbr.cli import cli; "
+        f"r = CliRunner().invoke(cli, ['solve', {str(CLIPS / 'walk.npz')!r}, '--robot', 'g1', '-o', {str(tmp_path / 'o.npz')!r}, '-q']); "
+        "assert r.exit_code == 0, r.output; print('torch' in sys.modules)"
+    )
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert res.stdout.strip().splitlines()[-1] == "False"
