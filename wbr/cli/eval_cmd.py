@@ -2,10 +2,19 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
+
+if TYPE_CHECKING:
+    import numpy as np
+    from numpy.typing import NDArray
+
+    from wbr.report import EvalResult
+    from wbr.robot.model import RobotModel
+    from wbr.types import HumanClip
 
 CLIP_SUFFIXES = (".npz", ".bvh")
 
@@ -24,13 +33,14 @@ def expand_clips(paths: Sequence[str]) -> list[Path]:
     return out
 
 
-def _load_clip(path: Path, skeleton: str | None, units: str | None):  # type: ignore[no-untyped-def]
+def _load_clip(path: Path, skeleton: str | None, units: str | None) -> HumanClip:
+    """The clip at ``path`` on the canonical skeleton (BVH or npz, any preset)."""
     from wbr.io.load import load_clip
 
     return load_clip(path, skeleton=skeleton, units=units)
 
 
-def _human_contacts(clip):  # type: ignore[no-untyped-def]
+def _human_contacts(clip: HumanClip) -> NDArray[np.bool_] | None:
     """(T, 2) contacts detected from the human clip, or None when contact detection is unavailable."""
     try:
         from wbr.contacts import detect_contacts
@@ -39,11 +49,19 @@ def _human_contacts(clip):  # type: ignore[no-untyped-def]
     return detect_contacts(clip).as_array()
 
 
-def _finish(results, robot, out: str, plots: bool, contacts) -> None:  # type: ignore[no-untyped-def]
+def _finish(
+    results: Sequence[EvalResult],
+    robot: RobotModel,
+    out: str,
+    plots: bool,
+    contacts: Mapping[str, NDArray[np.bool_] | None] | None,
+) -> None:
+    """Write the report files and print the tables."""
     from wbr.report import write_report
     from wbr.report.tables import aggregate_table, clip_tables
 
-    files = write_report(results, robot, out, human_contacts=contacts, plots=plots)
+    known = {k: v for k, v in (contacts or {}).items() if v is not None}
+    files = write_report(results, robot, out, human_contacts=known, plots=plots)
     for clip, table in clip_tables(results).items():
         click.echo(f"\n{clip} ({robot.name})\n{table}")
     clips = {r.clip for r in results}
@@ -107,8 +125,20 @@ def eval_cmd(
                 plots, save_trajectories)
 
 
-def _eval_clips(paths, robot_name, prior_list, balance, refine, model_path, skeleton, units, out, plots,  # type: ignore[no-untyped-def]
-                save_trajectories) -> None:
+def _eval_clips(
+    paths: Sequence[Path],
+    robot_name: str,
+    prior_list: Sequence[str],
+    balance: str | None,
+    refine: str,
+    model_path: str | None,
+    skeleton: str | None,
+    units: str | None,
+    out: str,
+    plots: bool,
+    save_trajectories: bool,
+) -> None:
+    """Solve every clip with every prior on the same solver, evaluate, report."""
     import time
 
     from tqdm import tqdm
@@ -120,20 +150,19 @@ def _eval_clips(paths, robot_name, prior_list, balance, refine, model_path, skel
     from wbr.robot.model import load_robot
 
     robot = load_robot(robot_name)
-    kwargs: dict[str, object] = {"refine": refine}
-    if balance is not None:
-        kwargs["balance"] = balance
-    if model_path is not None:
-        kwargs["model_path"] = model_path
     loaded = [(p.stem, _load_clip(p, skeleton, units)) for p in paths]
-    results, contacts = [], {}
+    results: list[EvalResult] = []
+    contacts: dict[str, NDArray[np.bool_] | None] = {}
     with tqdm(total=len(loaded) * len(prior_list), desc="clips × priors", unit="solve", leave=False) as bar:
         for name, clip in loaded:
             contacts[name] = _human_contacts(clip)
             for prior in prior_list:
                 bar.set_postfix_str(f"{name} / {prior}")
                 t0 = time.perf_counter()
-                traj = solve_clip(clip, robot_name, prior, **kwargs)  # type: ignore[arg-type]
+                if balance is None:  # the solver's default mode
+                    traj = solve_clip(clip, robot_name, prior, refine=refine, model_path=model_path)
+                else:
+                    traj = solve_clip(clip, robot_name, prior, balance=balance, refine=refine, model_path=model_path)
                 elapsed = time.perf_counter() - t0
                 if save_trajectories:
                     save_trajectory_npz(traj, Path(out) / "trajectories" / f"{slug(name)}_{slug(prior)}.npz")
@@ -143,7 +172,16 @@ def _eval_clips(paths, robot_name, prior_list, balance, refine, model_path, skel
     _finish(results, robot, out, plots, contacts)
 
 
-def _eval_trajectories(paths, robot_name, clip_path, skeleton, units, out, plots) -> None:  # type: ignore[no-untyped-def]
+def _eval_trajectories(
+    paths: Sequence[str],
+    robot_name: str | None,
+    clip_path: str | None,
+    skeleton: str | None,
+    units: str | None,
+    out: str,
+    plots: bool,
+) -> None:
+    """Evaluate existing trajectory files (no solving), optionally against one human clip."""
     from wbr.io.trajectory import load_trajectory_npz
     from wbr.metrics import evaluate
     from wbr.report import EvalResult
@@ -157,7 +195,7 @@ def _eval_trajectories(paths, robot_name, clip_path, skeleton, units, out, plots
     if len(names) != 1:
         raise click.UsageError(f"trajectories are for different robots {sorted(names)}: evaluate them separately")
     robot = load_robot(names.pop())
-    results = []
+    results: list[EvalResult] = []
     labels: set[str] = set()
     for path, traj in trajs:
         label = traj.prior or path.stem
