@@ -68,8 +68,16 @@ class LearnedPrior:
         from wbr.priors.copy import keypoint_weights
         from wbr.robot.kinematics import rest_keypoints
 
+        from wbr.learn.data import body_scale_m
+        from wbr.skeleton import bone_lengths
+
         loaded = self._load(robot)
         rest = rest_keypoints(robot)
+        rest_l = bone_lengths(rest)
+        drift = float(np.max(np.abs(rest_l / body_scale_m(rest_l) - np.asarray(loaded.target_lengths))))
+        if drift > 1e-3:
+            log.warning("%s: %s's bone lengths differ from those it was trained on (max %.4f body scales)",
+                        loaded.directory, robot.name, drift)
         positions = np.asarray(clip.positions, dtype=np.float64)
         out = retarget_positions(loaded.model, positions, clip.fps, rest, loaded.config.fps, self.chunk_frames)
         return Targets(out, CANONICAL_JOINTS, keypoint_weights(robot), clip.fps, self.name)

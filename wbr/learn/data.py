@@ -1,0 +1,484 @@
+"""Data of the learned prior: representation, synthetic bodies, windows, split, corpus cache.
+
+Representation (one pose per frame, the canonical 18 joints, all lengths divided by the body scale h):
+- bone directions: (T, 17, 3) unit vectors of the 17 bones of ``wbr.skeleton.BONES`` expressed in the
+  per-frame heading frame (x forward, y left, z up; yaw from the hips and shoulders);
+- root channel: (T, 3) = root horizontal velocity in the heading frame (h per second, forward
+  difference) and root height above the ground (h);
+- body: (17,) bone lengths in metres; h = ``body_scale_m(lengths)``.
+The network input x (B, T, 18, 3) puts the root channel on node 0 (the pelvis, whose root-relative
+position is identically zero) and the root-relative joint positions / h on nodes 1..17.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from wbr.errors import ClipFormatError, UnknownJointError
+from wbr.skeleton import BONES, CANONICAL_JOINTS, JOINT_INDEX
+from wbr.types import HumanClip
+
+log = logging.getLogger(__name__)
+
+#: Bumped whenever the cached representation changes.
+REPRESENTATION_VERSION = 1
+NUM_BONES = len(BONES)
+#: Bone index pairs (left, right) that share one scale in a synthetic body.
+SYMMETRIC_BONES: tuple[tuple[int, int], ...] = ((0, 4), (1, 5), (2, 6), (3, 7), (11, 14), (12, 15), (13, 16))
+_LEG = (1, 2, 5, 6)  # hip-knee, knee-ankle bones of both legs (bone index = child joint - 1)
+_TRUNK = (8, 9, 10)  # pelvis-spine, spine-neck, neck-head
+
+
+def body_scale_m(lengths: NDArray[np.floating]) -> NDArray[np.float64]:
+    """Body scale h (metres), the standing-height proxy every length is divided by.
+
+    h = mean leg length (hip-knee + knee-ankle) + pelvis-spine + spine-neck + neck-head.
+
+    Args:
+        lengths: (..., 17) bone lengths (metres).
+
+    Returns:
+        (...) body scale (metres).
+    """
+    lengths = np.asarray(lengths, dtype=np.float64)
+    leg = lengths[..., list(_LEG)].sum(axis=-1) / 2.0
+    return leg + lengths[..., list(_TRUNK)].sum(axis=-1)
+
+
+def heading_yaw(positions: NDArray[np.floating], smooth: int = 5) -> NDArray[np.float64]:
+    """Per-frame heading (rad about z) from the hip and shoulder lines, unwrapped and smoothed.
+
+    Args:
+        positions: (T, 18, 3) canonical positions (metres, z up).
+        smooth: moving-average width (frames).
+
+    Returns:
+        (T,) yaw of the forward direction (x forward, y left).
+    """
+    p = np.asarray(positions, dtype=np.float64)
+    j = JOINT_INDEX
+    across = (p[:, j["left_hip"]] - p[:, j["right_hip"]]) + (p[:, j["left_shoulder"]] - p[:, j["right_shoulder"]])
+    yaw = np.unwrap(np.arctan2(-across[:, 0], across[:, 1]))
+    if smooth > 1 and len(yaw) > 1:
+        pad = smooth // 2
+        padded = np.pad(yaw, pad, mode="edge")
+        yaw = np.convolve(padded, np.ones(smooth) / smooth, mode="valid")[: len(p)]
+    return yaw
+
+
+def _rotate_z(v: NDArray[np.float64], yaw: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Rotate (T, ..., 3) vectors by yaw (T,) about z."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    shape = (-1,) + (1,) * (v.ndim - 2)
+    c, s = c.reshape(shape), s.reshape(shape)
+    out = v.copy()
+    out[..., 0] = c * v[..., 0] - s * v[..., 1]
+    out[..., 1] = s * v[..., 0] + c * v[..., 1]
+    return out
+
+
+def safe_normalize(v: NDArray[np.float64], eps: float = 1e-9) -> NDArray[np.float64]:
+    """Unit vectors along the last axis; zero vectors stay zero."""
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    return v / np.maximum(n, eps)
+
+
+@dataclass(frozen=True)
+class MotionFeatures:
+    """One clip in the learned prior's representation (see the module docstring).
+
+    Attributes:
+        directions: (T, 17, 3) unit bone directions in the heading frame.
+        root: (T, 3) root velocity (vx, vy in the heading frame, h/s) and root height (h).
+        yaw: (T,) heading (rad).
+        lengths_m: (17,) bone lengths (metres, median over frames).
+        start_m: (3,) root position at frame 0 (metres, world).
+        fps: frame rate.
+    """
+
+    directions: NDArray[np.float64]
+    root: NDArray[np.float64]
+    yaw: NDArray[np.float64]
+    lengths_m: NDArray[np.float64]
+    start_m: NDArray[np.float64]
+    fps: float
+
+
+def features_from_positions(positions: NDArray[np.floating], fps: float) -> MotionFeatures:
+    """The representation of a canonical motion.
+
+    Args:
+        positions: (T, 18, 3) canonical joint positions (metres, world frame, z up, ground z = 0).
+        fps: frame rate.
+    """
+    p = np.asarray(positions, dtype=np.float64)
+    yaw = heading_yaw(p)
+    parents = [b[0] for b in BONES]
+    children = [b[1] for b in BONES]
+    bones = p[:, children] - p[:, parents]
+    lengths = np.median(np.linalg.norm(bones, axis=-1), axis=0)
+    h = float(body_scale_m(lengths))
+    directions = safe_normalize(_rotate_z(bones, -yaw))
+    root = p[:, 0]
+    vel = np.zeros((len(p), 2))
+    if len(p) > 1:
+        vel[:-1] = np.diff(root[:, :2], axis=0) * fps
+        vel[-1] = vel[-2]
+    vel3 = np.concatenate([vel, np.zeros((len(p), 1))], axis=1)
+    vel_heading = _rotate_z(vel3, -yaw)[:, :2]
+    root_channel = np.concatenate([vel_heading / h, root[:, 2:3] / h], axis=1)
+    return MotionFeatures(directions, root_channel, yaw, lengths, root[0].copy(), float(fps))
+
+
+def path_matrix() -> NDArray[np.float64]:
+    """(18, 17) matrix: entry (j, k) is 1 when bone k lies on the path from the root to joint j."""
+    m = np.zeros((len(CANONICAL_JOINTS), NUM_BONES))
+    for k, (p, c) in enumerate(BONES):
+        m[c] = m[p]
+        m[c, k] = 1.0
+    return m
+
+
+def pose_from_directions(directions: NDArray[np.floating], lengths: NDArray[np.floating]) -> NDArray[np.float64]:
+    """Root-relative joint positions from bone directions and lengths (forward along the tree).
+
+    Args:
+        directions: (..., 17, 3) bone directions (unit).
+        lengths: (..., 17) or (17,) bone lengths.
+
+    Returns:
+        (..., 18, 3) positions relative to the root (root at 0), in the units of ``lengths``.
+    """
+    d = np.asarray(directions, dtype=np.float64)
+    l = np.asarray(lengths, dtype=np.float64)
+    return np.einsum("jk,...kc->...jc", path_matrix(), d * l[..., None])
+
+
+def world_from_features(
+    directions: NDArray[np.floating],
+    root: NDArray[np.floating],
+    yaw: NDArray[np.floating],
+    lengths_m: NDArray[np.floating],
+    fps: float,
+    start_xy_m: Sequence[float] = (0.0, 0.0),
+) -> NDArray[np.float64]:
+    """World positions (metres) from the representation, the root integrated from its velocity.
+
+    Args:
+        directions: (T, 17, 3) unit bone directions, heading frame.
+        root: (T, 3) root channel (h/s, h/s, h).
+        yaw: (T,) heading (rad).
+        lengths_m: (17,) bone lengths (metres).
+        fps: frame rate.
+        start_xy_m: root horizontal position at frame 0 (metres).
+
+    Returns:
+        (T, 18, 3) joint positions (metres, world).
+    """
+    root = np.asarray(root, dtype=np.float64)
+    yaw = np.asarray(yaw, dtype=np.float64)
+    h = float(body_scale_m(lengths_m))
+    rel = _rotate_z(pose_from_directions(directions, lengths_m), yaw)
+    vel = np.concatenate([root[:, :2] * h, np.zeros((len(root), 1))], axis=1)
+    vel_world = _rotate_z(vel, yaw)[:, :2]
+    xy = np.zeros((len(root), 2))
+    xy[0] = start_xy_m
+    if len(root) > 1:
+        xy[1:] = xy[0] + np.cumsum(vel_world[:-1] / fps, axis=0)
+    root_pos = np.concatenate([xy, root[:, 2:3] * h], axis=1)
+    return rel + root_pos[:, None, :]
+
+
+def sample_bodies(
+    rng: np.random.Generator, lengths_m: NDArray[np.floating], scale: tuple[float, float]
+) -> NDArray[np.float64]:
+    """Synthetic bodies: each bone scaled by U(low, high), left and right bones by the same factor.
+
+    Args:
+        rng: the random generator (seeded by the caller).
+        lengths_m: (N, 17) source bone lengths (metres).
+        scale: (low, high) scale range.
+
+    Returns:
+        (N, 17) new bone lengths (metres).
+    """
+    lengths_m = np.atleast_2d(np.asarray(lengths_m, dtype=np.float64))
+    s = rng.uniform(scale[0], scale[1], size=lengths_m.shape)
+    for left, right in SYMMETRIC_BONES:
+        s[:, right] = s[:, left]
+    return lengths_m * s
+
+
+@dataclass(frozen=True)
+class WindowSet:
+    """Fixed-length windows of many clips, in the representation.
+
+    Attributes:
+        directions: (N, W, 17, 3) float32 unit bone directions.
+        root: (N, W, 3) float32 root channel.
+        lengths_m: (N, 17) bone lengths of each window's body (metres).
+        yaw: (N, W) heading of each frame (rad).
+        clip_index: (N,) index of the clip each window comes from.
+        start: (N,) first frame of each window in its clip.
+    """
+
+    directions: NDArray[np.float32]
+    root: NDArray[np.float32]
+    lengths_m: NDArray[np.float64]
+    yaw: NDArray[np.float32]
+    clip_index: NDArray[np.int64]
+    start: NDArray[np.int64]
+
+    def __len__(self) -> int:
+        return int(self.directions.shape[0])
+
+
+def make_windows(features: Sequence[MotionFeatures], window: int, stride: int) -> WindowSet:
+    """Cut clips into windows of ``window`` frames every ``stride`` frames (shorter clips are skipped)."""
+    dirs, roots, lengths, yaws, clips, starts = [], [], [], [], [], []
+    for ci, f in enumerate(features):
+        t = f.directions.shape[0]
+        for s in range(0, t - window + 1, stride):
+            dirs.append(f.directions[s : s + window])
+            roots.append(f.root[s : s + window])
+            lengths.append(f.lengths_m)
+            yaws.append(f.yaw[s : s + window])
+            clips.append(ci)
+            starts.append(s)
+    if not dirs:
+        raise ClipFormatError(f"no clip has {window} frames: cannot cut training windows")
+    return WindowSet(
+        np.asarray(dirs, dtype=np.float32),
+        np.asarray(roots, dtype=np.float32),
+        np.asarray(lengths, dtype=np.float64),
+        np.asarray(yaws, dtype=np.float32),
+        np.asarray(clips, dtype=np.int64),
+        np.asarray(starts, dtype=np.int64),
+    )
+
+
+def split_clips(names: Sequence[str], heldout_fraction: float, seed: int) -> tuple[list[str], list[str]]:
+    """Split clip names into (train, held-out), by clip, reproducibly from ``seed``."""
+    ordered = sorted(names)
+    rng = np.random.default_rng(seed)
+    perm = rng.permutation(len(ordered))
+    n_held = max(1, int(round(heldout_fraction * len(ordered)))) if len(ordered) > 1 else 0
+    held = sorted(ordered[i] for i in perm[:n_held])
+    train = sorted(ordered[i] for i in perm[n_held:])
+    return train, held
+
+
+def resample(positions: NDArray[np.floating], fps: float, target_fps: float) -> NDArray[np.float64]:
+    """Linear resampling of (T, J, 3) positions from ``fps`` to ``target_fps``."""
+    p = np.asarray(positions, dtype=np.float64)
+    if abs(fps - target_fps) < 1e-3 * target_fps:
+        return p
+    t_src = np.arange(len(p)) / fps
+    t_dst = np.arange(0.0, t_src[-1] + 1e-9, 1.0 / target_fps)
+    flat = p.reshape(len(p), -1)
+    out = np.stack([np.interp(t_dst, t_src, flat[:, k]) for k in range(flat.shape[1])], axis=1)
+    return out.reshape(len(t_dst), *p.shape[1:])
+
+
+def canonical_positions(clip: HumanClip, where: str) -> NDArray[np.float64]:
+    """(T, 18, 3) positions of a canonical clip, in canonical order; other skeletons raise."""
+    missing = [n for n in CANONICAL_JOINTS if n not in clip.joint_names]
+    if missing:
+        raise UnknownJointError(
+            f"{where}: expected a clip on the canonical skeleton, missing joints {missing} "
+            f"(found {list(clip.joint_names)[:6]}...)"
+        )
+    idx = [clip.joint_names.index(n) for n in CANONICAL_JOINTS]
+    return np.asarray(clip.positions, dtype=np.float64)[:, idx]
+
+
+def load_any_clip(path: Path) -> HumanClip:
+    """A canonical clip from a BVH or npz file (``wbr.io.load.load_clip`` when available)."""
+    try:
+        from wbr.io.load import load_clip  # type: ignore[import-not-found, unused-ignore]
+    except ModuleNotFoundError:
+        if path.suffix.lower() != ".npz":
+            raise ClipFormatError(f"{path}: reading {path.suffix} needs wbr.io.load (not installed)") from None
+        from wbr.io.clip_npz import load_clip_npz
+
+        return load_clip_npz(path)
+    return load_clip(path)
+
+
+CLIP_SUFFIXES = (".bvh", ".npz")
+
+
+def corpus_files(data_dir: Path) -> list[Path]:
+    """Clip files (BVH, npz) directly under ``data_dir``, sorted by name."""
+    files = sorted(p for p in Path(data_dir).iterdir() if p.suffix.lower() in CLIP_SUFFIXES)
+    if not files:
+        raise ClipFormatError(f"{data_dir}: no clip files ({', '.join(CLIP_SUFFIXES)}) found")
+    return files
+
+
+def _cache_key(files: Sequence[Path], extra: str) -> str:
+    h = hashlib.sha256(f"v{REPRESENTATION_VERSION}|{extra}".encode())
+    for f in files:
+        st = f.stat()
+        h.update(f"{f.name}|{st.st_size}|{int(st.st_mtime)}".encode())
+    return h.hexdigest()[:16]
+
+
+def load_corpus(
+    data_dir: Path, fps: float, cache_dir: Path | None = None, skip_errors: bool = True
+) -> dict[str, NDArray[np.float64]]:
+    """Canonical positions of every clip of a corpus directory, resampled to ``fps``, cached.
+
+    Args:
+        data_dir: directory of BVH or npz clips.
+        fps: target frame rate.
+        cache_dir: where the converted clips are cached (a ``.npz``); ``None`` disables the cache.
+        skip_errors: log and skip clips that fail to load instead of raising.
+
+    Returns:
+        clip name (file stem) -> (T, 18, 3) positions (metres, world, z up).
+    """
+    files = corpus_files(Path(data_dir))
+    cache = None
+    if cache_dir is not None:
+        cache = Path(cache_dir) / f"human_{_cache_key(files, f'{fps}')}.npz"
+        if cache.exists():
+            with np.load(cache, allow_pickle=False) as z:
+                names = json.loads(str(z["names"]))
+                return {n: z[f"clip_{i}"] for i, n in enumerate(names)}
+    clips: dict[str, NDArray[np.float64]] = {}
+    from wbr.errors import WbrError
+
+    for f in files:
+        try:
+            clip = load_any_clip(f)
+            clips[f.stem] = resample(canonical_positions(clip, str(f)), clip.fps, fps)
+        except WbrError as exc:
+            if not skip_errors:
+                raise
+            log.warning("skipping %s: %s", f, exc)
+    if cache is not None:
+        _save_npz(cache, {"names": np.asarray(json.dumps(list(clips)))} | {
+            f"clip_{i}": p for i, p in enumerate(clips.values())
+        })
+    return clips
+
+
+def _save_npz(path: Path, arrays: dict[str, NDArray]) -> None:
+    from wbr.io.atomic import atomic_open
+
+    os.makedirs(path.parent, exist_ok=True)
+    with atomic_open(path, "wb") as fh:
+        np.savez_compressed(fh, **arrays)
+
+
+def robot_keypoints_cached(
+    clips: dict[str, NDArray[np.float64]], robot: object, fps: float, cache_dir: Path | None
+) -> tuple[dict[str, NDArray[np.float64]], str]:
+    """Robot keypoint trajectories (T, 18, 3) for each clip, and how they were made.
+
+    Runs the whole-body solver (``wbr.pipeline.solve_clip`` with the rotation-copy prior) and reads
+    back the keypoints the robot reached. Without the pipeline, falls back to rotation copy onto the
+    robot's rest bone lengths (kinematically the robot's proportions, not checked for feasibility).
+    """
+    from wbr.robot.kinematics import rest_keypoints
+    from wbr.skeleton import bone_lengths
+
+    try:
+        from wbr.pipeline import solve_clip  # type: ignore[import-not-found, unused-ignore]
+
+        source = "solver:rotation-copy"
+    except ModuleNotFoundError:
+        solve_clip = None
+        source = "rotation-copy-fallback"
+    name = getattr(robot, "name", "robot")
+    key = hashlib.sha256(
+        (f"v{REPRESENTATION_VERSION}|{name}|{source}|{fps}|" + "|".join(
+            f"{n}:{p.shape}:{float(np.sum(p)):.6f}" for n, p in clips.items()
+        )).encode()
+    ).hexdigest()[:16]
+    cache = Path(cache_dir) / f"robot_{name}_{key}.npz" if cache_dir is not None else None
+    if cache is not None and cache.exists():
+        with np.load(cache, allow_pickle=False) as z:
+            names = json.loads(str(z["names"]))
+            return {n: z[f"clip_{i}"] for i, n in enumerate(names)}, str(z["source"])
+    out: dict[str, NDArray[np.float64]] = {}
+    rest_l = bone_lengths(rest_keypoints(robot))  # type: ignore[arg-type]
+    for n, p in clips.items():
+        if solve_clip is not None:
+            clip = HumanClip(
+                positions=p, joint_names=CANONICAL_JOINTS, parents=np.array([b for b in _parents()]),
+                fps=fps, skeleton="canonical", source=n,
+            )
+            traj = solve_clip(clip, robot, "rotation-copy")
+            out[n] = np.asarray(traj.keypoints, dtype=np.float64)
+        else:
+            out[n] = rotation_copy(p, rest_l)
+        log.info("robot windows: %s (%d frames, %s)", n, len(p), source)
+    if cache is not None:
+        _save_npz(cache, {"names": np.asarray(json.dumps(list(out))), "source": np.asarray(source)} | {
+            f"clip_{i}": p for i, p in enumerate(out.values())
+        })
+    return out, source
+
+
+def _parents() -> tuple[int, ...]:
+    from wbr.skeleton import CANONICAL_PARENTS
+
+    return CANONICAL_PARENTS
+
+
+def rotation_copy(positions: NDArray[np.floating], target_lengths_m: NDArray[np.floating]) -> NDArray[np.float64]:
+    """Bone directions of a motion placed on other bone lengths, root scaled by the body-scale ratio.
+
+    Args:
+        positions: (T, 18, 3) canonical positions (metres).
+        target_lengths_m: (17,) bone lengths of the target body (metres).
+
+    Returns:
+        (T, 18, 3) positions of the target body (metres): root position (horizontal and height)
+        multiplied by h_target / h_source, bones along the source's directions.
+    """
+    p = np.asarray(positions, dtype=np.float64)
+    parents = [b[0] for b in BONES]
+    children = [b[1] for b in BONES]
+    bones = p[:, children] - p[:, parents]
+    src_l = np.median(np.linalg.norm(bones, axis=-1), axis=0)
+    ratio = float(body_scale_m(target_lengths_m) / body_scale_m(src_l))
+    rel = pose_from_directions(safe_normalize(bones), target_lengths_m)
+    return rel + ratio * p[:, :1]
+
+
+def world_from_x(x: NDArray[np.floating], yaw: NDArray[np.floating], h_m: float, fps: float) -> NDArray[np.float64]:
+    """World positions (metres) of one network tensor, the root integrated from (0, 0) at frame 0.
+
+    Args:
+        x: (T, 18, 3) network tensor (root channel on node 0, root-relative positions / h on 1..17).
+        yaw: (T,) heading (rad).
+        h_m: body scale of the body x is drawn on (metres).
+        fps: frame rate.
+
+    Returns:
+        (T, 18, 3) joint positions (metres), root included, the evaluation's common frame.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    yaw = np.asarray(yaw, dtype=np.float64)
+    rel = x.copy()
+    rel[:, 0] = 0.0
+    rel = _rotate_z(rel * h_m, yaw)
+    vel = np.concatenate([x[:, 0, :2] * h_m, np.zeros((len(x), 1))], axis=1)
+    vel_world = _rotate_z(vel, yaw)[:, :2]
+    xy = np.zeros((len(x), 2))
+    if len(x) > 1:
+        xy[1:] = np.cumsum(vel_world[:-1] / fps, axis=0)
+    root_pos = np.concatenate([xy, x[:, 0, 2:3] * h_m], axis=1)
+    return rel + root_pos[:, None, :]

@@ -1,0 +1,181 @@
+"""The published evaluation protocol on held-out clips (mean per-joint Euclidean distance, mm).
+
+Rows: position copy, rotation copy and each learned model. Columns:
+- reconstruction (train / held-out): dec(enc(x_A), l_A) against x_A, on synthetic bodies A;
+- retargeting to other bodies (held-out): dec(enc(x_A), l_B) against the paired ground truth on
+  another subject's body B (its bone lengths, rescaled per bone), and on the robot's body.
+The paired ground truth is made by rotation copy: A's bone directions laid on B's bone lengths,
+the root channel (velocity and height, in body scales) kept. Rotation copy is therefore exact by
+construction (0 mm) and the retargeting columns measure how close a method comes to it; they cannot
+show a method beating rotation copy. Errors are in metres of the body compared, over all 18 joints
+(root included, its horizontal path integrated from its velocity from the window's first frame).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+
+from wbr.learn.data import (
+    WindowSet,
+    body_scale_m,
+    features_from_positions,
+    make_windows,
+    sample_bodies,
+    world_from_x,
+)
+from wbr.learn.model import Retargeter, compose
+
+
+@dataclass(frozen=True)
+class ProtocolRow:
+    """One method's errors (mm); ``None`` where the method has no such step."""
+
+    method: str
+    reconstruction_train_mm: float
+    reconstruction_heldout_mm: float
+    retarget_bodies_mm: float
+    retarget_robot_mm: float
+
+
+@dataclass(frozen=True)
+class ProtocolTable:
+    """The protocol table and what it was computed on."""
+
+    rows: tuple[ProtocolRow, ...]
+    train_windows: int
+    heldout_windows: int
+    heldout_clips: tuple[str, ...]
+    robot: str
+    window: int
+
+    def to_markdown(self) -> str:
+        """The table as GitHub markdown, with a line saying what it was computed on."""
+        lines = [
+            "| method | reconstruction (train) | reconstruction (held-out) | retargeting to other bodies "
+            f"(held-out) | retargeting to {self.robot} body (held-out) |",
+            "|---|---|---|---|---|",
+        ]
+        for r in self.rows:
+            lines.append(
+                f"| {r.method} | {r.reconstruction_train_mm:.1f} | {r.reconstruction_heldout_mm:.1f} | "
+                f"{r.retarget_bodies_mm:.1f} | {r.retarget_robot_mm:.1f} |"
+            )
+        lines.append("")
+        lines.append(
+            f"Mean per-joint Euclidean distance (mm), all 18 joints, root included; {self.train_windows} "
+            f"training and {self.heldout_windows} held-out windows of {self.window} frames "
+            f"(held-out clips: {', '.join(self.heldout_clips)}). Paired ground truth = rotation copy "
+            "onto the target body, so rotation copy is 0 by construction."
+        )
+        return "\n".join(lines)
+
+
+def eval_windows(positions: Mapping[str, NDArray[np.float64]], window: int, fps: float) -> WindowSet:
+    """Non-overlapping windows of every clip long enough."""
+    feats = [features_from_positions(p, fps) for p in positions.values() if len(p) >= window]
+    return make_windows(feats, window, window)
+
+
+def _world(x: NDArray[np.float64], yaw: NDArray[np.float32], h: NDArray[np.float64], fps: float) -> NDArray:
+    return np.stack([world_from_x(x[i], yaw[i], float(h[i]), fps) for i in range(len(x))])
+
+
+def _mpjpe_mm(a: NDArray[np.float64], b: NDArray[np.float64]) -> float:
+    return float(np.mean(np.linalg.norm(a - b, axis=-1)) * 1000.0)
+
+
+@torch.no_grad()
+def _run(model: Retargeter, x: torch.Tensor, lengths: torch.Tensor, chunk: int = 32) -> NDArray[np.float64]:
+    out = [model.translate(x[i : i + chunk], lengths[i : i + chunk]) for i in range(0, len(x), chunk)]
+    return torch.cat(out).double().numpy()
+
+
+@dataclass(frozen=True)
+class _Case:
+    x_src: torch.Tensor
+    l_src: torch.Tensor
+    h_src: NDArray[np.float64]
+    yaw: NDArray[np.float32]
+
+
+def _case(windows: WindowSet, lengths_m: NDArray[np.float64]) -> _Case:
+    h = body_scale_m(lengths_m)
+    l_t = torch.as_tensor(lengths_m / h[:, None], dtype=torch.float32)
+    x = compose(torch.as_tensor(windows.directions), l_t, torch.as_tensor(windows.root))
+    return _Case(x, l_t, h, windows.yaw)
+
+
+def _retarget_errors(
+    case: _Case, windows: WindowSet, target_m: NDArray[np.float64], models: Mapping[str, Retargeter], fps: float
+) -> dict[str, float]:
+    gt_case = _case(windows, target_m)
+    gt = _world(gt_case.x_src.double().numpy(), windows.yaw, gt_case.h_src, fps)
+    src = _world(case.x_src.double().numpy(), windows.yaw, case.h_src, fps)
+    errs = {"position copy": _mpjpe_mm(src, gt), "rotation copy": _mpjpe_mm(gt, gt)}
+    for name, model in models.items():
+        pred = _run(model, case.x_src, gt_case.l_src)
+        errs[name] = _mpjpe_mm(_world(pred, windows.yaw, gt_case.h_src, fps), gt)
+    return errs
+
+
+def _reconstruction_errors(case: _Case, models: Mapping[str, Retargeter], fps: float) -> dict[str, float]:
+    ref = _world(case.x_src.double().numpy(), case.yaw, case.h_src, fps)
+    errs = {"position copy": 0.0, "rotation copy": 0.0}
+    for name, model in models.items():
+        pred = _run(model, case.x_src, case.l_src)
+        errs[name] = _mpjpe_mm(_world(pred, case.yaw, case.h_src, fps), ref)
+    return errs
+
+
+def protocol_table(
+    models: Mapping[str, Retargeter],
+    train_positions: Mapping[str, NDArray[np.float64]],
+    heldout_positions: Mapping[str, NDArray[np.float64]],
+    robot_lengths_m: NDArray[np.float64],
+    robot: str,
+    *,
+    window: int = 64,
+    fps: float = 30.0,
+    bone_scale: tuple[float, float] = (0.8, 1.2),
+    max_train_windows: int = 64,
+    seed: int = 1234,
+) -> ProtocolTable:
+    """Compute the protocol table.
+
+    Args:
+        models: method name -> model (e.g. {"CycleGAN": ..., "UNIT": ...}).
+        train_positions: training clips (name -> (T, 18, 3) canonical positions, metres, at ``fps``).
+        heldout_positions: held-out clips, never used in training.
+        robot_lengths_m: (17,) robot bone lengths (metres).
+        robot: robot name (for the column title).
+        window: window length (frames).
+        fps: frame rate.
+        bone_scale: per-bone scale range of the synthetic bodies.
+        max_train_windows: training windows evaluated (evenly spaced subset).
+        seed: seed of the evaluation bodies.
+    """
+    rng = np.random.default_rng(seed)
+    train_w = eval_windows(train_positions, window, fps)
+    if len(train_w) > max_train_windows:
+        keep = np.linspace(0, len(train_w) - 1, max_train_windows).round().astype(int)
+        train_w = WindowSet(*(getattr(train_w, f)[keep] for f in (
+            "directions", "root", "lengths_m", "yaw", "clip_index", "start")))
+    held_w = eval_windows(heldout_positions, window, fps)
+    rec_train = _reconstruction_errors(_case(train_w, sample_bodies(rng, train_w.lengths_m, bone_scale)), models, fps)
+    held_case = _case(held_w, sample_bodies(rng, held_w.lengths_m, bone_scale))
+    rec_held = _reconstruction_errors(held_case, models, fps)
+    # other bodies: the body of another subject's window (all training windows' subjects), rescaled
+    pool = np.unique(np.round(train_w.lengths_m, 5), axis=0)
+    other = sample_bodies(rng, pool[rng.integers(0, len(pool), size=len(held_w))], bone_scale)
+    ret_bodies = _retarget_errors(held_case, held_w, other, models, fps)
+    ret_robot = _retarget_errors(held_case, held_w, np.tile(robot_lengths_m, (len(held_w), 1)), models, fps)
+    rows = tuple(
+        ProtocolRow(name, rec_train[name], rec_held[name], ret_bodies[name], ret_robot[name])
+        for name in ("position copy", "rotation copy", *models)
+    )
+    return ProtocolTable(rows, len(train_w), len(held_w), tuple(heldout_positions), robot, window)

@@ -1,0 +1,160 @@
+"""Encoder, decoder and discriminator of the learned prior, and the ``create_model`` factory.
+
+Tensors x (B, T, 18, 3) follow ``wbr.learn.data``: node 0 carries the root channel, nodes 1..17 the
+root-relative joint positions divided by the body scale h. Bone lengths l (B, 17) are divided by h.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import nn
+
+from wbr.learn.config import LearnConfig
+from wbr.learn.data import path_matrix
+from wbr.learn.graph import DirectedGraphConv, EdgeNodeGraphConv, TemporalConv, activation_fn, upsample_time
+from wbr.skeleton import CANONICAL_PARENTS
+
+#: Frames must be a multiple of this (three stride-2 temporal convolutions).
+TEMPORAL_STRIDE = 8
+
+
+def compose(directions: torch.Tensor, lengths: torch.Tensor, root: torch.Tensor) -> torch.Tensor:
+    """Network tensor x from bone directions, bone lengths and the root channel.
+
+    Args:
+        directions: (B, T, 17, 3) unit bone directions (heading frame).
+        lengths: (B, 17) bone lengths (divided by h).
+        root: (B, T, 3) root channel.
+
+    Returns:
+        (B, T, 18, 3): root channel on node 0, root-relative positions on nodes 1..17, each joint the
+        sum of the bone vectors direction * length along its path from the root.
+    """
+    paths = torch.as_tensor(path_matrix(), dtype=directions.dtype, device=directions.device)
+    rel = torch.einsum("jk,btkc->btjc", paths, directions * lengths[:, None, :, None])
+    return torch.cat([root[:, :, None, :], rel[:, :, 1:, :]], dim=2)
+
+
+def bone_vectors(x: torch.Tensor) -> torch.Tensor:
+    """(B, T, 17, 3) bone vectors (child - parent) of a network tensor x (B, T, 18, 3)."""
+    rel = torch.cat([torch.zeros_like(x[:, :, :1]), x[:, :, 1:]], dim=2)
+    parents = [p for p in CANONICAL_PARENTS if p >= 0]
+    children = [c for c, p in enumerate(CANONICAL_PARENTS) if p >= 0]
+    return rel[:, :, children] - rel[:, :, parents]
+
+
+class Encoder(nn.Module):
+    """enc(x) -> z: three directed graph convolutions interleaved with stride-2 temporal convolutions.
+
+    (B, T, 18, 3) -> (B, T / 8, 18, C3). Does not see bone lengths. The last temporal convolution is
+    linear: its output is the latent mean (UNIT) or the latent code (CycleGAN).
+    """
+
+    def __init__(self, channels: tuple[int, int, int], activation: str) -> None:
+        super().__init__()
+        c_in = (3, channels[0], channels[1])
+        self.graph = nn.ModuleList(
+            DirectedGraphConv(ci, co, CANONICAL_PARENTS, activation) for ci, co in zip(c_in, channels)
+        )
+        self.temporal = nn.ModuleList(TemporalConv(c, c, stride=2) for c in channels)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, T, 18, 3) -> (B, T / 8, 18, C3)."""
+        for g, t in zip(self.graph, self.temporal):
+            x = t(g(x))
+        return x
+
+
+class Decoder(nn.Module):
+    """dec(z, l) -> x: three (upsample x2, temporal conv stride 1, edge/node graph conv) steps.
+
+    The bone lengths enter every graph step as edge features. The linear output layer gives, per
+    non-root joint, the direction of the bone ending there (normalised, times its length l_k,
+    accumulated along the tree) and, on the root, the root channel. So the output bone lengths equal
+    l exactly, by construction.
+    """
+
+    def __init__(self, channels: tuple[int, int, int], activation: str) -> None:
+        super().__init__()
+        c1, c2, c3 = channels
+        c_in, c_out = (c3, c2, c1), (c2, c1, c1)
+        self.temporal = nn.ModuleList(TemporalConv(ci, co, stride=1) for ci, co in zip(c_in, c_out))
+        self.graph = nn.ModuleList(EdgeNodeGraphConv(c, 1, c, CANONICAL_PARENTS, activation) for c in c_out)
+        self.out = nn.Linear(c1, 3)
+
+    def forward(self, z: torch.Tensor, lengths: torch.Tensor) -> torch.Tensor:
+        """z (B, T / 8, 18, C3), lengths (B, 17) -> x (B, T, 18, 3)."""
+        for t, g in zip(self.temporal, self.graph):
+            z = t(upsample_time(z, 2))
+            edges = lengths[:, None, :, None].expand(-1, z.shape[1], -1, 1)
+            z = g(z, edges)
+        o = self.out(z)
+        directions = nn.functional.normalize(o[:, :, 1:], dim=-1, eps=1e-6)
+        return compose(directions, lengths, o[:, :, 0])
+
+
+class Discriminator(nn.Module):
+    """D(x, l) -> score: like the encoder with edge/node graph convolutions (it sees l), then dense.
+
+    (B, T, 18, 3), (B, 17) -> (B,). The final dense layer acts on the time-averaged features of all
+    joints, so any window length (multiple of 8) is accepted.
+    """
+
+    def __init__(self, channels: tuple[int, int, int], activation: str) -> None:
+        super().__init__()
+        c_in = (3, channels[0], channels[1])
+        self.graph = nn.ModuleList(
+            EdgeNodeGraphConv(ci, 1, co, CANONICAL_PARENTS, activation) for ci, co in zip(c_in, channels)
+        )
+        self.temporal = nn.ModuleList(TemporalConv(c, c, stride=2) for c in channels)
+        self.act = activation_fn(activation)
+        self.dense = nn.Linear(len(CANONICAL_PARENTS) * channels[2], 1)
+
+    def forward(self, x: torch.Tensor, lengths: torch.Tensor) -> torch.Tensor:
+        """(B, T, 18, 3), (B, 17) -> (B,) scores (real ~ 1, fake ~ 0)."""
+        for g, t in zip(self.graph, self.temporal):
+            edges = lengths[:, None, :, None].expand(-1, x.shape[1], -1, 1)
+            x = self.act(t(g(x, edges)))
+        return self.dense(x.mean(dim=1).flatten(1)).squeeze(-1)
+
+
+class Retargeter(nn.Module):
+    """The three networks of one learned prior: ``encoder``, ``decoder``, ``discriminator``."""
+
+    def __init__(self, config: LearnConfig) -> None:
+        super().__init__()
+        self.config = config
+        self.encoder = Encoder(config.channels, config.activation)
+        self.decoder = Decoder(config.channels, config.activation)
+        self.discriminator = Discriminator(config.channels, config.activation)
+
+    def translate(self, x: torch.Tensor, target_lengths: torch.Tensor) -> torch.Tensor:
+        """f(x) = dec(enc(x), l_target), deterministic (the latent mean): (B, T, 18, 3) -> same."""
+        return self.decoder(self.encoder(x), target_lengths)
+
+
+def create_model(config: LearnConfig) -> Retargeter:
+    """A freshly initialised model for ``config`` (seeded from ``config.seed``)."""
+    torch.manual_seed(config.seed)
+    return Retargeter(config)
+
+
+@dataclass(frozen=True)
+class ModelSize:
+    """Parameter counts of a model (encoder, decoder, discriminator)."""
+
+    encoder: int
+    decoder: int
+    discriminator: int
+
+
+def model_size(model: Retargeter) -> ModelSize:
+    """Parameter counts of each network."""
+
+    def count(m: nn.Module) -> int:
+        return int(sum(int(np.prod(p.shape)) for p in m.parameters()))
+
+    return ModelSize(count(model.encoder), count(model.decoder), count(model.discriminator))
