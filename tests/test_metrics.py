@@ -281,3 +281,31 @@ def test_trajectory_may_omit_joints(talos: RobotModel) -> None:
     keep = [i for i, n in enumerate(talos.joint_names) if "gripper" not in n and "head" not in n]
     part = with_(traj, joint_names=tuple(talos.joint_names[i] for i in keep), dof_pos=traj.dof_pos[:, keep])
     assert evaluate(part, talos).values == pytest.approx(evaluate(traj, talos).values, nan_ok=True)
+
+
+@pytest.mark.parametrize("kind", ["box", "cylinder", "capsule", "sphere"])
+def test_primitive_support_points_match_brute_force(kind: str) -> None:
+    """Analytic support points of primitives against a dense sampling of their surfaces."""
+    from wbr.metrics.geometry import Shape
+
+    r, h, half = 0.05, 0.1, np.array([0.03, 0.07, 0.11])
+    rng = np.random.default_rng(3)
+    u = rng.normal(size=(20000, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    if kind == "box":
+        pts = np.clip(u * 2.0, -1, 1) * half
+    elif kind == "sphere":
+        pts = r * u
+    else:
+        ang = rng.uniform(0, 2 * np.pi, 20000)
+        z = rng.uniform(-h, h, 20000)
+        pts = np.stack([r * np.cos(ang), r * np.sin(ang), z], axis=1)
+        if kind == "capsule":
+            pts = np.concatenate([pts, r * u + [0, 0, h], r * u - [0, 0, h]])
+    shape = Shape("s", "link", 1, np.eye(3), np.zeros(3), kind, np.zeros((0, 3)), r, h, half, np.zeros(3), 1.0)
+    dirs = rng.normal(size=(50, 3))
+    sup = shape.support(dirs)
+    analytic = np.einsum("ij,ij->i", sup, dirs)
+    brute = (dirs @ pts.T).max(axis=1)
+    assert np.all(analytic >= brute - 1e-9)  # never below the true support
+    assert analytic == pytest.approx(brute, abs=3e-3 * np.linalg.norm(dirs, axis=1).max())
