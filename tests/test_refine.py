@@ -1,0 +1,207 @@
+"""Whole-clip refinement: Jacobians, casadi FK, hard constraints, smoothing, SQP = NLP, windows."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from wbr.errors import SolverError
+from wbr.refine import RefineConfig, refine
+from wbr.refine.casadi_fk import build_casadi_fk
+from wbr.refine.kinematics import base_rotations, evaluate, refine_points, retract, sole_corners
+from wbr.refine.nlp import solve_window_nlp
+from wbr.refine.objective import slacks
+from wbr.refine.problem import RefineQP, build_qp
+from wbr.refine.sqp import solve_window_sqp
+from wbr.refine.synthetic import synthetic_clip
+from wbr.refine.windows import HISTORY, clip_data, window_bounds, window_problem
+from wbr.robot.kinematics import trajectory_configurations
+from wbr.robot.model import RobotModel, load_robot
+from wbr.types import Contacts, RobotTrajectory, Targets
+
+
+@pytest.fixture(scope="module")
+def talos() -> RobotModel:
+    return load_robot("talos")
+
+
+@pytest.fixture(scope="module")
+def g1() -> RobotModel:
+    return load_robot("g1")
+
+
+def _random_configurations(robot: RobotModel, count: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    qs = np.tile(robot.q_nominal, (count, 1))
+    qs[:, 0:3] = rng.normal(size=(count, 3))
+    qs[:, 3:7] = Rotation.random(count, random_state=seed).as_quat()
+    qs[:, 7:] = rng.uniform(robot.lower, robot.upper, size=(count, len(robot.joint_names)))
+    return qs
+
+
+def _jerk(traj: RobotTrajectory) -> float:
+    return float(np.mean(np.abs(np.diff(traj.dof_pos, n=3, axis=0))) * traj.fps**3)
+
+
+def _tracking_mm(traj: RobotTrajectory, targets: Targets) -> float:
+    assert traj.keypoints is not None
+    return float(np.mean(np.linalg.norm(traj.keypoints - targets.positions, axis=-1)) * 1000.0)
+
+
+def assert_hard_constraints(robot: RobotModel, traj: RobotTrajectory, contacts: Contacts) -> None:
+    """Joint, velocity and acceleration limits, contact feet fixed and flat on z = 0, ground."""
+    q = trajectory_configurations(robot, traj)
+    theta = q[:, 7:]
+    assert np.all(theta >= robot.lower - 1e-9) and np.all(theta <= robot.upper + 1e-9)
+    vel = np.abs(np.diff(theta, axis=0)) * traj.fps
+    assert np.all(vel <= robot.velocity_limit * (1.0 + 1e-6))
+    acc = np.abs(np.diff(theta, n=2, axis=0)) * traj.fps**2
+    assert np.max(acc) <= robot.problem.acceleration_limit_rad_s2 * (1.0 + 1e-6)
+    pts = refine_points(robot)
+    kin = evaluate(robot, pts, q)
+    corners = sole_corners(robot)
+    for i, c in enumerate(contacts.as_array().T):
+        on = np.flatnonzero(c)
+        # Flat: the foot's z axis is the world's; on the ground: every sole corner at z = 0.
+        assert np.all(kin.foot_rot[on, i, 2, 2] > 1.0 - 1e-8)
+        world_corners = kin.foot_pos[on, i, None, :] + np.einsum("tij,kj->tki", kin.foot_rot[on, i], corners[i])
+        assert np.max(np.abs(world_corners[..., 2])) < 1e-5
+        # Fixed: the foot does not move between consecutive contact frames.
+        same_run = np.flatnonzero(c[1:] & c[:-1])
+        moved = np.linalg.norm(kin.foot_pos[same_run + 1, i] - kin.foot_pos[same_run, i], axis=-1)
+        assert np.max(moved, initial=0.0) < 1e-5
+        swing = np.flatnonzero(~c)
+        world_corners = kin.foot_pos[swing, i, None, :] + np.einsum("tij,kj->tki", kin.foot_rot[swing, i], corners[i])
+        assert np.min(world_corners[..., 2], initial=1.0) > -1e-5
+    assert np.min(kin.points[:, : pts.num_keypoints, 2]) > -1e-5
+
+
+def test_point_jacobians_match_finite_differences(talos: RobotModel) -> None:
+    pts = refine_points(talos)
+    qs = _random_configurations(talos, 3, seed=0)
+    kin = evaluate(talos, pts, qs, jacobians=True)
+    assert kin.point_jac is not None and kin.foot_jac is not None
+    eps = 1e-6
+    for col in (0, 4, 5, 8, 20, pts.nv - 1):
+        dx = np.zeros((3, pts.nv))
+        dx[:, col] = eps
+        hi, lo = evaluate(talos, pts, retract(qs, dx)), evaluate(talos, pts, retract(qs, -dx))
+        np.testing.assert_allclose((hi.points - lo.points) / (2 * eps), kin.point_jac[..., col], atol=1e-6)
+        np.testing.assert_allclose((hi.foot_pos - lo.foot_pos) / (2 * eps), kin.foot_jac[:, :, :3, col], atol=1e-6)
+        rel = hi.foot_rot @ np.swapaxes(lo.foot_rot, -1, -2)
+        rotvec = Rotation.from_matrix(rel.reshape(-1, 3, 3)).as_rotvec().reshape(3, 2, 3) / (2 * eps)
+        np.testing.assert_allclose(rotvec, kin.foot_jac[:, :, 3:, col], atol=1e-6)
+
+
+@pytest.mark.parametrize("name", ["talos", "g1"])
+def test_casadi_fk_matches_pinocchio(name: str) -> None:
+    robot = load_robot(name)
+    pts = refine_points(robot)
+    fk = build_casadi_fk(robot, pts)
+    qs = _random_configurations(robot, 6, seed=1)
+    kin = evaluate(robot, pts, qs)
+    rot = base_rotations(qs)
+    for t in range(len(qs)):
+        points, foot_pos, foot_rot = (np.array(a) for a in fk.function(qs[t, 0:3], rot[t], qs[t, 7:]))
+        np.testing.assert_allclose(points.T, kin.points[t], atol=1e-10)
+        np.testing.assert_allclose(foot_pos.T, kin.foot_pos[t], atol=1e-10)
+        np.testing.assert_allclose(foot_rot[:, :3], kin.foot_rot[t, 0], atol=1e-10)
+        np.testing.assert_allclose(foot_rot[:, 3:], kin.foot_rot[t, 1], atol=1e-10)
+
+
+@pytest.mark.parametrize("name", ["talos", "g1"])
+def test_sqp_keeps_hard_constraints_and_halves_jerk(name: str) -> None:
+    robot = load_robot(name)
+    traj, targets, contacts = synthetic_clip(robot, seconds=3.0, fps=30.0, noise_rad=0.01, seed=2)
+    out = refine(traj, robot, targets, contacts, "sqp")
+    assert out.num_frames == traj.num_frames and out.joint_names == traj.joint_names
+    assert_hard_constraints(robot, out, contacts)
+    assert _jerk(out) < 0.5 * _jerk(traj)
+    assert _tracking_mm(out, targets) <= 1.1 * _tracking_mm(traj, targets)
+    assert out.wall_time_s >= traj.wall_time_s
+
+
+def test_sqp_and_nlp_agree_on_a_small_clip(g1: RobotModel) -> None:
+    """Same optimum: costs within 1 %, the same inequality constraints active."""
+    traj, targets, contacts = synthetic_clip(g1, seconds=0.6, fps=30.0, noise_rad=0.03, seed=3)
+    cfg = RefineConfig(tolerance=1e-8, step_tolerance=1e-7, feasibility_tolerance=1e-9, max_iterations=40, osqp_eps=1e-6)
+    pts = refine_points(g1)
+    data = clip_data(g1, pts, trajectory_configurations(g1, traj), targets.positions, targets.weights,
+                     contacts.as_array(), traj.fps, cfg)
+    problem = window_problem(g1, pts, data, data.q_ref, 0, traj.num_frames, 0, cfg)
+    # A tight acceleration limit (rad/s²) so that several acceleration constraints are active.
+    problem = problem.with_acc_max(np.full(len(g1.joint_names), 20.0))
+    sqp = solve_window_sqp(g1, pts, problem, cfg)
+    nlp = solve_window_nlp(g1, pts, problem, cfg)
+    assert sqp.converged and nlp.converged
+    assert abs(sqp.cost - nlp.cost) <= 0.01 * abs(nlp.cost)
+    sl_sqp = slacks(problem, sqp.qs, evaluate(g1, pts, sqp.qs))
+    sl_nlp = slacks(problem, nlp.qs, evaluate(g1, pts, nlp.qs))
+    scales = {"lower": 1.0, "upper": 1.0, "velocity": 1.0, "acceleration": 20.0, "ground": 0.1}
+    active_count = 0
+    for field_name, scale in scales.items():
+        a = np.asarray(getattr(sl_sqp, field_name))
+        b = np.asarray(getattr(sl_nlp, field_name))
+        # Interior-point slacks of active constraints stay a little above 0: 0.5 % of the scale.
+        act_a, act_b = a < 5e-3 * scale, b < 5e-3 * scale
+        np.testing.assert_array_equal(act_a, act_b, err_msg=field_name)
+        active_count += int(act_a.sum())
+    assert active_count >= 3
+    for sl in (sl_sqp, sl_nlp):
+        worst = sl.max_violation()
+        assert worst["contact_pos_m"] < 1e-6 and worst["contact_rot_rad"] < 1e-6
+        assert worst["acceleration_rad_s2"] < 1e-4 and worst["ground_m"] < 1e-7
+
+
+def test_windows_cover_the_clip_and_stitch(talos: RobotModel) -> None:
+    cfg = RefineConfig(window_frames=40, overlap_frames=8)
+    bounds = list(window_bounds(100, cfg))
+    assert bounds[0] == (0, 40, 0, 32)
+    assert bounds[-1][1] == bounds[-1][3] == 100
+    for (s0, e0, h0, c0), (s1, e1, h1, c1) in zip(bounds, bounds[1:]):
+        assert s1 == c0 - HISTORY and h1 == HISTORY and c1 > c0
+    traj, targets, contacts = synthetic_clip(talos, seconds=100 / 30.0, fps=30.0, noise_rad=0.01, seed=4)
+    windowed = refine(traj, talos, targets, contacts, "sqp", cfg)
+    whole = refine(traj, talos, targets, contacts, "sqp")
+    assert_hard_constraints(talos, windowed, contacts)
+    assert _jerk(windowed) < 0.5 * _jerk(traj)
+    # Windows end early in joints the keypoints barely see (wrist rolls); the keypoints agree.
+    assert windowed.keypoints is not None and whole.keypoints is not None
+    assert np.max(np.linalg.norm(windowed.keypoints - whole.keypoints, axis=-1)) < 2e-3
+    assert np.max(np.abs(windowed.dof_pos - whole.dof_pos)) < 0.05
+
+
+def test_qp_save_load_replays_the_same_solution(talos: RobotModel, tmp_path) -> None:
+    traj, targets, contacts = synthetic_clip(talos, seconds=0.5, fps=30.0, noise_rad=0.01, seed=5, lift_rad=0.0)
+    cfg = RefineConfig()
+    pts = refine_points(talos)
+    data = clip_data(talos, pts, trajectory_configurations(talos, traj), targets.positions, targets.weights,
+                     contacts.as_array(), traj.fps, cfg)
+    problem = window_problem(talos, pts, data, data.q_ref, 0, traj.num_frames, 0, cfg)
+    qp = build_qp(problem, pts, problem.q_init, evaluate(talos, pts, problem.q_init, jacobians=True), 0.1)
+    qp.save(tmp_path / "qp.npz")
+    again = RefineQP.load(tmp_path / "qp.npz")
+    assert (again.P != qp.P).nnz == 0 and np.array_equal(again.h, qp.h) and again.nv == qp.nv
+    x, y = qp.solve(), again.solve()
+    assert x is not None and y is not None
+    np.testing.assert_allclose(x, y, atol=1e-9)
+    # The contact equalities of the linearisation hold at the solution.
+    np.testing.assert_allclose(qp.A @ x, qp.b, atol=1e-6)
+
+
+def test_bad_inputs_raise_and_none_passes_through(talos: RobotModel) -> None:
+    traj, targets, contacts = synthetic_clip(talos, seconds=0.3, fps=30.0, seed=6)
+    assert refine(traj, talos, targets, contacts, "none") is traj
+    with pytest.raises(SolverError, match="unknown method"):
+        refine(traj, talos, targets, contacts, "lbfgs")
+    short = Contacts(contacts.left[:-1], contacts.right[:-1])
+    with pytest.raises(SolverError, match="contacts must have"):
+        refine(traj, talos, targets, short, "sqp")
+    bad = dataclasses.replace(targets, positions=targets.positions[:-1])
+    with pytest.raises(SolverError, match="targets.positions"):
+        refine(traj, talos, bad, contacts, "sqp")
+    with pytest.raises(SolverError, match="overlap_frames"):
+        RefineConfig(window_frames=20, overlap_frames=15)

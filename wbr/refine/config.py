@@ -1,0 +1,99 @@
+"""Settings of the whole-clip refinement (weights, limits margins, solver tolerances, windows)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from wbr.errors import SolverError
+
+#: Methods accepted by ``refine(..., method=...)``.
+METHODS = ("sqp", "nlp", "none")
+
+
+@dataclass(frozen=True)
+class RefineConfig:
+    """Weights and solver settings of the whole-clip refinement.
+
+    The cost, per frame and averaged over the frames of a window, is
+
+    ``w_track Σ_k w_k |x_k(q) − y_k|²``  (keypoints x against targets y, metres)
+    ``+ w_prox (|θ − θ⁰|² + |p − p⁰|² + ½|R − R⁰|²_F)``  (stay near the per-frame solution)
+    ``+ w_acc |D²g|² fps⁴ + w_jerk |D³g|² fps⁶``  (finite-difference smoothness)
+
+    where ``g`` stacks the joint angles θ (rad), the base position p (m) and the base rotation
+    matrix entries R/√2 (so that ``|ΔR|²/2 ≈ |Δangle|²``), and ``D^k`` is the k-th forward
+    difference over frames. The keypoint weights ``w_k`` are the targets' weights normalised to a
+    mean of 1.
+
+    Attributes:
+        w_track: keypoint tracking weight (per m²).
+        w_prox: proximity to the per-frame solution (per rad² or m²).
+        w_acc: acceleration penalty (per (rad/s²)²).
+        w_jerk: jerk penalty (per (rad/s³)²).
+        limit_margin: fraction of the velocity and acceleration limits the refinement may use
+            (a little below 1 so that solver tolerances never cross the true limits).
+        position_margin_rad: inward margin on the joint position limits (rad).
+        ground_margin_m: sole corners and keypoints are kept at least this high above z = 0 (m).
+        ground_check_height_m: a point is given a ground constraint in a window when it comes
+            closer than this to the ground (metres) at that frame; higher points cannot reach the
+            ground within one trust-region step.
+        flat_contacts: a foot in contact is held at its pose at the start of the contact run with
+            roll and pitch removed and the sole centre on z = 0 (otherwise: exactly that pose).
+        trust_radius: initial trust-region half-width on each increment (rad or m).
+        max_trust_radius: upper bound of the trust-region half-width (rad or m).
+        max_iterations: SQP iterations per window.
+        tolerance: stop when the merit decreases by less than this fraction of itself.
+        step_tolerance: stop when the largest increment is below this (rad or m) and the
+            contact and ground constraints hold within ``feasibility_tolerance``; Gauss-Newton
+            steps shrink about quadratically here, so the next one would move ~100× less.
+        feasibility_tolerance: largest contact or ground error accepted at convergence (m or rad).
+        merit_penalty: weight of the constraint violation (per m or rad, per frame) in the merit.
+        osqp_eps: absolute and relative tolerance given to OSQP (its solution is then polished).
+        qp_activation: inequality rows whose slack at the current iterate is below this (rad per
+            frame, m) enter the first QP of an iteration; the others are added only if violated.
+        window_frames: frames per window; longer clips are solved in overlapping windows.
+        overlap_frames: frames shared by consecutive windows (the later window re-solves them).
+        ipopt_tol: IPOPT's convergence tolerance (nlp method).
+        ipopt_max_iter: IPOPT's iteration limit (nlp method).
+    """
+
+    w_track: float = 1.0
+    w_prox: float = 1e-3
+    w_acc: float = 0.0
+    w_jerk: float = 2e-8
+    limit_margin: float = 0.995
+    position_margin_rad: float = 1e-5
+    ground_margin_m: float = 0.0
+    ground_check_height_m: float = 0.15
+    flat_contacts: bool = True
+    trust_radius: float = 0.1
+    max_trust_radius: float = 0.5
+    max_iterations: int = 8
+    tolerance: float = 1e-3
+    step_tolerance: float = 2e-3
+    feasibility_tolerance: float = 1e-5
+    merit_penalty: float = 100.0
+    osqp_eps: float = 1e-4
+    qp_activation: float = 0.05
+    window_frames: int = 400
+    overlap_frames: int = 30
+    ipopt_tol: float = 1e-8
+    ipopt_max_iter: int = 500
+
+    def __post_init__(self) -> None:
+        for name in ("w_track", "w_prox", "w_acc", "w_jerk"):
+            if getattr(self, name) < 0.0:
+                raise SolverError(f"RefineConfig.{name}: expected >= 0, found {getattr(self, name)}")
+        if not 0.0 < self.limit_margin <= 1.0:
+            raise SolverError(f"RefineConfig.limit_margin: expected in (0, 1], found {self.limit_margin}")
+        if self.window_frames < 8:
+            raise SolverError(f"RefineConfig.window_frames: expected >= 8, found {self.window_frames}")
+        if not 4 <= self.overlap_frames < self.window_frames // 2:
+            raise SolverError(
+                f"RefineConfig.overlap_frames: expected in [4, window_frames/2), found {self.overlap_frames}"
+            )
+        if self.trust_radius <= 0.0 or self.max_trust_radius < self.trust_radius:
+            raise SolverError(
+                "RefineConfig.trust_radius/max_trust_radius: expected 0 < trust_radius <= max_trust_radius, "
+                f"found {self.trust_radius}, {self.max_trust_radius}"
+            )

@@ -1,0 +1,193 @@
+"""Pinocchio kinematics of the refinement: keypoints, sole corners and feet, with their Jacobians.
+
+The increment of a configuration is ``dx = (δp, δφ, δθ)`` per frame: base translation in the world
+frame (m), base rotation as a world-frame rotation vector about the base origin (rad), joint
+increments (rad). ``retract`` applies it: ``p ← p + δp``, ``R ← exp(δφ) R``, ``θ ← θ + δθ``. In these
+coordinates finite differences of the base position over frames are exactly linear, and every
+point of the robot moves by ``δp + δφ × (x − p)`` under a base increment.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation
+
+from wbr.robot.model import RobotModel
+from wbr.skeleton import CANONICAL_JOINTS
+
+
+@dataclass(frozen=True)
+class RefinePoints:
+    """The robot points the refinement looks at (precomputed once per robot).
+
+    Attributes:
+        frame_ids: (P,) pinocchio frame of each point; points 0..K-1 are the canonical keypoints,
+            then 4 sole corners of the left foot, then 4 of the right foot.
+        offsets: (P, 3) offset of each point in its frame (m).
+        masks: (P, nv) True where a velocity column moves the point (its joint supports the frame).
+        foot_frame_ids: (2,) frames of the left and right foot.
+        foot_masks: (2, nv) support masks of the feet.
+        sole_centres: (2, 3) sole centre of each foot in its frame (m).
+        num_keypoints: K.
+        nv: velocity dimension of the model (6 + n).
+    """
+
+    frame_ids: NDArray[np.int64]
+    offsets: NDArray[np.float64]
+    masks: NDArray[np.bool_]
+    foot_frame_ids: NDArray[np.int64]
+    foot_masks: NDArray[np.bool_]
+    sole_centres: NDArray[np.float64]
+    num_keypoints: int
+    nv: int
+
+    @property
+    def num_points(self) -> int:
+        """P, keypoints plus sole corners."""
+        return int(len(self.frame_ids))
+
+
+@dataclass(frozen=True)
+class Kinematics:
+    """Forward kinematics of T configurations (and optionally Jacobians in increment coordinates).
+
+    Attributes:
+        points: (T, P, 3) world positions of the refinement points (m).
+        foot_pos: (T, 2, 3) world position of each foot frame origin (m).
+        foot_rot: (T, 2, 3, 3) world orientation of each foot frame.
+        point_jac: (T, P, 3, nv) d points / d dx, or None.
+        foot_jac: (T, 2, 6, nv) d (foot position, foot world rotation vector) / d dx, or None.
+    """
+
+    points: NDArray[np.float64]
+    foot_pos: NDArray[np.float64]
+    foot_rot: NDArray[np.float64]
+    point_jac: NDArray[np.float64] | None = None
+    foot_jac: NDArray[np.float64] | None = None
+
+
+def sole_corners(robot: RobotModel) -> NDArray[np.float64]:
+    """(2, 4, 3) sole rectangle corners of (left, right) foot, in the foot frame (m)."""
+    out = np.empty((2, 4, 3))
+    for i, foot in enumerate(robot.problem.feet):
+        c = np.asarray(foot.sole_offset, dtype=np.float64)
+        for k, (sx, sy) in enumerate(((1, 1), (1, -1), (-1, 1), (-1, -1))):
+            out[i, k] = c + np.array([sx * foot.half_length, sy * foot.half_width, 0.0])
+    return out
+
+
+def _support_mask(model: object, frame_id: int) -> NDArray[np.bool_]:
+    mask = np.zeros(model.nv, dtype=bool)  # type: ignore[attr-defined]
+    joint = int(model.frames[frame_id].parentJoint)  # type: ignore[attr-defined]
+    for j in model.supports[joint]:  # type: ignore[attr-defined]
+        jm = model.joints[j]  # type: ignore[attr-defined]
+        if jm.nv > 0:
+            mask[jm.idx_v : jm.idx_v + jm.nv] = True
+    return mask
+
+
+def refine_points(robot: RobotModel) -> RefinePoints:
+    """The keypoints (canonical order) and sole corners of ``robot``."""
+    model = robot.model
+    kps = [robot.problem.keypoint(name) for name in CANONICAL_JOINTS]
+    frames = [int(model.getFrameId(k.frame)) for k in kps]  # type: ignore[attr-defined]
+    offsets = [np.asarray(k.offset, dtype=np.float64) for k in kps]
+    corners = sole_corners(robot)
+    foot_ids = [int(model.getFrameId(f.frame)) for f in robot.problem.feet]  # type: ignore[attr-defined]
+    for i in range(2):
+        frames += [foot_ids[i]] * 4
+        offsets += list(corners[i])
+    return RefinePoints(
+        frame_ids=np.array(frames, dtype=np.int64),
+        offsets=np.array(offsets),
+        masks=np.array([_support_mask(model, f) for f in frames]),
+        foot_frame_ids=np.array(foot_ids, dtype=np.int64),
+        foot_masks=np.array([_support_mask(model, f) for f in foot_ids]),
+        sole_centres=np.array([np.asarray(f.sole_offset, dtype=np.float64) for f in robot.problem.feet]),
+        num_keypoints=len(kps),
+        nv=int(model.nv),  # type: ignore[attr-defined]
+    )
+
+
+def base_rotations(qs: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(T, 3, 3) base rotation matrices of (T, nq) configurations (quaternion xyzw at 3:7)."""
+    return Rotation.from_quat(qs[:, 3:7]).as_matrix()
+
+
+def retract(qs: NDArray[np.float64], dx: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Apply increments (T, nv) to configurations (T, nq); see the module docstring."""
+    out = qs.copy()
+    out[:, 0:3] += dx[:, 0:3]
+    rot = Rotation.from_rotvec(dx[:, 3:6]) * Rotation.from_quat(qs[:, 3:7])
+    quat = rot.as_quat()
+    # Keep the quaternion hemisphere of the input so consecutive frames stay continuous.
+    flip = np.sum(quat * qs[:, 3:7], axis=1) < 0.0
+    quat[flip] *= -1.0
+    out[:, 3:7] = quat
+    out[:, 7:] += dx[:, 6:]
+    return out
+
+
+def _skew(v: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(..., 3, 3) cross-product matrices of (..., 3) vectors."""
+    s = np.zeros(v.shape[:-1] + (3, 3))
+    s[..., 0, 1], s[..., 0, 2] = -v[..., 2], v[..., 1]
+    s[..., 1, 0], s[..., 1, 2] = v[..., 2], -v[..., 0]
+    s[..., 2, 0], s[..., 2, 1] = -v[..., 1], v[..., 0]
+    return s
+
+
+def evaluate(
+    robot: RobotModel, pts: RefinePoints, qs: NDArray[np.float64], jacobians: bool = False
+) -> Kinematics:
+    """Forward kinematics (and Jacobians with respect to the increments) of (T, nq) configurations."""
+    import pinocchio as pin
+
+    model = robot.model
+    data = model.createData()  # type: ignore[attr-defined]
+    t_count = qs.shape[0]
+    frames = np.unique(np.concatenate([pts.frame_ids, pts.foot_frame_ids]))
+    col = {int(f): i for i, f in enumerate(frames)}
+    f_rot = np.empty((t_count, len(frames), 3, 3))
+    f_pos = np.empty((t_count, len(frames), 3))
+    jw = np.empty((t_count, 6, pts.nv)) if jacobians else None
+    for t in range(t_count):
+        if jacobians:
+            pin.computeJointJacobians(model, data, qs[t])
+            pin.updateFramePlacements(model, data)
+            jw[t] = data.J  # type: ignore[index]
+        else:
+            pin.framesForwardKinematics(model, data, qs[t])
+        for i, f in enumerate(frames):
+            m = data.oMf[int(f)]
+            f_rot[t, i] = m.rotation
+            f_pos[t, i] = m.translation
+    pidx = np.array([col[int(f)] for f in pts.frame_ids])
+    fidx = np.array([col[int(f)] for f in pts.foot_frame_ids])
+    points = f_pos[:, pidx] + np.einsum("tpij,pj->tpi", f_rot[:, pidx], pts.offsets)
+    foot_pos = f_pos[:, fidx]
+    foot_rot = f_rot[:, fidx]
+    if not jacobians:
+        return Kinematics(points, foot_pos, foot_rot)
+    assert jw is not None
+    lin, ang = jw[:, :3], jw[:, 3:]
+    base = qs[:, None, 0:3]
+
+    def point_jacobian(x: NDArray[np.float64], masks: NDArray[np.bool_]) -> NDArray[np.float64]:
+        # Joint columns: spatial velocity at the world origin, v + ω × x at the point x.
+        cross = np.cross(ang[:, None].transpose(0, 1, 3, 2), x[:, :, None, :])  # (T, N, nv, 3)
+        jac = (lin[:, None] + cross.transpose(0, 1, 3, 2)) * masks[None, :, None, :]
+        jac[..., 0:3] = np.eye(3)
+        jac[..., 3:6] = -_skew(x - base)
+        return jac
+
+    point_jac = point_jacobian(points, pts.masks)
+    foot_jac = np.zeros((t_count, 2, 6, pts.nv))
+    foot_jac[:, :, :3] = point_jacobian(foot_pos, pts.foot_masks)
+    foot_jac[:, :, 3:] = ang[:, None] * pts.foot_masks[None, :, None, :]
+    foot_jac[:, :, 3:, 0:3] = 0.0
+    foot_jac[:, :, 3:, 3:6] = np.eye(3)
+    return Kinematics(points, foot_pos, foot_rot, point_jac, foot_jac)

@@ -1,0 +1,190 @@
+"""The window problem as a casadi NLP with exact forward kinematics, solved by IPOPT.
+
+Variables per frame, relative to the window's starting iterate ``q_init``: base translation
+``δp`` (m), base rotation ``a`` (Cayley parameters, ``R = cay(a) R_init``, exact and smooth at 0),
+joint increments ``δθ`` (rad); fixed history frames have equal bounds. The cost and the
+constraints are those of ``WindowProblem`` / ``wbr.refine.objective`` written in casadi, with no
+linearisation; the contact orientation equality is ``vee(skew(R_desᵀ R_foot)) = 0``.
+"""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation
+
+from wbr.refine.casadi_fk import build_casadi_fk
+from wbr.refine.config import RefineConfig
+from wbr.refine.kinematics import RefinePoints, base_rotations, evaluate
+from wbr.refine.objective import cost_terms, slacks
+from wbr.refine.problem import D2, D3, WindowProblem
+from wbr.refine.sqp import WindowResult
+from wbr.robot.model import RobotModel
+
+log = logging.getLogger(__name__)
+
+
+def _cayley(ca: object, a: object) -> object:
+    k = ca.skew(a)  # type: ignore[attr-defined]
+    return ca.DM.eye(3) + 2.0 / (1.0 + ca.dot(a, a)) * (k + ca.mtimes(k, k))  # type: ignore[attr-defined]
+
+
+def _difference(ca: object, g: object, coef: NDArray[np.float64]) -> object:
+    k = len(coef)
+    cols = g.size2() - k + 1  # type: ignore[attr-defined]
+    return sum(float(c) * g[:, j : j + cols] for j, c in enumerate(coef))  # type: ignore[index]
+
+
+def solve_window_nlp(
+    robot: RobotModel, pts: RefinePoints, problem: WindowProblem, config: RefineConfig
+) -> WindowResult:
+    """Refine one window with IPOPT (exact kinematics); same result type as the SQP."""
+    import casadi as ca
+
+    fk = build_casadi_fk(robot, pts)
+    t_count, nv = problem.num_frames, problem.nv
+    n = nv - 6
+    k_count = problem.targets.shape[1]
+    q0 = problem.q_init
+    r0 = base_rotations(q0)
+
+    # One frame: increments -> world points, contact residuals, generalised coordinates g.
+    x = ca.SX.sym("x", nv)
+    p_init, th_init = ca.SX.sym("p0", 3), ca.SX.sym("th0", n)
+    r_init = ca.SX.sym("R0", 3, 3)
+    p_des, r_des_l, r_des_r = ca.SX.sym("pd", 3, 2), ca.SX.sym("Rl", 3, 3), ca.SX.sym("Rr", 3, 3)
+    rot = ca.mtimes(_cayley(ca, x[3:6]), r_init)
+    p = p_init + x[0:3]
+    theta = th_init + x[6:]
+    points, foot_pos, foot_rot = fk.function(p, rot, theta)
+    residual = [foot_pos[:, 0] - p_des[:, 0], foot_pos[:, 1] - p_des[:, 1]]
+    for i, r_des in enumerate((r_des_l, r_des_r)):
+        m = ca.mtimes(r_des.T, foot_rot[:, 3 * i : 3 * i + 3])
+        residual.append(0.5 * ca.vertcat(m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1]))
+    # g = (p, θ, vec(R)/√2), row-major vec as in the numpy cost.
+    g = ca.vertcat(p, theta, ca.reshape(rot.T, 9, 1) / np.sqrt(2.0))
+    frame_fn = ca.Function(
+        "frame",
+        [x, p_init, ca.reshape(r_init, 9, 1), th_init, ca.reshape(p_des, 6, 1), ca.reshape(r_des_l, 9, 1),
+         ca.reshape(r_des_r, 9, 1)],
+        [ca.reshape(points, 3 * fk.num_points, 1), ca.vertcat(*residual), g],
+    )
+    mapped = frame_fn.map(t_count)
+
+    def col_major(a: NDArray[np.float64]) -> NDArray[np.float64]:
+        return np.stack([m.T.ravel() for m in a], axis=1)  # (9, T) column-major vec of each 3x3
+
+    xs = ca.MX.sym("X", nv, t_count)
+    pts_all, res_all, g_all = mapped(
+        xs, q0[:, 0:3].T, col_major(r0), q0[:, 7:].T, problem.foot_pos_des.reshape(t_count, 6).T,
+        col_major(problem.foot_rot_des[:, 0]), col_major(problem.foot_rot_des[:, 1]),
+    )
+    inv_t = 1.0 / t_count
+    # Tracking.
+    y = problem.targets.transpose(1, 2, 0).reshape(3 * k_count, t_count)  # point-major rows (k, axis)
+    w = np.repeat(problem.kp_weights, 3)[:, None] * np.ones((1, t_count))
+    err = pts_all[: 3 * k_count, :] - y
+    cost = problem.w_track * inv_t * ca.sum1(ca.sum2(w * err**2))
+    # Proximity and smoothness on g.
+    r_ref = base_rotations(problem.q_ref).reshape(t_count, 9) / np.sqrt(2.0)
+    g_ref = np.concatenate([problem.q_ref[:, 0:3], problem.q_ref[:, 7:], r_ref], axis=1).T
+    cost = cost + problem.w_prox * inv_t * ca.sumsqr(g_all - g_ref)
+    if problem.w_acc > 0.0 and t_count >= 3:
+        cost = cost + problem.w_acc * problem.fps**4 * inv_t * ca.sumsqr(_difference(ca, g_all, D2))
+    if problem.w_jerk > 0.0 and t_count >= 4:
+        cost = cost + problem.w_jerk * problem.fps**6 * inv_t * ca.sumsqr(_difference(ca, g_all, D3))
+
+    cons, lbg, ubg = [], [], []
+    free = ~problem.fixed
+    th = g_all[3 : 3 + n, :]
+    vel = (th[:, 1:] - th[:, :-1]) * problem.fps
+    pair = np.flatnonzero(free[1:] | free[:-1])
+    if len(pair):
+        cons.append(ca.vec(vel[:, pair.tolist()]))
+        bound = np.tile(problem.vel_max, len(pair))
+        lbg.append(-bound)
+        ubg.append(bound)
+    if t_count >= 3:
+        acc = _difference(ca, th, D2) * problem.fps**2
+        triple = np.flatnonzero(free[2:] | free[1:-1] | free[:-2])
+        if len(triple):
+            cons.append(ca.vec(acc[:, triple.tolist()]))
+            bound = problem.acc_limits()[1:-1][triple].ravel()
+            lbg.append(-bound)
+            ubg.append(bound)
+    fc = problem.free_contact
+    for i in range(2):
+        frames = np.flatnonzero(fc[:, i]).tolist()
+        if frames:
+            rows = list(range(3 * i, 3 * i + 3)) + list(range(6 + 3 * i, 9 + 3 * i))
+            cons.append(ca.vec(res_all[rows, frames]))
+            lbg.append(np.zeros(6 * len(frames)))
+            ubg.append(np.zeros(6 * len(frames)))
+    z = pts_all[2 :: 3, :]  # (P, T)
+    ground = np.ones((fk.num_points, t_count), dtype=bool) & free[None, :]
+    for i in range(2):
+        ground[problem.point_foot == i] &= ~problem.contact[:, i][None, :]
+    pidx, tidx = np.nonzero(ground)
+    if len(pidx):
+        lin = (tidx * fk.num_points + pidx).tolist()
+        cons.append(ca.vec(z)[lin])
+        lbg.append(np.full(len(lin), problem.ground_margin_m))
+        ubg.append(np.full(len(lin), np.inf))
+
+    lbx = np.full((nv, t_count), -np.inf)
+    ubx = np.full((nv, t_count), np.inf)
+    lbx[6:] = (problem.lower - q0[:, 7:]).T
+    ubx[6:] = (problem.upper - q0[:, 7:]).T
+    lbx[:, problem.fixed] = 0.0
+    ubx[:, problem.fixed] = 0.0
+    nlp = {"x": ca.vec(xs), "f": cost, "g": ca.vertcat(*cons)}
+    opts = {
+        "ipopt.print_level": 0,
+        "print_time": False,
+        "ipopt.tol": config.ipopt_tol,
+        "ipopt.max_iter": config.ipopt_max_iter,
+        "ipopt.sb": "yes",
+    }
+    solver = ca.nlpsol("refine", "ipopt", nlp, opts)
+    sol = solver(
+        x0=np.zeros(nv * t_count),
+        lbx=lbx.ravel(order="F"),
+        ubx=ubx.ravel(order="F"),
+        lbg=np.concatenate(lbg),
+        ubg=np.concatenate(ubg),
+    )
+    stats = solver.stats()
+    dx = np.array(sol["x"]).reshape(t_count, nv)
+    qs = _retract_cayley(q0, dx)
+    kin = evaluate(robot, pts, qs)
+    success = bool(stats.get("success", False))
+    status = str(stats.get("return_status", ""))
+    log.debug("window %d: IPOPT %s after %s iterations", problem.start, status, stats.get("iter_count"))
+    return WindowResult(
+        qs=qs,
+        cost=cost_terms(problem, qs, kin).total,
+        violation=slacks(problem, qs, kin).violation(),
+        iterations=int(stats.get("iter_count", 0)),
+        converged=success,
+        feasible=status not in ("Infeasible_Problem_Detected", "Restoration_Failed"),
+    )
+
+
+def _retract_cayley(q0: NDArray[np.float64], dx: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Configurations from the NLP's increments (δp, Cayley a, δθ) relative to ``q0``."""
+    a = dx[:, 3:6]
+    k = np.zeros((len(a), 3, 3))
+    k[:, 0, 1], k[:, 0, 2], k[:, 1, 2] = -a[:, 2], a[:, 1], -a[:, 0]
+    k = k - np.swapaxes(k, 1, 2)
+    cay = np.eye(3) + 2.0 / (1.0 + np.sum(a * a, axis=1))[:, None, None] * (k + k @ k)
+    rot = Rotation.from_matrix(cay @ base_rotations(q0))
+    out = q0.copy()
+    out[:, 0:3] += dx[:, 0:3]
+    quat = rot.as_quat()
+    flip = np.sum(quat * q0[:, 3:7], axis=1) < 0.0
+    quat[flip] *= -1.0
+    out[:, 3:7] = quat
+    out[:, 7:] += dx[:, 6:]
+    return out

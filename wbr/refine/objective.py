@@ -1,0 +1,129 @@
+"""True (nonlinear) cost and constraint slacks of a ``WindowProblem`` at given configurations.
+
+The SQP's merit, the NLP's comparison and the tests all use these, so every method is judged on
+the same definitions.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from wbr.refine.kinematics import Kinematics, base_rotations
+from wbr.refine.problem import WindowProblem, foot_residuals, smoothing_matrix
+
+
+@dataclass(frozen=True)
+class CostTerms:
+    """The refinement cost (per frame, averaged over the window) and its parts."""
+
+    tracking: float
+    proximity: float
+    smoothness: float
+
+    @property
+    def total(self) -> float:
+        """Sum of the parts."""
+        return self.tracking + self.proximity + self.smoothness
+
+
+@dataclass(frozen=True)
+class Slacks:
+    """Constraint slacks (≥ 0 when satisfied; units of each constraint) of a window.
+
+    Attributes:
+        lower: (T, n) θ − lower (rad).
+        upper: (T, n) upper − θ (rad).
+        velocity: (T-1, n) v_max − |Δθ|·fps (rad/s).
+        acceleration: (T-2, n) a_max − |Δ²θ|·fps² at the middle frame (rad/s²).
+        ground: (T, P) height above the ground margin of each constrained point (m); +inf where
+            the point is not constrained (rigidly on a foot in contact).
+        contact_pos: (T, 2) contact position error (m), 0 where not in contact.
+        contact_rot: (T, 2) contact orientation error (rad), 0 where not in contact.
+        free: (T,) frames that are not fixed history.
+        fps: frame rate (velocity and acceleration violations are weighed per frame: /fps, /fps²).
+    """
+
+    lower: NDArray[np.float64]
+    upper: NDArray[np.float64]
+    velocity: NDArray[np.float64]
+    acceleration: NDArray[np.float64]
+    ground: NDArray[np.float64]
+    contact_pos: NDArray[np.float64]
+    contact_rot: NDArray[np.float64]
+    free: NDArray[np.bool_]
+    fps: float
+
+    def violation(self) -> float:
+        """Sum of all violations over free frames (m or rad; velocity and acceleration scaled per frame)."""
+        f = self.free
+        neg = lambda a: float(np.sum(np.maximum(-a, 0.0)))  # noqa: E731
+        return (
+            neg(self.lower[f])
+            + neg(self.upper[f])
+            + neg(self.velocity) / self.fps
+            + neg(self.acceleration) / self.fps**2
+            + neg(np.where(np.isfinite(self.ground), self.ground, 0.0)[f])
+            + float(np.sum(self.contact_pos) + np.sum(self.contact_rot))
+        )
+
+    def max_violation(self) -> dict[str, float]:
+        """Largest violation of each constraint family (0 when all satisfied)."""
+        f = self.free
+        worst = lambda a: float(max(0.0, -np.min(a))) if a.size else 0.0  # noqa: E731
+        return {
+            "joint_position_rad": max(worst(self.lower[f]), worst(self.upper[f])),
+            "velocity_rad_s": worst(self.velocity),
+            "acceleration_rad_s2": worst(self.acceleration),
+            "ground_m": worst(np.where(np.isfinite(self.ground), self.ground, 0.0)[f]),
+            "contact_pos_m": float(np.max(self.contact_pos, initial=0.0)),
+            "contact_rot_rad": float(np.max(self.contact_rot, initial=0.0)),
+        }
+
+
+def cost_terms(problem: WindowProblem, qs: NDArray[np.float64], kin: Kinematics) -> CostTerms:
+    """The cost of ``RefineConfig`` at configurations ``qs`` (T, nq) with their kinematics."""
+    t_count = problem.num_frames
+    k_count = problem.targets.shape[1]
+    inv_t = 1.0 / t_count
+    err = kin.points[:, :k_count] - problem.targets
+    tracking = problem.w_track * inv_t * float(np.einsum("tka,k,tka->", err, problem.kp_weights, err))
+    rot, ref_rot = base_rotations(qs), base_rotations(problem.q_ref)
+    prox = problem.w_prox * inv_t * float(
+        np.sum((qs[:, 7:] - problem.q_ref[:, 7:]) ** 2)
+        + np.sum((qs[:, 0:3] - problem.q_ref[:, 0:3]) ** 2)
+        + 0.5 * np.sum((rot - ref_rot) ** 2)
+    )
+    g = np.concatenate([qs[:, 0:3], qs[:, 7:], rot.reshape(t_count, 9) / np.sqrt(2.0)], axis=1)
+    lmat = smoothing_matrix(t_count, problem.fps, problem.w_acc, problem.w_jerk)
+    smooth = inv_t * float(np.sum(g * (lmat @ g)))
+    return CostTerms(tracking, prox, smooth)
+
+
+def slacks(problem: WindowProblem, qs: NDArray[np.float64], kin: Kinematics) -> Slacks:
+    """Constraint slacks of configurations ``qs`` (T, nq) (``kin`` without Jacobians is enough)."""
+    theta = qs[:, 7:]
+    fps = problem.fps
+    free = ~problem.fixed
+    pair = free[1:] | free[:-1]
+    triple = free[2:] | free[1:-1] | free[:-2]
+    vel = problem.vel_max - np.abs(np.diff(theta, axis=0)) * fps
+    acc = problem.acc_limits()[1:-1] - np.abs(theta[2:] - 2.0 * theta[1:-1] + theta[:-2]) * fps**2
+    ground = kin.points[..., 2] - problem.ground_margin_m
+    for i in range(2):
+        cols = problem.point_foot == i
+        ground[:, cols] = np.where(problem.contact[:, i : i + 1], np.inf, ground[:, cols])
+    dp, dr = foot_residuals(problem, kin)
+    return Slacks(
+        lower=theta - problem.lower,
+        upper=problem.upper - theta,
+        velocity=vel[pair],
+        acceleration=acc[triple],
+        ground=ground,
+        contact_pos=np.linalg.norm(dp, axis=-1),
+        contact_rot=np.linalg.norm(dr, axis=-1),
+        free=free,
+        fps=fps,
+    )

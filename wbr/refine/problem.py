@@ -1,0 +1,482 @@
+"""The whole-clip refinement problem, built separately from solving it.
+
+``WindowProblem`` is the nonlinear problem over one window of frames (what both the SQP and the
+NLP solve); ``RefineQP`` is its linearisation at one iterate, the sparse QP handed to OSQP, a frozen
+dataclass that can be saved and replayed (``RefineQP.save`` / ``RefineQP.load`` / ``RefineQP.solve``).
+
+Variables of the QP: per frame the increment ``dx_t = (δp, δφ, δθ)`` (see ``wbr.refine.kinematics``),
+stacked frame after frame: ``x[t * nv + i]``.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, fields
+from pathlib import Path
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation
+
+from wbr.errors import SolverError
+from wbr.io.atomic import atomic_open
+from wbr.refine.config import RefineConfig
+from wbr.refine.kinematics import Kinematics, RefinePoints, base_rotations
+
+#: Forward-difference coefficients of the acceleration and the jerk.
+D2 = np.array([1.0, -2.0, 1.0])
+D3 = np.array([-1.0, 3.0, -3.0, 1.0])
+
+
+@dataclass(frozen=True)
+class WindowProblem:
+    """The refinement of one window of frames (nonlinear; see ``RefineConfig`` for the cost).
+
+    Attributes:
+        start: index of the window's first frame in the clip.
+        fps: frame rate (frames per second).
+        q_ref: (T, nq) per-frame solution (the proximity reference), clamped to the joint limits.
+        q_init: (T, nq) starting iterate; the ``fixed`` frames hold their final values.
+        fixed: (T,) bool, frames held at ``q_init`` (history from the previous window).
+        targets: (T, K, 3) keypoint targets (m).
+        kp_weights: (K,) keypoint weights (mean 1).
+        contact: (T, 2) bool, (left, right) foot held at its contact pose.
+        foot_pos_des: (T, 2, 3) contact pose position of each foot frame (m), where ``contact``.
+        foot_rot_des: (T, 2, 3, 3) contact pose orientation of each foot frame, where ``contact``.
+        point_foot: (P,) foot (0 left, 1 right) a point is rigidly attached to, or -1.
+        lower: (n,) joint lower limits, margin included (rad).
+        upper: (n,) joint upper limits, margin included (rad).
+        vel_max: (n,) velocity limits, margin included (rad/s).
+        acc_max: (n,) acceleration limits, margin included (rad/s²); per frame when (T, n).
+        w_track, w_prox, w_acc, w_jerk: cost weights (see ``RefineConfig``).
+        ground_margin_m: lowest allowed height of the sole corners and keypoints (m).
+        ground_check_height_m: points higher than this get no ground constraint in a QP (m).
+    """
+
+    start: int
+    fps: float
+    q_ref: NDArray[np.float64]
+    q_init: NDArray[np.float64]
+    fixed: NDArray[np.bool_]
+    targets: NDArray[np.float64]
+    kp_weights: NDArray[np.float64]
+    contact: NDArray[np.bool_]
+    foot_pos_des: NDArray[np.float64]
+    foot_rot_des: NDArray[np.float64]
+    point_foot: NDArray[np.int64]
+    lower: NDArray[np.float64]
+    upper: NDArray[np.float64]
+    vel_max: NDArray[np.float64]
+    acc_max: NDArray[np.float64]
+    w_track: float
+    w_prox: float
+    w_acc: float
+    w_jerk: float
+    ground_margin_m: float
+    ground_check_height_m: float
+
+    @property
+    def num_frames(self) -> int:
+        """T, frames of the window (fixed history included)."""
+        return int(self.q_ref.shape[0])
+
+    @property
+    def nv(self) -> int:
+        """Increment dimension per frame (6 + n)."""
+        return int(self.q_ref.shape[1] - 1)
+
+    @property
+    def free_contact(self) -> NDArray[np.bool_]:
+        """(T, 2) contacts on frames that are not fixed (where the contact equalities apply)."""
+        return self.contact & ~self.fixed[:, None]
+
+    def acc_limits(self) -> NDArray[np.float64]:
+        """(T, n) acceleration limit per frame (rad/s²)."""
+        return np.broadcast_to(self.acc_max, (self.num_frames, len(self.lower)))
+
+    def with_acc_max(self, acc_max: NDArray[np.float64]) -> WindowProblem:
+        """A copy with other acceleration limits ((n,) or (T, n), rad/s²)."""
+        values = {f.name: getattr(self, f.name) for f in fields(self)}
+        values["acc_max"] = acc_max
+        return WindowProblem(**values)
+
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        """Write the problem as ``.npz`` (atomically)."""
+        with atomic_open(path, "wb") as fh:
+            np.savez_compressed(fh, **{f.name: np.asarray(getattr(self, f.name)) for f in fields(self)})
+        return Path(path)
+
+    @staticmethod
+    def load(path: str | os.PathLike[str]) -> WindowProblem:
+        """Read a problem written by ``save``."""
+        with np.load(path) as z:
+            values = {f.name: z[f.name] for f in fields(WindowProblem)}
+        for name in ("start",):
+            values[name] = int(values[name])
+        for name in ("fps", "w_track", "w_prox", "w_acc", "w_jerk", "ground_margin_m", "ground_check_height_m"):
+            values[name] = float(values[name])
+        return WindowProblem(**values)
+
+
+@dataclass(frozen=True)
+class RefineQP:
+    """``min ½ xᵀPx + qᵀx  s.t.  Gx ≤ h, Ax = b, lb ≤ x ≤ ub`` (sparse CSC), one SQP linearisation.
+
+    Attributes:
+        P: (N, N) symmetric cost matrix, N = T * nv.
+        q: (N,) cost vector.
+        G: (m, N) inequality matrix (velocity, acceleration, ground rows).
+        h: (m,) inequality bounds.
+        A: (e, N) equality matrix (contact feet).
+        b: (e,) equality right-hand side.
+        lb: (N,) lower bounds (joint limits and trust region).
+        ub: (N,) upper bounds.
+        nv: increment dimension per frame.
+        start: first frame of the window in the clip.
+        radius: trust-region half-width used.
+    """
+
+    P: sp.csc_matrix
+    q: NDArray[np.float64]
+    G: sp.csc_matrix
+    h: NDArray[np.float64]
+    A: sp.csc_matrix
+    b: NDArray[np.float64]
+    lb: NDArray[np.float64]
+    ub: NDArray[np.float64]
+    nv: int
+    start: int
+    radius: float
+
+    def model_decrease(self, x: NDArray[np.float64]) -> float:
+        """Decrease of the quadratic model from 0 to ``x``: −(½ xᵀPx + qᵀx)."""
+        return float(-(0.5 * x @ (self.P @ x) + self.q @ x))
+
+    def solve(
+        self,
+        eps: float = 1e-5,
+        initvals: NDArray[np.float64] | None = None,
+        activation: float = 0.01,
+        max_rounds: int = 8,
+    ) -> NDArray[np.float64] | None:
+        """Solve with OSQP through qpsolvers; None when OSQP finds no solution.
+
+        Variables with equal bounds are eliminated. Most inequality rows and bounds are far from
+        active, so they are added lazily: a first QP holds the rows whose slack at ``x = 0`` is
+        below ``activation`` (rad, rad per frame, m); every row or bound the solution violates is
+        added and the QP solved again, until none is violated (at most ``max_rounds`` solves).
+        The result is the solution of the full QP: relaxing constraints that end up satisfied
+        does not change the optimum of a convex QP.
+
+        Returns:
+            (N,) solution, or None (infeasible, or not solved within the rounds).
+        """
+        import warnings
+
+        import qpsolvers
+
+        fixed = self.lb >= self.ub
+        var = np.flatnonzero(~fixed)
+        x_fix = np.where(fixed, 0.5 * (self.lb + self.ub), 0.0)
+        p_vv = self.P[var][:, var]
+        q_v = self.q[var] + (self.P @ x_fix)[var]
+        g_v = self.G[:, var]
+        h_v = self.h - self.G @ x_fix
+        a_v = self.A[:, var]
+        b_v = self.b - self.A @ x_fix
+        lb_v, ub_v = self.lb[var], self.ub[var]
+        rows = set(np.flatnonzero(h_v < activation).tolist())
+        low = set(np.flatnonzero(lb_v > -activation).tolist())
+        high = set(np.flatnonzero(ub_v < activation).tolist())
+        x0 = None if initvals is None else initvals[var]
+        tol = eps
+        for _ in range(max_rounds):
+            r, lo, hi = sorted(rows), sorted(low), sorted(high)
+            nvar = len(var)
+            eye_lo = sp.csc_matrix((-np.ones(len(lo)), (np.arange(len(lo)), lo)), shape=(len(lo), nvar))
+            eye_hi = sp.csc_matrix((np.ones(len(hi)), (np.arange(len(hi)), hi)), shape=(len(hi), nvar))
+            g_act = sp.vstack([g_v[r], eye_lo, eye_hi], format="csc")
+            h_act = np.concatenate([h_v[r], -lb_v[lo], ub_v[hi]])
+            problem = qpsolvers.Problem(
+                p_vv, q_v, g_act if g_act.shape[0] else None, h_act if g_act.shape[0] else None,
+                a_v if a_v.shape[0] else None, b_v if a_v.shape[0] else None,
+            )
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                sol = qpsolvers.solve_problem(
+                    problem, solver="osqp", initvals=x0, eps_abs=eps, eps_rel=eps, polish=True,
+                    check_termination=5, max_iter=20000, verbose=False,
+                )
+            if not sol.found or sol.x is None or not np.all(np.isfinite(sol.x)):
+                return None
+            xv = np.asarray(sol.x)
+            new_rows = set(np.flatnonzero(g_v @ xv - h_v > tol).tolist()) - rows
+            new_low = set(np.flatnonzero(lb_v - xv > tol).tolist()) - low
+            new_high = set(np.flatnonzero(xv - ub_v > tol).tolist()) - high
+            if not (new_rows or new_low or new_high):
+                x = x_fix.copy()
+                x[var] = np.clip(xv, lb_v, ub_v)
+                return x
+            rows |= new_rows
+            low |= new_low
+            high |= new_high
+            x0 = xv
+        return None
+
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        """Write the QP as ``.npz`` (atomically), sparse matrices as COO triplets."""
+        arrays: dict[str, NDArray] = {"nv": np.int64(self.nv), "start": np.int64(self.start), "radius": np.float64(self.radius)}
+        for name in ("P", "G", "A"):
+            m = getattr(self, name).tocoo()
+            arrays[f"{name}_row"], arrays[f"{name}_col"], arrays[f"{name}_val"] = m.row, m.col, m.data
+            arrays[f"{name}_shape"] = np.array(m.shape)
+        for name in ("q", "h", "b", "lb", "ub"):
+            arrays[name] = getattr(self, name)
+        with atomic_open(path, "wb") as fh:
+            np.savez_compressed(fh, **arrays)
+        return Path(path)
+
+    @staticmethod
+    def load(path: str | os.PathLike[str]) -> RefineQP:
+        """Read a QP written by ``save``."""
+        with np.load(path) as z:
+            mats = {
+                name: sp.csc_matrix(
+                    (z[f"{name}_val"], (z[f"{name}_row"], z[f"{name}_col"])), shape=tuple(z[f"{name}_shape"])
+                )
+                for name in ("P", "G", "A")
+            }
+            vecs = {name: z[name] for name in ("q", "h", "b", "lb", "ub")}
+            return RefineQP(**mats, **vecs, nv=int(z["nv"]), start=int(z["start"]), radius=float(z["radius"]))
+
+
+def smoothing_matrix(t_count: int, fps: float, w_acc: float, w_jerk: float) -> sp.csr_matrix:
+    """(T, T) banded ``L = w_acc fps⁴ D2ᵀD2 + w_jerk fps⁶ D3ᵀD3``: smoothness cost = Σ L[t,t'] g_t·g_t'."""
+    out = sp.csr_matrix((t_count, t_count))
+    for coef, w in ((D2, w_acc * fps**4), (D3, w_jerk * fps**6)):
+        k = len(coef)
+        if w == 0.0 or t_count < k:
+            continue
+        d = sp.diags([np.full(t_count - k + 1, c) for c in coef], list(range(k)), shape=(t_count - k + 1, t_count))
+        out = out + w * (d.T @ d)
+    return sp.csr_matrix(out)
+
+
+def contact_references(
+    pts: RefinePoints, kin: Kinematics, contact: NDArray[np.bool_], flat: bool
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Contact pose of each foot at each frame: its pose at the start of the contact run.
+
+    Args:
+        pts: the refinement points (for the sole centres).
+        kin: kinematics of the per-frame solution (T frames).
+        contact: (T, 2) bool contacts.
+        flat: remove roll and pitch and put the sole centre on z = 0.
+
+    Returns:
+        foot_pos_des (T, 2, 3) and foot_rot_des (T, 2, 3, 3); identity/zero outside contacts.
+    """
+    t_count = contact.shape[0]
+    pos = np.zeros((t_count, 2, 3))
+    rot = np.tile(np.eye(3), (t_count, 2, 1, 1))
+    for i in range(2):
+        c = contact[:, i]
+        starts = np.flatnonzero(c & ~np.concatenate([[False], c[:-1]]))
+        for s in starts:
+            e = s
+            while e < t_count and c[e]:
+                e += 1
+            p, r = kin.foot_pos[s, i].copy(), kin.foot_rot[s, i].copy()
+            if flat:
+                yaw = np.arctan2(r[1, 0], r[0, 0])
+                r = Rotation.from_euler("z", yaw).as_matrix()
+                p[2] -= (p + r @ pts.sole_centres[i])[2]
+            pos[s:e, i] = p
+            rot[s:e, i] = r
+    return pos, rot
+
+
+def _log3(r: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(..., 3) rotation vectors of (..., 3, 3) rotation matrices."""
+    shape = r.shape[:-2]
+    return Rotation.from_matrix(r.reshape(-1, 3, 3)).as_rotvec().reshape(shape + (3,))
+
+
+def foot_residuals(problem: WindowProblem, kin: Kinematics) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Contact residuals: position (T, 2, 3) des − current (m), world rotation vector (T, 2, 3) (rad).
+
+    Zero where the foot is not in contact (or the frame is fixed).
+    """
+    dp = (problem.foot_pos_des - kin.foot_pos) * problem.free_contact[..., None]
+    dr = _log3(problem.foot_rot_des @ np.swapaxes(kin.foot_rot, -1, -2)) * problem.free_contact[..., None]
+    return dp, dr
+
+
+def rotation_jacobians(rot: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(T, 9, 3) d vec(R) / d δφ for R ← exp(δφ) R, vec row-major: columns vec([e_i]× R)."""
+    out = np.empty(rot.shape[:-2] + (9, 3))
+    for i in range(3):
+        e = np.zeros(3)
+        e[i] = 1.0
+        sk = np.array([[0.0, -e[2], e[1]], [e[2], 0.0, -e[0]], [-e[1], e[0], 0.0]])
+        out[..., i] = (sk @ rot).reshape(rot.shape[:-2] + (9,))
+    return out
+
+
+def hessian_pattern(pts: RefinePoints) -> NDArray[np.bool_]:
+    """(nv, nv) structural nonzeros of a frame's block of the cost Hessian."""
+    m = pts.masks.astype(np.int64)
+    pattern = (m.T @ m) > 0
+    pattern[:6, :] = True
+    pattern[:, :6] = True
+    pattern |= np.eye(pts.nv, dtype=bool)
+    return pattern
+
+
+def build_qp(
+    problem: WindowProblem,
+    pts: RefinePoints,
+    qs: NDArray[np.float64],
+    kin: Kinematics,
+    radius: float,
+    pattern: NDArray[np.bool_] | None = None,
+) -> RefineQP:
+    """Linearise ``problem`` at configurations ``qs`` (T, nq) with kinematics ``kin`` (Jacobians needed).
+
+    Args:
+        problem: the window problem.
+        pts: the refinement points.
+        qs: (T, nq) current iterate.
+        kin: ``evaluate(robot, pts, qs, jacobians=True)``.
+        radius: trust-region half-width on every increment (rad or m).
+        pattern: ``hessian_pattern(pts)`` (recomputed when None).
+
+    Returns:
+        The QP in the increments.
+    """
+    if kin.point_jac is None or kin.foot_jac is None:
+        raise SolverError("build_qp: kinematics without Jacobians (evaluate(..., jacobians=True))")
+    t_count, nv = problem.num_frames, problem.nv
+    n = nv - 6
+    k_count = problem.targets.shape[1]
+    inv_t = 1.0 / t_count
+    if pattern is None:
+        pattern = hessian_pattern(pts)
+    theta = qs[:, 7:]
+    base_p = qs[:, 0:3]
+    rot = base_rotations(qs)
+    brot = rotation_jacobians(rot)  # (T, 9, 3)
+
+    # Tracking (Gauss-Newton) and proximity: block-diagonal part.
+    jk = kin.point_jac[:, :k_count]  # (T, K, 3, nv)
+    err = kin.points[:, :k_count] - problem.targets
+    wk = 2.0 * problem.w_track * inv_t * problem.kp_weights
+    blocks = np.einsum("tkai,k,tkaj->tij", jk, wk, jk, optimize=True)
+    grad = np.einsum("tkai,k,tka->ti", jk, wk, err, optimize=True)
+    wp = 2.0 * problem.w_prox * inv_t
+    ref_rot = base_rotations(problem.q_ref)
+    grad[:, 0:3] += wp * (base_p - problem.q_ref[:, 0:3])
+    grad[:, 6:] += wp * (theta - problem.q_ref[:, 7:])
+    grad[:, 3:6] += 0.5 * wp * np.einsum("tai,ta->ti", brot, (rot - ref_rot).reshape(t_count, 9))
+    diag = np.full(nv, wp)
+    blocks[:, np.arange(nv), np.arange(nv)] += diag
+    blocks[:, 3:6, 3:6] += 0.5 * wp * np.einsum("tai,taj->tij", brot, brot) - wp * np.eye(3)
+
+    # Smoothness: band over frames, per linear coordinate (base position, joints) and base rotation.
+    lmat = smoothing_matrix(t_count, problem.fps, problem.w_acc, problem.w_jerk).tocoo()
+    lin_idx = np.concatenate([np.arange(3), np.arange(6, nv)])
+    g_lin = np.concatenate([base_p, theta], axis=1)  # (T, 3 + n)
+    lmat_csr = lmat.tocsr()
+    grad[:, lin_idx] += 2.0 * inv_t * (lmat_csr @ g_lin)
+    vec_r = rot.reshape(t_count, 9)
+    grad[:, 3:6] += inv_t * np.einsum("tai,ta->ti", brot, lmat_csr @ vec_r)
+
+    rows, cols, vals = [], [], []
+    bi, bj = np.nonzero(pattern)
+    tt = np.arange(t_count)[:, None]
+    rows.append((tt * nv + bi).ravel())
+    cols.append((tt * nv + bj).ravel())
+    vals.append(blocks[:, bi, bj].ravel())
+    lr, lc, lv = lmat.row, lmat.col, lmat.data
+    rows.append((lr[:, None] * nv + lin_idx).ravel())
+    cols.append((lc[:, None] * nv + lin_idx).ravel())
+    vals.append(np.repeat(2.0 * inv_t * lv, len(lin_idx)))
+    rr = inv_t * lv[:, None, None] * np.einsum("sai,saj->sij", brot[lr], brot[lc])  # (nnzL, 3, 3)
+    ii, jj = np.meshgrid(np.arange(3), np.arange(3), indexing="ij")
+    rows.append((lr[:, None, None] * nv + 3 + ii).ravel())
+    cols.append((lc[:, None, None] * nv + 3 + jj).ravel())
+    vals.append(rr.ravel())
+    size = t_count * nv
+    pmat = sp.csc_matrix(
+        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(size, size)
+    )
+
+    # Bounds: trust region, joint limits, fixed frames.
+    lb = np.full((t_count, nv), -radius)
+    ub = np.full((t_count, nv), radius)
+    lb[:, 6:] = np.maximum(lb[:, 6:], problem.lower - theta)
+    ub[:, 6:] = np.minimum(ub[:, 6:], problem.upper - theta)
+    lb = np.minimum(lb, ub)
+    lb[problem.fixed] = 0.0
+    ub[problem.fixed] = 0.0
+
+    g_rows: list[sp.coo_matrix] = []
+    h_parts: list[NDArray[np.float64]] = []
+    free = ~problem.fixed
+    joint_cols = 6 + np.arange(n)
+
+    def difference_rows(coef: NDArray[np.float64], bound: NDArray[np.float64]) -> None:
+        # |Σ_j c_j (θ + δ)_{s+j}| ≤ bound  for windows s touching a free frame.
+        k = len(coef)
+        if t_count < k:
+            return
+        s_all = np.arange(t_count - k + 1)
+        touch = np.zeros(len(s_all), dtype=bool)
+        for j in range(k):
+            touch |= free[s_all + j]
+        s_idx = s_all[touch]
+        if len(s_idx) == 0:
+            return
+        cur = sum(c * theta[s_idx + j] for j, c in enumerate(coef))  # (S, n)
+        m = len(s_idx) * n
+        r = np.repeat(np.arange(m), k)
+        c_idx = ((s_idx[:, None, None] + np.arange(k)[None, None, :]) * nv + joint_cols[None, :, None]).reshape(-1)
+        v = np.tile(coef, m)
+        d = sp.coo_matrix((v, (r, c_idx)), shape=(m, size))
+        bnd = bound[s_idx] if bound.ndim == 2 else np.broadcast_to(bound, (len(s_idx), n))
+        g_rows.extend([d, -d])
+        h_parts.extend([(bnd - cur).ravel(), (bnd + cur).ravel()])
+
+    difference_rows(np.array([-1.0, 1.0]), problem.vel_max / problem.fps)
+    difference_rows(D2, problem.acc_limits()[1:] / problem.fps**2)
+
+    # Ground: −J_z δ ≤ z − margin for low points not rigidly on a foot in contact.
+    z = kin.points[..., 2]
+    near = (z < problem.ground_check_height_m) & free[:, None]
+    on_contact_foot = np.zeros_like(near)
+    for i in range(2):
+        on_contact_foot[:, problem.point_foot == i] = problem.contact[:, i : i + 1]
+    near &= ~on_contact_foot
+    tg, pg = np.nonzero(near)
+    if len(tg):
+        jz = kin.point_jac[tg, pg, 2, :]  # (M, nv)
+        r = np.repeat(np.arange(len(tg)), nv)
+        c_idx = (tg[:, None] * nv + np.arange(nv)).ravel()
+        g_rows.append(sp.coo_matrix((-jz.ravel(), (r, c_idx)), shape=(len(tg), size)))
+        h_parts.append(z[tg, pg] - problem.ground_margin_m)
+    gmat = sp.vstack(g_rows, format="csc") if g_rows else sp.csc_matrix((0, size))
+    h = np.concatenate(h_parts) if h_parts else np.zeros(0)
+
+    # Contact feet: J_foot δ = residual (6 rows per foot and frame).
+    dp, dr = foot_residuals(problem, kin)
+    tc, fc = np.nonzero(problem.free_contact)
+    if len(tc):
+        jf = kin.foot_jac[tc, fc]  # (M, 6, nv)
+        r = np.repeat(np.arange(6 * len(tc)), nv)
+        c_idx = np.repeat(tc[:, None] * nv + np.arange(nv)[None, :], 6, axis=0).ravel()
+        amat = sp.csc_matrix((jf.ravel(), (r, c_idx)), shape=(6 * len(tc), size))
+        b = np.concatenate([dp[tc, fc], dr[tc, fc]], axis=1).ravel()
+    else:
+        amat, b = sp.csc_matrix((0, size)), np.zeros(0)
+    return RefineQP(pmat, grad.ravel(), gmat, h, amat, b, lb.ravel(), ub.ravel(), nv, problem.start, radius)

@@ -1,0 +1,110 @@
+"""Sequential QP refinement of one window: Gauss-Newton linearisation, OSQP, trust region.
+
+Each iteration linearises the keypoints and the contact feet (pinocchio Jacobians), solves the
+sparse QP of ``build_qp`` with OSQP (through qpsolvers) inside a box trust region, and accepts the
+step when the merit (true cost + penalty × constraint violation, recomputed with forward
+kinematics) decreases; otherwise the box shrinks. Joint, velocity and acceleration limits are
+linear in the joint angles, so an accepted step keeps them exactly (to OSQP's tolerance, inside
+the margins of ``RefineConfig``); the contact and ground constraints converge with the iterations.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from wbr.refine.config import RefineConfig
+from wbr.refine.kinematics import RefinePoints, evaluate, retract
+from wbr.refine.objective import cost_terms, slacks
+from wbr.refine.problem import WindowProblem, build_qp, hessian_pattern
+from wbr.robot.model import RobotModel
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class WindowResult:
+    """Outcome of refining one window.
+
+    Attributes:
+        qs: (T, nq) refined configurations (``q_init`` when nothing better was found).
+        cost: final true cost (per frame).
+        violation: final total constraint violation (m or rad).
+        iterations: iterations run.
+        converged: the stopping test was met (rather than the iteration limit or infeasibility).
+        feasible: a QP was solved at least once (False: the window kept its start).
+    """
+
+    qs: NDArray[np.float64]
+    cost: float
+    violation: float
+    iterations: int
+    converged: bool
+    feasible: bool
+
+
+def _merit(
+    problem: WindowProblem, qs: NDArray[np.float64], robot: RobotModel, pts: RefinePoints, mu: float
+) -> tuple[float, float, float, float]:
+    """(merit, cost, total violation, largest contact or ground error) at ``qs``."""
+    kin = evaluate(robot, pts, qs)
+    cost = cost_terms(problem, qs, kin).total
+    sl = slacks(problem, qs, kin)
+    worst = sl.max_violation()
+    nonlinear = max(worst["contact_pos_m"], worst["contact_rot_rad"], worst["ground_m"])
+    viol = sl.violation()
+    return cost + mu * viol / problem.num_frames, cost, viol, nonlinear
+
+
+def solve_window_sqp(
+    robot: RobotModel, pts: RefinePoints, problem: WindowProblem, config: RefineConfig
+) -> WindowResult:
+    """Refine one window by sequential quadratic programming (see the module docstring)."""
+    mu = config.merit_penalty
+    pattern = hessian_pattern(pts)
+    qs = problem.q_init.copy()
+    merit, cost, viol, _ = _merit(problem, qs, robot, pts, mu)
+    radius = config.trust_radius
+    kin = evaluate(robot, pts, qs, jacobians=True)
+    feasible = converged = False
+    x_warm: NDArray[np.float64] | None = None
+    it = 0
+    for it in range(1, config.max_iterations + 1):
+        qp = build_qp(problem, pts, qs, kin, radius, pattern)
+        x = qp.solve(config.osqp_eps, initvals=x_warm, activation=config.qp_activation)
+        if x is None:
+            if radius >= config.max_trust_radius:
+                log.debug("window at %d: QP infeasible at the largest trust region", problem.start)
+                break
+            radius = min(4.0 * radius, config.max_trust_radius)
+            continue
+        feasible = True
+        dx = x.reshape(problem.num_frames, problem.nv)
+        step = float(np.max(np.abs(dx))) if dx.size else 0.0
+        trial = retract(qs, dx)
+        merit_new, cost_new, viol_new, worst = _merit(problem, trial, robot, pts, mu)
+        predicted = qp.model_decrease(x) + mu * viol / problem.num_frames
+        actual = merit - merit_new
+        log.debug(
+            "window %d it %d: radius %.3g step %.3g merit %.6g -> %.6g (predicted %.3g) viol %.3g",
+            problem.start, it, radius, step, merit, merit_new, predicted, viol_new,
+        )
+        if actual >= -1e-12 * max(abs(merit), 1.0):
+            qs, merit, cost, viol = trial, merit_new, cost_new, viol_new
+            if predicted > 0 and actual > 0.75 * predicted and step > 0.9 * radius:
+                radius = min(2.0 * radius, config.max_trust_radius)
+            small = actual <= config.tolerance * max(abs(merit), 1e-12) or step < config.step_tolerance
+            if small and worst <= config.feasibility_tolerance:
+                converged = True
+                break
+            kin = evaluate(robot, pts, qs, jacobians=True)
+            x_warm = None
+        else:
+            radius = 0.25 * step
+            x_warm = None
+            if radius < 1e-3 * config.step_tolerance:
+                break
+    return WindowResult(qs, cost, viol, it, converged, feasible)

@@ -1,0 +1,178 @@
+"""Split a clip into overlapping windows, refine them in order, stitch the results.
+
+Window ``w`` covers frames ``[s, e)``; its first ``HISTORY`` frames are the last committed frames of
+the previous window, held fixed, so that velocity, acceleration and jerk stay continuous across
+the seam. A window commits its frames up to ``e − overlap`` (all of them for the last window);
+the overlap is re-solved by the next window, starting from this window's solution. Memory is
+bounded by one window whatever the clip length.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from wbr.refine.config import RefineConfig
+from wbr.refine.kinematics import RefinePoints, evaluate
+from wbr.refine.objective import slacks
+from wbr.refine.problem import WindowProblem, contact_references
+from wbr.refine.sqp import WindowResult
+from wbr.robot.model import RobotModel
+from wbr.types import Relaxation
+
+log = logging.getLogger(__name__)
+
+#: Frames of fixed history at the start of each window after the first (jerk spans 4 frames).
+HISTORY = 3
+
+WindowSolver = Callable[[RobotModel, RefinePoints, WindowProblem, RefineConfig], WindowResult]
+
+
+@dataclass(frozen=True)
+class ClipData:
+    """The whole clip's inputs to the refinement (arrays over all T frames).
+
+    Attributes:
+        q_ref: (T, nq) per-frame solution, clamped to the joint limits (margin included).
+        targets: (T, K, 3) keypoint targets (m), canonical order.
+        kp_weights: (K,) keypoint weights, mean 1.
+        contact: (T, 2) bool foot contacts (left, right).
+        foot_pos_des: (T, 2, 3) contact poses (position, m).
+        foot_rot_des: (T, 2, 3, 3) contact poses (orientation).
+        fps: frame rate.
+    """
+
+    q_ref: NDArray[np.float64]
+    targets: NDArray[np.float64]
+    kp_weights: NDArray[np.float64]
+    contact: NDArray[np.bool_]
+    foot_pos_des: NDArray[np.float64]
+    foot_rot_des: NDArray[np.float64]
+    fps: float
+
+
+def point_feet(robot: RobotModel, pts: RefinePoints) -> NDArray[np.int64]:
+    """(P,) foot each refinement point is rigidly attached to (same parent joint), or -1."""
+    model = robot.model
+    parent = [int(model.frames[int(f)].parentJoint) for f in pts.frame_ids]  # type: ignore[attr-defined]
+    feet = [int(model.frames[int(f)].parentJoint) for f in pts.foot_frame_ids]  # type: ignore[attr-defined]
+    return np.array([feet.index(p) if p in feet else -1 for p in parent], dtype=np.int64)
+
+
+def clip_data(
+    robot: RobotModel,
+    pts: RefinePoints,
+    q_ref: NDArray[np.float64],
+    targets: NDArray[np.float64],
+    kp_weights: NDArray[np.float64],
+    contact: NDArray[np.bool_],
+    fps: float,
+    config: RefineConfig,
+) -> ClipData:
+    """Clamp the per-frame solution into the limits and compute the contact poses."""
+    q = q_ref.copy()
+    lo, hi = robot.lower + config.position_margin_rad, robot.upper - config.position_margin_rad
+    moved = float(np.max(np.abs(np.clip(q[:, 7:], lo, hi) - q[:, 7:]), initial=0.0))
+    if moved > 1e-6:
+        log.info("refine: per-frame solution clamped into the joint limits by up to %.2e rad", moved)
+    q[:, 7:] = np.clip(q[:, 7:], lo, hi)
+    kin = evaluate(robot, pts, q)
+    pos, rot = contact_references(pts, kin, contact, config.flat_contacts)
+    w = np.asarray(kp_weights, dtype=np.float64)
+    w = w / max(float(np.mean(w)), 1e-12)
+    return ClipData(q, targets, w, contact.astype(bool), pos, rot, fps)
+
+
+def window_problem(
+    robot: RobotModel,
+    pts: RefinePoints,
+    data: ClipData,
+    q_work: NDArray[np.float64],
+    start: int,
+    end: int,
+    history: int,
+    config: RefineConfig,
+) -> WindowProblem:
+    """The problem of frames ``[start, end)`` with the first ``history`` frames fixed at ``q_work``."""
+    sl = slice(start, end)
+    fixed = np.zeros(end - start, dtype=bool)
+    fixed[:history] = True
+    margin = config.position_margin_rad
+    return WindowProblem(
+        start=start,
+        fps=data.fps,
+        q_ref=data.q_ref[sl],
+        q_init=q_work[sl].copy(),
+        fixed=fixed,
+        targets=data.targets[sl],
+        kp_weights=data.kp_weights,
+        contact=data.contact[sl],
+        foot_pos_des=data.foot_pos_des[sl],
+        foot_rot_des=data.foot_rot_des[sl],
+        point_foot=point_feet(robot, pts),
+        lower=robot.lower + margin,
+        upper=robot.upper - margin,
+        vel_max=robot.velocity_limit * config.limit_margin,
+        acc_max=np.full(len(robot.joint_names), robot.problem.acceleration_limit_rad_s2 * config.limit_margin),
+        w_track=config.w_track,
+        w_prox=config.w_prox,
+        w_acc=config.w_acc,
+        w_jerk=config.w_jerk,
+        ground_margin_m=config.ground_margin_m,
+        ground_check_height_m=config.ground_check_height_m,
+    )
+
+
+def window_bounds(t_count: int, config: RefineConfig) -> Iterator[tuple[int, int, int, int]]:
+    """Yield ``(start, end, history, commit_end)`` of each window over ``t_count`` frames."""
+    start, history = 0, 0
+    while True:
+        end = min(start + config.window_frames, t_count)
+        last = end == t_count
+        commit = end if last else end - config.overlap_frames
+        yield start, end, history, commit
+        if last:
+            return
+        start, history = commit - HISTORY, HISTORY
+
+
+def _relax_acceleration(problem: WindowProblem, qs: NDArray[np.float64]) -> tuple[WindowProblem, list[int]]:
+    """Raise the acceleration limit to what ``qs`` already does where it exceeds it."""
+    theta = qs[:, 7:]
+    acc = np.zeros_like(theta)
+    acc[1:-1] = np.abs(theta[2:] - 2.0 * theta[1:-1] + theta[:-2]) * problem.fps**2
+    limits = np.array(problem.acc_limits(), dtype=np.float64)
+    over = acc > limits
+    limits[over] = acc[over] * 1.001 + 1e-6
+    frames = sorted(set(int(problem.start + t) for t in np.flatnonzero(over.any(axis=1))))
+    return problem.with_acc_max(limits), frames
+
+
+def refine_clip(
+    robot: RobotModel, pts: RefinePoints, data: ClipData, config: RefineConfig, solver: WindowSolver
+) -> tuple[NDArray[np.float64], tuple[Relaxation, ...]]:
+    """Refine every window of the clip with ``solver``; returns (T, nq) configurations and relaxations."""
+    q_work = data.q_ref.copy()
+    relaxations: list[Relaxation] = []
+    for start, end, history, commit in window_bounds(len(q_work), config):
+        problem = window_problem(robot, pts, data, q_work, start, end, history, config)
+        result = solver(robot, pts, problem, config)
+        if not result.feasible:
+            relaxed, frames = _relax_acceleration(problem, problem.q_init)
+            log.warning("refine: frames %d-%d infeasible; acceleration limit relaxed at %d frames", start, end - 1, len(frames))
+            result = solver(robot, pts, relaxed, config)
+            if result.feasible:
+                relaxations += [Relaxation(f, "acceleration_limit") for f in frames]
+            else:
+                relaxations += [Relaxation(f, "refinement") for f in range(start + history, commit)]
+                log.warning("refine: frames %d-%d kept from the per-frame solution (no feasible QP)", start, end - 1)
+        q_work[start:end] = result.qs
+        if log.isEnabledFor(logging.DEBUG):
+            kin = evaluate(robot, pts, result.qs)
+            log.debug("window %d-%d: %d iterations, %s", start, end, result.iterations,
+                      slacks(problem, result.qs, kin).max_violation())
+    return q_work, tuple(relaxations)
