@@ -73,15 +73,18 @@ def _finish(
 
 @click.command("eval")
 @click.argument("clips", nargs=-1, type=click.Path(exists=True, path_type=str))
-@click.option("-r", "--robot", default=None, help="Robot name or problem TOML (default for --trajectory: the file's robot).")
-@click.option("--priors", default="ik-only,rotation-copy", show_default=True, help="Comma-separated priors to compare.")
+@click.option("-r", "--robot", default=None,
+              help="Robot name or problem TOML (default for --trajectory: the file's robot).")
+@click.option("--priors", default="ik-only,rotation-copy", show_default=True,
+              help="Comma-separated priors to compare.")
 @click.option("--balance", default=None, help="Balance mode passed to the solver (static, zmp, off).")
 @click.option("--refine", default="none", show_default=True, help="Whole-clip refinement (none, sqp, nlp).")
 @click.option("--model", "model_path", default=None, help="Learned-prior checkpoint directory.")
 @click.option("--skeleton", default=None, help="Skeleton preset of the clips (detected if omitted).")
 @click.option("--units", default=None, help="BVH length unit (auto, cm, m, ...).")
 @click.option("--trajectory", "trajectories", multiple=True, type=click.Path(exists=True, dir_okay=False),
-              help="Evaluate this trajectory npz (any tool, documented layout) instead of solving; repeatable.")
+              help="Evaluate this trajectory npz (any tool, documented layout) instead of solving; "
+              "repeatable.")
 @click.option("--clip", "clip_path", default=None, type=click.Path(exists=True, dir_okay=False),
               help="With --trajectory: the human clip it was made from (enables fidelity metrics).")
 @click.option("-o", "--out", default="wbr_eval", show_default=True, help="Output directory.")
@@ -162,7 +165,9 @@ def _eval_clips(
                 if balance is None:  # the solver's default mode
                     traj = solve_clip(clip, robot_name, prior, refine=refine, model_path=model_path)
                 else:
-                    traj = solve_clip(clip, robot_name, prior, balance=balance, refine=refine, model_path=model_path)
+                    traj = solve_clip(
+                        clip, robot_name, prior, balance=balance, refine=refine, model_path=model_path
+                    )
                 elapsed = time.perf_counter() - t0
                 if save_trajectories:
                     save_trajectory_npz(traj, Path(out) / "trajectories" / f"{slug(name)}_{slug(prior)}.npz")
@@ -193,7 +198,9 @@ def _eval_trajectories(
     if not robot_name and "" in names:
         raise click.UsageError("a trajectory file names no robot: give --robot")
     if len(names) != 1:
-        raise click.UsageError(f"trajectories are for different robots {sorted(names)}: evaluate them separately")
+        raise click.UsageError(
+            f"trajectories are for different robots {sorted(names)}: evaluate them separately"
+        )
     robot = load_robot(names.pop())
     results: list[EvalResult] = []
     labels: set[str] = set()

@@ -11,7 +11,8 @@ import click
               help="Human clip (npz/BVH) to draw beside the robot, scaled to its leg length.")
 @click.option("-r", "--robot", default=None, help="Robot (default: the one named in the trajectory file).")
 @click.option("-o", "--out", default="view.html", show_default=True, help="Output HTML file.")
-@click.option("--max-triangles", default=60000, show_default=True, help="Mesh triangle budget after decimation.")
+@click.option("--max-triangles", default=60000, show_default=True,
+              help="Mesh triangle budget after decimation.")
 @click.option("--renderer", type=click.Choice(["auto", "canvas2d"]), default="auto", show_default=True,
               help="auto: WebGL (2-D canvas when WebGL is missing); canvas2d: always the 2-D renderer.")
 def view_cmd(

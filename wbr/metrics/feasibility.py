@@ -23,7 +23,9 @@ from wbr.metrics.spec import (
 from wbr.robot.model import RobotModel
 
 
-def joint_limit_metrics(dof: NDArray[np.float64], lower: NDArray[np.float64], upper: NDArray[np.float64]) -> dict[str, float]:
+def joint_limit_metrics(
+    dof: NDArray[np.float64], lower: NDArray[np.float64], upper: NDArray[np.float64]
+) -> dict[str, float]:
     """Joint-limit violation.
 
     Args:
@@ -131,7 +133,8 @@ def sole_corners(robot: RobotModel, kin: TrajectoryKinematics) -> NDArray[np.flo
         frame = model.frames[model.getFrameId(foot.frame)]  # type: ignore[attr-defined]
         rot, pos = np.array(frame.placement.rotation), np.array(frame.placement.translation)
         for c, (sx, sy) in enumerate(((1, 1), (-1, 1), (-1, -1), (1, -1))):
-            corner = np.asarray(foot.sole_offset) + np.array([sx * foot.half_length, sy * foot.half_width, 0.0])
+            offset = np.array([sx * foot.half_length, sy * foot.half_width, 0.0])
+            corner = np.asarray(foot.sole_offset) + offset
             out[:, f, c] = kin.transform(int(frame.parentJoint), rot @ corner + pos)
     return out
 
@@ -183,7 +186,9 @@ def com_outside_support(
     return out
 
 
-def balance_metrics(robot: RobotModel, kin: TrajectoryKinematics, contacts: NDArray[np.bool_]) -> dict[str, float]:
+def balance_metrics(
+    robot: RobotModel, kin: TrajectoryKinematics, contacts: NDArray[np.bool_]
+) -> dict[str, float]:
     """``balance_frac``: among frames with a foot in contact, the fraction with the CoM outside the support.
 
     NaN when no frame has a foot in contact.

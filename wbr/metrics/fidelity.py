@@ -127,6 +127,8 @@ def human_contacts(clip: HumanClip | None, traj: RobotTrajectory) -> NDArray[np.
     if traj.contacts is not None:
         c = np.asarray(traj.contacts, dtype=bool)
         if c.shape != (traj.num_frames, 2):
-            raise TrajectoryFormatError(f"trajectory 'contacts' must be ({traj.num_frames}, 2), found {c.shape}")
+            raise TrajectoryFormatError(
+                f"trajectory 'contacts' must be ({traj.num_frames}, 2), found {c.shape}"
+            )
         return c
     return None

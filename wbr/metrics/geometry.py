@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -85,11 +86,11 @@ def _unit(d: NDArray[np.float64]) -> NDArray[np.float64]:
     return np.divide(d, n, out=np.zeros_like(d), where=n > 1e-12)
 
 
-def _shape_of(model: object, go: object) -> Shape:
+def _shape_of(model: Any, go: Any) -> Shape:
     import coal
 
-    g = go.geometry  # type: ignore[attr-defined]
-    placement = go.placement  # type: ignore[attr-defined]
+    g = go.geometry
+    placement = go.placement
     rot = np.array(placement.rotation, dtype=np.float64)
     pos = np.array(placement.translation, dtype=np.float64)
     empty = np.zeros((0, 3))
@@ -109,12 +110,12 @@ def _shape_of(model: object, go: object) -> Shape:
         kind, verts, radius, half_length = "cylinder", empty, float(g.radius), float(g.halfLength)
     else:
         raise RobotModelError(
-            f"collision geometry '{go.name}' has type {type(g).__name__}; the metrics support convex "  # type: ignore[attr-defined]
+            f"collision geometry '{go.name}' has type {type(g).__name__}; the metrics support convex "
             "meshes, boxes, spheres, cylinders and capsules"
         )
     if kind == "convex":
         if verts.shape[0] == 0:
-            raise RobotModelError(f"collision geometry '{go.name}' has no vertices")  # type: ignore[attr-defined]
+            raise RobotModelError(f"collision geometry '{go.name}' has no vertices")
         lo, hi = verts.min(axis=0), verts.max(axis=0)
         centre_g = (lo + hi) / 2.0
         sph_r = float(np.max(np.linalg.norm(verts - centre_g, axis=1)))
@@ -126,11 +127,11 @@ def _shape_of(model: object, go: object) -> Shape:
             "capsule": radius + half_length,
             "cylinder": float(np.hypot(radius, half_length)),
         }[kind]
-    link = str(model.frames[go.parentFrame].name)  # type: ignore[attr-defined]
+    link = str(model.frames[go.parentFrame].name)
     return Shape(
-        name=str(go.name),  # type: ignore[attr-defined]
+        name=str(go.name),
         link=link,
-        joint=int(go.parentJoint),  # type: ignore[attr-defined]
+        joint=int(go.parentJoint),
         rot=rot,
         pos=pos,
         kind=kind,
@@ -178,19 +179,20 @@ def _pairs_apart_at_nominal(robot: RobotModel) -> tuple[NDArray[np.int64], NDArr
     """
     import pinocchio as pin
 
-    model, coll = robot.model, robot.collision_model
-    data = model.createData()  # type: ignore[attr-defined]
+    model: Any = robot.model
+    coll: Any = robot.collision_model
+    data = model.createData()
     gdata = pin.GeometryData(coll)
     pin.computeDistances(model, data, coll, gdata, robot.q_nominal)
     keep, index, dropped = [], [], []
-    for i, (cp, res) in enumerate(zip(coll.collisionPairs, gdata.distanceResults)):  # type: ignore[attr-defined]
+    for i, (cp, res) in enumerate(zip(coll.collisionPairs, gdata.distanceResults)):
         if res.min_distance >= NOMINAL_TOUCH_M:
             keep.append((int(cp.first), int(cp.second)))
             index.append(i)
         else:
             dropped.append((int(cp.first), int(cp.second)))
     if dropped:
-        names = [(coll.geometryObjects[a].name, coll.geometryObjects[b].name) for a, b in dropped]  # type: ignore[attr-defined]
+        names = [(coll.geometryObjects[a].name, coll.geometryObjects[b].name) for a, b in dropped]
         log.warning("%s: %d collision pair(s) touch in the nominal pose and are not checked: %s",
                     robot.name, len(dropped), names)
     return np.array(keep, dtype=np.int64).reshape(-1, 2), np.array(index, dtype=np.int64)

@@ -63,7 +63,9 @@ def check_trajectory(traj: RobotTrajectory, robot: RobotModel) -> None:
     """
     t = traj.num_frames
     if t < 2:
-        raise TrajectoryFormatError(f"trajectory for '{traj.robot}': 'dof_pos' has {t} frame(s), need at least 2")
+        raise TrajectoryFormatError(
+            f"trajectory for '{traj.robot}': 'dof_pos' has {t} frame(s), need at least 2"
+        )
     if traj.root_pos.shape != (t, 3) or traj.root_quat_xyzw.shape != (t, 4):
         raise TrajectoryFormatError(
             f"trajectory: 'root_pos' must be ({t}, 3) and 'root_quat_xyzw' ({t}, 4), found "

@@ -32,7 +32,7 @@ class MetricSpec:
     description: str
 
 
-#: Touch threshold: a foot (or the robot) touches the ground when its lowest collision point is below this (m).
+#: A foot touches the ground when its lowest collision point is below this height (m).
 TOUCH_HEIGHT_M = 0.01
 #: A frame counts as violating the joint limits when any joint exceeds them by more than this (rad).
 LIMIT_TOLERANCE_RAD = 1e-3
@@ -69,7 +69,8 @@ METRIC_SPECS: tuple[MetricSpec, ...] = (
     MetricSpec("self_collision_max_m", "self-collision, worst depth", "m", "feasibility", "lower",
                "deepest penetration between two collision hulls of a checked pair"),
     MetricSpec("balance_frac", "CoM outside support, frames", "-", "feasibility", "lower",
-               "fraction of frames with a foot in contact whose CoM projection is outside the support polygon"),
+               "fraction of frames with a foot in contact whose CoM projection is outside the support "
+               "polygon"),
     MetricSpec("jerk_mean_rad_s3", "joint jerk, mean |.|", "rad/s^3", "feasibility", "lower",
                "mean absolute third finite difference of the joint angles times fps^3"),
     MetricSpec("tracking_mm", "keypoint tracking error", "mm", "fidelity", "lower",

@@ -70,7 +70,9 @@ def trajectory_plots(
     stem = f"{slug(result.clip)}_{slug(result.prior)}"
     label = f"{result.clip}, {result.prior}, {robot.name}"
     d = Path(out_dir)
-    joints = plot_joint_limits(an, robot, d / f"joints_{stem}.png", f"joint angles against URDF limits: {label}")
+    joints = plot_joint_limits(
+        an, robot, d / f"joints_{stem}.png", f"joint angles against URDF limits: {label}"
+    )
     feet = plot_foot_heights(an, d / f"feet_{stem}.png", human_contacts, f"foot height and contacts: {label}")
     return joints, feet
 
@@ -99,7 +101,10 @@ def render_markdown(results: Sequence[EvalResult], robot: str, figures: Sequence
         parts += [f"![{p.stem}]({p.name})" for p in figures]
         parts.append("")
     parts += ["## Definitions", ""]
-    parts += [f"- **{s.label}** (`{s.name}`, {s.unit}, {s.better} is better): {s.description}." for s in METRIC_SPECS]
+    parts += [
+        f"- **{s.label}** (`{s.name}`, {s.unit}, {s.better} is better): {s.description}."
+        for s in METRIC_SPECS
+    ]
     return "\n".join(parts) + "\n"
 
 

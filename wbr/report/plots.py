@@ -74,7 +74,9 @@ def plot_metric_bars(results: Sequence[EvalResult], path: str | os.PathLike[str]
     return _save(fig, path)
 
 
-def plot_joint_limits(an: TrajectoryAnalysis, robot: RobotModel, path: str | os.PathLike[str], title: str = "") -> Path:
+def plot_joint_limits(
+    an: TrajectoryAnalysis, robot: RobotModel, path: str | os.PathLike[str], title: str = ""
+) -> Path:
     """Every joint's angle normalised to its URDF range (0 = lower, 1 = upper limit) over time.
 
     Legs and the upper body are drawn in two panels; joints that come within 1 % of a limit, or go

@@ -92,11 +92,17 @@ def viewer_html(
         "root_joint": slot[1],
         "poses": _b64(poses),
         "meshes": [
-            {"joint": slot[m.joint], "color": [round(c, 3) for c in m.color], "v": _b64(m.vertices.astype(np.float32)),
-             "i": _b64(m.triangles.astype(np.uint32))}
+            {
+                "joint": slot[m.joint],
+                "color": [round(c, 3) for c in m.color],
+                "v": _b64(m.vertices.astype(np.float32)),
+                "i": _b64(m.triangles.astype(np.uint32)),
+            }
             for m in meshes
         ],
-        "camera": {"azimuth": 0.5, "elevation": 0.25, "distance": 2.6 * height + 0.8, "target_z": 0.5 * height},
+        "camera": {
+            "azimuth": 0.5, "elevation": 0.25, "distance": 2.6 * height + 0.8, "target_z": 0.5 * height
+        },
         "skeleton": None,
         "force_2d": renderer == "canvas2d",
     }
@@ -104,12 +110,18 @@ def viewer_html(
         data["skeleton"] = _b64(skeleton_beside(clip, robot, kin.joint_pos[0, 1, :2]))
         data["skeleton_joints"] = len(JOINT_INDEX)
         data["bones"] = [list(b) for b in BONES]
-    label = title or f"{robot.name}: {traj.prior or 'trajectory'}, {kin.num_frames} frames at {traj.fps:g} fps"
+    what = traj.prior or "trajectory"
+    label = title or f"{robot.name}: {what}, {kin.num_frames} frames at {traj.fps:g} fps"
     script = resources.files("wbr.viz").joinpath("static/viewer.js").read_text(encoding="utf-8")
     payload = json.dumps(data, separators=(",", ":")).replace("</", "<\\/")
-    legend = "robot (meshes)" + (", human skeleton scaled to the robot's leg length (orange), beside it" if clip else "")
+    legend = "robot (meshes)"
+    if clip is not None:
+        legend += ", human skeleton scaled to the robot's leg length (orange), beside it"
     return _TEMPLATE.format(
-        title=html.escape(label), legend=html.escape(legend), data=payload, script=script.replace("</", "<\\/")
+        title=html.escape(label),
+        legend=html.escape(legend),
+        data=payload,
+        script=script.replace("</", "<\\/"),
     )
 
 

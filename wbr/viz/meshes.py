@@ -115,7 +115,11 @@ def _arrays_of(geometry: object) -> tuple[NDArray[np.float64], NDArray[np.int64]
     return None
 
 
-def _raw_meshes(robot: RobotModel) -> list[tuple[str, int, NDArray[np.float64], NDArray[np.int64], tuple[float, float, float]]]:
+_RawMesh = tuple[str, int, NDArray[np.float64], NDArray[np.int64], tuple[float, float, float]]
+
+
+def _raw_meshes(robot: RobotModel) -> list[_RawMesh]:
+    """(name, joint, vertices in the joint frame, triangles, rgb) of every visual geometry."""
     import pinocchio as pin
 
     vis = pin.buildGeomFromUrdf(
