@@ -229,8 +229,11 @@ def _set_collision_pairs(model: object, coll: object, q: NDArray, srdf: Path | N
     gdata = pin.GeometryData(coll)
     data = model.createData()  # type: ignore[attr-defined]
     pin.computeDistances(model, data, coll, gdata, q)
+    # Copies: removing a pair shifts the vector that references into it would point into.
     touching = [
-        cp for cp, res in zip(coll.collisionPairs, gdata.distanceResults) if res.min_distance < 1e-3  # type: ignore[attr-defined]
+        pin.CollisionPair(cp.first, cp.second)
+        for cp, res in zip(coll.collisionPairs, gdata.distanceResults)  # type: ignore[attr-defined]
+        if res.min_distance < 1e-3
     ]
     for cp in touching:
         coll.removeCollisionPair(cp)  # type: ignore[attr-defined]
