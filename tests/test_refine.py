@@ -11,10 +11,10 @@ from scipy.spatial.transform import Rotation
 from wbr.errors import SolverError
 from wbr.refine import RefineConfig, refine
 from wbr.refine.casadi_fk import build_casadi_fk
-from wbr.refine.kinematics import base_rotations, evaluate, refine_points, retract, sole_corners
+from wbr.refine.kinematics import Kinematics, base_rotations, evaluate, refine_points, retract, sole_corners
 from wbr.refine.nlp import solve_window_nlp
 from wbr.refine.objective import slacks
-from wbr.refine.problem import RefineQP, build_qp
+from wbr.refine.problem import RefineQP, build_qp, contact_references
 from wbr.refine.sqp import solve_window_sqp
 from wbr.refine.synthetic import synthetic_clip
 from wbr.refine.windows import HISTORY, clip_data, window_bounds, window_problem
@@ -65,10 +65,11 @@ def assert_hard_constraints(robot: RobotModel, traj: RobotTrajectory, contacts: 
     corners = sole_corners(robot)
     for i, c in enumerate(contacts.as_array().T):
         on = np.flatnonzero(c)
-        # Flat: the foot's z axis is the world's; on the ground: every sole corner at z = 0.
+        # Flat: the foot's z axis is the world's; on the ground: the sole (the lowest plane of the
+        # foot's hulls, 0.4 mm below the problem file's sole on both robots) within 1 mm of z = 0.
         assert np.all(kin.foot_rot[on, i, 2, 2] > 1.0 - 1e-8)
         world_corners = kin.foot_pos[on, i, None, :] + np.einsum("tij,kj->tki", kin.foot_rot[on, i], corners[i])
-        assert np.max(np.abs(world_corners[..., 2])) < 1e-5
+        assert np.max(np.abs(world_corners[..., 2])) < 1e-3
         # Fixed: the foot does not move between consecutive contact frames.
         same_run = np.flatnonzero(c[1:] & c[:-1])
         moved = np.linalg.norm(kin.foot_pos[same_run + 1, i] - kin.foot_pos[same_run, i], axis=-1)
@@ -205,3 +206,24 @@ def test_bad_inputs_raise_and_none_passes_through(talos: RobotModel) -> None:
         refine(traj, talos, bad, contacts, "sqp")
     with pytest.raises(SolverError, match="overlap_frames"):
         RefineConfig(window_frames=20, overlap_frames=15)
+
+
+def test_contact_references_split_at_released_frames_and_flatten(talos: RobotModel) -> None:
+    """Hand-built foot poses: a run restarts after a released frame; a tilted foot is flattened."""
+    pts = refine_points(talos)
+    t_count = 6
+    foot_pos = np.zeros((t_count, 2, 3))
+    foot_pos[:, 0] = [[0.0, 0.1, 0.001]] * 3 + [[0.05, 0.1, 0.02]] + [[0.1, 0.1, 0.002]] * 2
+    tilt = Rotation.from_euler("ZYX", [0.3, 0.05, 0.0]).as_matrix()
+    foot_rot = np.tile(np.eye(3), (t_count, 2, 1, 1))
+    foot_rot[0, 0] = tilt
+    kin = Kinematics(np.zeros((t_count, pts.num_points, 3)), foot_pos, foot_rot)
+    contact = np.ones((t_count, 2), dtype=bool)
+    released = np.zeros(t_count, dtype=bool)
+    released[3] = True
+    pos, rot = contact_references(pts, kin, contact & ~released[:, None], flat=True)
+    centre = foot_pos[0, 0] + tilt @ pts.sole_centres[0]
+    np.testing.assert_allclose(pos[:3, 0] + rot[:3, 0] @ pts.sole_centres[0], np.tile(centre, (3, 1)), atol=1e-12)
+    np.testing.assert_allclose(rot[:3, 0], np.tile(Rotation.from_euler("z", 0.3).as_matrix(), (3, 1, 1)), atol=1e-12)
+    np.testing.assert_allclose(pos[4:, 0], np.tile(foot_pos[4, 0], (2, 1)), atol=1e-12)
+    assert np.all(pos[3] == 0.0)

@@ -28,6 +28,9 @@ __all__ = ["METHODS", "RefineConfig", "refine"]
 
 log = logging.getLogger(__name__)
 
+#: Per-frame relaxations after which the per-frame solver re-froze its contacts (see ``clip_data``).
+RELEASING = ("foot_contact", "hold")
+
 
 def _targets_canonical(targets: Targets, t_count: int) -> tuple[np.ndarray, np.ndarray]:
     pos = np.asarray(targets.positions, dtype=np.float64)
@@ -66,7 +69,8 @@ def refine(
         traj: the per-frame solver's trajectory (T frames).
         robot: the robot it was solved for.
         targets: the prior's keypoint targets, positions (T, 18, 3) metres and weights (18,).
-        contacts: foot contacts (T,) each, held fixed and flat on the ground where True.
+        contacts: foot contacts (T,) each, held fixed and flat on the ground where True, except
+            at frames where the per-frame solver reported releasing them (``RELEASING``).
         method: "sqp" (OSQP, fast), "nlp" (casadi + IPOPT, exact FK) or "none".
         config: weights and solver settings (defaults: ``RefineConfig()``).
 
@@ -94,7 +98,11 @@ def refine(
     y, w = _targets_canonical(targets, t_count)
     pts = refine_points(robot)
     q_ref = trajectory_configurations(robot, traj)
-    data = clip_data(robot, pts, q_ref, y, w, contacts.as_array(), traj.fps, cfg)
+    released = np.zeros(t_count, dtype=bool)
+    for r in traj.relaxations:
+        if r.constraint in RELEASING and 0 <= r.frame < t_count:
+            released[r.frame] = True
+    data = clip_data(robot, pts, q_ref, y, w, contacts.as_array(), traj.fps, cfg, released)
     qs, relaxations = refine_clip(robot, pts, data, cfg, _solver(method))
     kin = evaluate(robot, pts, qs)
     index = {name: k for k, name in enumerate(robot.joint_names)}

@@ -58,23 +58,23 @@ class RefineConfig:
     """
 
     w_track: float = 1.0
-    w_prox: float = 1e-3
+    w_prox: float = 1.0
     w_acc: float = 0.0
-    w_jerk: float = 2e-8
+    w_jerk: float = 2e-9
     limit_margin: float = 0.995
     position_margin_rad: float = 1e-5
     ground_margin_m: float = 0.0
     ground_check_height_m: float = 0.15
     flat_contacts: bool = True
-    trust_radius: float = 0.1
-    max_trust_radius: float = 0.5
+    trust_radius: float = 0.3
+    max_trust_radius: float = 1.0
     max_iterations: int = 8
     tolerance: float = 1e-3
-    step_tolerance: float = 2e-3
+    step_tolerance: float = 5e-3
     feasibility_tolerance: float = 1e-5
     merit_penalty: float = 100.0
-    osqp_eps: float = 1e-4
-    qp_activation: float = 0.05
+    osqp_eps: float = 1e-5
+    qp_activation: float = 0.1
     window_frames: int = 400
     overlap_frames: int = 30
     ipopt_tol: float = 1e-8

@@ -69,11 +69,34 @@ class Kinematics:
     foot_jac: NDArray[np.float64] | None = None
 
 
+def sole_plane_z(robot: RobotModel, foot: int) -> float:
+    """Height in the foot frame of the lowest point of the foot's collision hulls (m).
+
+    Falls back to the sole offset's height when the foot link carries no convex geometry.
+    """
+    model, coll = robot.model, robot.collision_model
+    frame = model.frames[model.getFrameId(robot.problem.feet[foot].frame)]  # type: ignore[attr-defined]
+    lowest = float(robot.problem.feet[foot].sole_offset[2])
+    for go in coll.geometryObjects:  # type: ignore[attr-defined]
+        points = getattr(go.geometry, "points", None)
+        if go.parentJoint != frame.parentJoint or not callable(points):
+            continue
+        f_m_g = frame.placement.inverse() * go.placement
+        z = (np.asarray(points()) @ f_m_g.rotation.T + f_m_g.translation)[:, 2]
+        lowest = min(lowest, float(z.min()))
+    return lowest
+
+
 def sole_corners(robot: RobotModel) -> NDArray[np.float64]:
-    """(2, 4, 3) sole rectangle corners of (left, right) foot, in the foot frame (m)."""
+    """(2, 4, 3) sole rectangle corners of (left, right) foot, in the foot frame (m).
+
+    The rectangle is the problem file's sole; its height is the lowest point of the foot's
+    collision hulls, so that corners above the ground mean a sole above the ground.
+    """
     out = np.empty((2, 4, 3))
     for i, foot in enumerate(robot.problem.feet):
-        c = np.asarray(foot.sole_offset, dtype=np.float64)
+        c = np.asarray(foot.sole_offset, dtype=np.float64).copy()
+        c[2] = sole_plane_z(robot, i)
         for k, (sx, sy) in enumerate(((1, 1), (1, -1), (-1, 1), (-1, -1))):
             out[i, k] = c + np.array([sx * foot.half_length, sy * foot.half_width, 0.0])
     return out

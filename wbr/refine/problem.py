@@ -157,7 +157,7 @@ class RefineQP:
         self,
         eps: float = 1e-5,
         initvals: NDArray[np.float64] | None = None,
-        activation: float = 0.01,
+        activation: float = 0.1,
         max_rounds: int = 8,
     ) -> NDArray[np.float64] | None:
         """Solve with OSQP through qpsolvers; None when OSQP finds no solution.
@@ -211,16 +211,17 @@ class RefineQP:
             if not sol.found or sol.x is None or not np.all(np.isfinite(sol.x)):
                 return None
             xv = np.asarray(sol.x)
-            new_rows = set(np.flatnonzero(g_v @ xv - h_v > tol).tolist()) - rows
-            new_low = set(np.flatnonzero(lb_v - xv > tol).tolist()) - low
-            new_high = set(np.flatnonzero(xv - ub_v > tol).tolist()) - high
-            if not (new_rows or new_low or new_high):
+            g_x = g_v @ xv - h_v
+            if not (np.any(g_x > tol) or np.any(lb_v - xv > tol) or np.any(xv - ub_v > tol)):
                 x = x_fix.copy()
                 x[var] = np.clip(xv, lb_v, ub_v)
                 return x
-            rows |= new_rows
-            low |= new_low
-            high |= new_high
+            # Add the violated rows and those within a quarter of the activation band of it:
+            # a new OSQP setup costs far more than a few more rows.
+            near = 0.25 * activation
+            rows |= set(np.flatnonzero(g_x > -near).tolist())
+            low |= set(np.flatnonzero(lb_v - xv > -near).tolist())
+            high |= set(np.flatnonzero(xv - ub_v > -near).tolist())
             x0 = xv
         return None
 
@@ -268,11 +269,14 @@ def contact_references(
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Contact pose of each foot at each frame: its pose at the start of the contact run.
 
+    The height comes from the per-frame solution, whose solver puts the lowest point of the
+    foot's collision hull on the ground.
+
     Args:
         pts: the refinement points (for the sole centres).
         kin: kinematics of the per-frame solution (T frames).
-        contact: (T, 2) bool contacts.
-        flat: remove roll and pitch and put the sole centre on z = 0.
+        contact: (T, 2) bool contacts (a run of True frames is one contact).
+        flat: remove roll and pitch, turning the foot about its sole centre.
 
     Returns:
         foot_pos_des (T, 2, 3) and foot_rot_des (T, 2, 3, 3); identity/zero outside contacts.
@@ -289,9 +293,9 @@ def contact_references(
                 e += 1
             p, r = kin.foot_pos[s, i].copy(), kin.foot_rot[s, i].copy()
             if flat:
-                yaw = np.arctan2(r[1, 0], r[0, 0])
-                r = Rotation.from_euler("z", yaw).as_matrix()
-                p[2] -= (p + r @ pts.sole_centres[i])[2]
+                centre = p + r @ pts.sole_centres[i]
+                r = Rotation.from_euler("z", np.arctan2(r[1, 0], r[0, 0])).as_matrix()
+                p = centre - r @ pts.sole_centres[i]
             pos[s:e, i] = p
             rot[s:e, i] = r
     return pos, rot

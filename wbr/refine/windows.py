@@ -72,8 +72,25 @@ def clip_data(
     contact: NDArray[np.bool_],
     fps: float,
     config: RefineConfig,
+    released: NDArray[np.bool_] | None = None,
 ) -> ClipData:
-    """Clamp the per-frame solution into the limits and compute the contact poses."""
+    """Clamp the per-frame solution into the limits and compute the contact poses.
+
+    Args:
+        robot, pts: the robot and its refinement points.
+        q_ref: (T, nq) per-frame solution.
+        targets: (T, K, 3) keypoint targets (m); kp_weights: (K,).
+        contact: (T, 2) bool foot contacts.
+        fps: frame rate.
+        config: refinement settings.
+        released: (T,) bool frames where the per-frame solver released its contacts (it reported
+            a ``foot_contact`` or ``hold`` relaxation there). No contact equality is imposed on
+            them and a contact continuing after them starts a new run, from the pose the
+            per-frame solver re-froze: the refinement keeps that solver's decisions, taken for
+            self-collision and balance, which the refinement does not model.
+    """
+    if released is not None:
+        contact = contact & ~released[:, None]
     q = q_ref.copy()
     lo, hi = robot.lower + config.position_margin_rad, robot.upper - config.position_margin_rad
     moved = float(np.max(np.abs(np.clip(q[:, 7:], lo, hi) - q[:, 7:]), initial=0.0))
