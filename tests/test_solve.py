@@ -106,7 +106,7 @@ def test_contact_feet_are_planted_and_flat(robot, solved) -> None:
 def test_relaxations_are_rare_and_reported(solved) -> None:
     frames = {r.frame for r in solved.relaxations}
     assert len(frames) <= 0.15 * solved.num_frames
-    assert all(r.constraint in {"self_collision", "com_polygon", "foot_contact", "velocity_limits", "hold"} for r in solved.relaxations)
+    assert all(r.constraint in {"self_collision", "com_polygon", "foot_contact", "ground", "velocity_limits", "hold"} for r in solved.relaxations)
 
 
 def test_tracking_is_close_on_a_walk(solved, walk, robot) -> None:

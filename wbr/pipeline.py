@@ -8,7 +8,7 @@ from collections.abc import Callable
 
 from wbr.contacts import detect_contacts
 from wbr.priors import get_prior
-from wbr.priors.swing import lift_swing_feet
+from wbr.priors.swing import plant_feet
 from wbr.robot.model import RobotModel, load_robot
 from wbr.skeleton import CANONICAL_JOINTS
 from wbr.solve.config import SolverConfig
@@ -72,7 +72,7 @@ def solve_clip(
     human = canonical(clip)
     t0 = time.perf_counter()
     contacts = detect_contacts(human)
-    targets = lift_swing_feet(get_prior(prior, model_path)(human, model, contacts), contacts, model)
+    targets = plant_feet(get_prior(prior, model_path)(human, model, contacts), contacts, model)
     traj = solver.solve(targets, contacts, progress=progress)
     if refine != "none":
         from wbr.refine import refine as refine_fn

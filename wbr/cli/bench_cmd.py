@@ -30,7 +30,7 @@ def bench_cmd(clip: Path, robots: str, repeat: int) -> None:
     from wbr.io.load import load_clip
     from wbr.pipeline import get_solver
     from wbr.priors import get_prior
-    from wbr.priors.swing import lift_swing_feet
+    from wbr.priors.swing import plant_feet
     from wbr.robot.model import load_robot
     from wbr.solve.config import SolverConfig
 
@@ -41,7 +41,7 @@ def bench_cmd(clip: Path, robots: str, repeat: int) -> None:
     for name in robots.split(","):
         model = load_robot(name)
         contacts = detect_contacts(human)
-        targets = lift_swing_feet(get_prior("rotation-copy")(human, model, contacts), contacts, model)
+        targets = plant_feet(get_prior("rotation-copy")(human, model, contacts), contacts, model)
         results = {}
         for label, cfg in (
             ("baseline (limits+contacts)", SolverConfig(balance="off", self_collision=False, ground=False)),

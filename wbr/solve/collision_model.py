@@ -20,6 +20,8 @@ from wbr.solve.capsules import Capsule, fit_capsule
 log = logging.getLogger(__name__)
 
 GROUND_NAME = "wbr_ground"
+#: A pair closer than margin + this in the nominal pose is a structural overlap, not checked (m).
+REST_SLACK_M = 0.002
 
 
 def geometry_points(geometry: object) -> NDArray[np.float64]:
@@ -115,7 +117,7 @@ def build_solver_collision_model(robot: RobotModel, placo_robot: object, margin_
     use_hull: set[str] = set()
     for _ in range(3):  # capsules first; a pair whose capsules overlap at rest but hulls do not -> hulls
         kept, pruned, ground_ids, n_caps = _populate(robot, dst, pmodel, group_of, foot_joints, use_hull, margin_m)
-        switch = {n for pair in pruned if hull_distance(*pair) > margin_m + 0.01 for n in pair} - use_hull
+        switch = {n for pair in pruned if hull_distance(*pair) > margin_m + REST_SLACK_M for n in pair} - use_hull
         if not switch:
             break
         use_hull |= switch
@@ -197,7 +199,7 @@ def _populate(
     pin.computeDistances(dst, gdata)
     kept, pruned = [], []
     for cp, res in zip(list(dst.collisionPairs), gdata.distanceResults):  # type: ignore[attr-defined]
-        if res.min_distance > margin_m + 0.01:
+        if res.min_distance > margin_m + REST_SLACK_M:
             kept.append((cp.first, cp.second))
         else:
             pruned.append((str(objs[cp.first].name), str(objs[cp.second].name)))

@@ -142,31 +142,94 @@ class Posture:
         pass
 
 
+def _smoothstep(x: float) -> float:
+    x = min(max(x, 0.0), 1.0)
+    return x * x * (3.0 - 2.0 * x)
+
+
 class FootContacts:
     """A foot in contact is flat on the ground and does not move until the contact ends (hard).
 
     At the first frame of a contact the foot's pose is frozen: its horizontal position and yaw as
-    reached, its sole on the ground and flat. A free foot's task is switched off (weight 0).
+    reached, its sole on the ground and flat. Around contacts the swing foot lifts off and touches
+    down vertically: a soft horizontal (xy-masked) task holds it over its last contact pose for
+    ``lock_s`` after lift-off and pulls it over its landing point for ``lock_s`` before touch-down
+    (landing point and heading from the targets' ankle and toe at the contact's first frame), so
+    the frames around a contact, which a central-difference slip measure spans, do not slide.
     """
 
     name = "foot_contact"
 
-    def __init__(self, model: RobotModel, clearance_m: tuple[float, float]) -> None:
+    def __init__(self, model: RobotModel, clearance_m: tuple[float, float], lock_s: float = 0.1, lock_weight: float = 30.0) -> None:
+        self._model = model
         self._clearance = clearance_m
         self._weight = model.problem.weights.foot_orientation
+        self._lock_s = lock_s
+        self._lock_weight = lock_weight
         self._tasks: list[object] = []
+        self._locks: list[object] = []
         self._active = [False, False]
         self._hard = True
         self.poses: list[NDArray[np.float64] | None] = [None, None]
+        self._last: list[tuple[int, NDArray[np.float64]] | None] = [None, None]
+        self._next_start: NDArray[np.int64] = np.zeros((0, 2), dtype=np.int64)
+        self._landing: NDArray[np.float64] = np.zeros((0, 2, 2))
+        self._sole_from_ankle = self._rest_sole_offsets()
+
+    def _rest_sole_offsets(self) -> list[NDArray[np.float64]]:
+        """Per foot, the sole centre relative to the ankle keypoint in the foot's heading frame (xy)."""
+        import pinocchio as pin
+
+        from wbr.robot.kinematics import rest_keypoints
+
+        m = self._model
+        data = m.model.createData()  # type: ignore[attr-defined]
+        pin.framesForwardKinematics(m.model, data, m.q_nominal)
+        kp = rest_keypoints(m)
+        out = []
+        for (ankle, toe), foot in zip(((JOINT_INDEX["left_ankle"], JOINT_INDEX["left_toe"]), (JOINT_INDEX["right_ankle"], JOINT_INDEX["right_toe"])), m.problem.feet):
+            sole = data.oMf[m.model.getFrameId(foot.frame)].act(np.asarray(foot.sole_offset))  # type: ignore[attr-defined]
+            heading = kp[toe, :2] - kp[ankle, :2]
+            yaw = float(np.arctan2(heading[1], heading[0]))
+            c, s_ = np.cos(-yaw), np.sin(-yaw)
+            d = sole[:2] - kp[ankle, :2]
+            out.append(np.array([c * d[0] - s_ * d[1], s_ * d[0] + c * d[1]]))
+        return out
+
+    def plan(self, targets: NDArray[np.float64], contacts: NDArray[np.bool_]) -> None:
+        """Precompute, per frame and foot, the next contact's first frame and landing point (xy)."""
+        n = contacts.shape[0]
+        self._next_start = np.full((n, 2), -1, dtype=np.int64)
+        self._landing = np.zeros((n, 2, 2))
+        feet = ((JOINT_INDEX["left_ankle"], JOINT_INDEX["left_toe"]), (JOINT_INDEX["right_ankle"], JOINT_INDEX["right_toe"]))
+        for i, (ankle, toe) in enumerate(feet):
+            nxt = -1
+            for t in range(n - 1, -1, -1):
+                if contacts[t, i] and (t == 0 or not contacts[t - 1, i]):
+                    nxt = t
+                self._next_start[t, i] = nxt if (nxt > t and not contacts[t, i]) else -1
+            for t in range(n):
+                start = self._next_start[t, i]
+                if start >= 0:
+                    a, h = targets[start, ankle, :2], targets[start, toe, :2] - targets[start, ankle, :2]
+                    yaw = float(np.arctan2(h[1], h[0]))
+                    c, s_ = np.cos(yaw), np.sin(yaw)
+                    o = self._sole_from_ankle[i]
+                    self._landing[t, i] = a + np.array([c * o[0] - s_ * o[1], s_ * o[0] + c * o[1]])
 
     def attach(self, solver: object, robot: object) -> None:
         for frame in SOLE_FRAMES:
             task = solver.add_frame_task(frame, np.eye(4))  # type: ignore[attr-defined]
             task.configure(frame, "soft", 0.0, 0.0)
             self._tasks.append(task)
+            lock = solver.add_position_task(frame, np.zeros(3))  # type: ignore[attr-defined]
+            lock.mask.set_axises("xy", "task")
+            lock.configure(f"lock_{frame}", "soft", 0.0)
+            self._locks.append(lock)
 
     def update(self, frame: FrameInput, robot: object) -> None:
-        for i, (task, frame_name) in enumerate(zip(self._tasks, SOLE_FRAMES)):
+        fps_lock = max(1.0, self._lock_s * frame.fps)
+        for i, (task, lock, frame_name) in enumerate(zip(self._tasks, self._locks, SOLE_FRAMES)):
             if frame.contacts[i]:
                 if not self._active[i]:
                     current = np.asarray(robot.get_T_world_frame(frame_name))  # type: ignore[attr-defined]
@@ -178,12 +241,34 @@ class FootContacts:
                     self._active[i] = True
                 task.T_world_frame = self.poses[i]  # type: ignore[attr-defined]
                 self._configure(task, frame_name, hard=self._hard)
+                lock.configure(f"lock_{frame_name}", "soft", 0.0)  # type: ignore[attr-defined]
+                self._last[i] = (frame.index, self.poses[i])  # type: ignore[assignment]
+                continue
+            if self._active[i]:
+                self._active[i] = False
+                self.poses[i] = None
+            # A swing foot is kept level (soft, yaw free): a pitched foot dips its heel or toe
+            # into the ground while the keypoints above it clear it.
+            current = np.array(robot.get_T_world_frame(frame_name))  # type: ignore[attr-defined]
+            current[:3, :3] = yaw_rotation(current[:3, :3])
+            task.T_world_frame = current  # type: ignore[attr-defined]
+            task.configure(frame_name, "soft", 0.0, self._weight)
+            w_lift = w_land = 0.0
+            last = self._last[i]
+            if last is not None:
+                w_lift = _smoothstep(1.0 - (frame.index - last[0] - 1) / fps_lock)
+            start = int(self._next_start[frame.index, i]) if frame.index < len(self._next_start) else -1
+            if start >= 0:
+                w_land = _smoothstep(1.0 - (start - frame.index - 1) / fps_lock)
+            if max(w_lift, w_land) <= 0.0:
+                lock.configure(f"lock_{frame_name}", "soft", 0.0)  # type: ignore[attr-defined]
+                continue
+            if w_lift >= w_land and last is not None:
+                xy = last[1][:2, 3]
             else:
-                if self._active[i]:
-                    self._active[i] = False
-                    self.poses[i] = None
-                task.T_world_frame = np.asarray(robot.get_T_world_frame(frame_name))  # type: ignore[attr-defined]
-                task.configure(frame_name, "soft", 0.0, 0.0)
+                xy = self._landing[frame.index, i]
+            lock.target_world = np.array([xy[0], xy[1], 0.0])  # type: ignore[attr-defined]
+            lock.configure(f"lock_{frame_name}", "soft", self._lock_weight * max(w_lift, w_land))  # type: ignore[attr-defined]
 
     def _configure(self, task: object, name: str, hard: bool) -> None:
         if hard:
@@ -222,38 +307,95 @@ class FootContacts:
         self._hard = True
 
 
-class SelfCollisionAndGround:
-    """Hard avoidance of the solver's collision pairs: limb capsules and bodies against the ground."""
+class CollisionConstraint:
+    """placo's hard avoidance constraint over the solver's collision pairs (limbs and ground).
+
+    Shared by ``SelfCollision`` and ``Ground``, which relax their own pairs independently: a frame
+    whose limbs cannot avoid each other still keeps every body above the ground, and vice versa.
+    """
+
+    def __init__(self, model: RobotModel) -> None:
+        self.margin = model.problem.margin_m
+        self.trigger = model.problem.trigger_distance_m
+        self.active = {"self": True, "ground": True}
+        self._pairs: dict[str, list[tuple[int, int]]] = {"self": [], "ground": []}
+        self._robot: object | None = None
+        self._attached = False
+
+    def attach(self, solver: object, robot: object) -> None:
+        """Create the constraint once (both components call this)."""
+        if self._attached:
+            return
+        from wbr.solve.collision_model import GROUND_NAME
+
+        cm = robot.collision_model  # type: ignore[attr-defined]
+        ground = cm.getGeometryId(GROUND_NAME)
+        for cp in cm.collisionPairs:
+            key = "ground" if ground in (cp.first, cp.second) else "self"
+            self._pairs[key].append((cp.first, cp.second))
+        c = solver.add_avoid_self_collisions_constraint()  # type: ignore[attr-defined]
+        c.configure("self_collisions", "hard", 1.0)
+        c.self_collisions_margin = self.margin
+        c.self_collisions_trigger = self.trigger
+        self._robot = robot
+        self._attached = True
+
+    def set_active(self, key: str, on: bool) -> bool:
+        """Switch one pair family on or off; returns whether anything changed."""
+        if self.active[key] == on:
+            return False
+        import pinocchio as pin
+
+        self.active[key] = on
+        cm = self._robot.collision_model  # type: ignore[union-attr]
+        cm.removeAllCollisionPairs()
+        for k, pairs in self._pairs.items():
+            if self.active[k]:
+                for a, b in pairs:
+                    cm.addCollisionPair(pin.CollisionPair(a, b))
+        return True
+
+
+class SelfCollision:
+    """No self-collision: capsule/hull pairs of the limbs keep the margin (hard)."""
 
     name = "self_collision"
 
-    def __init__(self, config: SolverConfig, model: RobotModel) -> None:
-        self._margin = model.problem.margin_m
-        self._trigger = model.problem.trigger_distance_m
-        self._constraint: object | None = None
-        self._hard = True
+    def __init__(self, shared: CollisionConstraint) -> None:
+        self._shared = shared
 
     def attach(self, solver: object, robot: object) -> None:
-        c = solver.add_avoid_self_collisions_constraint()  # type: ignore[attr-defined]
-        c.configure("self_collisions", "hard", 1.0)
-        c.self_collisions_margin = self._margin
-        c.self_collisions_trigger = self._trigger
-        self._constraint = c
+        self._shared.attach(solver, robot)
 
     def update(self, frame: FrameInput, robot: object) -> None:
         pass
 
     def relax(self) -> bool:
-        if not self._hard:
-            return False
-        self._hard = False
-        self._constraint.configure("self_collisions", "soft", 1e4)  # type: ignore[union-attr]
-        return True
+        return self._shared.set_active("self", False)
 
     def tighten(self) -> None:
-        if not self._hard:
-            self._hard = True
-            self._constraint.configure("self_collisions", "hard", 1.0)  # type: ignore[union-attr]
+        self._shared.set_active("self", True)
+
+
+class Ground:
+    """No body below the ground: limb and foot shapes against a half-space at z = 0 (hard)."""
+
+    name = "ground"
+
+    def __init__(self, shared: CollisionConstraint) -> None:
+        self._shared = shared
+
+    def attach(self, solver: object, robot: object) -> None:
+        self._shared.attach(solver, robot)
+
+    def update(self, frame: FrameInput, robot: object) -> None:
+        pass
+
+    def relax(self) -> bool:
+        return self._shared.set_active("ground", False)
+
+    def tighten(self) -> None:
+        self._shared.set_active("ground", True)
 
 
 class VelocityLimits:

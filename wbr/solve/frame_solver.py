@@ -5,8 +5,9 @@ fixed, every listed body above the ground, no self-collision, CoM (or ZMP) over 
 Soft: keypoint tracking, pelvis/torso orientation, posture.
 
 A frame that cannot meet every hard constraint is re-solved with the hard set relaxed in this
-order, one more at a time, and reported: self-collision/ground, balance, foot contacts, velocity
-limits. Joint limits are never relaxed. If even the fully relaxed problem fails, the previous configuration is
+order and reported: first each alone (the first that makes the frame feasible is the culprit),
+then cumulatively: self-collision, balance, foot contacts, ground, velocity limits. Joint limits
+are never relaxed. If even the fully relaxed problem fails, the previous configuration is
 kept for that frame and reported as ``"hold"``.
 """
 
@@ -29,7 +30,9 @@ from wbr.solve.components import (
     FrameInput,
     KeypointTracking,
     Posture,
-    SelfCollisionAndGround,
+    CollisionConstraint,
+    Ground,
+    SelfCollision,
     VelocityLimits,
 )
 from wbr.solve.config import SolverConfig
@@ -39,6 +42,9 @@ from wbr.skeleton import JOINT_INDEX
 from wbr.types import Contacts, Relaxation, RobotTrajectory, Targets
 
 log = logging.getLogger(__name__)
+
+#: Hard constraints in the order they are relaxed when a frame is infeasible (joint limits never are).
+RELAXATION_ORDER = ("self_collision", "com_polygon", "foot_contact", "ground", "velocity_limits")
 
 #: Share of a frame's velocity budget given to the main QP step; the rest is for the correction pass.
 _FIRST_PASS = 0.85
@@ -69,8 +75,15 @@ class FrameSolver:
         comps: list[Component] = [KeypointTracking(self.robot, weights), BodyOrientation(self.robot), Posture(self.robot), feet]
         comps.append(VelocityLimits(self.config.velocity_limits))
         balance = None
-        if self.config.self_collision or self.config.ground:
-            comps.append(SelfCollisionAndGround(self.config, self.robot))
+        shared = CollisionConstraint(self.robot)
+        if self.config.self_collision:
+            comps.append(SelfCollision(shared))
+        if self.config.ground:
+            comps.append(Ground(shared))
+        if not self.config.self_collision:
+            shared.set_active("self", False)
+        if not self.config.ground:
+            shared.set_active("ground", False)
         if self.config.balance != "off":
             balance = Balance(self.config, self.robot, feet)
             comps.append(balance)
@@ -110,6 +123,7 @@ class FrameSolver:
         n_frames = pos.shape[0]
         cts = contacts.as_array()
         solver, comps, feet, balance = self._build(targets.weights, targets.fps)
+        feet.plan(pos, cts)
         robot = self.placo_robot
         self._initial_state(pos[0])
         qs = np.empty((n_frames, self.robot.model.nq))  # type: ignore[attr-defined]
@@ -184,35 +198,56 @@ class FrameSolver:
         relaxations: list[Relaxation],
         report: bool = True,
     ) -> None:
+        """Solve; if infeasible, find which hard constraint to relax (alone first, then cumulatively)."""
         robot = self.placo_robot
+        if self._try(solver):
+            return
+        if not report:  # a correction pass never relaxes: keep the first pass's result
+            return
+        order = [c for name in RELAXATION_ORDER for c in comps if c.name == name]
+        for c in order:  # one culprit?
+            if not c.relax():
+                continue
+            for comp in comps:
+                comp.update(frame, robot)
+            ok = self._try(solver)
+            c.tighten()
+            for comp in comps:
+                comp.update(frame, robot)
+            if ok:
+                relaxations.append(Relaxation(frame.index, c.name))
+                return
         relaxed: list[Component] = []
-        order = [c for name in ("self_collision", "com_polygon", "foot_contact", "velocity_limits") for c in comps if c.name == name]
-        while True:
-            try:
-                solver.solve(True)  # type: ignore[attr-defined]
-                # The QP meets the limits to solver tolerance; a joint left 1e-16 beyond its limit
-                # makes the next hard QP infeasible, so clamp into the limits exactly.
-                q = np.asarray(robot.state.q)  # type: ignore[attr-defined]
-                q[7:] = np.clip(q[7:], self.robot.lower, self.robot.upper)
-                robot.state.q = q  # type: ignore[attr-defined]
-                robot.update_kinematics()  # type: ignore[attr-defined]
+        for c in order:  # several: relax in the stated order until feasible
+            if not c.relax():
+                continue
+            relaxed.append(c)
+            relaxations.append(Relaxation(frame.index, c.name))
+            for comp in comps:
+                comp.update(frame, robot)
+            if self._try(solver):
                 break
-            except RuntimeError as exc:
-                nxt = next((c for c in order if c not in relaxed and c.relax()), None)
-                if nxt is None and not report:
-                    break
-                if nxt is None:
-                    log.warning("frame %d: infeasible even relaxed (%s); holding the previous pose", frame.index, exc)
-                    if log.isEnabledFor(logging.DEBUG):
-                        solver.dump_status()  # type: ignore[attr-defined]
-                    relaxations.append(Relaxation(frame.index, "hold"))
-                    break
-                relaxed.append(nxt)
-                if report:
-                    relaxations.append(Relaxation(frame.index, nxt.name))
-                else:  # a correction pass never relaxes: keep the first pass's result
-                    break
-                for c in comps:
-                    c.update(frame, robot)
+        else:
+            log.warning("frame %d: infeasible even relaxed; holding the previous pose", frame.index)
+            if log.isEnabledFor(logging.DEBUG):
+                solver.dump_status()  # type: ignore[attr-defined]
+            relaxations.append(Relaxation(frame.index, "hold"))
         for c in relaxed:
             c.tighten()
+        for comp in comps:
+            comp.update(frame, robot)
+
+    def _try(self, solver: object) -> bool:
+        """One QP step; on success the state is updated (joints clamped into their limits)."""
+        robot = self.placo_robot
+        try:
+            solver.solve(True)  # type: ignore[attr-defined]
+        except RuntimeError:
+            return False
+        # The QP meets the limits to solver tolerance; a joint left 1e-16 beyond its limit makes
+        # the next hard QP infeasible, so clamp into the limits exactly.
+        q = np.asarray(robot.state.q)  # type: ignore[attr-defined]
+        q[7:] = np.clip(q[7:], self.robot.lower, self.robot.upper)
+        robot.state.q = q  # type: ignore[attr-defined]
+        robot.update_kinematics()  # type: ignore[attr-defined]
+        return True
