@@ -5,7 +5,8 @@ touch-down; on the robot that reads as a foot sliding on the ground (slip within
 band, measured by a central difference that spans the frame before touch-down). So, out of
 contact, each foot's ankle and toe targets are (1) pulled horizontally toward where the foot
 stands in the neighbouring contacts, fully at the contact edge and fading out over ``lock_s``,
-and (2) raised to at least ``clearance_m`` above standing height, ramped over ``ramp_s``.
+(2) raised to at least ``clearance_m`` above standing height, ramped over ``ramp_s``, and
+(3) in contact set to the robot's standing height (blended in and out with the same weights).
 """
 
 from __future__ import annotations
@@ -77,5 +78,9 @@ def plant_feet(
             # The toe keypoint sits a little above the sole's tip, which dips when the foot pitches.
             extra = toe_extra_m if j == foot[1] else 0.0
             floor = rest[j, 2] + (clearance_m + extra) * lift
-            pos[:, j, 2] = np.where(swing, np.maximum(pos[:, j, 2], floor), pos[:, j, 2])
+            # In contact the foot stands at its standing height; around contacts the target height
+            # blends toward it so the foot comes down gently instead of dropping at touch-down.
+            edge = np.maximum(w_prev, w_next)
+            z = pos[:, j, 2] * (1.0 - edge) + rest[j, 2] * edge
+            pos[:, j, 2] = np.where(swing, np.maximum(z, floor), rest[j, 2])
     return dataclasses.replace(targets, positions=pos)

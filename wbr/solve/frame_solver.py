@@ -139,15 +139,22 @@ class FrameSolver:
             for c in comps:
                 c.update(frame, robot)
             solver.dt = _FIRST_PASS / targets.fps  # type: ignore[attr-defined]
-            self._solve_with_relaxation(solver, comps, frame, relaxations)
+            relaxed = self._solve_with_relaxation(solver, comps, frame, relaxations)
             for _ in range(2):
                 if feet.residual_m(robot) <= 5e-4:
                     break
                 # One linearised step leaves a second-order residual on the hard contacts (~1 cm
                 # after 0.2 rad joint steps); up to two correction passes, each within half of
-                # the frame's remaining velocity budget, remove it.
+                # the frame's remaining velocity budget and with the same constraints relaxed,
+                # remove it.
                 solver.dt = 0.5 * (1.0 - _FIRST_PASS) / targets.fps  # type: ignore[attr-defined]
-                self._solve_with_relaxation(solver, comps, frame, relaxations, report=False)
+                if not self._try(solver):
+                    break
+            for c in relaxed:
+                c.tighten()
+            if relaxed:
+                for c in comps:
+                    c.update(frame, robot)
             q = np.asarray(robot.state.q).copy()  # type: ignore[attr-defined]
             qs[t] = q
             for k, name in enumerate(kp_frames):
@@ -196,27 +203,26 @@ class FrameSolver:
         comps: list[Component],
         frame: FrameInput,
         relaxations: list[Relaxation],
-        report: bool = True,
-    ) -> None:
-        """Solve; if infeasible, find which hard constraint to relax (alone first, then cumulatively)."""
+    ) -> list[Component]:
+        """Solve; if infeasible, find which hard constraint to relax (alone first, then cumulatively).
+
+        Returns the components left relaxed (the caller tightens them after the frame).
+        """
         robot = self.placo_robot
         if self._try(solver):
-            return
-        if not report:  # a correction pass never relaxes: keep the first pass's result
-            return
+            return []
         order = [c for name in RELAXATION_ORDER for c in comps if c.name == name]
         for c in order:  # one culprit?
             if not c.relax():
                 continue
             for comp in comps:
                 comp.update(frame, robot)
-            ok = self._try(solver)
+            if self._try(solver):
+                relaxations.append(Relaxation(frame.index, c.name))
+                return [c]
             c.tighten()
             for comp in comps:
                 comp.update(frame, robot)
-            if ok:
-                relaxations.append(Relaxation(frame.index, c.name))
-                return
         relaxed: list[Component] = []
         for c in order:  # several: relax in the stated order until feasible
             if not c.relax():
@@ -226,16 +232,12 @@ class FrameSolver:
             for comp in comps:
                 comp.update(frame, robot)
             if self._try(solver):
-                break
-        else:
-            log.warning("frame %d: infeasible even relaxed; holding the previous pose", frame.index)
-            if log.isEnabledFor(logging.DEBUG):
-                solver.dump_status()  # type: ignore[attr-defined]
-            relaxations.append(Relaxation(frame.index, "hold"))
-        for c in relaxed:
-            c.tighten()
-        for comp in comps:
-            comp.update(frame, robot)
+                return relaxed
+        log.warning("frame %d: infeasible even relaxed; holding the previous pose", frame.index)
+        if log.isEnabledFor(logging.DEBUG):
+            solver.dump_status()  # type: ignore[attr-defined]
+        relaxations.append(Relaxation(frame.index, "hold"))
+        return relaxed
 
     def _try(self, solver: object) -> bool:
         """One QP step; on success the state is updated (joints clamped into their limits)."""
