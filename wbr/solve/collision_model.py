@@ -64,6 +64,16 @@ def _capsule_geometry(cap: Capsule) -> tuple[object, object]:
     return coal.Capsule(cap.radius, max(length / 2.0, 1e-6)), pin.SE3(rot, 0.5 * (cap.a + cap.b))
 
 
+def _hull_geometry(points: NDArray[np.float64]) -> object:
+    """coal convex hull of (N, 3) points."""
+    import coal
+
+    vec = coal.StdVec_Vec3s()
+    for p in np.asarray(points, dtype=np.float64):
+        vec.append(p)
+    return coal.Convex.convexHull(vec, False, "Qt")
+
+
 @dataclass(frozen=True)
 class SolverCollisionInfo:
     """What was built: counts and the foot clearance (sole frame to lowest hull point, metres)."""
@@ -101,23 +111,24 @@ def build_solver_collision_model(robot: RobotModel, placo_robot: object, margin_
     rdata = robot.model.createData()  # type: ignore[attr-defined]
     src_gdata = pin.GeometryData(src)
     pin.updateGeometryPlacements(robot.model, rdata, src, src_gdata, robot.q_nominal)
-    src_index = {str(go.name): i for i, go in enumerate(src.geometryObjects)}
 
-    def hull_distance(name_a: str, name_b: str) -> float:
-        ia, ib = src_index[name_a], src_index[name_b]
-        res = coal.DistanceResult()
-        return float(
-            coal.distance(
-                src.geometryObjects[ia].geometry, coal.Transform3s(src_gdata.oMg[ia]),
-                src.geometryObjects[ib].geometry, coal.Transform3s(src_gdata.oMg[ib]),
-                coal.DistanceRequest(), res,
-            )
-        )
+    def hull_distance(members_a: tuple[int, ...], members_b: tuple[int, ...]) -> float:
+        best = np.inf
+        for ia in members_a:
+            for ib in members_b:
+                res = coal.DistanceResult()
+                d = coal.distance(
+                    src.geometryObjects[ia].geometry, coal.Transform3s(src_gdata.oMg[ia]),
+                    src.geometryObjects[ib].geometry, coal.Transform3s(src_gdata.oMg[ib]),
+                    coal.DistanceRequest(), res,
+                )
+                best = min(best, float(d))
+        return best
 
-    use_hull: set[str] = set()
+    use_hull: set[tuple[int, ...]] = set()
     for _ in range(3):  # capsules first; a pair whose capsules overlap at rest but hulls do not -> hulls
         kept, pruned, ground_ids, n_caps = _populate(robot, dst, pmodel, group_of, foot_joints, use_hull, margin_m)
-        switch = {n for pair in pruned if hull_distance(*pair) > margin_m + REST_SLACK_M for n in pair} - use_hull
+        switch = {m for pair in pruned if hull_distance(*pair) > margin_m + REST_SLACK_M for m in pair} - use_hull
         if not switch:
             break
         use_hull |= switch
@@ -151,13 +162,16 @@ def _populate(
     pmodel: object,
     group_of: dict[str, str],
     foot_joints: set[int],
-    use_hull: set[str],
+    use_hull: set[tuple[int, ...]],
     margin_m: float,
-) -> tuple[list[tuple[int, int]], list[tuple[str, str]], list[int], int]:
+) -> tuple[list[tuple[int, int]], list[tuple[tuple[int, ...], tuple[int, ...]]], list[int], int]:
     """Fill ``dst`` with the group links' shapes, a ground plane last, and the group pairs.
 
-    Returns the kept pairs, the pairs pruned because they are within ``margin_m + 1 cm`` in the
-    nominal pose (by geometry name), the geometries to pair with the ground, and the capsule count.
+    The hulls of one group carried by one joint (a hand: wrist, sensor, gripper links) become one
+    capsule containing them all, unless that body is in ``use_hull`` (then each hull is kept).
+    Feet always keep their hulls. Returns the kept pairs, the body pairs pruned because they are
+    within ``margin_m + REST_SLACK_M`` in the nominal pose (as tuples of source geometry indices),
+    the geometries to pair with the ground, and the capsule count.
     """
     import coal
     import pinocchio as pin
@@ -166,43 +180,66 @@ def _populate(
         dst.removeGeometryObject(name)  # type: ignore[attr-defined]
     dst.removeAllCollisionPairs()  # type: ignore[attr-defined]
     problem = robot.problem
-    ids: dict[str, list[int]] = {g: [] for g in problem.collision_groups}
+    src = robot.collision_model
+    bodies: dict[tuple[int, str], list[int]] = {}
+    for i, go in enumerate(src.geometryObjects):  # type: ignore[attr-defined]
+        link = robot.model.frames[go.parentFrame].name  # type: ignore[attr-defined]
+        if link in group_of:
+            bodies.setdefault((int(go.parentJoint), group_of[link]), []).append(i)
+    ids: dict[str, list[tuple[tuple[int, ...], list[int]]]] = {g: [] for g in problem.collision_groups}
     ground_ids: list[int] = []
     n_caps = 0
-    for go in robot.collision_model.geometryObjects:  # type: ignore[attr-defined]
-        link = robot.model.frames[go.parentFrame].name  # type: ignore[attr-defined]
-        if link not in group_of:
-            continue
-        if go.parentJoint in foot_joints or str(go.name) in use_hull:  # feet keep hulls: flat soles
-            geom, placement = go.geometry, go.placement
+    for (joint, group), members in bodies.items():
+        key = tuple(members)
+        gids = []
+        first = src.geometryObjects[members[0]]  # type: ignore[attr-defined]
+        link = robot.model.frames[first.parentFrame].name  # type: ignore[attr-defined]
+        if len(members) == 1 and (joint in foot_joints or key in use_hull):
+            geom, placement = first.geometry, first.placement
         else:
-            pts = geometry_points(go.geometry)
-            pts_joint = pts @ np.asarray(go.placement.rotation).T + np.asarray(go.placement.translation)
-            geom, placement = _capsule_geometry(fit_capsule(pts_joint))
-            n_caps += 1
-        gid = dst.addGeometryObject(pin.GeometryObject(go.name, int(go.parentJoint), pmodel.getFrameId(link), placement, geom))  # type: ignore[attr-defined]
-        ids[group_of[link]].append(gid)
-        if group_of[link] not in ("torso", "head", "pelvis"):
-            ground_ids.append(gid)
-    pairs: set[tuple[int, int]] = set()
-    objs = dst.geometryObjects  # type: ignore[attr-defined]
+            pts = []
+            for i in members:
+                go = src.geometryObjects[i]  # type: ignore[attr-defined]
+                p = geometry_points(go.geometry)
+                pts.append(p @ np.asarray(go.placement.rotation).T + np.asarray(go.placement.translation))
+            allpts = np.concatenate(pts)
+            if joint in foot_joints or key in use_hull:  # one hull around the body's hulls
+                geom, placement = _hull_geometry(allpts), pin.SE3.Identity()
+            else:
+                geom, placement = _capsule_geometry(fit_capsule(allpts))
+                n_caps += 1
+        gids.append(dst.addGeometryObject(pin.GeometryObject(f"{first.name}_body", joint, pmodel.getFrameId(link), placement, geom)))  # type: ignore[attr-defined]
+        ids[group].append((key, gids))
+        if group not in ("torso", "head", "pelvis"):
+            ground_ids.extend(gids)
+    body_pairs: set[tuple[tuple[int, ...], tuple[int, ...]]] = set()
+    gid_of: dict[tuple[int, ...], list[int]] = {}
+    joint_of: dict[tuple[int, ...], int] = {}
+    for g, entries in ids.items():
+        for key, gids in entries:
+            gid_of[key] = gids
+            joint_of[key] = int(src.geometryObjects[key[0]].parentJoint)  # type: ignore[attr-defined]
     for g1, g2 in problem.collision_pairs:
-        for a in ids[g1]:
-            for b in ids[g2]:
-                if a != b and objs[a].parentJoint != objs[b].parentJoint:
-                    pairs.add((min(a, b), max(a, b)))
-    for a, b in sorted(pairs):
-        dst.addCollisionPair(pin.CollisionPair(a, b))  # type: ignore[attr-defined]
+        for ka, _ in ids[g1]:
+            for kb, _ in ids[g2]:
+                if ka != kb and joint_of[ka] != joint_of[kb]:
+                    body_pairs.add((min(ka, kb), max(ka, kb)))
     data = pmodel.createData()  # type: ignore[attr-defined]
+    kept: list[tuple[int, int]] = []
+    pruned: list[tuple[tuple[int, ...], tuple[int, ...]]] = []
+    geom_pairs = {(a, b): [(min(x, y), max(x, y)) for x in gid_of[a] for y in gid_of[b]] for a, b in body_pairs}
+    for pairs in geom_pairs.values():
+        for x, y in pairs:
+            dst.addCollisionPair(pin.CollisionPair(x, y))  # type: ignore[attr-defined]
     gdata = pin.GeometryData(dst)
     pin.updateGeometryPlacements(pmodel, data, dst, gdata, robot.q_nominal)
     pin.computeDistances(dst, gdata)
-    kept, pruned = [], []
-    for cp, res in zip(list(dst.collisionPairs), gdata.distanceResults):  # type: ignore[attr-defined]
-        if res.min_distance > margin_m + REST_SLACK_M:
-            kept.append((cp.first, cp.second))
+    dist = {(cp.first, cp.second): res.min_distance for cp, res in zip(dst.collisionPairs, gdata.distanceResults)}  # type: ignore[attr-defined]
+    for body_pair, pairs in geom_pairs.items():
+        if min(dist[p] for p in pairs) > margin_m + REST_SLACK_M:
+            kept.extend(pairs)
         else:
-            pruned.append((str(objs[cp.first].name), str(objs[cp.second].name)))
+            pruned.append(body_pair)
     dst.removeAllCollisionPairs()  # type: ignore[attr-defined]
     for a, b in kept:
         dst.addCollisionPair(pin.CollisionPair(a, b))  # type: ignore[attr-defined]
