@@ -320,6 +320,8 @@ class CollisionConstraint:
         self.active = {"self": True, "ground": True}
         self._pairs: dict[str, list[tuple[int, int]]] = {"self": [], "ground": []}
         self._robot: object | None = None
+        self._constraint: object | None = None
+        self._hard = True
         self._attached = False
 
     def attach(self, solver: object, robot: object) -> None:
@@ -337,8 +339,20 @@ class CollisionConstraint:
         c.configure("self_collisions", "hard", 1.0)
         c.self_collisions_margin = self.margin
         c.self_collisions_trigger = self.trigger
+        self._constraint = c
         self._robot = robot
         self._attached = True
+
+    def set_hard(self, hard: bool) -> bool:
+        """Hard, or soft with a large weight; returns whether anything changed."""
+        if self._hard == hard:
+            return False
+        self._hard = hard
+        if hard:
+            self._constraint.configure("self_collisions", "hard", 1.0)  # type: ignore[union-attr]
+        else:
+            self._constraint.configure("self_collisions", "soft", 1e4)  # type: ignore[union-attr]
+        return True
 
     def set_active(self, key: str, on: bool) -> bool:
         """Switch one pair family on or off; returns whether anything changed."""
@@ -357,7 +371,12 @@ class CollisionConstraint:
 
 
 class SelfCollision:
-    """No self-collision: capsule/hull pairs of the limbs keep the margin (hard)."""
+    """No self-collision: capsule/hull pairs of the limbs keep the margin (hard).
+
+    Relaxed, the constraint becomes soft with a large weight rather than dropped: a pose that
+    already penetrates (the hard QP is then infeasible) is pushed back out over the next frames
+    instead of sinking deeper, and the ground pairs stay in it.
+    """
 
     name = "self_collision"
 
@@ -371,10 +390,10 @@ class SelfCollision:
         pass
 
     def relax(self) -> bool:
-        return self._shared.set_active("self", False)
+        return self._shared.set_hard(False)
 
     def tighten(self) -> None:
-        self._shared.set_active("self", True)
+        self._shared.set_hard(True)
 
 
 class Ground:
