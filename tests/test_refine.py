@@ -106,7 +106,7 @@ def test_casadi_fk_matches_pinocchio(name: str) -> None:
     kin = evaluate(robot, pts, qs)
     rot = base_rotations(qs)
     for t in range(len(qs)):
-        points, foot_pos, foot_rot = (np.array(a) for a in fk.function(qs[t, 0:3], rot[t], qs[t, 7:]))
+        points, foot_pos, foot_rot = (np.array(a) for a in fk.function(qs[t, 0:3], rot[t], qs[t, 7:])[:3])
         np.testing.assert_allclose(points.T, kin.points[t], atol=1e-10)
         np.testing.assert_allclose(foot_pos.T, kin.foot_pos[t], atol=1e-10)
         np.testing.assert_allclose(foot_rot[:, :3], kin.foot_rot[t, 0], atol=1e-10)
@@ -123,13 +123,23 @@ def test_sqp_keeps_hard_constraints_and_halves_jerk(name: str) -> None:
     assert _jerk(out) < 0.5 * _jerk(traj)
     assert _tracking_mm(out, targets) <= 1.1 * _tracking_mm(traj, targets)
     assert out.wall_time_s >= traj.wall_time_s
+    # The same problem's own slacks: balance (CoM over the support, as in the per-frame solution) too.
+    cfg = RefineConfig()
+    pts = refine_points(robot)
+    data = clip_data(robot, pts, trajectory_configurations(robot, traj), targets.positions, targets.weights,
+                     contacts.as_array(), traj.fps, cfg)
+    q_out = trajectory_configurations(robot, out)
+    problem = window_problem(robot, pts, data, q_out, 0, out.num_frames, 0, cfg)
+    worst = slacks(problem, q_out, evaluate(robot, pts, q_out)).max_violation()
+    assert np.isfinite(problem.poly_b).any()
+    assert all(v < 1e-5 for v in worst.values()), worst
 
 
 def test_sqp_and_nlp_agree_on_a_small_clip(g1: RobotModel) -> None:
     """Same optimum: costs within 1 %, the same inequality constraints active."""
     traj, targets, contacts = synthetic_clip(g1, seconds=0.6, fps=30.0, noise_rad=0.03, seed=3)
     cfg = RefineConfig(tolerance=1e-8, step_tolerance=1e-7, feasibility_tolerance=1e-9, max_iterations=40, osqp_eps=1e-6)
-    pts = refine_points(g1)
+    pts = refine_points(g1, self_collision=False)  # the nlp has no self-collision rows
     data = clip_data(g1, pts, trajectory_configurations(g1, traj), targets.positions, targets.weights,
                      contacts.as_array(), traj.fps, cfg)
     problem = window_problem(g1, pts, data, data.q_ref, 0, traj.num_frames, 0, cfg)
@@ -141,7 +151,7 @@ def test_sqp_and_nlp_agree_on_a_small_clip(g1: RobotModel) -> None:
     assert abs(sqp.cost - nlp.cost) <= 0.01 * abs(nlp.cost)
     sl_sqp = slacks(problem, sqp.qs, evaluate(g1, pts, sqp.qs))
     sl_nlp = slacks(problem, nlp.qs, evaluate(g1, pts, nlp.qs))
-    scales = {"lower": 1.0, "upper": 1.0, "velocity": 1.0, "acceleration": 20.0, "ground": 0.1}
+    scales = {"lower": 1.0, "upper": 1.0, "velocity": 1.0, "acceleration": 20.0, "ground": 0.1, "balance": 0.1}
     active_count = 0
     for field_name, scale in scales.items():
         a = np.asarray(getattr(sl_sqp, field_name))
@@ -227,3 +237,15 @@ def test_contact_references_split_at_released_frames_and_flatten(talos: RobotMod
     np.testing.assert_allclose(rot[:3, 0], np.tile(Rotation.from_euler("z", 0.3).as_matrix(), (3, 1, 1)), atol=1e-12)
     np.testing.assert_allclose(pos[4:, 0], np.tile(foot_pos[4, 0], (2, 1)), atol=1e-12)
     assert np.all(pos[3] == 0.0)
+
+
+def test_casadi_centre_of_mass_matches_pinocchio(talos: RobotModel) -> None:
+    pts = refine_points(talos)
+    fk = build_casadi_fk(talos, pts)
+    qs = _random_configurations(talos, 4, seed=7)
+    kin = evaluate(talos, pts, qs)
+    assert kin.com is not None
+    rot = base_rotations(qs)
+    for t in range(len(qs)):
+        com = np.array(fk.function(qs[t, 0:3], rot[t], qs[t, 7:])[3]).ravel()
+        np.testing.assert_allclose(com, kin.com[t], atol=1e-10)

@@ -20,12 +20,12 @@ _AXES = {"X": np.array([1.0, 0.0, 0.0]), "Y": np.array([0.0, 1.0, 0.0]), "Z": np
 
 @dataclass(frozen=True)
 class CasadiFK:
-    """A casadi Function ``fk(p, R, θ) -> (points, foot_pos, foot_rot)``.
+    """A casadi Function ``fk(p, R, θ) -> (points, foot_pos, foot_rot, com)``.
 
     Inputs: base position p (3,), base rotation R (3, 3), joint angles θ (n,) (model order).
     Outputs: points (3, P) world positions of the refinement points (keypoints, then sole
     corners); foot_pos (3, 2) foot frame origins; foot_rot (3, 6) the two foot rotations side by
-    side (left, right).
+    side (left, right); com (3, 1) the centre of mass (m).
 
     Attributes:
         function: the casadi ``Function``.
@@ -93,11 +93,17 @@ def build_casadi_fk(robot: RobotModel, pts: RefinePoints) -> CasadiFK:
         r_f, p_f = cache[int(fid)]
         cols.append(p_f + ca.mtimes(r_f, ca.DM(off)))
     feet = [cache.get(int(f)) or frame(int(f)) for f in pts.foot_frame_ids]
+    mass = sum(float(model.inertias[j].mass) for j in range(1, model.njoints))  # type: ignore[attr-defined]
+    com = sum(
+        float(model.inertias[j].mass)  # type: ignore[attr-defined]
+        * (placements[j][1] + ca.mtimes(placements[j][0], ca.DM(model.inertias[j].lever)))  # type: ignore[attr-defined]
+        for j in range(1, model.njoints)  # type: ignore[attr-defined]
+    ) / mass
     fn = ca.Function(
         "fk",
         [p, rot, theta],
-        [ca.horzcat(*cols), ca.horzcat(feet[0][1], feet[1][1]), ca.horzcat(feet[0][0], feet[1][0])],
+        [ca.horzcat(*cols), ca.horzcat(feet[0][1], feet[1][1]), ca.horzcat(feet[0][0], feet[1][0]), com],
         ["p", "R", "theta"],
-        ["points", "foot_pos", "foot_rot"],
+        ["points", "foot_pos", "foot_rot", "com"],
     )
     return CasadiFK(fn, len(cols), n)

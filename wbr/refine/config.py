@@ -39,6 +39,13 @@ class RefineConfig:
             ground within one trust-region step.
         flat_contacts: a foot in contact is held at its pose at the start of the contact run with
             roll and pitch removed and the sole centre on z = 0 (otherwise: exactly that pose).
+        balance: while a foot is in contact, keep the centre of mass's ground projection inside
+            the support polygon wherever the per-frame solution had it there, and no further out
+            where it did not (linearised, hard); the per-frame solver's balance mode decides.
+        self_collision: keep the capsules of the problem file's collision group pairs (fitted
+            around the collision hulls) at least ``margin_m`` apart, or no closer than in the
+            per-frame solution where that was closer (linearised, hard; sqp only: the nlp
+            method leaves it out, its segment distances are not smooth).
         trust_radius: initial trust-region half-width on each increment (rad or m).
         max_trust_radius: upper bound of the trust-region half-width (rad or m).
         max_iterations: SQP iterations per window.
@@ -66,6 +73,8 @@ class RefineConfig:
     ground_margin_m: float = 0.0
     ground_check_height_m: float = 0.15
     flat_contacts: bool = True
+    balance: bool = True
+    self_collision: bool = True
     trust_radius: float = 0.3
     max_trust_radius: float = 1.0
     max_iterations: int = 8

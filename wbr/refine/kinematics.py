@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
+from wbr.refine.collision import TRIGGER_M, CapsuleSet, build_capsules, capsule_distances
 from wbr.robot.model import RobotModel
 from wbr.skeleton import CANONICAL_JOINTS
 
@@ -33,6 +34,8 @@ class RefinePoints:
         sole_centres: (2, 3) sole centre of each foot in its frame (m).
         num_keypoints: K.
         nv: velocity dimension of the model (6 + n).
+        capsules: the self-collision capsules, or None (no self-collision constraint).
+        capsule_masks: (C, nv) support masks of the capsules' joints.
     """
 
     frame_ids: NDArray[np.int64]
@@ -43,6 +46,8 @@ class RefinePoints:
     sole_centres: NDArray[np.float64]
     num_keypoints: int
     nv: int
+    capsules: CapsuleSet | None = None
+    capsule_masks: NDArray[np.bool_] | None = None
 
     @property
     def num_points(self) -> int:
@@ -58,15 +63,25 @@ class Kinematics:
         points: (T, P, 3) world positions of the refinement points (m).
         foot_pos: (T, 2, 3) world position of each foot frame origin (m).
         foot_rot: (T, 2, 3, 3) world orientation of each foot frame.
+        com: (T, 3) centre of mass (m), or None when not computed.
         point_jac: (T, P, 3, nv) d points / d dx, or None.
         foot_jac: (T, 2, 6, nv) d (foot position, foot world rotation vector) / d dx, or None.
+        com_jac: (T, 3, nv) d com / d dx, or None.
+        coll_dist: (T, M) surface distance of each capsule pair (m), or None.
+        coll_near: (N, 2) (frame, pair) of the pairs closer than ``TRIGGER_M``, with Jacobians.
+        coll_jac: (N, nv) d distance / d dx of those pairs.
     """
 
     points: NDArray[np.float64]
     foot_pos: NDArray[np.float64]
     foot_rot: NDArray[np.float64]
+    com: NDArray[np.float64] | None = None
     point_jac: NDArray[np.float64] | None = None
     foot_jac: NDArray[np.float64] | None = None
+    com_jac: NDArray[np.float64] | None = None
+    coll_dist: NDArray[np.float64] | None = None
+    coll_near: NDArray[np.int64] | None = None
+    coll_jac: NDArray[np.float64] | None = None
 
 
 def sole_plane_z(robot: RobotModel, foot: int) -> float:
@@ -112,8 +127,8 @@ def _support_mask(model: object, frame_id: int) -> NDArray[np.bool_]:
     return mask
 
 
-def refine_points(robot: RobotModel) -> RefinePoints:
-    """The keypoints (canonical order) and sole corners of ``robot``."""
+def refine_points(robot: RobotModel, self_collision: bool = True) -> RefinePoints:
+    """The keypoints (canonical order) and sole corners of ``robot`` (and its capsules)."""
     model = robot.model
     kps = [robot.problem.keypoint(name) for name in CANONICAL_JOINTS]
     frames = [int(model.getFrameId(k.frame)) for k in kps]  # type: ignore[attr-defined]
@@ -123,6 +138,15 @@ def refine_points(robot: RobotModel) -> RefinePoints:
     for i in range(2):
         frames += [foot_ids[i]] * 4
         offsets += list(corners[i])
+    caps = build_capsules(robot) if self_collision else None
+    cap_masks = None
+    if caps is not None:
+        cap_masks = np.zeros((len(caps.joint_ids), int(model.nv)), dtype=bool)  # type: ignore[attr-defined]
+        for c, joint in enumerate(caps.joint_ids):
+            for j in model.supports[int(joint)]:  # type: ignore[attr-defined]
+                jm = model.joints[j]  # type: ignore[attr-defined]
+                if jm.nv > 0:
+                    cap_masks[c, jm.idx_v : jm.idx_v + jm.nv] = True
     return RefinePoints(
         frame_ids=np.array(frames, dtype=np.int64),
         offsets=np.array(offsets),
@@ -132,6 +156,8 @@ def refine_points(robot: RobotModel) -> RefinePoints:
         sole_centres=np.array([np.asarray(f.sole_offset, dtype=np.float64) for f in robot.problem.feet]),
         num_keypoints=len(kps),
         nv=int(model.nv),  # type: ignore[attr-defined]
+        capsules=caps,
+        capsule_masks=cap_masks,
     )
 
 
@@ -177,13 +203,26 @@ def evaluate(
     f_rot = np.empty((t_count, len(frames), 3, 3))
     f_pos = np.empty((t_count, len(frames), 3))
     jw = np.empty((t_count, 6, pts.nv)) if jacobians else None
+    jc = np.empty((t_count, 3, pts.nv)) if jacobians else None
+    com = np.empty((t_count, 3))
+    caps = pts.capsules
+    cj = [] if caps is None else [int(j) for j in caps.joint_ids]
+    j_rot = np.empty((t_count, len(cj), 3, 3))
+    j_pos = np.empty((t_count, len(cj), 3))
     for t in range(t_count):
         if jacobians:
             pin.computeJointJacobians(model, data, qs[t])
             pin.updateFramePlacements(model, data)
             jw[t] = data.J  # type: ignore[index]
+            jc[t] = pin.jacobianCenterOfMass(model, data, True)  # type: ignore[index]
         else:
             pin.framesForwardKinematics(model, data, qs[t])
+            pin.centerOfMass(model, data, qs[t], False)
+        com[t] = data.com[0]
+        for c, j in enumerate(cj):
+            m = data.oMi[j]
+            j_rot[t, c] = m.rotation
+            j_pos[t, c] = m.translation
         for i, f in enumerate(frames):
             m = data.oMf[int(f)]
             f_rot[t, i] = m.rotation
@@ -193,9 +232,10 @@ def evaluate(
     points = f_pos[:, pidx] + np.einsum("tpij,pj->tpi", f_rot[:, pidx], pts.offsets)
     foot_pos = f_pos[:, fidx]
     foot_rot = f_rot[:, fidx]
+    coll = capsule_distances(caps, j_rot, j_pos) if caps is not None else None
     if not jacobians:
-        return Kinematics(points, foot_pos, foot_rot)
-    assert jw is not None
+        return Kinematics(points, foot_pos, foot_rot, com, coll_dist=None if coll is None else coll[0])
+    assert jw is not None and jc is not None
     lin, ang = jw[:, :3], jw[:, 3:]
     base = qs[:, None, 0:3]
 
@@ -213,4 +253,30 @@ def evaluate(
     foot_jac[:, :, 3:] = ang[:, None] * pts.foot_masks[None, :, None, :]
     foot_jac[:, :, 3:, 0:3] = 0.0
     foot_jac[:, :, 3:, 3:6] = np.eye(3)
-    return Kinematics(points, foot_pos, foot_rot, point_jac, foot_jac)
+    # pinocchio's base columns are the local free-flyer velocity; ours are world increments.
+    jc[..., 0:3] = np.eye(3)
+    jc[..., 3:6] = -_skew(com - qs[:, 0:3])
+    near = jac_near = None
+    if coll is not None and caps is not None and pts.capsule_masks is not None:
+        dist, w1, w2 = coll
+        tn, mn = np.nonzero(dist < TRIGGER_M)
+        near = np.stack([tn, mn], axis=1)
+        i, k = caps.pairs[mn, 0], caps.pairs[mn, 1]
+        normal = w1[tn, mn] - w2[tn, mn]
+        normal /= np.maximum(np.linalg.norm(normal, axis=-1, keepdims=True), 1e-12)
+
+        def witness_jacobian(x: NDArray[np.float64], masks: NDArray[np.bool_]) -> NDArray[np.float64]:
+            # (N, 3, nv) velocity of world point x on a body with support mask ``masks``.
+            cross = np.cross(ang[tn].transpose(0, 2, 1), x[:, None, :])  # (N, nv, 3)
+            jac = (lin[tn] + cross.transpose(0, 2, 1)) * masks[:, None, :]
+            jac[..., 0:3] = np.eye(3)
+            jac[..., 3:6] = -_skew(x - qs[tn, 0:3])
+            return jac
+
+        j1 = witness_jacobian(w1[tn, mn], pts.capsule_masks[i])
+        j2 = witness_jacobian(w2[tn, mn], pts.capsule_masks[k])
+        jac_near = np.einsum("ni,niv->nv", normal, j1 - j2)
+    return Kinematics(
+        points, foot_pos, foot_rot, com, point_jac, foot_jac, jc,
+        coll_dist=None if coll is None else coll[0], coll_near=near, coll_jac=jac_near,
+    )

@@ -58,7 +58,7 @@ def solve_window_nlp(
     rot = ca.mtimes(_cayley(ca, x[3:6]), r_init)
     p = p_init + x[0:3]
     theta = th_init + x[6:]
-    points, foot_pos, foot_rot = fk.function(p, rot, theta)
+    points, foot_pos, foot_rot, com = fk.function(p, rot, theta)
     residual = [foot_pos[:, 0] - p_des[:, 0], foot_pos[:, 1] - p_des[:, 1]]
     for i, r_des in enumerate((r_des_l, r_des_r)):
         m = ca.mtimes(r_des.T, foot_rot[:, 3 * i : 3 * i + 3])
@@ -69,7 +69,7 @@ def solve_window_nlp(
         "frame",
         [x, p_init, ca.reshape(r_init, 9, 1), th_init, ca.reshape(p_des, 6, 1), ca.reshape(r_des_l, 9, 1),
          ca.reshape(r_des_r, 9, 1)],
-        [ca.reshape(points, 3 * fk.num_points, 1), ca.vertcat(*residual), g],
+        [ca.reshape(points, 3 * fk.num_points, 1), ca.vertcat(*residual), g, com[0:2]],
     )
     mapped = frame_fn.map(t_count)
 
@@ -77,7 +77,7 @@ def solve_window_nlp(
         return np.stack([m.T.ravel() for m in a], axis=1)  # (9, T) column-major vec of each 3x3
 
     xs = ca.MX.sym("X", nv, t_count)
-    pts_all, res_all, g_all = mapped(
+    pts_all, res_all, g_all, com_all = mapped(
         xs, q0[:, 0:3].T, col_major(r0), q0[:, 7:].T, problem.foot_pos_des.reshape(t_count, 6).T,
         col_major(problem.foot_rot_des[:, 0]), col_major(problem.foot_rot_des[:, 1]),
     )
@@ -132,6 +132,13 @@ def solve_window_nlp(
         cons.append(ca.vec(z)[lin])
         lbg.append(np.full(len(lin), problem.ground_margin_m))
         ubg.append(np.full(len(lin), np.inf))
+
+    tb, eb = np.nonzero(np.isfinite(problem.poly_b) & free[:, None])
+    if len(tb):
+        a = problem.poly_a[tb, eb]
+        cons.append(a[:, 0] * com_all[0, tb.tolist()].T + a[:, 1] * com_all[1, tb.tolist()].T)
+        lbg.append(np.full(len(tb), -np.inf))
+        ubg.append(problem.poly_b[tb, eb])
 
     lbx = np.full((nv, t_count), -np.inf)
     ubx = np.full((nv, t_count), np.inf)

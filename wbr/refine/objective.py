@@ -40,6 +40,9 @@ class Slacks:
         acceleration: (T-2, n) a_max − |Δ²θ|·fps² at the middle frame (rad/s²).
         ground: (T, P) height above the ground margin of each constrained point (m); +inf where
             the point is not constrained (rigidly on a foot in contact).
+        balance: (T, E) b − a·c of each support-polygon edge (m): the CoM's ground projection's
+            distance inside each edge (loosened to the per-frame solution); +inf where unused.
+        self_collision: (T, M) capsule-pair distance above its allowed minimum (m).
         contact_pos: (T, 2) contact position error (m), 0 where not in contact.
         contact_rot: (T, 2) contact orientation error (rad), 0 where not in contact.
         free: (T,) frames that are not fixed history.
@@ -51,6 +54,8 @@ class Slacks:
     velocity: NDArray[np.float64]
     acceleration: NDArray[np.float64]
     ground: NDArray[np.float64]
+    balance: NDArray[np.float64]
+    self_collision: NDArray[np.float64]
     contact_pos: NDArray[np.float64]
     contact_rot: NDArray[np.float64]
     free: NDArray[np.bool_]
@@ -66,6 +71,8 @@ class Slacks:
             + neg(self.velocity) / self.fps
             + neg(self.acceleration) / self.fps**2
             + neg(np.where(np.isfinite(self.ground), self.ground, 0.0)[f])
+            + neg(np.where(np.isfinite(self.balance), self.balance, 0.0)[f])
+            + neg(self.self_collision[f])
             + float(np.sum(self.contact_pos) + np.sum(self.contact_rot))
         )
 
@@ -78,6 +85,8 @@ class Slacks:
             "velocity_rad_s": worst(self.velocity),
             "acceleration_rad_s2": worst(self.acceleration),
             "ground_m": worst(np.where(np.isfinite(self.ground), self.ground, 0.0)[f]),
+            "balance_m": worst(np.where(np.isfinite(self.balance), self.balance, 0.0)[f]),
+            "self_collision_m": worst(self.self_collision[f]),
             "contact_pos_m": float(np.max(self.contact_pos, initial=0.0)),
             "contact_rot_rad": float(np.max(self.contact_rot, initial=0.0)),
         }
@@ -116,12 +125,22 @@ def slacks(problem: WindowProblem, qs: NDArray[np.float64], kin: Kinematics) -> 
         cols = problem.point_foot == i
         ground[:, cols] = np.where(problem.contact[:, i : i + 1], np.inf, ground[:, cols])
     dp, dr = foot_residuals(problem, kin)
+    if kin.com is None:
+        balance = np.full(problem.poly_b.shape, np.inf)
+    else:
+        balance = problem.poly_b - np.einsum("tei,ti->te", problem.poly_a, kin.com[:, :2])
+    if kin.coll_dist is None or problem.coll_min.shape[1] == 0:
+        self_coll = np.zeros((problem.num_frames, 0))
+    else:
+        self_coll = kin.coll_dist - problem.coll_min
     return Slacks(
         lower=theta - problem.lower,
         upper=problem.upper - theta,
         velocity=vel[pair],
         acceleration=acc[triple],
         ground=ground,
+        balance=balance,
+        self_collision=self_coll,
         contact_pos=np.linalg.norm(dp, axis=-1),
         contact_rot=np.linalg.norm(dr, axis=-1),
         free=free,

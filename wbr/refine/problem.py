@@ -45,6 +45,11 @@ class WindowProblem:
         foot_pos_des: (T, 2, 3) contact pose position of each foot frame (m), where ``contact``.
         foot_rot_des: (T, 2, 3, 3) contact pose orientation of each foot frame, where ``contact``.
         point_foot: (P,) foot (0 left, 1 right) a point is rigidly attached to, or -1.
+        poly_a: (T, E, 2) outward normals of the support polygon's edges (zero rows: unused).
+        poly_b: (T, E) edge offsets: the CoM's ground projection c must keep ``a·c ≤ b`` (m);
+            +inf where unused (no foot in contact, or balance off).
+        coll_min: (T, M) least surface distance allowed to each capsule pair (m): the margin, or
+            the per-frame solution's distance where that is smaller (never closer than it was).
         lower: (n,) joint lower limits, margin included (rad).
         upper: (n,) joint upper limits, margin included (rad).
         vel_max: (n,) velocity limits, margin included (rad/s).
@@ -65,6 +70,9 @@ class WindowProblem:
     foot_pos_des: NDArray[np.float64]
     foot_rot_des: NDArray[np.float64]
     point_foot: NDArray[np.int64]
+    poly_a: NDArray[np.float64]
+    poly_b: NDArray[np.float64]
+    coll_min: NDArray[np.float64]
     lower: NDArray[np.float64]
     upper: NDArray[np.float64]
     vel_max: NDArray[np.float64]
@@ -301,6 +309,70 @@ def contact_references(
     return pos, rot
 
 
+def _hull_ccw(points: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Counter-clockwise convex hull (monotone chain) of (N, 2) points."""
+    pts = sorted(set(map(tuple, np.round(points, 12))))
+    if len(pts) <= 2:
+        return np.array(pts)
+
+    def half(seq: list[tuple[float, float]]) -> list[tuple[float, float]]:
+        out: list[tuple[float, float]] = []
+        for p in seq:
+            while len(out) >= 2 and (
+                (out[-1][0] - out[-2][0]) * (p[1] - out[-2][1]) - (out[-1][1] - out[-2][1]) * (p[0] - out[-2][0])
+            ) <= 0:
+                out.pop()
+            out.append(p)
+        return out
+
+    lower, upper = half(pts), half(pts[::-1])
+    return np.array(lower[:-1] + upper[:-1])
+
+
+#: Largest number of support-polygon edges (two rectangles).
+MAX_EDGES = 8
+
+
+def support_halfplanes(
+    pts: RefinePoints,
+    foot_pos_des: NDArray[np.float64],
+    foot_rot_des: NDArray[np.float64],
+    contact: NDArray[np.bool_],
+    com_ref: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Half-planes of the support polygon of each frame, loosened to the per-frame solution's CoM.
+
+    The polygon is the convex hull of the sole rectangles of the feet in contact, at their contact
+    poses. Each edge's offset is raised to where the per-frame solution's CoM ``com_ref`` is, if
+    that is outside: the refinement keeps the CoM over the support wherever the per-frame
+    solution had it there, and never moves it further out than the per-frame solution did.
+
+    Returns:
+        poly_a (T, MAX_EDGES, 2) outward unit normals, poly_b (T, MAX_EDGES) offsets (m; +inf unused).
+    """
+    t_count = contact.shape[0]
+    k = pts.num_keypoints
+    corners = [pts.offsets[k : k + 4], pts.offsets[k + 4 : k + 8]]
+    poly_a = np.zeros((t_count, MAX_EDGES, 2))
+    poly_b = np.full((t_count, MAX_EDGES), np.inf)
+    for t in range(t_count):
+        feet = [i for i in range(2) if contact[t, i]]
+        if not feet:
+            continue
+        world = np.concatenate([foot_pos_des[t, i] + corners[i] @ foot_rot_des[t, i].T for i in feet])[:, :2]
+        hull = _hull_ccw(world)
+        if len(hull) < 3:
+            continue
+        edges = np.roll(hull, -1, axis=0) - hull
+        normals = np.stack([edges[:, 1], -edges[:, 0]], axis=1)
+        normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+        offsets = np.einsum("ei,ei->e", normals, hull)
+        e = len(hull)
+        poly_a[t, :e] = normals
+        poly_b[t, :e] = np.maximum(offsets, normals @ com_ref[t, :2])
+    return poly_a, poly_b
+
+
 def _log3(r: NDArray[np.float64]) -> NDArray[np.float64]:
     """(..., 3) rotation vectors of (..., 3, 3) rotation matrices."""
     shape = r.shape[:-2]
@@ -469,6 +541,26 @@ def build_qp(
         c_idx = (tg[:, None] * nv + np.arange(nv)).ravel()
         g_rows.append(sp.coo_matrix((-jz.ravel(), (r, c_idx)), shape=(len(tg), size)))
         h_parts.append(z[tg, pg] - problem.ground_margin_m)
+    # Balance: a·(c + J_c[:2] δ) ≤ b on every used support-polygon edge of a free frame.
+    if kin.com_jac is not None and kin.com is not None:
+        used = np.isfinite(problem.poly_b) & free[:, None]
+        tb, eb = np.nonzero(used)
+        if len(tb):
+            a = problem.poly_a[tb, eb]  # (M, 2)
+            rows_b = np.einsum("mi,miv->mv", a, kin.com_jac[tb, :2, :])
+            r = np.repeat(np.arange(len(tb)), nv)
+            c_idx = (tb[:, None] * nv + np.arange(nv)).ravel()
+            g_rows.append(sp.coo_matrix((rows_b.ravel(), (r, c_idx)), shape=(len(tb), size)))
+            h_parts.append(problem.poly_b[tb, eb] - np.einsum("mi,mi->m", a, kin.com[tb, :2]))
+    # Self-collision: −J_d δ ≤ d − d_min for the capsule pairs near each other at this iterate.
+    if kin.coll_near is not None and kin.coll_jac is not None and kin.coll_dist is not None and len(kin.coll_near):
+        tn, mn = kin.coll_near[:, 0], kin.coll_near[:, 1]
+        keep = free[tn]
+        tn, mn, jd = tn[keep], mn[keep], kin.coll_jac[keep]
+        r = np.repeat(np.arange(len(tn)), nv)
+        c_idx = (tn[:, None] * nv + np.arange(nv)).ravel()
+        g_rows.append(sp.coo_matrix((-jd.ravel(), (r, c_idx)), shape=(len(tn), size)))
+        h_parts.append(kin.coll_dist[tn, mn] - problem.coll_min[tn, mn])
     gmat = sp.vstack(g_rows, format="csc") if g_rows else sp.csc_matrix((0, size))
     h = np.concatenate(h_parts) if h_parts else np.zeros(0)
 

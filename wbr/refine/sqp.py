@@ -54,7 +54,8 @@ def _merit(
     cost = cost_terms(problem, qs, kin).total
     sl = slacks(problem, qs, kin)
     worst = sl.max_violation()
-    nonlinear = max(worst["contact_pos_m"], worst["contact_rot_rad"], worst["ground_m"])
+    nonlinear = max(worst["contact_pos_m"], worst["contact_rot_rad"], worst["ground_m"], worst["balance_m"],
+                    worst["self_collision_m"])
     viol = sl.violation()
     return cost + mu * viol / problem.num_frames, cost, viol, nonlinear
 

@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 from wbr.refine.config import RefineConfig
 from wbr.refine.kinematics import RefinePoints, evaluate
 from wbr.refine.objective import slacks
-from wbr.refine.problem import WindowProblem, contact_references
+from wbr.refine.problem import WindowProblem, contact_references, support_halfplanes
 from wbr.refine.sqp import WindowResult
 from wbr.robot.model import RobotModel
 from wbr.types import Relaxation
@@ -43,6 +43,8 @@ class ClipData:
         contact: (T, 2) bool foot contacts (left, right).
         foot_pos_des: (T, 2, 3) contact poses (position, m).
         foot_rot_des: (T, 2, 3, 3) contact poses (orientation).
+        poly_a: (T, E, 2) support-polygon edge normals; poly_b: (T, E) offsets (+inf unused).
+        coll_min: (T, M) least distance allowed to each capsule pair (m).
         fps: frame rate.
     """
 
@@ -52,6 +54,9 @@ class ClipData:
     contact: NDArray[np.bool_]
     foot_pos_des: NDArray[np.float64]
     foot_rot_des: NDArray[np.float64]
+    poly_a: NDArray[np.float64]
+    poly_b: NDArray[np.float64]
+    coll_min: NDArray[np.float64]
     fps: float
 
 
@@ -89,6 +94,7 @@ def clip_data(
             per-frame solver re-froze: the refinement keeps that solver's decisions, taken for
             self-collision and balance, which the refinement does not model.
     """
+    full_contact = contact.astype(bool)
     if released is not None:
         contact = contact & ~released[:, None]
     q = q_ref.copy()
@@ -99,9 +105,21 @@ def clip_data(
     q[:, 7:] = np.clip(q[:, 7:], lo, hi)
     kin = evaluate(robot, pts, q)
     pos, rot = contact_references(pts, kin, contact, config.flat_contacts)
+    # Released frames keep a support polygon, at the per-frame solution's foot poses.
+    loose = full_contact & ~contact
+    poly_a, poly_b = support_halfplanes(
+        pts, np.where(loose[..., None], kin.foot_pos, pos), np.where(loose[..., None, None], kin.foot_rot, rot),
+        full_contact, kin.com,
+    )
+    if not config.balance:
+        poly_b[:] = np.inf
+    if kin.coll_dist is None:
+        coll_min = np.zeros((len(q), 0))
+    else:
+        coll_min = np.minimum(robot.problem.margin_m, kin.coll_dist)
     w = np.asarray(kp_weights, dtype=np.float64)
     w = w / max(float(np.mean(w)), 1e-12)
-    return ClipData(q, targets, w, contact.astype(bool), pos, rot, fps)
+    return ClipData(q, targets, w, contact.astype(bool), pos, rot, poly_a, poly_b, coll_min, fps)
 
 
 def window_problem(
@@ -131,6 +149,9 @@ def window_problem(
         foot_pos_des=data.foot_pos_des[sl],
         foot_rot_des=data.foot_rot_des[sl],
         point_foot=point_feet(robot, pts),
+        poly_a=data.poly_a[sl],
+        poly_b=data.poly_b[sl],
+        coll_min=data.coll_min[sl],
         lower=robot.lower + margin,
         upper=robot.upper - margin,
         vel_max=robot.velocity_limit * config.limit_margin,

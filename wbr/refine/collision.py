@@ -1,0 +1,142 @@
+"""Capsules around the robot's limbs for the refinement's linearised self-collision constraint.
+
+One capsule per link of the problem file's collision groups, fitted (``wbr.solve.capsules``) to
+contain the link's convex collision hulls, so that capsules apart means hulls apart. The pairs are
+the links of the group pairs the problem file lists, minus those already closer than the margin in
+the nominal pose (structural overlaps). Distances come from closest points between the segments.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from wbr.robot.model import RobotModel
+
+#: A pair closer than this in the nominal pose is a structural overlap and is not checked (m).
+REST_SLACK_M = 0.002
+#: Pairs closer than this at an iterate get a linearised row in the QP (m).
+TRIGGER_M = 0.1
+
+
+@dataclass(frozen=True)
+class CapsuleSet:
+    """Capsules in their parent joint frames, and the pairs to keep apart.
+
+    Attributes:
+        links: (C,) link name of each capsule.
+        joint_ids: (C,) pinocchio joint each capsule moves with.
+        a: (C, 3) segment start in the joint frame (m).
+        b: (C, 3) segment end in the joint frame (m).
+        radius: (C,) radii (m).
+        pairs: (M, 2) capsule indices of the pairs.
+    """
+
+    links: tuple[str, ...]
+    joint_ids: NDArray[np.int64]
+    a: NDArray[np.float64]
+    b: NDArray[np.float64]
+    radius: NDArray[np.float64]
+    pairs: NDArray[np.int64]
+
+
+def closest_points(
+    p1: NDArray[np.float64], q1: NDArray[np.float64], p2: NDArray[np.float64], q2: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Closest points of segments [p1, q1] and [p2, q2] (arrays (..., 3)); Ericson's clamping."""
+    eps = 1e-12
+    d1, d2, r = q1 - p1, q2 - p2, p1 - p2
+    a = np.einsum("...i,...i->...", d1, d1)
+    e = np.einsum("...i,...i->...", d2, d2)
+    f = np.einsum("...i,...i->...", d2, r)
+    c = np.einsum("...i,...i->...", d1, r)
+    b = np.einsum("...i,...i->...", d1, d2)
+    denom = a * e - b * b
+    s = np.where(denom > eps, np.clip((b * f - c * e) / np.maximum(denom, eps), 0.0, 1.0), 0.0)
+    t = (b * s + f) / np.maximum(e, eps)
+    s = np.where(t < 0.0, np.clip(-c / np.maximum(a, eps), 0.0, 1.0), np.where(t > 1.0, np.clip((b - c) / np.maximum(a, eps), 0.0, 1.0), s))
+    t = np.clip(t, 0.0, 1.0)
+    s = np.where(a <= eps, 0.0, s)
+    t = np.where(e <= eps, 0.0, t)
+    return p1 + d1 * s[..., None], p2 + d2 * t[..., None]
+
+
+def capsule_distances(
+    caps: CapsuleSet, joint_rot: NDArray[np.float64], joint_pos: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Surface distances (T, M) and witness points (T, M, 3) x2 of every pair.
+
+    Args:
+        caps: the capsules.
+        joint_rot: (T, C, 3, 3) world rotation of each capsule's joint.
+        joint_pos: (T, C, 3) world position of each capsule's joint.
+    """
+    wa = joint_pos + np.einsum("tcij,cj->tci", joint_rot, caps.a)
+    wb = joint_pos + np.einsum("tcij,cj->tci", joint_rot, caps.b)
+    i, j = caps.pairs[:, 0], caps.pairs[:, 1]
+    c1, c2 = closest_points(wa[:, i], wb[:, i], wa[:, j], wb[:, j])
+    dist = np.linalg.norm(c1 - c2, axis=-1) - caps.radius[i] - caps.radius[j]
+    return dist, c1, c2
+
+
+_CACHE: dict[int, CapsuleSet] = {}
+
+
+def build_capsules(robot: RobotModel) -> CapsuleSet:
+    """The capsule set of ``robot`` (cached per robot object)."""
+    import pinocchio as pin
+
+    from wbr.solve.capsules import fit_capsule
+    from wbr.solve.collision_model import geometry_points
+
+    key = id(robot)
+    if key in _CACHE:
+        return _CACHE[key]
+    model, coll = robot.model, robot.collision_model
+    problem = robot.problem
+    links: list[str] = []
+    joints: list[int] = []
+    ends_a, ends_b, radii = [], [], []
+    group_of: dict[str, list[int]] = {}
+    for group, members in problem.collision_groups.items():
+        for link in members:
+            if link not in links:
+                pts = []
+                joint = -1
+                for go in coll.geometryObjects:  # type: ignore[attr-defined]
+                    if str(model.frames[go.parentFrame].name) != link:  # type: ignore[attr-defined]
+                        continue
+                    joint = int(go.parentJoint)
+                    local = geometry_points(go.geometry)
+                    pts.append(local @ go.placement.rotation.T + go.placement.translation)
+                if not pts:
+                    continue
+                cap = fit_capsule(np.concatenate(pts))
+                links.append(link)
+                joints.append(joint)
+                ends_a.append(cap.a)
+                ends_b.append(cap.b)
+                radii.append(cap.radius)
+            if link in links:
+                group_of.setdefault(group, []).append(links.index(link))
+    pairs = set()
+    for g1, g2 in problem.collision_pairs:
+        for i in group_of.get(g1, []):
+            for k in group_of.get(g2, []):
+                if i != k and joints[i] != joints[k]:
+                    pairs.add((min(i, k), max(i, k)))
+    caps = CapsuleSet(
+        tuple(links), np.array(joints, dtype=np.int64), np.array(ends_a), np.array(ends_b), np.array(radii),
+        np.array(sorted(pairs), dtype=np.int64).reshape(-1, 2),
+    )
+    data = model.createData()  # type: ignore[attr-defined]
+    pin.forwardKinematics(model, data, robot.q_nominal)
+    rot = np.array([data.oMi[int(j)].rotation for j in caps.joint_ids])[None]
+    pos = np.array([data.oMi[int(j)].translation for j in caps.joint_ids])[None]
+    dist, _, _ = capsule_distances(caps, rot, pos)
+    keep = dist[0] > problem.margin_m + REST_SLACK_M
+    caps = CapsuleSet(caps.links, caps.joint_ids, caps.a, caps.b, caps.radius, caps.pairs[keep])
+    _CACHE[key] = caps
+    return caps
