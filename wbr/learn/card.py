@@ -11,6 +11,8 @@ from wbr.learn.checkpoint import CONFIG_FILE, WEIGHTS_FILE, LoadedModel
 from wbr.learn.model import model_size
 
 CARD_FILE = "card.md"
+#: Optional markdown beside the model: the human -> robot comparison through the whole-body solver.
+SOLVER_EVAL_FILE = "solver_eval.md"
 
 CMU_ACK = (
     "The data used in this project was obtained from mocap.cs.cmu.edu. The database was created with "
@@ -128,6 +130,9 @@ def render_card(loaded: LoadedModel, table_md: str, extra: str = "") -> str:
         "ground truth, where rotation copy was 79 mm off). Feasibility on the robot is judged through the "
         "whole-body solver instead (`wbr eval`).",
     ]
+    solver_eval = loaded.directory / SOLVER_EVAL_FILE
+    if solver_eval.is_file():
+        lines += ["", solver_eval.read_text().rstrip()]
     if extra:
         lines += ["", extra]
     return "\n".join(lines) + "\n"

@@ -47,6 +47,7 @@ class ProtocolTable:
     """The protocol table and what it was computed on."""
 
     rows: tuple[ProtocolRow, ...]
+    pose_rows: tuple[ProtocolRow, ...]
     train_windows: int
     heldout_windows: int
     heldout_clips: tuple[str, ...]
@@ -68,20 +69,38 @@ class ProtocolTable:
         lines.append("")
         lines.append(
             f"Mean per-joint Euclidean distance (mm), all 18 joints, root included; {self.train_windows} "
-            f"training and {self.heldout_windows} held-out windows of {self.window} frames "
+            f"training and {self.heldout_windows} held-out windows of {self.window} frames (half-overlapping) "
             f"(held-out clips: {', '.join(self.heldout_clips)}). Paired ground truth = rotation copy "
             "onto the target body, so rotation copy is 0 by construction."
         )
+        lines += ["", "Same windows, root-relative pose only (the part `wbr solve` takes from the network; it places "
+                  "the root like rotation copy):", "", *lines[:2]]
+        for r in self.pose_rows:
+            lines.append(
+                f"| {r.method} | {r.reconstruction_train_mm:.1f} | {r.reconstruction_heldout_mm:.1f} | "
+                f"{r.retarget_bodies_mm:.1f} | {r.retarget_robot_mm:.1f} |"
+            )
         return "\n".join(lines)
 
 
 def eval_windows(positions: Mapping[str, NDArray[np.float64]], window: int, fps: float) -> WindowSet:
-    """Non-overlapping windows of every clip long enough."""
+    """Windows of every clip long enough, half-overlapping (stride window / 2)."""
     feats = [features_from_positions(p, fps) for p in positions.values() if len(p) >= window]
-    return make_windows(feats, window, window)
+    return make_windows(feats, window, max(window // 2, 1))
 
 
-def _world(x: NDArray[np.float64], yaw: NDArray[np.float32], h: NDArray[np.float64], fps: float) -> NDArray:
+def _world(
+    x: NDArray[np.float64], yaw: NDArray[np.float32], h: NDArray[np.float64], fps: float, mode: str
+) -> NDArray[np.float64]:
+    """Positions (metres) compared by the protocol.
+
+    ``mode`` "world": all joints, the root path integrated (the protocol); "pose": root-relative joints
+    only, the part ``wbr solve`` takes from the network (it places the root like rotation copy).
+    """
+    if mode == "pose":
+        rel = np.array(x, dtype=np.float64, copy=True)
+        rel[:, :, 0] = 0.0
+        return rel * h[:, None, None, None]
     return np.stack([world_from_x(x[i], yaw[i], float(h[i]), fps) for i in range(len(x))])
 
 
@@ -111,24 +130,31 @@ def _case(windows: WindowSet, lengths_m: NDArray[np.float64]) -> _Case:
 
 
 def _retarget_errors(
-    case: _Case, windows: WindowSet, target_m: NDArray[np.float64], models: Mapping[str, Retargeter], fps: float
+    case: _Case,
+    windows: WindowSet,
+    target_m: NDArray[np.float64],
+    models: Mapping[str, Retargeter],
+    fps: float,
+    mode: str,
 ) -> dict[str, float]:
     gt_case = _case(windows, target_m)
-    gt = _world(gt_case.x_src.double().numpy(), windows.yaw, gt_case.h_src, fps)
-    src = _world(case.x_src.double().numpy(), windows.yaw, case.h_src, fps)
+    gt = _world(gt_case.x_src.double().numpy(), windows.yaw, gt_case.h_src, fps, mode)
+    src = _world(case.x_src.double().numpy(), windows.yaw, case.h_src, fps, mode)
     errs = {"position copy": _mpjpe_mm(src, gt), "rotation copy": _mpjpe_mm(gt, gt)}
     for name, model in models.items():
         pred = _run(model, case.x_src, gt_case.l_src)
-        errs[name] = _mpjpe_mm(_world(pred, windows.yaw, gt_case.h_src, fps), gt)
+        errs[name] = _mpjpe_mm(_world(pred, windows.yaw, gt_case.h_src, fps, mode), gt)
     return errs
 
 
-def _reconstruction_errors(case: _Case, models: Mapping[str, Retargeter], fps: float) -> dict[str, float]:
-    ref = _world(case.x_src.double().numpy(), case.yaw, case.h_src, fps)
+def _reconstruction_errors(
+    case: _Case, models: Mapping[str, Retargeter], fps: float, mode: str
+) -> dict[str, float]:
+    ref = _world(case.x_src.double().numpy(), case.yaw, case.h_src, fps, mode)
     errs = {"position copy": 0.0, "rotation copy": 0.0}
     for name, model in models.items():
         pred = _run(model, case.x_src, case.l_src)
-        errs[name] = _mpjpe_mm(_world(pred, case.yaw, case.h_src, fps), ref)
+        errs[name] = _mpjpe_mm(_world(pred, case.yaw, case.h_src, fps, mode), ref)
     return errs
 
 
@@ -159,23 +185,41 @@ def protocol_table(
         max_train_windows: training windows evaluated (evenly spaced subset).
         seed: seed of the evaluation bodies.
     """
-    rng = np.random.default_rng(seed)
     train_w = eval_windows(train_positions, window, fps)
     if len(train_w) > max_train_windows:
         keep = np.linspace(0, len(train_w) - 1, max_train_windows).round().astype(int)
         train_w = WindowSet(*(getattr(train_w, f)[keep] for f in (
             "directions", "root", "lengths_m", "yaw", "clip_index", "start")))
     held_w = eval_windows(heldout_positions, window, fps)
-    rec_train = _reconstruction_errors(_case(train_w, sample_bodies(rng, train_w.lengths_m, bone_scale)), models, fps)
+    tables = {
+        mode: _rows(models, train_w, held_w, robot_lengths_m, bone_scale, fps, seed, mode)
+        for mode in ("world", "pose")
+    }
+    return ProtocolTable(tables["world"], tables["pose"], len(train_w), len(held_w), tuple(heldout_positions), robot,
+                         window)
+
+
+def _rows(
+    models: Mapping[str, Retargeter],
+    train_w: WindowSet,
+    held_w: WindowSet,
+    robot_lengths_m: NDArray[np.float64],
+    bone_scale: tuple[float, float],
+    fps: float,
+    seed: int,
+    mode: str,
+) -> tuple[ProtocolRow, ...]:
+    rng = np.random.default_rng(seed)
+    train_case = _case(train_w, sample_bodies(rng, train_w.lengths_m, bone_scale))
+    rec_train = _reconstruction_errors(train_case, models, fps, mode)
     held_case = _case(held_w, sample_bodies(rng, held_w.lengths_m, bone_scale))
-    rec_held = _reconstruction_errors(held_case, models, fps)
+    rec_held = _reconstruction_errors(held_case, models, fps, mode)
     # other bodies: the body of another subject's window (all training windows' subjects), rescaled
     pool = np.unique(np.round(train_w.lengths_m, 5), axis=0)
     other = sample_bodies(rng, pool[rng.integers(0, len(pool), size=len(held_w))], bone_scale)
-    ret_bodies = _retarget_errors(held_case, held_w, other, models, fps)
-    ret_robot = _retarget_errors(held_case, held_w, np.tile(robot_lengths_m, (len(held_w), 1)), models, fps)
-    rows = tuple(
+    ret_bodies = _retarget_errors(held_case, held_w, other, models, fps, mode)
+    ret_robot = _retarget_errors(held_case, held_w, np.tile(robot_lengths_m, (len(held_w), 1)), models, fps, mode)
+    return tuple(
         ProtocolRow(name, rec_train[name], rec_held[name], ret_bodies[name], ret_robot[name])
         for name in ("position copy", "rotation copy", *models)
     )
-    return ProtocolTable(rows, len(train_w), len(held_w), tuple(heldout_positions), robot, window)
