@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.ndimage import minimum_filter1d
 
 from wbr.skeleton import LEFT_FOOT, RIGHT_FOOT
 from wbr.types import Contacts, HumanClip
@@ -16,14 +17,15 @@ class ContactConfig:
     """Thresholds of the contact detector.
 
     A foot is the lower of its ankle and toe joints; heights are taken relative to that joint's
-    own standing level (its 5th percentile over the clip, capped at ``max_rest_height_m``) so the
-    ankle's height above the sole does not matter.
+    own standing level (its minimum over a sliding window, so a drifting or tilted recorded floor
+    does not hide later contacts) so the ankle's height above the sole does not matter.
 
     Attributes:
         height_on_m / height_off_m: a contact starts below ``height_on_m`` and ends above ``height_off_m``.
         speed_on_m_s / speed_off_m_s: same for the horizontal speed of the low point (m/s).
         min_duration_s: contacts (and gaps between them) shorter than this are removed.
         max_rest_height_m: cap on the standing level (a clip with the feet always in the air).
+        floor_window_s: window of the local floor estimate (s).
     """
 
     height_on_m: float = 0.03
@@ -32,6 +34,7 @@ class ContactConfig:
     speed_off_m_s: float = 0.6
     min_duration_s: float = 0.08
     max_rest_height_m: float = 0.15
+    floor_window_s: float = 1.5
 
 
 def _hysteresis(on: NDArray[np.bool_], off: NDArray[np.bool_]) -> NDArray[np.bool_]:
@@ -72,7 +75,13 @@ def detect_contacts(clip: HumanClip, config: ContactConfig | None = None) -> Con
     out = []
     for foot in (LEFT_FOOT, RIGHT_FOOT):
         pts = p[:, list(foot), :]  # (T, 2, 3): ankle, toe
-        rest = np.minimum(np.percentile(pts[:, :, 2], 5, axis=0), cfg.max_rest_height_m)
+        # Standing level of each joint: its lowest height within ±floor_window_s/2 (recorded
+        # floors drift and tilt by several cm over a clip), never above the clip-wide level
+        # plus max_rest_height_m (a foot held up longer than the window is not standing).
+        window = max(1, int(round(cfg.floor_window_s * clip.fps)) | 1)
+        local = minimum_filter1d(pts[:, :, 2], size=window, axis=0, mode="nearest")
+        global_rest = np.minimum(np.percentile(pts[:, :, 2], 5, axis=0), cfg.max_rest_height_m)
+        rest = np.minimum(local, global_rest + cfg.max_rest_height_m)
         rel = pts[:, :, 2] - rest  # height of each joint above its standing level
         low = np.argmin(rel, axis=1)
         height = rel[np.arange(len(rel)), low]

@@ -219,10 +219,14 @@ def _populate(
         for key, gids in entries:
             gid_of[key] = gids
             joint_of[key] = int(src.geometryObjects[key[0]].parentJoint)  # type: ignore[attr-defined]
+    parents = robot.model.parents  # type: ignore[attr-defined]
     for g1, g2 in problem.collision_pairs:
         for ka, _ in ids[g1]:
             for kb, _ in ids[g2]:
-                if ka != kb and joint_of[ka] != joint_of[kb]:
+                ja, jb = joint_of[ka], joint_of[kb]
+                # A group paired with itself (a wrist against its own forearm): never a body with
+                # its parent or child, which touch at the joint by construction.
+                if ka != kb and ja != jb and parents[ja] != jb and parents[jb] != ja:
                     body_pairs.add((min(ka, kb), max(ka, kb)))
     data = pmodel.createData()  # type: ignore[attr-defined]
     kept: list[tuple[int, int]] = []

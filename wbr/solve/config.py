@@ -21,6 +21,8 @@ class SolverConfig:
         ground_margin_m: clearance the ground constraint keeps (metres).
         initial_iterations: QP iterations to converge onto the first frame from the nominal pose.
         zmp_stencil_s: time step of the finite-difference CoM acceleration in the zmp mode (s).
+        max_step_rad: largest joint step of one QP before the frame is split into sub-steps (rad).
+        max_substeps: most sub-steps per frame.
     """
 
     balance: str = "static"
@@ -31,6 +33,8 @@ class SolverConfig:
     ground_margin_m: float = 0.002
     initial_iterations: int = 60
     zmp_stencil_s: float = 0.1
+    max_step_rad: float = 0.15
+    max_substeps: int = 4
 
     def __post_init__(self) -> None:
         if self.balance not in BALANCE_MODES:

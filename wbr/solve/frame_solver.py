@@ -138,8 +138,7 @@ class FrameSolver:
                 self._converge_first(solver, comps, FrameInput(0, pos[0], np.zeros(2, dtype=bool), targets.fps))
             for c in comps:
                 c.update(frame, robot)
-            solver.dt = _FIRST_PASS / targets.fps  # type: ignore[attr-defined]
-            relaxed = self._solve_with_relaxation(solver, comps, frame, relaxations)
+            relaxed = self._main_pass(solver, comps, frame, relaxations)
             for _ in range(2):
                 if feet.residual_m(robot) <= 5e-4:
                     break
@@ -184,17 +183,68 @@ class FrameSolver:
             relaxations=tuple(relaxations),
         )
 
+    def _main_pass(
+        self, solver: object, comps: list[Component], frame: FrameInput, relaxations: list[Relaxation]
+    ) -> list[Component]:
+        """The frame's QP step, split into sub-steps when one step would move a joint too far.
+
+        A hard task is met to first order only: after a 0.2 rad step the contact foot is already
+        a centimetre off, and fast robots (G1's limits reach 37 rad/s, 1.2 rad per frame at 30 fps)
+        would leave it decimetres off. A step larger than ``max_step_rad`` is undone and redone in
+        K sub-steps, each with 1/K of the frame's velocity budget, re-linearised in between.
+        """
+        robot = self.placo_robot
+        budget = _FIRST_PASS / frame.fps
+        q0 = np.array(robot.state.q)  # type: ignore[attr-defined]
+        solver.dt = budget  # type: ignore[attr-defined]
+        mark = len(relaxations)
+        relaxed = self._solve_with_relaxation(solver, comps, frame, relaxations)
+        step = float(np.max(np.abs(np.asarray(robot.state.q)[7:] - q0[7:]), initial=0.0))  # type: ignore[attr-defined]
+        k = min(int(np.ceil(step / self.config.max_step_rad)), self.config.max_substeps)
+        if k <= 1:
+            return relaxed
+        for c in relaxed:
+            c.tighten()
+        del relaxations[mark:]
+        robot.state.q = q0  # type: ignore[attr-defined]
+        robot.update_kinematics()  # type: ignore[attr-defined]
+        for c in comps:
+            c.update(frame, robot)
+        solver.dt = budget / k  # type: ignore[attr-defined]
+        kept: list[Component] = []
+        for _ in range(k):
+            for c in self._solve_with_relaxation(solver, comps, frame, relaxations):
+                if c not in kept:
+                    kept.append(c)
+        seen: set[str] = set()
+        unique = []
+        for r in relaxations[mark:]:  # one report per constraint and frame
+            if r.constraint not in seen:
+                seen.add(r.constraint)
+                unique.append(r)
+        relaxations[mark:] = unique
+        return kept
+
     def _converge_first(self, solver: object, comps: list[Component], frame: FrameInput) -> None:
-        """Converge onto the first frame without velocity limits (the clip starts at rest)."""
+        """Converge onto the first frame without velocity limits (the clip starts at rest).
+
+        An iteration that is infeasible is retried with the relaxation machinery (not reported:
+        frame 0 is solved, and reported, afterwards), so the start never stalls half-way.
+        """
         solver.enable_velocity_limits(False)  # type: ignore[attr-defined]
+        velocity = [c for c in comps if c.name == "velocity_limits"]
         for c in comps:
             c.update(frame, self.placo_robot)
+        scratch: list[Relaxation] = []
         for _ in range(self.config.initial_iterations):
-            try:
-                solver.solve(True)  # type: ignore[attr-defined]
-            except RuntimeError:
+            for c in self._solve_with_relaxation(solver, comps, frame, scratch):
+                c.tighten()
+            if scratch and scratch[-1].constraint == "hold":
                 break
-            self.placo_robot.update_kinematics()  # type: ignore[attr-defined]
+        for c in comps:
+            c.update(frame, self.placo_robot)
+        for c in velocity:  # the component owns the solver's velocity-limit switch
+            c.tighten()
         solver.enable_velocity_limits(self.config.velocity_limits)  # type: ignore[attr-defined]
 
     def _solve_with_relaxation(
