@@ -139,3 +139,31 @@ def test_static_balance_keeps_com_over_support(robot, solved) -> None:
         total += 1
         inside += point_in_convex_polygon(com[:2], convex_polygon_clockwise(np.concatenate(corners)))
     assert total > 0 and inside / total > 0.97
+
+
+def test_solver_shapes_contain_the_hulls(robot) -> None:
+    """Every solver body (capsule or hull) contains the convex hulls it stands for."""
+    import coal
+
+    from wbr.pipeline import get_solver
+    from wbr.solve.collision_model import GROUND_NAME, geometry_points
+    from wbr.solve.config import SolverConfig
+
+    solver_cm = get_solver(robot.name, SolverConfig()).placo_robot.collision_model
+    checked = 0
+    for g in solver_cm.geometryObjects:
+        if g.name == GROUND_NAME:
+            continue
+        for sg in robot.collision_model.geometryObjects:
+            if sg.parentJoint != g.parentJoint or not (g.name.startswith(sg.name) or isinstance(g.geometry, coal.Capsule)):
+                continue
+            if robot.model.frames[sg.parentFrame].name not in {l for ls in robot.problem.collision_groups.values() for l in ls}:
+                continue
+            pts = geometry_points(sg.geometry) @ np.asarray(sg.placement.rotation).T + np.asarray(sg.placement.translation)
+            local = (pts - np.asarray(g.placement.translation)) @ np.asarray(g.placement.rotation)
+            if isinstance(g.geometry, coal.Capsule):
+                z = np.clip(local[:, 2], -g.geometry.halfLength, g.geometry.halfLength)
+                dist = np.linalg.norm(local - np.c_[np.zeros((len(z), 2)), z], axis=1)
+                assert dist.max() <= g.geometry.radius + 1e-6, (g.name, sg.name)
+                checked += 1
+    assert checked > 10

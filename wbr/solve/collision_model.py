@@ -61,7 +61,8 @@ def _capsule_geometry(cap: Capsule) -> tuple[object, object]:
     x = np.cross(helper, z)
     x /= np.linalg.norm(x)
     rot = np.column_stack([x, np.cross(z, x), z])
-    return coal.Capsule(cap.radius, max(length / 2.0, 1e-6)), pin.SE3(rot, 0.5 * (cap.a + cap.b))
+    # coal.Capsule(radius, lz) takes the full segment length (halfLength = lz / 2).
+    return coal.Capsule(cap.radius, max(length, 1e-6)), pin.SE3(rot, 0.5 * (cap.a + cap.b))
 
 
 def _hull_geometry(points: NDArray[np.float64]) -> object:
