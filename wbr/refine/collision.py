@@ -2,8 +2,10 @@
 
 One capsule per link of the problem file's collision groups, fitted (``wbr.solve.capsules``) to
 contain the link's convex collision hulls, so that capsules apart means hulls apart. The pairs are
-the links of the group pairs the problem file lists, minus those already closer than the margin in
-the nominal pose (structural overlaps). Distances come from closest points between the segments.
+the links of the group pairs the problem file lists. A capsule is fatter than its hulls (the two
+feet's capsules overlap in the nominal stance, say), so the constraint is relative: a pair stays
+at least the margin apart, or no closer than in the per-frame solution, whose solver checked the
+hulls themselves where capsules overlap. Distances come from closest points between the segments.
 """
 
 from __future__ import annotations
@@ -15,8 +17,6 @@ from numpy.typing import NDArray
 
 from wbr.robot.model import RobotModel
 
-#: A pair closer than this in the nominal pose is a structural overlap and is not checked (m).
-REST_SLACK_M = 0.002
 #: Pairs closer than this at an iterate get a linearised row in the QP (m).
 TRIGGER_M = 0.1
 
@@ -86,8 +86,6 @@ _CACHE: dict[int, CapsuleSet] = {}
 
 def build_capsules(robot: RobotModel) -> CapsuleSet:
     """The capsule set of ``robot`` (cached per robot object)."""
-    import pinocchio as pin
-
     from wbr.solve.capsules import fit_capsule
     from wbr.solve.collision_model import geometry_points
 
@@ -131,12 +129,5 @@ def build_capsules(robot: RobotModel) -> CapsuleSet:
         tuple(links), np.array(joints, dtype=np.int64), np.array(ends_a), np.array(ends_b), np.array(radii),
         np.array(sorted(pairs), dtype=np.int64).reshape(-1, 2),
     )
-    data = model.createData()  # type: ignore[attr-defined]
-    pin.forwardKinematics(model, data, robot.q_nominal)
-    rot = np.array([data.oMi[int(j)].rotation for j in caps.joint_ids])[None]
-    pos = np.array([data.oMi[int(j)].translation for j in caps.joint_ids])[None]
-    dist, _, _ = capsule_distances(caps, rot, pos)
-    keep = dist[0] > problem.margin_m + REST_SLACK_M
-    caps = CapsuleSet(caps.links, caps.joint_ids, caps.a, caps.b, caps.radius, caps.pairs[keep])
     _CACHE[key] = caps
     return caps

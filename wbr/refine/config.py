@@ -42,6 +42,8 @@ class RefineConfig:
         balance: while a foot is in contact, keep the centre of mass's ground projection inside
             the support polygon wherever the per-frame solution had it there, and no further out
             where it did not (linearised, hard); the per-frame solver's balance mode decides.
+        balance_margin_m: the support polygon's edges are moved in by this much (but never past
+            the per-frame solution's CoM) (m).
         self_collision: keep the capsules of the problem file's collision group pairs (fitted
             around the collision hulls) at least ``margin_m`` apart, or no closer than in the
             per-frame solution where that was closer (linearised, hard; sqp only: the nlp
@@ -74,6 +76,7 @@ class RefineConfig:
     ground_check_height_m: float = 0.15
     flat_contacts: bool = True
     balance: bool = True
+    balance_margin_m: float = 1e-3
     self_collision: bool = True
     trust_radius: float = 0.3
     max_trust_radius: float = 1.0

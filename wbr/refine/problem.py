@@ -49,7 +49,8 @@ class WindowProblem:
         poly_b: (T, E) edge offsets: the CoM's ground projection c must keep ``a·c ≤ b`` (m);
             +inf where unused (no foot in contact, or balance off).
         coll_min: (T, M) least surface distance allowed to each capsule pair (m): the margin, or
-            the per-frame solution's distance where that is smaller (never closer than it was).
+            the per-frame solution's distance where that is smaller (never closer than it was),
+            less 1 mm.
         lower: (n,) joint lower limits, margin included (rad).
         upper: (n,) joint upper limits, margin included (rad).
         vel_max: (n,) velocity limits, margin included (rad/s).
@@ -339,6 +340,7 @@ def support_halfplanes(
     foot_rot_des: NDArray[np.float64],
     contact: NDArray[np.bool_],
     com_ref: NDArray[np.float64],
+    margin_m: float = 1e-3,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Half-planes of the support polygon of each frame, loosened to the per-frame solution's CoM.
 
@@ -346,6 +348,8 @@ def support_halfplanes(
     poses. Each edge's offset is raised to where the per-frame solution's CoM ``com_ref`` is, if
     that is outside: the refinement keeps the CoM over the support wherever the per-frame
     solution had it there, and never moves it further out than the per-frame solution did.
+    Edges are moved in by ``margin_m``, but not past the per-frame CoM, then all by 10 µm more so
+    that solver tolerances never put the CoM exactly on an edge the per-frame solution touched.
 
     Returns:
         poly_a (T, MAX_EDGES, 2) outward unit normals, poly_b (T, MAX_EDGES) offsets (m; +inf unused).
@@ -369,7 +373,7 @@ def support_halfplanes(
         offsets = np.einsum("ei,ei->e", normals, hull)
         e = len(hull)
         poly_a[t, :e] = normals
-        poly_b[t, :e] = np.maximum(offsets, normals @ com_ref[t, :2])
+        poly_b[t, :e] = np.maximum(offsets - margin_m, normals @ com_ref[t, :2]) - 1e-5
     return poly_a, poly_b
 
 

@@ -9,6 +9,7 @@ bounded by one window whatever the clip length.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -109,14 +110,16 @@ def clip_data(
     loose = full_contact & ~contact
     poly_a, poly_b = support_halfplanes(
         pts, np.where(loose[..., None], kin.foot_pos, pos), np.where(loose[..., None, None], kin.foot_rot, rot),
-        full_contact, kin.com,
+        full_contact, kin.com, config.balance_margin_m,
     )
     if not config.balance:
         poly_b[:] = np.inf
     if kin.coll_dist is None:
         coll_min = np.zeros((len(q), 0))
     else:
-        coll_min = np.minimum(robot.problem.margin_m, kin.coll_dist)
+        # 1 mm of slack: contact and ground corrections may bring fixed-together bodies (the two
+        # planted feet's capsules) a hair closer; capsules contain the hulls with room to spare.
+        coll_min = np.minimum(robot.problem.margin_m, kin.coll_dist) - 1e-3
     w = np.asarray(kp_weights, dtype=np.float64)
     w = w / max(float(np.mean(w)), 1e-12)
     return ClipData(q, targets, w, contact.astype(bool), pos, rot, poly_a, poly_b, coll_min, fps)
@@ -199,14 +202,31 @@ def refine_clip(
     for start, end, history, commit in window_bounds(len(q_work), config):
         problem = window_problem(robot, pts, data, q_work, start, end, history, config)
         result = solver(robot, pts, problem, config)
+        # Relaxation order when the window has no feasible QP: the constraints taken over from the
+        # per-frame solution first (balance, self-collision), then the acceleration limits; as a
+        # last resort the window keeps its starting iterate. Every relaxed frame is reported.
         if not result.feasible:
-            relaxed, frames = _relax_acceleration(problem, problem.q_init)
-            log.warning("refine: frames %d-%d infeasible; acceleration limit relaxed at %d frames", start, end - 1, len(frames))
-            result = solver(robot, pts, relaxed, config)
+            inf = np.full_like(problem.poly_b, np.inf)
+            attempts = [
+                ("balance", dataclasses.replace(problem, poly_b=inf), None),
+                ("self_collision", dataclasses.replace(problem, poly_b=inf, coll_min=np.full_like(problem.coll_min, -np.inf)), None),
+            ]
+            relaxed_acc, acc_frames = _relax_acceleration(attempts[-1][1], problem.q_init)
+            attempts.append(("acceleration_limit", relaxed_acc, acc_frames))
+            done: list[str] = []
+            for name, candidate, frames in attempts:
+                done.append(name)
+                result = solver(robot, pts, candidate, config)
+                if result.feasible:
+                    break
+            free_frames = list(range(start + history, commit))
             if result.feasible:
-                relaxations += [Relaxation(f, "acceleration_limit") for f in frames]
+                for name in done:
+                    frames_relaxed = acc_frames if name == "acceleration_limit" else free_frames
+                    relaxations += [Relaxation(f, name) for f in frames_relaxed]
+                log.warning("refine: frames %d-%d: relaxed %s", start, end - 1, ", ".join(done))
             else:
-                relaxations += [Relaxation(f, "refinement") for f in range(start + history, commit)]
+                relaxations += [Relaxation(f, "refinement") for f in free_frames]
                 log.warning("refine: frames %d-%d kept from the per-frame solution (no feasible QP)", start, end - 1)
         q_work[start:end] = result.qs
         if log.isEnabledFor(logging.DEBUG):
