@@ -117,9 +117,11 @@ def render_card(loaded: LoadedModel, table_md: str, extra: str = "") -> str:
         f"seed {c.seed} (every draw derived from the seed and the step: repeatable, resumable).",
         "",
         "## Training",
-        f"{m.get('steps_done', '?')} steps in {float(m.get('train_time_s', 0.0)) / 60:.1f} min on "
+        f"{m.get('steps_done', '?')} steps in {float(m.get('train_time_s', 0.0)) / 60:.1f} min wall time"
+        + (f" ({float(m['cpu_time_s']) / 60:.1f} min of CPU time)" if "cpu_time_s" in m else "")
+        + " on "
         f"{cpu_name()}, {m.get('torch_threads', '?')} torch thread(s), torch {m.get('torch_version', '?')} "
-        "(machine shared with other jobs). Curves: `training.csv`, `training.png`.",
+        "(wall time; the machine may have been shared with other jobs). Curves: `training.csv`, `training.png`.",
         "",
         "## Evaluation (published protocol, held-out clips)",
         table_md,

@@ -302,15 +302,9 @@ def canonical_positions(clip: HumanClip, where: str) -> NDArray[np.float64]:
 
 
 def load_any_clip(path: Path) -> HumanClip:
-    """A canonical clip from a BVH or npz file (``wbr.io.load.load_clip`` when available)."""
-    try:
-        from wbr.io.load import load_clip  # type: ignore[import-not-found, unused-ignore]
-    except ModuleNotFoundError:
-        if path.suffix.lower() != ".npz":
-            raise ClipFormatError(f"{path}: reading {path.suffix} needs wbr.io.load (not installed)") from None
-        from wbr.io.clip_npz import load_clip_npz
+    """A canonical clip from a BVH or npz file (``wbr.io.load.load_clip``, skeleton preset detected)."""
+    from wbr.io.load import load_clip
 
-        return load_clip_npz(path)
     return load_clip(path)
 
 
@@ -386,55 +380,36 @@ def robot_keypoints_cached(
 ) -> tuple[dict[str, NDArray[np.float64]], str]:
     """Robot keypoint trajectories (T, 18, 3) for each clip, and how they were made.
 
-    Runs the whole-body solver (``wbr.pipeline.solve_clip`` with the rotation-copy prior) and reads
-    back the keypoints the robot reached. Without the pipeline, falls back to rotation copy onto the
-    robot's rest bone lengths (kinematically the robot's proportions, not checked for feasibility).
+    Runs the whole-body solver (``wbr.pipeline.solve_clip`` with the rotation-copy prior, default
+    settings) and reads back the keypoints the robot reached: motion the robot can really execute.
+    Cached per robot, clip set and representation version.
     """
-    from wbr.robot.kinematics import rest_keypoints
-    from wbr.skeleton import bone_lengths
+    from wbr.pipeline import solve_clip
+    from wbr.skeleton import CANONICAL_PARENTS
 
-    try:
-        from wbr.pipeline import solve_clip  # type: ignore[import-not-found, unused-ignore]
-
-        source = "solver:rotation-copy"
-    except ModuleNotFoundError:
-        solve_clip = None
-        source = "rotation-copy-fallback"
+    source = "solver:rotation-copy"
     name = getattr(robot, "name", "robot")
-    key = hashlib.sha256(
-        (f"v{REPRESENTATION_VERSION}|{name}|{source}|{fps}|" + "|".join(
-            f"{n}:{p.shape}:{float(np.sum(p)):.6f}" for n, p in clips.items()
-        )).encode()
-    ).hexdigest()[:16]
+    digest = "|".join(f"{n}:{p.shape}:{float(np.sum(p)):.6f}" for n, p in clips.items())
+    key = hashlib.sha256(f"v{REPRESENTATION_VERSION}|{name}|{source}|{fps}|{digest}".encode()).hexdigest()[:16]
     cache = Path(cache_dir) / f"robot_{name}_{key}.npz" if cache_dir is not None else None
     if cache is not None and cache.exists():
         with np.load(cache, allow_pickle=False) as z:
             names = json.loads(str(z["names"]))
             return {n: z[f"clip_{i}"] for i, n in enumerate(names)}, str(z["source"])
     out: dict[str, NDArray[np.float64]] = {}
-    rest_l = bone_lengths(rest_keypoints(robot))  # type: ignore[arg-type]
     for n, p in clips.items():
-        if solve_clip is not None:
-            clip = HumanClip(
-                positions=p, joint_names=CANONICAL_JOINTS, parents=np.array([b for b in _parents()]),
-                fps=fps, skeleton="canonical", source=n,
-            )
-            traj = solve_clip(clip, robot, "rotation-copy")
-            out[n] = np.asarray(traj.keypoints, dtype=np.float64)
-        else:
-            out[n] = rotation_copy(p, rest_l)
+        clip = HumanClip(
+            positions=p, joint_names=CANONICAL_JOINTS, parents=np.array(CANONICAL_PARENTS), fps=fps,
+            skeleton="canonical", source=n,
+        )
+        traj = solve_clip(clip, robot, "rotation-copy")  # type: ignore[arg-type]
+        out[n] = np.asarray(traj.keypoints, dtype=np.float64)
         log.info("robot windows: %s (%d frames, %s)", n, len(p), source)
     if cache is not None:
         _save_npz(cache, {"names": np.asarray(json.dumps(list(out))), "source": np.asarray(source)} | {
             f"clip_{i}": p for i, p in enumerate(out.values())
         })
     return out, source
-
-
-def _parents() -> tuple[int, ...]:
-    from wbr.skeleton import CANONICAL_PARENTS
-
-    return CANONICAL_PARENTS
 
 
 def rotation_copy(positions: NDArray[np.floating], target_lengths_m: NDArray[np.floating]) -> NDArray[np.float64]:

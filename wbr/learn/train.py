@@ -317,7 +317,7 @@ def train(
     out.mkdir(parents=True, exist_ok=True)
     model = create_model(config)
     opt_g, opt_d = make_optimizers(model, config)
-    start, prior_time = 0, 0.0
+    start, prior_time, prior_cpu = 0, 0.0, 0.0
     curve: list[dict[str, float]] = []
     if resume:
         loaded = load_model(out)
@@ -334,16 +334,19 @@ def train(
         opt_d.load_state_dict(state["opt_d"])
         start = int(state["step"])
         prior_time = float(loaded.meta.get("train_time_s", 0.0))
+        prior_cpu = float(loaded.meta.get("cpu_time_s", 0.0))
         curve = _read_curve(out / CURVE_FILE, start)
         log.info("resuming %s at step %d", out, start)
     write_split(out, data, config)
     model.train()
     t0 = time.perf_counter()
+    c0 = time.process_time()
     acc: dict[str, float] = dict.fromkeys(LOSS_NAMES, 0.0)
     n_acc = 0
 
     def checkpoint(step: int) -> None:
         meta = training_meta(config, data, prior_time + time.perf_counter() - t0, step)
+        meta["cpu_time_s"] = round(prior_cpu + time.process_time() - c0, 2)
         save_model(out, model, tuple(data.robot_lengths), meta)
         save_train_state(out, step, {"opt_g": opt_g, "opt_d": opt_d})
         write_curve(out, curve)
