@@ -167,3 +167,12 @@ def test_solver_shapes_contain_the_hulls(robot) -> None:
                 assert dist.max() <= g.geometry.radius + 1e-6, (g.name, sg.name)
                 checked += 1
     assert checked > 10
+
+
+def test_constraints_can_be_switched_off(robot, walk) -> None:
+    """The benchmark's baseline: no self-collision, ground or balance; limits still hold."""
+    from wbr.solve.config import SolverConfig
+
+    traj = solve_clip(walk, robot.name, "rotation-copy", config=SolverConfig(balance="off", self_collision=False, ground=False))
+    assert np.all(traj.dof_pos >= robot.lower - 1e-9) and np.all(traj.dof_pos <= robot.upper + 1e-9)
+    assert not any(r.constraint in ("self_collision", "ground", "com_polygon") for r in traj.relaxations)

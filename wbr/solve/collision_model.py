@@ -252,3 +252,35 @@ def _populate(
     ground = pin.GeometryObject(GROUND_NAME, 0, 0, pin.SE3(np.eye(3), np.array([0.0, 0.0, -margin_m - 1e-3])), plane)
     dst.addGeometryObject(ground)  # type: ignore[attr-defined]
     return kept, pruned, ground_ids, n_caps
+
+
+def collision_bodies(placo_robot: object) -> "CollisionBodies":
+    """Pairs and bounding spheres of the solver collision model (read once, before any solve)."""
+    from wbr.solve.components import CollisionBodies
+
+    cm = placo_robot.collision_model  # type: ignore[attr-defined]
+    model = placo_robot.model  # type: ignore[attr-defined]
+    ground = cm.getGeometryId(GROUND_NAME)
+    self_pairs, ground_pairs = [], []
+    for cp in cm.collisionPairs:
+        if ground in (cp.first, cp.second):
+            body = cp.second if cp.first == ground else cp.first
+            ground_pairs.append((int(body), int(ground)))
+        else:
+            self_pairs.append((int(cp.first), int(cp.second)))
+    frames, centres, radii = [], [], []
+    for i, go in enumerate(cm.geometryObjects):
+        if i == ground:
+            frames.append("")
+            centres.append(np.zeros(3))
+            radii.append(0.0)
+            continue
+        pts = geometry_points(go.geometry) @ np.asarray(go.placement.rotation).T + np.asarray(go.placement.translation)
+        c = 0.5 * (pts.min(axis=0) + pts.max(axis=0))  # in the joint frame
+        frame = model.frames[go.parentFrame]
+        # Express the centre in the geometry's link frame (what placo can give a pose for).
+        fp = frame.placement
+        centres.append(np.asarray(fp.rotation).T @ (c - np.asarray(fp.translation)))
+        radii.append(float(np.max(np.linalg.norm(pts - c, axis=1))))
+        frames.append(str(frame.name))
+    return CollisionBodies(tuple(self_pairs), tuple(ground_pairs), tuple(frames), np.asarray(centres), np.asarray(radii))

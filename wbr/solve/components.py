@@ -307,34 +307,53 @@ class FootContacts:
         self._hard = True
 
 
+@dataclass(frozen=True)
+class CollisionBodies:
+    """The solver's collision pairs and a bounding sphere per shape, for a per-frame broad phase.
+
+    Attributes:
+        self_pairs / ground_pairs: (a, b) geometry indices of limb pairs and body-ground pairs.
+        frames: per geometry, the placo frame its sphere centre is expressed in ("" for the ground).
+        centres: (G, 3) sphere centres in those frames (metres).
+        radii: (G,) sphere radii (metres).
+    """
+
+    self_pairs: tuple[tuple[int, int], ...]
+    ground_pairs: tuple[tuple[int, int], ...]
+    frames: tuple[str, ...]
+    centres: NDArray[np.float64]
+    radii: NDArray[np.float64]
+
+
 class CollisionConstraint:
     """placo's hard avoidance constraint over the solver's collision pairs (limbs and ground).
 
     Shared by ``SelfCollision`` and ``Ground``, which relax their own pairs independently: a frame
     whose limbs cannot avoid each other still keeps every body above the ground, and vice versa.
+    Each frame a bounding-sphere broad phase keeps only the pairs that can come within the
+    trigger distance plus ``reach_m`` (the most a body moves in a frame), so placo computes far
+    fewer exact distances.
     """
 
-    def __init__(self, model: RobotModel) -> None:
+    def __init__(self, model: RobotModel, bodies: CollisionBodies, reach_m: float = 0.15) -> None:
         self.margin = model.problem.margin_m
         self.trigger = model.problem.trigger_distance_m
         self.active = {"self": True, "ground": True}
-        self._pairs: dict[str, list[tuple[int, int]]] = {"self": [], "ground": []}
+        self._bodies = bodies
+        self._reach = reach_m
         self._robot: object | None = None
         self._constraint: object | None = None
         self._hard = True
         self._attached = False
+        self._selected: tuple[tuple[int, int], ...] | None = None
+        sp = np.asarray(bodies.self_pairs, dtype=np.int64).reshape(-1, 2)
+        gp = np.asarray(bodies.ground_pairs, dtype=np.int64).reshape(-1, 2)
+        self._sp, self._gp = sp, gp
 
     def attach(self, solver: object, robot: object) -> None:
         """Create the constraint once (both components call this)."""
         if self._attached:
             return
-        from wbr.solve.collision_model import GROUND_NAME
-
-        cm = robot.collision_model  # type: ignore[attr-defined]
-        ground = cm.getGeometryId(GROUND_NAME)
-        for cp in cm.collisionPairs:
-            key = "ground" if ground in (cp.first, cp.second) else "self"
-            self._pairs[key].append((cp.first, cp.second))
         c = solver.add_avoid_self_collisions_constraint()  # type: ignore[attr-defined]
         c.configure("self_collisions", "hard", 1.0)
         c.self_collisions_margin = self.margin
@@ -342,6 +361,37 @@ class CollisionConstraint:
         self._constraint = c
         self._robot = robot
         self._attached = True
+        self.refresh()
+
+    def refresh(self) -> None:
+        """Select this frame's candidate pairs (bounding spheres) and hand them to placo."""
+        robot = self._robot
+        b = self._bodies
+        n = len(b.frames)
+        world = np.zeros((n, 3))
+        for i, name in enumerate(b.frames):
+            if name:
+                t = robot.get_T_world_frame(name)  # type: ignore[union-attr]
+                world[i] = t[:3, :3] @ b.centres[i] + t[:3, 3]
+        reach = self.trigger + self._reach
+        chosen: list[tuple[int, int]] = []
+        if self.active["self"] and len(self._sp):
+            gap = np.linalg.norm(world[self._sp[:, 0]] - world[self._sp[:, 1]], axis=1) - b.radii[self._sp[:, 0]] - b.radii[self._sp[:, 1]]
+            chosen += [tuple(p) for p in self._sp[gap < reach].tolist()]
+        if self.active["ground"] and len(self._gp):
+            body = self._gp[:, 0]
+            gap = world[body, 2] - b.radii[body]
+            chosen += [tuple(p) for p in self._gp[gap < reach].tolist()]
+        sel = tuple(chosen)  # type: ignore[arg-type]
+        if sel == self._selected:
+            return
+        import pinocchio as pin
+
+        cm = robot.collision_model  # type: ignore[union-attr]
+        cm.removeAllCollisionPairs()
+        for a, c in sel:
+            cm.addCollisionPair(pin.CollisionPair(a, c))
+        self._selected = sel
 
     def set_hard(self, hard: bool) -> bool:
         """Hard, or soft with a large weight; returns whether anything changed."""
@@ -358,15 +408,9 @@ class CollisionConstraint:
         """Switch one pair family on or off; returns whether anything changed."""
         if self.active[key] == on:
             return False
-        import pinocchio as pin
-
         self.active[key] = on
-        cm = self._robot.collision_model  # type: ignore[union-attr]
-        cm.removeAllCollisionPairs()
-        for k, pairs in self._pairs.items():
-            if self.active[k]:
-                for a, b in pairs:
-                    cm.addCollisionPair(pin.CollisionPair(a, b))
+        if self._attached:
+            self.refresh()
         return True
 
 
@@ -387,7 +431,7 @@ class SelfCollision:
         self._shared.attach(solver, robot)
 
     def update(self, frame: FrameInput, robot: object) -> None:
-        pass
+        self._shared.refresh()
 
     def relax(self) -> bool:
         return self._shared.set_hard(False)
@@ -408,7 +452,7 @@ class Ground:
         self._shared.attach(solver, robot)
 
     def update(self, frame: FrameInput, robot: object) -> None:
-        pass
+        self._shared.refresh()
 
     def relax(self) -> bool:
         return self._shared.set_active("ground", False)

@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from wbr.robot.model import RobotModel
-from wbr.solve.collision_model import build_solver_collision_model
+from wbr.solve.collision_model import build_solver_collision_model, collision_bodies
 from wbr.solve.components import (
     Balance,
     BodyOrientation,
@@ -66,6 +66,7 @@ class FrameSolver:
         self._placo = placo
         self.placo_robot = make_placo_robot(robot)
         self.collision_info = build_solver_collision_model(robot, self.placo_robot, robot.problem.margin_m)
+        self.bodies = collision_bodies(self.placo_robot)
 
     def _build(self, weights: NDArray[np.float64], fps: float) -> tuple[object, list[Component], FootContacts, Balance | None]:
         solver = self._placo.KinematicsSolver(self.placo_robot)
@@ -75,15 +76,15 @@ class FrameSolver:
         comps: list[Component] = [KeypointTracking(self.robot, weights), BodyOrientation(self.robot), Posture(self.robot), feet]
         comps.append(VelocityLimits(self.config.velocity_limits))
         balance = None
-        shared = CollisionConstraint(self.robot)
-        if self.config.self_collision:
-            comps.append(SelfCollision(shared))
-        if self.config.ground:
-            comps.append(Ground(shared))
-        if not self.config.self_collision:
-            shared.set_active("self", False)
-        if not self.config.ground:
-            shared.set_active("ground", False)
+        if self.config.self_collision or self.config.ground:
+            shared = CollisionConstraint(self.robot, self.bodies)
+            shared.attach(solver, self.placo_robot)
+            shared.set_active("self", self.config.self_collision)
+            shared.set_active("ground", self.config.ground)
+            if self.config.self_collision:
+                comps.append(SelfCollision(shared))
+            if self.config.ground:
+                comps.append(Ground(shared))
         if self.config.balance != "off":
             balance = Balance(self.config, self.robot, feet)
             comps.append(balance)
