@@ -124,6 +124,7 @@ class FrameSolver:
         n_frames = pos.shape[0]
         cts = contacts.as_array()
         solver, comps, feet, balance = self._build(targets.weights, targets.fps)
+        self._k_next = 1
         feet.plan(pos, cts)
         robot = self.placo_robot
         self._initial_state(pos[0])
@@ -191,32 +192,39 @@ class FrameSolver:
 
         A hard task is met to first order only: after a 0.2 rad step the contact foot is already
         a centimetre off, and fast robots (G1's limits reach 37 rad/s, 1.2 rad per frame at 30 fps)
-        would leave it decimetres off. A step larger than ``max_step_rad`` is undone and redone in
-        K sub-steps, each with 1/K of the frame's velocity budget, re-linearised in between.
+        would leave it decimetres off. The frame is solved in K sub-steps, each with 1/K of the
+        frame's velocity budget and re-linearised in between, K predicted from the previous
+        frame's joint step (motion is smooth); if a single step turns out larger than
+        ``max_step_rad`` it is undone and redone in sub-steps.
         """
         robot = self.placo_robot
         budget = _FIRST_PASS / frame.fps
         q0 = np.array(robot.state.q)  # type: ignore[attr-defined]
-        solver.dt = budget  # type: ignore[attr-defined]
         mark = len(relaxations)
-        relaxed = self._solve_with_relaxation(solver, comps, frame, relaxations)
-        step = float(np.max(np.abs(np.asarray(robot.state.q)[7:] - q0[7:]), initial=0.0))  # type: ignore[attr-defined]
-        k = min(int(np.ceil(step / self.config.max_step_rad)), self.config.max_substeps)
+        k = self._k_next
         if k <= 1:
-            return relaxed
-        for c in relaxed:
-            c.tighten()
-        del relaxations[mark:]
-        robot.state.q = q0  # type: ignore[attr-defined]
-        robot.update_kinematics()  # type: ignore[attr-defined]
-        for c in comps:
-            c.update(frame, robot)
+            solver.dt = budget  # type: ignore[attr-defined]
+            relaxed = self._solve_with_relaxation(solver, comps, frame, relaxations)
+            step = float(np.max(np.abs(np.asarray(robot.state.q)[7:] - q0[7:]), initial=0.0))  # type: ignore[attr-defined]
+            k = min(int(np.ceil(step / self.config.max_step_rad)), self.config.max_substeps)
+            self._k_next = k
+            if k <= 1:
+                return relaxed
+            for c in relaxed:
+                c.tighten()
+            del relaxations[mark:]
+            robot.state.q = q0  # type: ignore[attr-defined]
+            robot.update_kinematics()  # type: ignore[attr-defined]
+            for c in comps:
+                c.update(frame, robot)
         solver.dt = budget / k  # type: ignore[attr-defined]
         kept: list[Component] = []
         for _ in range(k):
             for c in self._solve_with_relaxation(solver, comps, frame, relaxations):
                 if c not in kept:
                     kept.append(c)
+        step = float(np.max(np.abs(np.asarray(robot.state.q)[7:] - q0[7:]), initial=0.0))  # type: ignore[attr-defined]
+        self._k_next = min(int(np.ceil(step / self.config.max_step_rad)), self.config.max_substeps)
         seen: set[str] = set()
         unique = []
         for r in relaxations[mark:]:  # one report per constraint and frame
