@@ -137,21 +137,20 @@ def build_solver_collision_model(robot: RobotModel, placo_robot: object, margin_
     for gid in ground_ids:
         dst.addCollisionPair(pin.CollisionPair(gid, ground_id))
 
+    # How far the foot's hull reaches below its sole plane, in the sole frame (so the nominal
+    # pose's foot tilt does not matter): the contact target lifts the sole by that much.
     clearance = []
     for foot in problem.feet:
-        link = robot.model.frames[robot.model.getFrameId(foot.frame)].name  # type: ignore[attr-defined]
-        lowest = np.inf
-        rdata = robot.model.createData()  # type: ignore[attr-defined]
-        pin.framesForwardKinematics(robot.model, rdata, robot.q_nominal)
-        pin.updateGeometryPlacements(robot.model, rdata, src, pin.GeometryData(src))
-        sole = rdata.oMf[robot.model.getFrameId(foot.frame)].act(np.asarray(foot.sole_offset))  # type: ignore[attr-defined]
+        fid = robot.model.getFrameId(foot.frame)  # type: ignore[attr-defined]
+        frame = robot.model.frames[fid]  # type: ignore[attr-defined]
+        sole_in_joint = frame.placement * pin.SE3(np.eye(3), np.asarray(foot.sole_offset))
+        lowest = 0.0
         for go in src.geometryObjects:
-            if go.parentJoint == robot.model.frames[robot.model.getFrameId(link)].parentJoint:  # type: ignore[attr-defined]
-                pts = geometry_points(go.geometry)
-                world = rdata.oMi[go.parentJoint].act(go.placement)
-                z = (pts @ np.asarray(world.rotation).T + np.asarray(world.translation))[:, 2]
-                lowest = min(lowest, float(z.min()))
-        clearance.append(float(sole[2] - lowest) if np.isfinite(lowest) else 0.0)
+            if go.parentJoint == frame.parentJoint:
+                pts = geometry_points(go.geometry) @ np.asarray(go.placement.rotation).T + np.asarray(go.placement.translation)
+                local = (pts - np.asarray(sole_in_joint.translation)) @ np.asarray(sole_in_joint.rotation)
+                lowest = min(lowest, float(local[:, 2].min()))
+        clearance.append(-lowest)
     info = SolverCollisionInfo(n_caps, len(kept), len(ground_ids), (clearance[0], clearance[1]), len(use_hull))
     log.info("solver collision model: %s", info)
     return info

@@ -23,6 +23,7 @@ class SolverConfig:
         zmp_stencil_s: time step of the finite-difference CoM acceleration in the zmp mode (s).
         max_step_rad: largest joint step of one QP before the frame is split into sub-steps (rad).
         max_substeps: most sub-steps per frame.
+        max_travel_m: largest keypoint travel of one sub-step before the frame is split (m).
     """
 
     balance: str = "static"
@@ -35,6 +36,7 @@ class SolverConfig:
     zmp_stencil_s: float = 0.1
     max_step_rad: float = 0.15
     max_substeps: int = 4
+    max_travel_m: float = 0.06
 
     def __post_init__(self) -> None:
         if self.balance not in BALANCE_MODES:

@@ -160,6 +160,12 @@ class FrameSolver:
             qs[t] = q
             for k, name in enumerate(kp_frames):
                 kps[t, k] = np.asarray(robot.get_T_world_frame(name))[:3, 3]  # type: ignore[attr-defined]
+            if t > 0:
+                # Fast hands on long levers move far for small joint steps: the next frame's
+                # sub-step count also bounds each keypoint's travel per sub-step.
+                travel = float(np.max(np.linalg.norm(kps[t] - kps[t - 1], axis=1)))
+                k_travel = int(np.ceil(travel / self.config.max_travel_m))
+                self._k_next = min(max(self._k_next, k_travel), self.config.max_substeps)
             enforced[t] = [p is not None for p in feet.poses]
             if balance is not None:
                 balance.record(np.asarray(robot.com_world()))  # type: ignore[attr-defined]
@@ -208,8 +214,9 @@ class FrameSolver:
             step = float(np.max(np.abs(np.asarray(robot.state.q)[7:] - q0[7:]), initial=0.0))  # type: ignore[attr-defined]
             k = min(int(np.ceil(step / self.config.max_step_rad)), self.config.max_substeps)
             self._k_next = k
-            if k <= 1:
+            if k <= 1 and not (self._penetrates() and self.config.max_substeps > 1):
                 return relaxed
+            k = max(k, 2)
             for c in relaxed:
                 c.tighten()
             del relaxations[mark:]
@@ -217,12 +224,18 @@ class FrameSolver:
             robot.update_kinematics()  # type: ignore[attr-defined]
             for c in comps:
                 c.update(frame, robot)
-        solver.dt = budget / k  # type: ignore[attr-defined]
-        kept: list[Component] = []
-        for _ in range(k):
-            for c in self._solve_with_relaxation(solver, comps, frame, relaxations):
-                if c not in kept:
-                    kept.append(c)
+        kept = self._substeps(solver, comps, frame, relaxations, k, budget)
+        if self._penetrates() and k < self.config.max_substeps:
+            # The linearised avoidance let two bodies cross within the step: redo finer.
+            for c in kept:
+                c.tighten()
+            del relaxations[mark:]
+            robot.state.q = q0  # type: ignore[attr-defined]
+            robot.update_kinematics()  # type: ignore[attr-defined]
+            for c in comps:
+                c.update(frame, robot)
+            k = self.config.max_substeps
+            kept = self._substeps(solver, comps, frame, relaxations, k, budget)
         step = float(np.max(np.abs(np.asarray(robot.state.q)[7:] - q0[7:]), initial=0.0))  # type: ignore[attr-defined]
         self._k_next = min(int(np.ceil(step / self.config.max_step_rad)), self.config.max_substeps)
         seen: set[str] = set()
@@ -233,6 +246,34 @@ class FrameSolver:
                 unique.append(r)
         relaxations[mark:] = unique
         return kept
+
+    def _substeps(
+        self,
+        solver: object,
+        comps: list[Component],
+        frame: FrameInput,
+        relaxations: list[Relaxation],
+        k: int,
+        budget: float,
+    ) -> list[Component]:
+        """K sub-steps of the frame, each with budget/K of velocity, pairs re-selected in between."""
+        robot = self.placo_robot
+        solver.dt = budget / k  # type: ignore[attr-defined]
+        kept: list[Component] = []
+        for i in range(k):
+            if i:  # re-select the candidate collision pairs from the sub-step's pose
+                for c in comps:
+                    c.update(frame, robot)
+            for c in self._solve_with_relaxation(solver, comps, frame, relaxations):
+                if c not in kept:
+                    kept.append(c)
+        return kept
+
+    def _penetrates(self) -> bool:
+        """Whether two solver bodies (or a body and the ground) interpenetrate now."""
+        if not (self.config.self_collision or self.config.ground):
+            return False
+        return any(d.min_distance < 0.0 for d in self.placo_robot.distances())  # type: ignore[attr-defined]
 
     def _converge_first(self, solver: object, comps: list[Component], frame: FrameInput) -> None:
         """Converge onto the first frame without velocity limits (the clip starts at rest).
