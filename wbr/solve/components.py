@@ -175,6 +175,9 @@ class FootContacts:
         self._next_start: NDArray[np.int64] = np.zeros((0, 2), dtype=np.int64)
         self._landing: NDArray[np.float64] = np.zeros((0, 2, 2))
         self._sole_from_ankle = self._rest_sole_offsets()
+        self._polygon: list[NDArray[np.float64]] = []
+        self._polygon_key = -1
+        self.version = 0  # bumped whenever a contact pose is frozen or released
 
     def _rest_sole_offsets(self) -> list[NDArray[np.float64]]:
         """Per foot, the sole centre relative to the ankle keypoint in the foot's heading frame (xy)."""
@@ -239,6 +242,7 @@ class FootContacts:
                     pose[2, 3] = max(self._clearance[i], 0.0) + 1e-4
                     self.poses[i] = pose
                     self._active[i] = True
+                    self.version += 1
                 task.T_world_frame = self.poses[i]  # type: ignore[attr-defined]
                 self._configure(task, frame_name, hard=self._hard)
                 lock.configure(f"lock_{frame_name}", "soft", 0.0)  # type: ignore[attr-defined]
@@ -247,6 +251,7 @@ class FootContacts:
             if self._active[i]:
                 self._active[i] = False
                 self.poses[i] = None
+                self.version += 1
             # A swing foot is kept level (soft, yaw free): a pitched foot dips its heel or toe
             # into the ground while the keypoints above it clear it.
             current = np.array(robot.get_T_world_frame(frame_name))  # type: ignore[attr-defined]
@@ -287,12 +292,17 @@ class FootContacts:
 
     def support_polygon(self, model: RobotModel) -> list[NDArray[np.float64]]:
         """Clockwise support polygon (ground plane) of the feet in contact; [] if none."""
+        key = self.version
+        if key == self._polygon_key:
+            return self._polygon
         corners = [
             sole_corners(pose, f.half_length, f.half_width)
             for pose, f in zip(self.poses, model.problem.feet)
             if pose is not None
         ]
-        return convex_polygon_clockwise(np.concatenate(corners)) if corners else []
+        self._polygon = convex_polygon_clockwise(np.concatenate(corners)) if corners else []
+        self._polygon_key = key
+        return self._polygon
 
     def relax(self) -> bool:
         if not self._hard or not any(self._active):
@@ -346,6 +356,8 @@ class CollisionConstraint:
         self._hard = True
         self._attached = False
         self._selected: tuple[tuple[int, int], ...] | None = None
+        self._last_q: NDArray[np.float64] | None = None
+        self._last_key: tuple[bool, bool] | None = None
         sp = np.asarray(bodies.self_pairs, dtype=np.int64).reshape(-1, 2)
         gp = np.asarray(bodies.ground_pairs, dtype=np.int64).reshape(-1, 2)
         self._sp, self._gp = sp, gp
@@ -366,6 +378,11 @@ class CollisionConstraint:
     def refresh(self) -> None:
         """Select this frame's candidate pairs (bounding spheres) and hand them to placo."""
         robot = self._robot
+        q = np.asarray(robot.state.q)  # type: ignore[union-attr]
+        key = (self.active["self"], self.active["ground"])
+        if self._last_q is not None and key == self._last_key and np.array_equal(q, self._last_q):
+            return
+        self._last_q, self._last_key = q.copy(), key
         b = self._bodies
         n = len(b.frames)
         world = np.zeros((n, 3))
@@ -511,6 +528,7 @@ class Balance:
         self._constraint: object | None = None
         self._hard = True
         self._stencil_s = config.zmp_stencil_s
+        self._cached_version = -1
         self._history: list[NDArray[np.float64]] = []
 
     def attach(self, solver: object, robot: object) -> None:
@@ -529,6 +547,13 @@ class Balance:
 
     def update(self, frame: FrameInput, robot: object) -> None:
         c = self._constraint
+        if self._mode == "static" and self._cached_version == self._feet.version:
+            if self._hard:
+                c.configure("com_polygon", "hard", 1.0)  # type: ignore[union-attr]
+            else:
+                c.configure("com_polygon", "soft", 1e3)  # type: ignore[union-attr]
+            return
+        self._cached_version = self._feet.version
         poly = self._feet.support_polygon(self._model)
         if len(poly) < 3:
             c.polygon = _FREE_POLYGON  # type: ignore[union-attr]
