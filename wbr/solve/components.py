@@ -361,6 +361,9 @@ class CollisionConstraint:
         sp = np.asarray(bodies.self_pairs, dtype=np.int64).reshape(-1, 2)
         gp = np.asarray(bodies.ground_pairs, dtype=np.int64).reshape(-1, 2)
         self._sp, self._gp = sp, gp
+        self._all = np.concatenate([sp, gp], axis=0)
+        self._mask = np.zeros(len(self._all), dtype=bool)
+        self.sphere_gaps = np.full(len(self._all), np.inf)
 
     def attach(self, solver: object, robot: object) -> None:
         """Create the constraint once (both components call this)."""
@@ -390,16 +393,22 @@ class CollisionConstraint:
             if name:
                 t = robot.get_T_world_frame(name)  # type: ignore[union-attr]
                 world[i] = t[:3, :3] @ b.centres[i] + t[:3, 3]
+        # Hysteresis: a selected pair stays selected until its gap exceeds the reach by 5 cm,
+        # so the pair list handed to placo (rebuilt in Python) changes rarely.
         reach = self.trigger + self._reach
-        chosen: list[tuple[int, int]] = []
-        if self.active["self"] and len(self._sp):
-            gap = np.linalg.norm(world[self._sp[:, 0]] - world[self._sp[:, 1]], axis=1) - b.radii[self._sp[:, 0]] - b.radii[self._sp[:, 1]]
-            chosen += [tuple(p) for p in self._sp[gap < reach].tolist()]
+        n_self = len(self._sp)
+        gaps = np.full(n_self + len(self._gp), np.inf)
+        if self.active["self"] and n_self:
+            gaps[:n_self] = np.linalg.norm(world[self._sp[:, 0]] - world[self._sp[:, 1]], axis=1) - b.radii[self._sp[:, 0]] - b.radii[self._sp[:, 1]]
         if self.active["ground"] and len(self._gp):
             body = self._gp[:, 0]
-            gap = world[body, 2] - b.radii[body]
-            chosen += [tuple(p) for p in self._gp[gap < reach].tolist()]
-        sel = tuple(chosen)  # type: ignore[arg-type]
+            gaps[n_self:] = world[body, 2] - b.radii[body]
+        self.sphere_gaps = gaps
+        mask = (gaps < reach) | (self._mask & (gaps < reach + 0.05))
+        if self._selected is not None and np.array_equal(mask, self._mask):
+            return
+        self._mask = mask
+        sel = tuple(tuple(p) for p in self._all[mask].tolist())  # type: ignore[misc]
         if sel == self._selected:
             return
         import pinocchio as pin
@@ -409,6 +418,10 @@ class CollisionConstraint:
         for a, c in sel:
             cm.addCollisionPair(pin.CollisionPair(a, c))
         self._selected = sel
+
+    def candidates(self, within_m: float) -> list[tuple[int, int]]:
+        """Active pairs whose bounding spheres were within ``within_m`` at the last selection."""
+        return [tuple(p) for p in self._all[self._mask & (self.sphere_gaps < within_m)].tolist()]  # type: ignore[misc]
 
     def set_hard(self, hard: bool) -> bool:
         """Hard, or soft with a large weight; returns whether anything changed."""

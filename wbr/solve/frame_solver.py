@@ -67,6 +67,11 @@ class FrameSolver:
         self.placo_robot = make_placo_robot(robot)
         self.collision_info = build_solver_collision_model(robot, self.placo_robot, robot.problem.margin_m)
         self.bodies = collision_bodies(self.placo_robot)
+        import pinocchio as pin
+
+        self._pdata = self.placo_robot.model.createData()  # type: ignore[attr-defined]
+        self._pgdata = pin.GeometryData(self.placo_robot.collision_model)  # type: ignore[attr-defined]
+        self._collision: CollisionConstraint | None = None
 
     def _build(self, weights: NDArray[np.float64], fps: float) -> tuple[object, list[Component], FootContacts, Balance | None]:
         solver = self._placo.KinematicsSolver(self.placo_robot)
@@ -76,8 +81,10 @@ class FrameSolver:
         comps: list[Component] = [KeypointTracking(self.robot, weights), BodyOrientation(self.robot), Posture(self.robot), feet]
         comps.append(VelocityLimits(self.config.velocity_limits))
         balance = None
+        self._collision = None
         if self.config.self_collision or self.config.ground:
             shared = CollisionConstraint(self.robot, self.bodies)
+            self._collision = shared
             shared.attach(solver, self.placo_robot)
             shared.set_active("self", self.config.self_collision)
             shared.set_active("ground", self.config.ground)
@@ -270,10 +277,31 @@ class FrameSolver:
         return kept
 
     def _penetrates(self) -> bool:
-        """Whether two solver bodies (or a body and the ground) interpenetrate now."""
-        if not (self.config.self_collision or self.config.ground):
+        """Whether two solver bodies (or a body and the ground) interpenetrate now.
+
+        Exact (coal) distances, but only for the pairs whose bounding spheres were within 5 cm at
+        the last pair selection: the rest cannot have met within one frame's sub-steps.
+        """
+        shared = self._collision
+        if shared is None:
             return False
-        return any(d.min_distance < 0.0 for d in self.placo_robot.distances())  # type: ignore[attr-defined]
+        candidates = shared.candidates(0.05)
+        if not candidates:
+            return False
+        import coal
+        import pinocchio as pin
+
+        pr = self.placo_robot
+        cm = pr.collision_model  # type: ignore[attr-defined]
+        pin.updateGeometryPlacements(pr.model, self._pdata, cm, self._pgdata, np.asarray(pr.state.q))  # type: ignore[attr-defined]
+        objs = cm.geometryObjects
+        req = coal.DistanceRequest()
+        for a, b in candidates:
+            res = coal.DistanceResult()
+            d = coal.distance(objs[a].geometry, coal.Transform3s(self._pgdata.oMg[a]), objs[b].geometry, coal.Transform3s(self._pgdata.oMg[b]), req, res)
+            if d < 0.0:
+                return True
+        return False
 
     def _converge_first(self, solver: object, comps: list[Component], frame: FrameInput) -> None:
         """Converge onto the first frame without velocity limits (the clip starts at rest).
