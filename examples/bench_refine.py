@@ -63,11 +63,12 @@ def bench_speed(args: argparse.Namespace) -> dict[str, object]:
     track0 = float(np.mean(np.linalg.norm(traj.keypoints - targets.positions, axis=-1)) * 1000)
     out["none"] = {"jerk_rad_s3": _jerk(traj.dof_pos, traj.fps), "tracking_mm": track0}
     for method in args.methods:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         res = refine(traj, robot, targets, contacts, method)
-        seconds = time.perf_counter() - t0
+        seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
         out[method] = {
             "seconds": round(seconds, 3),
+            "cpu_seconds": round(cpu, 3),
             "jerk_rad_s3": _jerk(res.dof_pos, res.fps),
             "tracking_mm": float(np.mean(np.linalg.norm(res.keypoints - targets.positions, axis=-1)) * 1000),
         }
@@ -83,14 +84,15 @@ def memory_child(minutes: float, robot_name: str) -> dict[str, object]:
     robot = load_robot(robot_name)
     traj, targets, contacts = synthetic_clip(robot, seconds=60.0 * minutes, fps=30.0, noise_rad=0.01, seed=0)
     before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     res = refine(traj, robot, targets, contacts, "sqp")
-    seconds = time.perf_counter() - t0
+    seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     return {
         "robot": robot_name,
         "frames": traj.num_frames,
         "seconds": round(seconds, 1),
+        "cpu_seconds": round(cpu, 1),
         "peak_rss_before_refine_mib": round(before, 1),
         "peak_rss_mib": round(peak, 1),
         "jerk_before": _jerk(traj.dof_pos, 30.0),
@@ -115,7 +117,8 @@ def main() -> None:
     if not args.memory_only:
         print(json.dumps(bench_speed(args), indent=1))
     if not args.no_memory:
-        cmd = [sys.executable, __file__, "--memory-child", "--minutes", str(args.minutes), "--robot", args.robot]
+        cmd = [sys.executable, __file__, "--memory-child", "--minutes", str(args.minutes)]
+        cmd += ["--robot", args.robot]
         done = subprocess.run(cmd, capture_output=True, text=True, check=True)
         print(done.stdout.strip().splitlines()[-1])
 

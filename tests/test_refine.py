@@ -51,6 +51,11 @@ def _tracking_mm(traj: RobotTrajectory, targets: Targets) -> float:
     return float(np.mean(np.linalg.norm(traj.keypoints - targets.positions, axis=-1)) * 1000.0)
 
 
+def _world_corners(kin: Kinematics, frames: np.ndarray, foot: int, corners: np.ndarray) -> np.ndarray:
+    """(F, 4, 3) world sole corners of ``foot`` at ``frames``."""
+    return kin.foot_pos[frames, foot, None, :] + np.einsum("tij,kj->tki", kin.foot_rot[frames, foot], corners[foot])
+
+
 def assert_hard_constraints(robot: RobotModel, traj: RobotTrajectory, contacts: Contacts) -> None:
     """Joint, velocity and acceleration limits, contact feet fixed and flat on z = 0, ground."""
     q = trajectory_configurations(robot, traj)
@@ -68,14 +73,14 @@ def assert_hard_constraints(robot: RobotModel, traj: RobotTrajectory, contacts: 
         # Flat: the foot's z axis is the world's; on the ground: the sole (the lowest plane of the
         # foot's hulls, 0.4 mm below the problem file's sole on both robots) within 1 mm of z = 0.
         assert np.all(kin.foot_rot[on, i, 2, 2] > 1.0 - 1e-8)
-        world_corners = kin.foot_pos[on, i, None, :] + np.einsum("tij,kj->tki", kin.foot_rot[on, i], corners[i])
+        world_corners = _world_corners(kin, on, i, corners)
         assert np.max(np.abs(world_corners[..., 2])) < 1e-3
         # Fixed: the foot does not move between consecutive contact frames.
         same_run = np.flatnonzero(c[1:] & c[:-1])
         moved = np.linalg.norm(kin.foot_pos[same_run + 1, i] - kin.foot_pos[same_run, i], axis=-1)
         assert np.max(moved, initial=0.0) < 1e-5
         swing = np.flatnonzero(~c)
-        world_corners = kin.foot_pos[swing, i, None, :] + np.einsum("tij,kj->tki", kin.foot_rot[swing, i], corners[i])
+        world_corners = _world_corners(kin, swing, i, corners)
         assert np.min(world_corners[..., 2], initial=1.0) > -1e-5
     assert np.min(kin.points[:, : pts.num_keypoints, 2]) > -1e-5
 
@@ -91,7 +96,8 @@ def test_point_jacobians_match_finite_differences(talos: RobotModel) -> None:
         dx[:, col] = eps
         hi, lo = evaluate(talos, pts, retract(qs, dx)), evaluate(talos, pts, retract(qs, -dx))
         np.testing.assert_allclose((hi.points - lo.points) / (2 * eps), kin.point_jac[..., col], atol=1e-6)
-        np.testing.assert_allclose((hi.foot_pos - lo.foot_pos) / (2 * eps), kin.foot_jac[:, :, :3, col], atol=1e-6)
+        fd_foot = (hi.foot_pos - lo.foot_pos) / (2 * eps)
+        np.testing.assert_allclose(fd_foot, kin.foot_jac[:, :, :3, col], atol=1e-6)
         rel = hi.foot_rot @ np.swapaxes(lo.foot_rot, -1, -2)
         rotvec = Rotation.from_matrix(rel.reshape(-1, 3, 3)).as_rotvec().reshape(3, 2, 3) / (2 * eps)
         np.testing.assert_allclose(rotvec, kin.foot_jac[:, :, 3:, col], atol=1e-6)
@@ -138,7 +144,9 @@ def test_sqp_keeps_hard_constraints_and_halves_jerk(name: str) -> None:
 def test_sqp_and_nlp_agree_on_a_small_clip(g1: RobotModel) -> None:
     """Same optimum: costs within 1 %, the same inequality constraints active."""
     traj, targets, contacts = synthetic_clip(g1, seconds=0.6, fps=30.0, noise_rad=0.03, seed=3)
-    cfg = RefineConfig(tolerance=1e-8, step_tolerance=1e-7, feasibility_tolerance=1e-9, max_iterations=40, osqp_eps=1e-6)
+    cfg = RefineConfig(
+        tolerance=1e-8, step_tolerance=1e-7, feasibility_tolerance=1e-9, max_iterations=40, osqp_eps=1e-6
+    )
     pts = refine_points(g1, self_collision=False)  # the nlp has no self-collision rows
     data = clip_data(g1, pts, trajectory_configurations(g1, traj), targets.positions, targets.weights,
                      contacts.as_array(), traj.fps, cfg)
@@ -151,7 +159,9 @@ def test_sqp_and_nlp_agree_on_a_small_clip(g1: RobotModel) -> None:
     assert abs(sqp.cost - nlp.cost) <= 0.01 * abs(nlp.cost)
     sl_sqp = slacks(problem, sqp.qs, evaluate(g1, pts, sqp.qs))
     sl_nlp = slacks(problem, nlp.qs, evaluate(g1, pts, nlp.qs))
-    scales = {"lower": 1.0, "upper": 1.0, "velocity": 1.0, "acceleration": 20.0, "ground": 0.1, "balance": 0.1}
+    scales = {
+        "lower": 1.0, "upper": 1.0, "velocity": 1.0, "acceleration": 20.0, "ground": 0.1, "balance": 0.1
+    }
     active_count = 0
     for field_name, scale in scales.items():
         a = np.asarray(getattr(sl_sqp, field_name))
@@ -186,7 +196,9 @@ def test_windows_cover_the_clip_and_stitch(talos: RobotModel) -> None:
 
 
 def test_qp_save_load_replays_the_same_solution(talos: RobotModel, tmp_path) -> None:
-    traj, targets, contacts = synthetic_clip(talos, seconds=0.5, fps=30.0, noise_rad=0.01, seed=5, lift_rad=0.0)
+    traj, targets, contacts = synthetic_clip(
+        talos, seconds=0.5, fps=30.0, noise_rad=0.01, seed=5, lift_rad=0.0
+    )
     cfg = RefineConfig()
     pts = refine_points(talos)
     data = clip_data(talos, pts, trajectory_configurations(talos, traj), targets.positions, targets.weights,
@@ -233,8 +245,10 @@ def test_contact_references_split_at_released_frames_and_flatten(talos: RobotMod
     released[3] = True
     pos, rot = contact_references(pts, kin, contact & ~released[:, None], flat=True)
     centre = foot_pos[0, 0] + tilt @ pts.sole_centres[0]
-    np.testing.assert_allclose(pos[:3, 0] + rot[:3, 0] @ pts.sole_centres[0], np.tile(centre, (3, 1)), atol=1e-12)
-    np.testing.assert_allclose(rot[:3, 0], np.tile(Rotation.from_euler("z", 0.3).as_matrix(), (3, 1, 1)), atol=1e-12)
+    centres = pos[:3, 0] + rot[:3, 0] @ pts.sole_centres[0]
+    np.testing.assert_allclose(centres, np.tile(centre, (3, 1)), atol=1e-12)
+    yaw_only = Rotation.from_euler("z", 0.3).as_matrix()
+    np.testing.assert_allclose(rot[:3, 0], np.tile(yaw_only, (3, 1, 1)), atol=1e-12)
     np.testing.assert_allclose(pos[4:, 0], np.tile(foot_pos[4, 0], (2, 1)), atol=1e-12)
     assert np.all(pos[3] == 0.0)
 

@@ -91,7 +91,8 @@ def refine(
     t_count = traj.num_frames
     if contacts.left.shape != (t_count,) or contacts.right.shape != (t_count,):
         raise SolverError(
-            f"refine: contacts must have {t_count} frames, found {contacts.left.shape} and {contacts.right.shape}"
+            f"refine: contacts must have {t_count} frames, "
+            f"found {contacts.left.shape} and {contacts.right.shape}"
         )
     if t_count < 4:
         return traj

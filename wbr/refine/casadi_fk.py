@@ -41,7 +41,8 @@ class CasadiFK:
 def _axis_rotation(ca: object, axis: np.ndarray, angle: object) -> object:
     """Rodrigues rotation about a fixed unit ``axis`` by a symbolic ``angle``."""
     k = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
-    return ca.DM(np.eye(3)) + ca.sin(angle) * ca.DM(k) + (1.0 - ca.cos(angle)) * ca.DM(k @ k)  # type: ignore[attr-defined]
+    eye, kd, k2 = ca.DM(np.eye(3)), ca.DM(k), ca.DM(k @ k)  # type: ignore[attr-defined]
+    return eye + ca.sin(angle) * kd + (1.0 - ca.cos(angle)) * k2  # type: ignore[attr-defined]
 
 
 def _joint_motion(ca: object, shortname: str, joint: object, angle: object) -> tuple[object, object]:
@@ -57,7 +58,9 @@ def _joint_motion(ca: object, shortname: str, joint: object, angle: object) -> t
     if shortname == "JointModelPrismaticUnaligned":
         axis = np.asarray(joint.extract().axis, dtype=np.float64)  # type: ignore[attr-defined]
         return ca.DM(np.eye(3)), ca.DM(axis / np.linalg.norm(axis)) * angle  # type: ignore[attr-defined]
-    raise RobotModelError(f"casadi FK: joint type {shortname} is not supported (1-DoF revolute/prismatic only)")
+    raise RobotModelError(
+        f"casadi FK: joint type {shortname} is not supported (expected a 1-DoF revolute or prismatic joint)"
+    )
 
 
 def build_casadi_fk(robot: RobotModel, pts: RefinePoints) -> CasadiFK:
@@ -83,7 +86,8 @@ def build_casadi_fk(robot: RobotModel, pts: RefinePoints) -> CasadiFK:
     def frame(fid: int) -> tuple[object, object]:
         fr = model.frames[fid]  # type: ignore[attr-defined]
         r_i, p_i = placements[int(fr.parentJoint)]
-        return ca.mtimes(r_i, ca.DM(fr.placement.rotation)), p_i + ca.mtimes(r_i, ca.DM(fr.placement.translation))
+        r_f = ca.mtimes(r_i, ca.DM(fr.placement.rotation))
+        return r_f, p_i + ca.mtimes(r_i, ca.DM(fr.placement.translation))
 
     cache: dict[int, tuple[object, object]] = {}
     cols = []
@@ -94,9 +98,9 @@ def build_casadi_fk(robot: RobotModel, pts: RefinePoints) -> CasadiFK:
         cols.append(p_f + ca.mtimes(r_f, ca.DM(off)))
     feet = [cache.get(int(f)) or frame(int(f)) for f in pts.foot_frame_ids]
     mass = sum(float(model.inertias[j].mass) for j in range(1, model.njoints))  # type: ignore[attr-defined]
+    inertias = model.inertias  # type: ignore[attr-defined]
     com = sum(
-        float(model.inertias[j].mass)  # type: ignore[attr-defined]
-        * (placements[j][1] + ca.mtimes(placements[j][0], ca.DM(model.inertias[j].lever)))  # type: ignore[attr-defined]
+        float(inertias[j].mass) * (placements[j][1] + ca.mtimes(placements[j][0], ca.DM(inertias[j].lever)))
         for j in range(1, model.njoints)  # type: ignore[attr-defined]
     ) / mass
     fn = ca.Function(

@@ -56,7 +56,9 @@ def closest_points(
     denom = a * e - b * b
     s = np.where(denom > eps, np.clip((b * f - c * e) / np.maximum(denom, eps), 0.0, 1.0), 0.0)
     t = (b * s + f) / np.maximum(e, eps)
-    s = np.where(t < 0.0, np.clip(-c / np.maximum(a, eps), 0.0, 1.0), np.where(t > 1.0, np.clip((b - c) / np.maximum(a, eps), 0.0, 1.0), s))
+    s_low = np.clip(-c / np.maximum(a, eps), 0.0, 1.0)
+    s_high = np.clip((b - c) / np.maximum(a, eps), 0.0, 1.0)
+    s = np.where(t < 0.0, s_low, np.where(t > 1.0, s_high, s))
     t = np.clip(t, 0.0, 1.0)
     s = np.where(a <= eps, 0.0, s)
     t = np.where(e <= eps, 0.0, t)

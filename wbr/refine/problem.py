@@ -11,7 +11,7 @@ stacked frame after frame: ``x[t * nv + i]``.
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
@@ -123,7 +123,8 @@ class WindowProblem:
             values = {f.name: z[f.name] for f in fields(WindowProblem)}
         for name in ("start",):
             values[name] = int(values[name])
-        for name in ("fps", "w_track", "w_prox", "w_acc", "w_jerk", "ground_margin_m", "ground_check_height_m"):
+        floats = ("fps", "w_track", "w_prox", "w_acc", "w_jerk", "ground_margin_m", "ground_check_height_m")
+        for name in floats:
             values[name] = float(values[name])
         return WindowProblem(**values)
 
@@ -144,6 +145,8 @@ class RefineQP:
         nv: increment dimension per frame.
         start: first frame of the window in the clip.
         radius: trust-region half-width used.
+        row_activation: (m,) slack below which each inequality row enters the first QP of a
+            solve (units of the row); empty: ``solve``'s scalar ``activation`` for every row.
     """
 
     P: sp.csc_matrix
@@ -157,6 +160,7 @@ class RefineQP:
     nv: int
     start: int
     radius: float
+    row_activation: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
 
     def model_decrease(self, x: NDArray[np.float64]) -> float:
         """Decrease of the quadratic model from 0 to ``x``: −(½ xᵀPx + qᵀx)."""
@@ -173,8 +177,10 @@ class RefineQP:
 
         Variables with equal bounds are eliminated. Most inequality rows and bounds are far from
         active, so they are added lazily: a first QP holds the rows whose slack at ``x = 0`` is
-        below ``activation`` (rad, rad per frame, m); every row or bound the solution violates is
-        added and the QP solved again, until none is violated (at most ``max_rounds`` solves).
+        below its activation (``row_activation``, else ``activation``; rad per frame, m) and the
+        bounds within ``activation``; every row or bound the solution violates, or comes within a
+        quarter of its band of, is added and the QP solved again, until none is violated (at
+        most ``max_rounds`` solves).
         The result is the solution of the full QP: relaxing constraints that end up satisfied
         does not change the optimum of a convex QP.
 
@@ -195,7 +201,8 @@ class RefineQP:
         a_v = self.A[:, var]
         b_v = self.b - self.A @ x_fix
         lb_v, ub_v = self.lb[var], self.ub[var]
-        rows = set(np.flatnonzero(h_v < activation).tolist())
+        act = self.row_activation if len(self.row_activation) == len(h_v) else np.full(len(h_v), activation)
+        rows = set(np.flatnonzero(h_v < act).tolist())
         low = set(np.flatnonzero(lb_v > -activation).tolist())
         high = set(np.flatnonzero(ub_v < activation).tolist())
         x0 = None if initvals is None else initvals[var]
@@ -215,7 +222,7 @@ class RefineQP:
                 warnings.simplefilter("ignore")
                 sol = qpsolvers.solve_problem(
                     problem, solver="osqp", initvals=x0, eps_abs=eps, eps_rel=eps, polish=True,
-                    check_termination=5, max_iter=20000, verbose=False,
+                    check_termination=5, max_iter=10000, verbose=False,
                 )
             if not sol.found or sol.x is None or not np.all(np.isfinite(sol.x)):
                 return None
@@ -228,7 +235,7 @@ class RefineQP:
             # Add the violated rows and those within a quarter of the activation band of it:
             # a new OSQP setup costs far more than a few more rows.
             near = 0.25 * activation
-            rows |= set(np.flatnonzero(g_x > -near).tolist())
+            rows |= set(np.flatnonzero(g_x > -0.25 * act).tolist())
             low |= set(np.flatnonzero(lb_v - xv > -near).tolist())
             high |= set(np.flatnonzero(xv - ub_v > -near).tolist())
             x0 = xv
@@ -236,12 +243,14 @@ class RefineQP:
 
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Write the QP as ``.npz`` (atomically), sparse matrices as COO triplets."""
-        arrays: dict[str, NDArray] = {"nv": np.int64(self.nv), "start": np.int64(self.start), "radius": np.float64(self.radius)}
+        arrays: dict[str, NDArray] = {
+            "nv": np.int64(self.nv), "start": np.int64(self.start), "radius": np.float64(self.radius)
+        }
         for name in ("P", "G", "A"):
             m = getattr(self, name).tocoo()
             arrays[f"{name}_row"], arrays[f"{name}_col"], arrays[f"{name}_val"] = m.row, m.col, m.data
             arrays[f"{name}_shape"] = np.array(m.shape)
-        for name in ("q", "h", "b", "lb", "ub"):
+        for name in ("q", "h", "b", "lb", "ub", "row_activation"):
             arrays[name] = getattr(self, name)
         with atomic_open(path, "wb") as fh:
             np.savez_compressed(fh, **arrays)
@@ -257,18 +266,22 @@ class RefineQP:
                 )
                 for name in ("P", "G", "A")
             }
-            vecs = {name: z[name] for name in ("q", "h", "b", "lb", "ub")}
+            vecs = {name: z[name] for name in ("q", "h", "b", "lb", "ub", "row_activation") if name in z}
             return RefineQP(**mats, **vecs, nv=int(z["nv"]), start=int(z["start"]), radius=float(z["radius"]))
 
 
 def smoothing_matrix(t_count: int, fps: float, w_acc: float, w_jerk: float) -> sp.csr_matrix:
-    """(T, T) banded ``L = w_acc fps⁴ D2ᵀD2 + w_jerk fps⁶ D3ᵀD3``: smoothness cost = Σ L[t,t'] g_t·g_t'."""
+    """(T, T) banded ``L = w_acc fps⁴ D2ᵀD2 + w_jerk fps⁶ D3ᵀD3``.
+
+    The smoothness cost of coordinates g (T, c) is ``Σ L[t, t'] g_t·g_t'``.
+    """
     out = sp.csr_matrix((t_count, t_count))
     for coef, w in ((D2, w_acc * fps**4), (D3, w_jerk * fps**6)):
         k = len(coef)
         if w == 0.0 or t_count < k:
             continue
-        d = sp.diags([np.full(t_count - k + 1, c) for c in coef], list(range(k)), shape=(t_count - k + 1, t_count))
+        rows = t_count - k + 1
+        d = sp.diags([np.full(rows, c) for c in coef], list(range(k)), shape=(rows, t_count))
         out = out + w * (d.T @ d)
     return sp.csr_matrix(out)
 
@@ -310,6 +323,10 @@ def contact_references(
     return pos, rot
 
 
+def _cross(o: tuple[float, float], a: tuple[float, float], b: tuple[float, float]) -> float:
+    return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+
 def _hull_ccw(points: NDArray[np.float64]) -> NDArray[np.float64]:
     """Counter-clockwise convex hull (monotone chain) of (N, 2) points."""
     pts = sorted(set(map(tuple, np.round(points, 12))))
@@ -319,9 +336,7 @@ def _hull_ccw(points: NDArray[np.float64]) -> NDArray[np.float64]:
     def half(seq: list[tuple[float, float]]) -> list[tuple[float, float]]:
         out: list[tuple[float, float]] = []
         for p in seq:
-            while len(out) >= 2 and (
-                (out[-1][0] - out[-2][0]) * (p[1] - out[-2][1]) - (out[-1][1] - out[-2][1]) * (p[0] - out[-2][0])
-            ) <= 0:
+            while len(out) >= 2 and _cross(out[-2], out[-1], p) <= 0:
                 out.pop()
             out.append(p)
         return out
@@ -383,7 +398,9 @@ def _log3(r: NDArray[np.float64]) -> NDArray[np.float64]:
     return Rotation.from_matrix(r.reshape(-1, 3, 3)).as_rotvec().reshape(shape + (3,))
 
 
-def foot_residuals(problem: WindowProblem, kin: Kinematics) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def foot_residuals(
+    problem: WindowProblem, kin: Kinematics
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Contact residuals: position (T, 2, 3) des − current (m), world rotation vector (T, 2, 3) (rad).
 
     Zero where the foot is not in contact (or the frame is fixed).
@@ -503,6 +520,7 @@ def build_qp(
 
     g_rows: list[sp.coo_matrix] = []
     h_parts: list[NDArray[np.float64]] = []
+    act_parts: list[NDArray[np.float64]] = []
     free = ~problem.fixed
     joint_cols = 6 + np.arange(n)
 
@@ -521,12 +539,14 @@ def build_qp(
         cur = sum(c * theta[s_idx + j] for j, c in enumerate(coef))  # (S, n)
         m = len(s_idx) * n
         r = np.repeat(np.arange(m), k)
-        c_idx = ((s_idx[:, None, None] + np.arange(k)[None, None, :]) * nv + joint_cols[None, :, None]).reshape(-1)
+        frames = s_idx[:, None, None] + np.arange(k)[None, None, :]
+        c_idx = (frames * nv + joint_cols[None, :, None]).reshape(-1)
         v = np.tile(coef, m)
         d = sp.coo_matrix((v, (r, c_idx)), shape=(m, size))
         bnd = bound[s_idx] if bound.ndim == 2 else np.broadcast_to(bound, (len(s_idx), n))
         g_rows.extend([d, -d])
         h_parts.extend([(bnd - cur).ravel(), (bnd + cur).ravel()])
+        act_parts.extend([0.5 * bnd.ravel()] * 2)
 
     difference_rows(np.array([-1.0, 1.0]), problem.vel_max / problem.fps)
     difference_rows(D2, problem.acc_limits()[1:] / problem.fps**2)
@@ -545,6 +565,7 @@ def build_qp(
         c_idx = (tg[:, None] * nv + np.arange(nv)).ravel()
         g_rows.append(sp.coo_matrix((-jz.ravel(), (r, c_idx)), shape=(len(tg), size)))
         h_parts.append(z[tg, pg] - problem.ground_margin_m)
+        act_parts.append(np.full(len(tg), 0.03))
     # Balance: a·(c + J_c[:2] δ) ≤ b on every used support-polygon edge of a free frame.
     if kin.com_jac is not None and kin.com is not None:
         used = np.isfinite(problem.poly_b) & free[:, None]
@@ -556,8 +577,10 @@ def build_qp(
             c_idx = (tb[:, None] * nv + np.arange(nv)).ravel()
             g_rows.append(sp.coo_matrix((rows_b.ravel(), (r, c_idx)), shape=(len(tb), size)))
             h_parts.append(problem.poly_b[tb, eb] - np.einsum("mi,mi->m", a, kin.com[tb, :2]))
+            act_parts.append(np.full(len(tb), 0.02))
     # Self-collision: −J_d δ ≤ d − d_min for the capsule pairs near each other at this iterate.
-    if kin.coll_near is not None and kin.coll_jac is not None and kin.coll_dist is not None and len(kin.coll_near):
+    have = kin.coll_near is not None and kin.coll_jac is not None and kin.coll_dist is not None
+    if have and len(kin.coll_near):  # type: ignore[arg-type]
         tn, mn = kin.coll_near[:, 0], kin.coll_near[:, 1]
         keep = free[tn]
         tn, mn, jd = tn[keep], mn[keep], kin.coll_jac[keep]
@@ -565,6 +588,7 @@ def build_qp(
         c_idx = (tn[:, None] * nv + np.arange(nv)).ravel()
         g_rows.append(sp.coo_matrix((-jd.ravel(), (r, c_idx)), shape=(len(tn), size)))
         h_parts.append(kin.coll_dist[tn, mn] - problem.coll_min[tn, mn])
+        act_parts.append(np.full(len(tn), 0.01))
     gmat = sp.vstack(g_rows, format="csc") if g_rows else sp.csc_matrix((0, size))
     h = np.concatenate(h_parts) if h_parts else np.zeros(0)
 
@@ -579,4 +603,7 @@ def build_qp(
         b = np.concatenate([dp[tc, fc], dr[tc, fc]], axis=1).ravel()
     else:
         amat, b = sp.csc_matrix((0, size)), np.zeros(0)
+    # Per-row activation bands (act_parts) are kept for callers that want them; the default solve
+    # uses one scalar band: on TALOS walks, OSQP stalled on the smaller first QPs they give.
+    del act_parts
     return RefineQP(pmat, grad.ravel(), gmat, h, amat, b, lb.ravel(), ub.ravel(), nv, problem.start, radius)

@@ -109,8 +109,12 @@ def clip_data(
     # Released frames keep a support polygon, at the per-frame solution's foot poses.
     loose = full_contact & ~contact
     poly_a, poly_b = support_halfplanes(
-        pts, np.where(loose[..., None], kin.foot_pos, pos), np.where(loose[..., None, None], kin.foot_rot, rot),
-        full_contact, kin.com, config.balance_margin_m,
+        pts,
+        np.where(loose[..., None], kin.foot_pos, pos),
+        np.where(loose[..., None, None], kin.foot_rot, rot),
+        full_contact,
+        kin.com,
+        config.balance_margin_m,
     )
     if not config.balance:
         poly_b[:] = np.inf
@@ -158,7 +162,9 @@ def window_problem(
         lower=robot.lower + margin,
         upper=robot.upper - margin,
         vel_max=robot.velocity_limit * config.limit_margin,
-        acc_max=np.full(len(robot.joint_names), robot.problem.acceleration_limit_rad_s2 * config.limit_margin),
+        acc_max=np.full(
+            len(robot.joint_names), robot.problem.acceleration_limit_rad_s2 * config.limit_margin
+        ),
         w_track=config.w_track,
         w_prox=config.w_prox,
         w_acc=config.w_acc,
@@ -206,11 +212,9 @@ def refine_clip(
         # per-frame solution first (balance, self-collision), then the acceleration limits; as a
         # last resort the window keeps its starting iterate. Every relaxed frame is reported.
         if not result.feasible:
-            inf = np.full_like(problem.poly_b, np.inf)
-            attempts = [
-                ("balance", dataclasses.replace(problem, poly_b=inf), None),
-                ("self_collision", dataclasses.replace(problem, poly_b=inf, coll_min=np.full_like(problem.coll_min, -np.inf)), None),
-            ]
+            no_balance = dataclasses.replace(problem, poly_b=np.full_like(problem.poly_b, np.inf))
+            no_collision = dataclasses.replace(no_balance, coll_min=np.full_like(problem.coll_min, -np.inf))
+            attempts = [("balance", no_balance, None), ("self_collision", no_collision, None)]
             relaxed_acc, acc_frames = _relax_acceleration(attempts[-1][1], problem.q_init)
             attempts.append(("acceleration_limit", relaxed_acc, acc_frames))
             done: list[str] = []
@@ -227,7 +231,7 @@ def refine_clip(
                 log.warning("refine: frames %d-%d: relaxed %s", start, end - 1, ", ".join(done))
             else:
                 relaxations += [Relaxation(f, "refinement") for f in free_frames]
-                log.warning("refine: frames %d-%d kept from the per-frame solution (no feasible QP)", start, end - 1)
+                log.warning("refine: frames %d-%d kept as they were (no feasible QP)", start, end - 1)
         q_work[start:end] = result.qs
         if log.isEnabledFor(logging.DEBUG):
             kin = evaluate(robot, pts, result.qs)
