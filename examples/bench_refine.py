@@ -40,17 +40,16 @@ def _per_frame(args: argparse.Namespace):  # type: ignore[no-untyped-def]
         from wbr.refine.synthetic import synthetic_clip
 
         return robot, *synthetic_clip(robot, seconds=args.seconds, fps=30.0, noise_rad=0.01, seed=0)
-    from wbr.contacts import detect_contacts
     from wbr.io.load import load_clip
-    from wbr.pipeline import canonical, get_solver
-    from wbr.priors import get_prior
-    from wbr.priors.swing import lift_swing_feet
-    from wbr.solve.config import SolverConfig
+    from wbr.pipeline import solve_clip
+    from wbr.skeleton import CANONICAL_JOINTS
+    from wbr.types import Contacts, Targets
 
-    human = canonical(load_clip(args.clip))
-    contacts = detect_contacts(human)
-    targets = lift_swing_feet(get_prior("rotation-copy", None)(human, robot, contacts), contacts, robot)
-    traj = get_solver(args.robot, SolverConfig()).solve(targets, contacts)
+    # The per-frame trajectory carries the targets it was solved for and the contacts it enforced.
+    traj = solve_clip(load_clip(args.clip), args.robot, refine="none")
+    weights = np.array([robot.problem.keypoint(k).weight for k in CANONICAL_JOINTS])
+    targets = Targets(traj.targets, CANONICAL_JOINTS, weights, traj.fps, traj.prior)
+    contacts = Contacts(traj.contacts[:, 0].copy(), traj.contacts[:, 1].copy())
     return robot, traj, targets, contacts
 
 
