@@ -222,7 +222,7 @@ class RefineQP:
                 warnings.simplefilter("ignore")
                 sol = qpsolvers.solve_problem(
                     problem, solver="osqp", initvals=x0, eps_abs=eps, eps_rel=eps, polish=True,
-                    check_termination=5, max_iter=10000, verbose=False,
+                    check_termination=5, max_iter=20000, verbose=False,
                 )
             if not sol.found or sol.x is None or not np.all(np.isfinite(sol.x)):
                 return None

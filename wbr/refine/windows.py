@@ -208,13 +208,14 @@ def refine_clip(
     for start, end, history, commit in window_bounds(len(q_work), config):
         problem = window_problem(robot, pts, data, q_work, start, end, history, config)
         result = solver(robot, pts, problem, config)
-        # Relaxation order when the window has no feasible QP: the constraints taken over from the
-        # per-frame solution first (balance, self-collision), then the acceleration limits; as a
-        # last resort the window keeps its starting iterate. Every relaxed frame is reported.
+        # Relaxation order when the window has no feasible QP, the per-frame solver's: the
+        # constraints taken over from the per-frame solution first (self-collision, then balance),
+        # then the acceleration limits; as a last resort the window keeps its starting iterate.
+        # Every relaxed frame is reported.
         if not result.feasible:
-            no_balance = dataclasses.replace(problem, poly_b=np.full_like(problem.poly_b, np.inf))
-            no_collision = dataclasses.replace(no_balance, coll_min=np.full_like(problem.coll_min, -np.inf))
-            attempts = [("balance", no_balance, None), ("self_collision", no_collision, None)]
+            no_collision = dataclasses.replace(problem, coll_min=np.full_like(problem.coll_min, -np.inf))
+            no_balance = dataclasses.replace(no_collision, poly_b=np.full_like(problem.poly_b, np.inf))
+            attempts = [("self_collision", no_collision, None), ("balance", no_balance, None)]
             relaxed_acc, acc_frames = _relax_acceleration(attempts[-1][1], problem.q_init)
             attempts.append(("acceleration_limit", relaxed_acc, acc_frames))
             done: list[str] = []
