@@ -9,6 +9,7 @@ problem exactly with casadi + IPOPT; ``"none"`` returns the input.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 
@@ -16,7 +17,7 @@ import numpy as np
 
 from wbr.errors import SolverError
 from wbr.refine.config import METHODS, RefineConfig
-from wbr.refine.kinematics import evaluate, refine_points
+from wbr.refine.kinematics import evaluate_chunked, refine_points
 from wbr.refine.sqp import solve_window_sqp
 from wbr.refine.windows import WindowSolver, clip_data, refine_clip
 from wbr.robot.kinematics import trajectory_configurations
@@ -105,7 +106,7 @@ def refine(
             released[r.frame] = True
     data = clip_data(robot, pts, q_ref, y, w, contacts.as_array(), traj.fps, cfg, released)
     qs, relaxations = refine_clip(robot, pts, data, cfg, _solver(method))
-    kin = evaluate(robot, pts, qs)
+    kin = evaluate_chunked(robot, dataclasses.replace(pts, capsules=None, capsule_masks=None), qs)
     index = {name: k for k, name in enumerate(robot.joint_names)}
     dof = np.array(traj.dof_pos, dtype=np.float64, copy=True)
     for col, name in enumerate(traj.joint_names):

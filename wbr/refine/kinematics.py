@@ -180,6 +180,24 @@ def retract(qs: NDArray[np.float64], dx: NDArray[np.float64]) -> NDArray[np.floa
     return out
 
 
+def evaluate_chunked(
+    robot: RobotModel, pts: RefinePoints, qs: NDArray[np.float64], chunk: int = 500
+) -> Kinematics:
+    """``evaluate`` without Jacobians, ``chunk`` frames at a time: bounded temporaries on long clips.
+
+    The capsule-pair distances of a whole clip are kept; the witness points are not.
+    """
+    parts = [evaluate(robot, pts, qs[s : s + chunk]) for s in range(0, len(qs), chunk)]
+
+    def cat(name: str) -> NDArray[np.float64] | None:
+        values = [getattr(p, name) for p in parts]
+        return None if values[0] is None else np.concatenate(values)
+
+    return Kinematics(
+        cat("points"), cat("foot_pos"), cat("foot_rot"), cat("com"), coll_dist=cat("coll_dist")  # type: ignore[arg-type]
+    )
+
+
 def _skew(v: NDArray[np.float64]) -> NDArray[np.float64]:
     """(..., 3, 3) cross-product matrices of (..., 3) vectors."""
     s = np.zeros(v.shape[:-1] + (3, 3))

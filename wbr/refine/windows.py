@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from wbr.refine.config import RefineConfig
-from wbr.refine.kinematics import RefinePoints, evaluate
+from wbr.refine.kinematics import RefinePoints, evaluate, evaluate_chunked
 from wbr.refine.objective import slacks
 from wbr.refine.problem import WindowProblem, contact_references, support_halfplanes
 from wbr.refine.sqp import WindowResult
@@ -104,7 +104,7 @@ def clip_data(
     if moved > 1e-6:
         log.info("refine: per-frame solution clamped into the joint limits by up to %.2e rad", moved)
     q[:, 7:] = np.clip(q[:, 7:], lo, hi)
-    kin = evaluate(robot, pts, q)
+    kin = evaluate_chunked(robot, pts, q)
     pos, rot = contact_references(pts, kin, contact, config.flat_contacts)
     # Released frames keep a support polygon, at the per-frame solution's foot poses.
     loose = full_contact & ~contact
