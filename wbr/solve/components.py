@@ -59,7 +59,20 @@ class Component(Protocol):
         """Restore the hard part."""
 
 
-class KeypointTracking:
+class SoftComponent:
+    """A component with nothing hard in it: relaxing it changes nothing."""
+
+    name = "soft"
+
+    def relax(self) -> bool:
+        """Nothing to relax."""
+        return False
+
+    def tighten(self) -> None:
+        """Nothing to tighten."""
+
+
+class KeypointTracking(SoftComponent):
     """Soft position tasks pulling each keypoint frame toward its target."""
 
     name = "keypoints"
@@ -79,14 +92,8 @@ class KeypointTracking:
         for task, target in zip(self._tasks, frame.targets):
             task.target_world = target  # type: ignore[attr-defined]
 
-    def relax(self) -> bool:
-        return False
 
-    def tighten(self) -> None:
-        pass
-
-
-class BodyOrientation:
+class BodyOrientation(SoftComponent):
     """Soft orientation tasks: pelvis from the hips and spine, torso from the shoulders and neck."""
 
     name = "orientation"
@@ -111,14 +118,8 @@ class BodyOrientation:
         self._tasks[0].R_world_frame = pelvis  # type: ignore[attr-defined]
         self._tasks[1].R_world_frame = torso  # type: ignore[attr-defined]
 
-    def relax(self) -> bool:
-        return False
 
-    def tighten(self) -> None:
-        pass
-
-
-class Posture:
+class Posture(SoftComponent):
     """Soft regulariser of every joint toward the robot's nominal stance."""
 
     name = "posture"
@@ -133,12 +134,6 @@ class Posture:
         task.configure("posture", "soft", self._weight)
 
     def update(self, frame: FrameInput, robot: object) -> None:
-        pass
-
-    def relax(self) -> bool:
-        return False
-
-    def tighten(self) -> None:
         pass
 
 

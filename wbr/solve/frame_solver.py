@@ -224,23 +224,11 @@ class FrameSolver:
             if k <= 1 and not (self._penetrates() and self.config.max_substeps > 1):
                 return relaxed
             k = max(k, 2)
-            for c in relaxed:
-                c.tighten()
-            del relaxations[mark:]
-            robot.state.q = q0  # type: ignore[attr-defined]
-            robot.update_kinematics()  # type: ignore[attr-defined]
-            for c in comps:
-                c.update(frame, robot)
+            self._undo(comps, relaxed, relaxations, mark, q0, frame)
         kept = self._substeps(solver, comps, frame, relaxations, k, budget)
         if self._penetrates() and k < self.config.max_substeps:
             # The linearised avoidance let two bodies cross within the step: redo finer.
-            for c in kept:
-                c.tighten()
-            del relaxations[mark:]
-            robot.state.q = q0  # type: ignore[attr-defined]
-            robot.update_kinematics()  # type: ignore[attr-defined]
-            for c in comps:
-                c.update(frame, robot)
+            self._undo(comps, kept, relaxations, mark, q0, frame)
             k = self.config.max_substeps
             kept = self._substeps(solver, comps, frame, relaxations, k, budget)
         step = float(np.max(np.abs(np.asarray(robot.state.q)[7:] - q0[7:]), initial=0.0))  # type: ignore[attr-defined]
@@ -253,6 +241,25 @@ class FrameSolver:
                 unique.append(r)
         relaxations[mark:] = unique
         return kept
+
+    def _undo(
+        self,
+        comps: list[Component],
+        relaxed: list[Component],
+        relaxations: list[Relaxation],
+        mark: int,
+        q0: NDArray[np.float64],
+        frame: FrameInput,
+    ) -> None:
+        """Return to the frame's start: configuration ``q0``, constraints tight, reports dropped."""
+        robot = self.placo_robot
+        for c in relaxed:
+            c.tighten()
+        del relaxations[mark:]
+        robot.state.q = q0  # type: ignore[attr-defined]
+        robot.update_kinematics()  # type: ignore[attr-defined]
+        for c in comps:
+            c.update(frame, robot)
 
     def _substeps(
         self,
