@@ -13,7 +13,7 @@ from wbr.robot.model import RobotModel, load_robot
 from wbr.skeleton import CANONICAL_JOINTS
 from wbr.solve.config import SolverConfig
 from wbr.solve.frame_solver import FrameSolver
-from wbr.types import HumanClip, RobotTrajectory
+from wbr.types import Contacts, HumanClip, RobotTrajectory, Targets
 
 log = logging.getLogger(__name__)
 
@@ -33,6 +33,16 @@ def canonical(clip: HumanClip) -> HumanClip:
     from wbr.io.load import to_canonical
 
     return to_canonical(clip)
+
+
+def prepare(
+    clip: HumanClip, robot: RobotModel, prior: str = "rotation-copy", model_path: str | None = None
+) -> tuple[HumanClip, Contacts, Targets]:
+    """The stages before the solver: canonical clip, detected contacts, planted prior targets."""
+    human = canonical(clip)
+    contacts = detect_contacts(human)
+    targets = plant_feet(get_prior(prior, model_path)(human, robot, contacts), contacts, robot)
+    return human, contacts, targets
 
 
 def solve_clip(
@@ -69,10 +79,8 @@ def solve_clip(
     if refine not in REFINE_METHODS:
         raise ValueError(f"refine must be one of {REFINE_METHODS}, found {refine!r}")
     solver = get_solver(name, cfg)
-    human = canonical(clip)
     t0 = time.perf_counter()
-    contacts = detect_contacts(human)
-    targets = plant_feet(get_prior(prior, model_path)(human, model, contacts), contacts, model)
+    _, contacts, targets = prepare(clip, model, prior, model_path)
     traj = solver.solve(targets, contacts, progress=progress)
     if refine != "none":
         from wbr.refine import refine as refine_fn

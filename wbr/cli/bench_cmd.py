@@ -26,11 +26,8 @@ def bench_cmd(clip: Path, robots: str, repeat: int) -> None:
         os.environ.setdefault(var, "1")
     import time
 
-    from wbr.contacts import detect_contacts
     from wbr.io.load import load_clip
-    from wbr.pipeline import get_solver
-    from wbr.priors import get_prior
-    from wbr.priors.swing import plant_feet
+    from wbr.pipeline import get_solver, prepare
     from wbr.robot.model import load_robot
     from wbr.solve.config import SolverConfig
 
@@ -40,8 +37,7 @@ def bench_cmd(clip: Path, robots: str, repeat: int) -> None:
     click.echo(f"{'robot':<8} {'config':<26} {'frames/s':>9} {'ms/frame':>9} {'ratio':>6}")
     for name in robots.split(","):
         model = load_robot(name)
-        contacts = detect_contacts(human)
-        targets = plant_feet(get_prior("rotation-copy")(human, model, contacts), contacts, model)
+        _, contacts, targets = prepare(human, model, "rotation-copy")
         results = {}
         for label, cfg in (
             ("baseline (limits+contacts)", SolverConfig(balance="off", self_collision=False, ground=False)),
