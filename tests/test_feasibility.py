@@ -37,3 +37,12 @@ def test_feasibility_targets_hold(robot, clip_name: str) -> None:
     # trailing foot's contact had to be relaxed); the bound here is what is met today.
     assert m["slip_frac"] < 0.025
     assert m["self_collision_max_m"] <= 0.002
+
+
+def test_limits_hold_even_where_constraints_are_relaxed(robot) -> None:
+    """The dance with the ik-only prior forces relaxations; joint and velocity limits still hold."""
+    clip = load_clip_npz(CLIPS / "dance.npz")
+    traj = solve_clip(clip, robot.name, "ik-only")
+    m = evaluate(traj, robot, clip)
+    assert m["joint_limit_max_rad"] <= 1e-3
+    assert m["velocity_max_ratio"] <= 1.0

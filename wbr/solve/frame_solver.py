@@ -6,8 +6,8 @@ Soft: keypoint tracking, pelvis/torso orientation, posture.
 
 A frame that cannot meet every hard constraint is re-solved with the hard set relaxed in this
 order and reported: first each alone (the first that makes the frame feasible is the culprit),
-then cumulatively: self-collision, balance, foot contacts, ground, velocity limits. Joint limits
-are never relaxed. If even the fully relaxed problem fails, the previous configuration is
+then cumulatively: self-collision, balance, foot contacts, ground. Joint and velocity limits are
+never relaxed. If even the fully relaxed problem fails, the previous configuration is
 kept for that frame and reported as ``"hold"``.
 """
 
@@ -43,8 +43,10 @@ from wbr.types import Contacts, Relaxation, RobotTrajectory, Targets
 
 log = logging.getLogger(__name__)
 
-#: Hard constraints in the order they are relaxed when a frame is infeasible (joint limits never are).
-RELAXATION_ORDER = ("self_collision", "com_polygon", "foot_contact", "ground", "velocity_limits")
+#: Hard constraints in the order they are relaxed when a frame is infeasible. Joint and velocity
+#: limits never are: with the configuration clamped into its limits, standing still (dq = 0)
+#: always meets both, so a frame whose other constraints are all relaxed is never infeasible.
+RELAXATION_ORDER = ("self_collision", "com_polygon", "foot_contact", "ground")
 
 #: Share of a frame's velocity budget given to the main QP step; the rest is for the correction pass.
 _FIRST_PASS = 0.85
