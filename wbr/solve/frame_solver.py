@@ -13,6 +13,7 @@ kept for that frame and reported as ``"hold"``.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from collections.abc import Callable
@@ -146,7 +147,7 @@ class FrameSolver:
         for t in range(n_frames):
             frame = FrameInput(t, pos[t], cts[t], targets.fps)
             if t == 0:
-                self._converge_first(solver, comps, FrameInput(0, pos[0], np.zeros(2, dtype=bool), targets.fps))
+                self._converge_first(solver, comps, frame)
             for c in comps:
                 c.update(frame, robot)
             relaxed = self._main_pass(solver, comps, frame, relaxations)
@@ -320,14 +321,18 @@ class FrameSolver:
         """
         solver.enable_velocity_limits(False)  # type: ignore[attr-defined]
         velocity = [c for c in comps if c.name == "velocity_limits"]
-        for c in comps:
-            c.update(frame, self.placo_robot)
         scratch: list[Relaxation] = []
-        for _ in range(self.config.initial_iterations):
-            for c in self._solve_with_relaxation(solver, comps, frame, scratch):
-                c.tighten()
-            if scratch and scratch[-1].constraint == "hold":
-                break
+        # First free (the feet go where the targets put them), then with frame 0's contacts, which
+        # freeze the feet where they arrived and set them flat on the ground before the clip starts.
+        free = dataclasses.replace(frame, contacts=np.zeros(2, dtype=bool))
+        for phase, n in ((free, self.config.initial_iterations), (frame, self.config.initial_iterations // 2)):
+            for c in comps:
+                c.update(phase, self.placo_robot)
+            for _ in range(n):
+                for c in self._solve_with_relaxation(solver, comps, phase, scratch):
+                    c.tighten()
+                if scratch and scratch[-1].constraint == "hold":
+                    break
         for c in comps:
             c.update(frame, self.placo_robot)
         for c in velocity:  # the component owns the solver's velocity-limit switch
