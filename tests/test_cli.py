@@ -79,3 +79,24 @@ def test_non_learned_solve_does_not_import_torch(tmp_path: Path) -> None:
     )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert res.stdout.strip().splitlines()[-1] == "False"
+
+
+def test_resample_keeps_linear_motion_exact() -> None:
+    from wbr.io.resample import resample_clip
+    from wbr.types import HumanClip
+
+    t = np.arange(121) / 120.0
+    pos = np.zeros((121, 2, 3))
+    pos[:, 1, 0] = 0.5 * t  # 0.5 m/s along x
+    clip = HumanClip(pos, ("a", "b"), np.array([-1, 0]), 120.0)
+    out = resample_clip(clip, 30.0)
+    assert out.fps == 30.0 and out.num_frames == 31
+    np.testing.assert_allclose(out.positions[:, 1, 0], 0.5 * np.arange(31) / 30.0, atol=1e-12)
+
+
+def test_solve_resample_option(tmp_path: Path) -> None:
+    out = tmp_path / "w.npz"
+    res = CliRunner().invoke(cli, ["solve", str(CLIPS / "walk.npz"), "--robot", "g1", "--resample", "15", "-o", str(out), "-q"])
+    assert res.exit_code == 0, res.output
+    traj = load_trajectory_npz(out)
+    assert traj.fps == 15.0 and traj.num_frames == 62

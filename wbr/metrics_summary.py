@@ -26,9 +26,15 @@ def summarize(traj: RobotTrajectory, robot: RobotModel, total_s: float, out: Pat
         from wbr.metrics import evaluate
 
         m = evaluate(traj, robot)
-        wanted = [k for k in ("ground_penetration_max_m", "foot_slip_mean_m_s", "self_collision_max_depth_m", "balance_outside_fraction") if k in m]
-        if wanted:
-            lines.append("  " + ", ".join(f"{k} {m[k]:.4g}" for k in wanted))
+        shown = (
+            ("ground penetration", "penetration_max_m", "m"),
+            ("foot slip", "slip_mean_m_s", "m/s"),
+            ("self-collision depth", "self_collision_max_m", "m"),
+            ("CoM outside support", "balance_frac", "of contact frames"),
+        )
+        parts = [f"{label} {m[key]:.3g} {unit}" for label, key, unit in shown if key in m.values]
+        if parts:
+            lines.append("  " + ", ".join(parts))
     except Exception:  # noqa: BLE001 - the summary must never fail the solve
         pass
     if traj.relaxations:
