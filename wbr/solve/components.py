@@ -439,7 +439,22 @@ class CollisionConstraint:
         return True
 
 
-class SelfCollision:
+class _SharedCollisionComponent:
+    """A component that is one face of the shared ``CollisionConstraint``."""
+
+    name = "collision"
+
+    def __init__(self, shared: CollisionConstraint) -> None:
+        self._shared = shared
+
+    def attach(self, solver: object, robot: object) -> None:
+        self._shared.attach(solver, robot)
+
+    def update(self, frame: FrameInput, robot: object) -> None:
+        self._shared.refresh()
+
+
+class SelfCollision(_SharedCollisionComponent):
     """No self-collision: capsule/hull pairs of the limbs keep the margin (hard).
 
     Relaxed, the constraint becomes soft with a large weight rather than dropped: a pose that
@@ -449,15 +464,6 @@ class SelfCollision:
 
     name = "self_collision"
 
-    def __init__(self, shared: CollisionConstraint) -> None:
-        self._shared = shared
-
-    def attach(self, solver: object, robot: object) -> None:
-        self._shared.attach(solver, robot)
-
-    def update(self, frame: FrameInput, robot: object) -> None:
-        self._shared.refresh()
-
     def relax(self) -> bool:
         return self._shared.set_hard(False)
 
@@ -465,19 +471,10 @@ class SelfCollision:
         self._shared.set_hard(True)
 
 
-class Ground:
+class Ground(_SharedCollisionComponent):
     """No body below the ground: limb and foot shapes against a half-space at z = 0 (hard)."""
 
     name = "ground"
-
-    def __init__(self, shared: CollisionConstraint) -> None:
-        self._shared = shared
-
-    def attach(self, solver: object, robot: object) -> None:
-        self._shared.attach(solver, robot)
-
-    def update(self, frame: FrameInput, robot: object) -> None:
-        self._shared.refresh()
 
     def relax(self) -> bool:
         return self._shared.set_active("ground", False)
@@ -487,7 +484,7 @@ class Ground:
 
 
 class VelocityLimits:
-    """Hard joint velocity limits (URDF) at the clip's frame rate; relaxed last, before holding."""
+    """Hard joint velocity limits (URDF) at the clip's frame rate (never relaxed by the solver)."""
 
     name = "velocity_limits"
 
