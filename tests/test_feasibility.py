@@ -33,9 +33,7 @@ def test_feasibility_targets_hold(robot, clip_name: str) -> None:
     assert m["velocity_max_ratio"] <= 1.0
     assert m["penetration_max_m"] <= 0.005
     assert m["slip_mean_m_s"] < 0.02
-    # Target: < 2% of touching frames. TALOS's walk measures 2.1% (3 lift-off frames where the
-    # trailing foot's contact had to be relaxed); the bound here is what is met today.
-    assert m["slip_frac"] < 0.025
+    assert m["slip_frac"] < 0.02
     assert m["self_collision_max_m"] <= 0.002
 
 

@@ -155,7 +155,7 @@ class FootContacts:
 
     name = "foot_contact"
 
-    def __init__(self, model: RobotModel, clearance_m: tuple[float, float], lock_s: float = 0.1, lock_weight: float = 300.0) -> None:
+    def __init__(self, model: RobotModel, clearance_m: tuple[float, float], lock_s: float = 0.1, lock_weight: float = 1000) -> None:
         self._model = model
         self._clearance = clearance_m
         self._weight = model.problem.weights.foot_orientation
