@@ -281,11 +281,6 @@ def test_protocol_table_rotation_copy_is_exact_and_position_copy_is_not() -> Non
     assert "| UNIT |" in table.to_markdown()
 
 
-@pytest.fixture(scope="module")
-def talos():
-    from wbr.robot.model import load_robot
-
-    return load_robot("talos")
 
 
 def test_learned_prior_handles_any_length_and_follows_robot_bones(talos, tmp_path: Path) -> None:

@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import standing
 
 from wbr.errors import TrajectoryFormatError, UnknownJointError
 from wbr.metrics import METRIC_NAMES, analyse, evaluate
 from wbr.metrics.feasibility import inside_convex
 from wbr.metrics.fidelity import contact_f1
 from wbr.robot.kinematics import keypoint_positions
-from wbr.robot.model import RobotModel, load_robot
+from wbr.robot.model import RobotModel
 from wbr.skeleton import CANONICAL_JOINTS, CANONICAL_PARENTS
 from wbr.types import HumanClip, RobotTrajectory
 
@@ -21,27 +22,8 @@ FEASIBILITY_ZERO = (
 )  # fmt: skip
 
 
-@pytest.fixture(scope="module")
-def talos() -> RobotModel:
-    return load_robot("talos")
 
 
-@pytest.fixture(scope="module")
-def g1() -> RobotModel:
-    return load_robot("g1")
-
-
-def standing(robot: RobotModel, frames: int = 30, fps: float = 30.0, **kw: object) -> RobotTrajectory:
-    q = robot.q_nominal
-    return RobotTrajectory(
-        root_pos=np.tile(q[:3], (frames, 1)),
-        root_quat_xyzw=np.tile(q[3:7], (frames, 1)),
-        joint_names=robot.joint_names,
-        dof_pos=np.tile(q[7:], (frames, 1)),
-        fps=fps,
-        robot=robot.name,
-        **kw,  # type: ignore[arg-type]
-    )
 
 
 def with_(traj: RobotTrajectory, **changes: object) -> RobotTrajectory:

@@ -23,14 +23,8 @@ from wbr.robot.model import RobotModel, load_robot
 from wbr.types import Contacts, RobotTrajectory, Targets
 
 
-@pytest.fixture(scope="module")
-def talos() -> RobotModel:
-    return load_robot("talos")
 
 
-@pytest.fixture(scope="module")
-def g1() -> RobotModel:
-    return load_robot("g1")
 
 
 def _random_configurations(robot: RobotModel, count: int, seed: int) -> np.ndarray:

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import standing as standing_still
 from click.testing import CliRunner
 
 from wbr.cli import cli
@@ -18,28 +19,16 @@ from wbr.metrics import METRIC_NAMES, evaluate
 from wbr.metrics.spec import SPEC_BY_NAME
 from wbr.report import EvalResult, write_report
 from wbr.report.tables import aggregate, best_columns, markdown_table
-from wbr.robot.model import RobotModel, load_robot
+from wbr.robot.model import RobotModel
 from wbr.types import RobotTrajectory
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "clips"
 
 
-@pytest.fixture(scope="module")
-def talos() -> RobotModel:
-    return load_robot("talos")
 
 
 def standing(robot: RobotModel, frames: int = 20, prior: str = "") -> RobotTrajectory:
-    q = robot.q_nominal
-    return RobotTrajectory(
-        root_pos=np.tile(q[:3], (frames, 1)),
-        root_quat_xyzw=np.tile(q[3:7], (frames, 1)),
-        joint_names=robot.joint_names,
-        dof_pos=np.tile(q[7:], (frames, 1)),
-        fps=30.0,
-        robot=robot.name,
-        prior=prior,
-    )
+    return standing_still(robot, frames=frames, prior=prior)
 
 
 def sunk(robot: RobotModel, depth: float, prior: str) -> RobotTrajectory:

@@ -18,7 +18,7 @@ from wbr.errors import TrajectoryFormatError
 from wbr.io.clip_npz import save_clip_npz
 from wbr.io.trajectory import save_trajectory_npz
 from wbr.robot.kinematics import keypoint_positions, trajectory_configurations
-from wbr.robot.model import RobotModel, load_robot
+from wbr.robot.model import RobotModel
 from wbr.skeleton import CANONICAL_JOINTS, CANONICAL_PARENTS
 from wbr.types import HumanClip, RobotTrajectory
 from wbr.viz import decimate, robot_visual_meshes, viewer_html
@@ -30,9 +30,6 @@ CHROME_FLAGS = [
 ]  # fmt: skip
 
 
-@pytest.fixture(scope="module")
-def talos() -> RobotModel:
-    return load_robot("talos")
 
 
 @pytest.fixture(scope="module")

@@ -26,6 +26,27 @@ def trajectory_configurations(robot: RobotModel, traj: RobotTrajectory) -> NDArr
     return q
 
 
+def trajectory_from_configurations(
+    robot: RobotModel, qs: NDArray[np.float64], fps: float, **fields: object
+) -> RobotTrajectory:
+    """A trajectory from (T, nq) configurations (inverse of ``trajectory_configurations``).
+
+    The root quaternion is renormalised; ``fields`` are passed on to ``RobotTrajectory``
+    (targets, keypoints, contacts, prior, ...).
+    """
+    q = np.atleast_2d(np.asarray(qs, dtype=np.float64))
+    quat = q[:, 3:7] / np.linalg.norm(q[:, 3:7], axis=1, keepdims=True)
+    return RobotTrajectory(
+        root_pos=q[:, 0:3].copy(),
+        root_quat_xyzw=quat,
+        joint_names=robot.joint_names,
+        dof_pos=q[:, 7:].copy(),
+        fps=fps,
+        robot=robot.name,
+        **fields,  # type: ignore[arg-type]
+    )
+
+
 def keypoint_positions(robot: RobotModel, qs: NDArray[np.float64]) -> NDArray[np.float64]:
     """Canonical keypoints of the robot for each configuration.
 

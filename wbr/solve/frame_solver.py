@@ -22,6 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from wbr.robot.model import RobotModel
+from wbr.robot.kinematics import trajectory_from_configurations
 from wbr.solve.collision_model import build_solver_collision_model, collision_bodies
 from wbr.solve.components import (
     Balance,
@@ -184,14 +185,10 @@ class FrameSolver:
         wall = time.perf_counter() - t0
         if progress is not None and n_frames % 50:
             progress(n_frames % 50)
-        quat = qs[:, 3:7] / np.linalg.norm(qs[:, 3:7], axis=1, keepdims=True)
-        return RobotTrajectory(
-            root_pos=qs[:, 0:3],
-            root_quat_xyzw=quat,
-            joint_names=self.robot.joint_names,
-            dof_pos=qs[:, 7:],
-            fps=targets.fps,
-            robot=self.robot.name,
+        return trajectory_from_configurations(
+            self.robot,
+            qs,
+            targets.fps,
             targets=pos.copy(),
             keypoints=kps,
             keypoint_names=targets.names,
