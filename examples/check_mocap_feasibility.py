@@ -1,10 +1,12 @@
 """Retarget every BVH of a mocap directory to TALOS and G1 and print the feasibility metrics.
 
     python examples/check_mocap_feasibility.py ../shared/data/mocap/cmu [--seconds 10] [--robots talos,g1]
+        [--fps 30] [--jobs 2]
 
-Each clip is resampled to about 30 fps and cut to its first ``--seconds``; the table lists, per clip
-and robot, the metrics of the main job's targets (limits, velocity, ground, slip, self-collision)
-and the number of frames on which a hard constraint had to be relaxed.
+Each clip is resampled to about ``--fps`` frames per second (0: its own rate) and cut to its first
+``--seconds``; the table lists, per clip and robot, the metrics of the main job's targets (limits,
+velocity, ground, slip, self-collision), the frames on which a hard constraint had to be relaxed and
+the solve rate; the last lines count, per target, the runs that meet it.
 """
 
 from __future__ import annotations
@@ -12,16 +14,33 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import sys
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
-
-from wbr.errors import WbrError
-from wbr.io.load import load_clip
-from wbr.metrics import evaluate
-from wbr.pipeline import solve_clip
-from wbr.robot.model import load_robot
 
 KEYS = ("joint_limit_max_rad", "velocity_max_ratio", "penetration_max_m", "slip_mean_m_s", "slip_frac", "self_collision_max_m", "balance_frac", "tracking_mm")
 LIMITS = {"joint_limit_max_rad": 1e-3, "velocity_max_ratio": 1.0, "penetration_max_m": 0.005, "slip_mean_m_s": 0.02, "slip_frac": 0.02, "self_collision_max_m": 0.002}
+
+
+def run_one(job: tuple[str, Path, float, float]) -> tuple[str, str, dict[str, float] | str, int, int, float]:
+    """(robot, clip name, metrics or error, relaxed frames, frames, solve frames/s) of one run."""
+    robot, path, seconds, fps = job
+    from wbr.errors import WbrError
+    from wbr.io.load import load_clip
+    from wbr.metrics import evaluate
+    from wbr.pipeline import solve_clip
+    from wbr.robot.model import load_robot
+
+    try:
+        clip = load_clip(path)
+    except WbrError as exc:
+        return robot, path.name, f"import failed: {exc}", 0, 0, 0.0
+    step = max(1, int(round(clip.fps / fps))) if fps > 0 else 1
+    n = int(seconds * clip.fps / step)
+    clip = dataclasses.replace(clip, positions=clip.positions[::step][:n], fps=clip.fps / step)
+    traj = solve_clip(clip, robot, "rotation-copy")
+    m = evaluate(traj, load_robot(robot), clip)
+    relaxed = len({r.frame for r in traj.relaxations})
+    return robot, path.name, {k: m[k] for k in KEYS}, relaxed, traj.num_frames, traj.num_frames / max(traj.wall_time_s, 1e-9)
 
 
 def main() -> int:
@@ -29,28 +48,27 @@ def main() -> int:
     parser.add_argument("directory", type=Path)
     parser.add_argument("--seconds", type=float, default=10.0)
     parser.add_argument("--robots", default="talos,g1")
+    parser.add_argument("--fps", type=float, default=30.0, help="resample to about this rate (0: the clip's own)")
+    parser.add_argument("--jobs", type=int, default=1, help="clips solved in parallel")
+    parser.add_argument("--glob", default="*.bvh")
     args = parser.parse_args()
-    files = sorted(args.directory.glob("*.bvh"))
-    print("robot | clip | " + " | ".join(KEYS) + " | relaxed frames | meets targets")
+    files = sorted(args.directory.rglob(args.glob))
+    jobs = [(robot, f, args.seconds, args.fps) for robot in args.robots.split(",") for f in files]
+    print("robot | clip | " + " | ".join(KEYS) + " | relaxed frames | solve fps | meets targets")
+    met = dict.fromkeys(LIMITS, 0)
     passed = total = 0
-    for robot in args.robots.split(","):
-        model = load_robot(robot)
-        for f in files:
-            try:
-                clip = load_clip(f)
-            except WbrError as exc:
-                print(f"{robot} | {f.name} | import failed: {exc}")
+    with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
+        for robot, name, m, relaxed, frames, rate in pool.map(run_one, jobs):
+            if isinstance(m, str):
+                print(f"{robot} | {name} | {m}")
                 continue
-            step = max(1, int(round(clip.fps / 30.0)))
-            n = int(args.seconds * clip.fps / step)
-            clip = dataclasses.replace(clip, positions=clip.positions[::step][:n], fps=clip.fps / step)
-            traj = solve_clip(clip, robot, "rotation-copy")
-            m = evaluate(traj, model, clip)
             ok = all(m[k] <= v for k, v in LIMITS.items())
+            for k, v in LIMITS.items():
+                met[k] += m[k] <= v
             passed += ok
             total += 1
-            relaxed = len({r.frame for r in traj.relaxations})
-            print(f"{robot} | {f.name} | " + " | ".join(f"{m[k]:.4g}" for k in KEYS) + f" | {relaxed}/{traj.num_frames} | {'yes' if ok else 'no'}", flush=True)
+            print(f"{robot} | {name} | " + " | ".join(f"{m[k]:.4g}" for k in KEYS) + f" | {relaxed}/{frames} | {rate:.0f} | {'yes' if ok else 'no'}", flush=True)
+    print("runs meeting each target: " + ", ".join(f"{k} {v}/{total}" for k, v in met.items()))
     print(f"{passed}/{total} clip x robot runs meet every target")
     return 0
 

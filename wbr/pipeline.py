@@ -13,6 +13,7 @@ from wbr.robot.model import RobotModel, load_robot
 from wbr.skeleton import CANONICAL_JOINTS
 from wbr.solve.config import SolverConfig
 from wbr.solve.frame_solver import FrameSolver
+from wbr.solve.rate import decimate_clip, decimation, upsample_trajectory
 from wbr.types import Contacts, HumanClip, RobotTrajectory, Targets
 
 log = logging.getLogger(__name__)
@@ -80,12 +81,19 @@ def solve_clip(
         raise ValueError(f"refine must be one of {REFINE_METHODS}, found {refine!r}")
     solver = get_solver(name, cfg)
     t0 = time.perf_counter()
-    _, contacts, targets = prepare(clip, model, prior, model_path)
-    traj = solver.solve(targets, contacts, progress=progress)
+    k = decimation(clip.fps, cfg.max_rate_hz)
+    if k > 1:
+        log.info("solving every %d-th frame (%.4g fps) and interpolating to %.4g fps", k, clip.fps / k, clip.fps)
+    work = decimate_clip(clip, k)
+    # Progress counts the clip's own frames.
+    step = None if progress is None else (lambda n: progress(n * k))
+    _, contacts, targets = prepare(work, model, prior, model_path)
+    traj = solver.solve(targets, contacts, progress=step)
     if refine != "none":
         from wbr.refine import refine as refine_fn
 
         traj = refine_fn(traj, model, targets, contacts, method=refine)
+    traj = upsample_trajectory(traj, model, k, clip.num_frames)
     import dataclasses
 
     return dataclasses.replace(traj, wall_time_s=time.perf_counter() - t0)

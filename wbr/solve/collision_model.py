@@ -20,6 +20,11 @@ from wbr.solve.capsules import Capsule, fit_capsule
 log = logging.getLogger(__name__)
 
 GROUND_NAME = "wbr_ground"
+#: A second ground plane, raised, that swing feet keep above (see ``components.FootContacts``).
+SWING_FLOOR_NAME = "wbr_swing_floor"
+#: Height (m) the lowest point of a swing foot keeps above the ground, once it has lifted off:
+#: above the 1 cm band in which a foot counts as touching (and its horizontal speed as slip).
+SWING_FLOOR_M = 0.015
 #: A pair closer than margin + this in the nominal pose is a structural overlap, not checked (m).
 REST_SLACK_M = 0.002
 
@@ -133,7 +138,7 @@ def build_solver_collision_model(robot: RobotModel, placo_robot: object, margin_
         if not switch:
             break
         use_hull |= switch
-    ground_id = dst.ngeoms - 1
+    ground_id = dst.getGeometryId(GROUND_NAME)  # type: ignore[attr-defined]
     for gid in ground_ids:
         dst.addCollisionPair(pin.CollisionPair(gid, ground_id))
 
@@ -250,16 +255,27 @@ def _populate(
     plane = coal.Halfspace(np.array([0.0, 0.0, 1.0]), 0.0)
     ground = pin.GeometryObject(GROUND_NAME, 0, 0, pin.SE3(np.eye(3), np.array([0.0, 0.0, -margin_m - 1e-3])), plane)
     dst.addGeometryObject(ground)  # type: ignore[attr-defined]
+    floor = pin.GeometryObject(SWING_FLOOR_NAME, 0, 0, pin.SE3(np.eye(3), np.array([0.0, 0.0, SWING_FLOOR_M - margin_m - 1e-3])), coal.Halfspace(np.array([0.0, 0.0, 1.0]), 0.0))
+    dst.addGeometryObject(floor)  # type: ignore[attr-defined]
     return kept, pruned, ground_ids, n_caps
 
 
-def collision_bodies(placo_robot: object) -> "CollisionBodies":
-    """Pairs and bounding spheres of the solver collision model (read once, before any solve)."""
+def collision_bodies(placo_robot: object, robot: RobotModel | None = None) -> "CollisionBodies":
+    """Pairs and bounding spheres of the solver collision model (read once, before any solve).
+
+    With ``robot``, also the geometries of each foot (``problem.feet`` order) and the swing floor.
+    """
     from wbr.solve.components import CollisionBodies
 
     cm = placo_robot.collision_model  # type: ignore[attr-defined]
     model = placo_robot.model  # type: ignore[attr-defined]
     ground = cm.getGeometryId(GROUND_NAME)
+    floor = cm.getGeometryId(SWING_FLOOR_NAME) if cm.existGeometryName(SWING_FLOOR_NAME) else -1
+    feet: list[tuple[int, ...]] = []
+    if robot is not None:
+        for foot in robot.problem.feet:
+            joint = model.frames[model.getFrameId(foot.frame)].parentJoint
+            feet.append(tuple(i for i, go in enumerate(cm.geometryObjects) if go.parentJoint == joint and i not in (ground, floor)))
     self_pairs, ground_pairs = [], []
     for cp in cm.collisionPairs:
         if ground in (cp.first, cp.second):
@@ -269,7 +285,7 @@ def collision_bodies(placo_robot: object) -> "CollisionBodies":
             self_pairs.append((int(cp.first), int(cp.second)))
     frames, centres, radii = [], [], []
     for i, go in enumerate(cm.geometryObjects):
-        if i == ground:
+        if i in (ground, floor):
             frames.append("")
             centres.append(np.zeros(3))
             radii.append(0.0)
@@ -282,4 +298,7 @@ def collision_bodies(placo_robot: object) -> "CollisionBodies":
         centres.append(np.asarray(fp.rotation).T @ (c - np.asarray(fp.translation)))
         radii.append(float(np.max(np.linalg.norm(pts - c, axis=1))))
         frames.append(str(frame.name))
-    return CollisionBodies(tuple(self_pairs), tuple(ground_pairs), tuple(frames), np.asarray(centres), np.asarray(radii))
+    return CollisionBodies(
+        tuple(self_pairs), tuple(ground_pairs), tuple(frames), np.asarray(centres), np.asarray(radii),
+        swing_floor=int(floor), foot_geometries=tuple(feet),
+    )

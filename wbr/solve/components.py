@@ -18,6 +18,7 @@ from wbr.robot.model import RobotModel
 from wbr.skeleton import JOINT_INDEX
 from wbr.solve.config import SolverConfig
 from wbr.solve.geometry import convex_polygon_clockwise, frame_from_points, sole_corners, yaw_rotation
+from wbr.solve.collision_model import SWING_FLOOR_M
 from wbr.solve.placo_robot import SOLE_FRAMES, keypoint_frame
 
 GRAVITY = 9.81
@@ -155,8 +156,25 @@ class FootContacts:
 
     name = "foot_contact"
 
-    def __init__(self, model: RobotModel, clearance_m: tuple[float, float], lock_s: float = 0.1, lock_weight: float = 1000) -> None:
+    def __init__(
+        self,
+        model: RobotModel,
+        clearance_m: tuple[float, float],
+        lock_s: float = 0.1,
+        lock_weight: float = 1000,
+        freeze_height_m: float = 0.015,
+        descent_m_s: float = 1.0,
+        snap_height_m: float = 0.05,
+    ) -> None:
         self._model = model
+        self._freeze_height = freeze_height_m
+        self._descent = descent_m_s
+        self._snap_height = snap_height_m
+        self.pending = [False, False]
+        self._drops: list[object] = []
+        self._low_xy: list[NDArray[np.float64] | None] = [None, None]
+        self._low_rot: list[NDArray[np.float64] | None] = [None, None]
+        self._turns: list[object] = []
         self._clearance = clearance_m
         self._weight = model.problem.weights.foot_orientation
         self._lock_s = lock_s
@@ -173,6 +191,11 @@ class FootContacts:
         self._polygon: list[NDArray[np.float64]] = []
         self._polygon_key = -1
         self.version = 0  # bumped whenever a contact pose is frozen or released
+        #: Per foot: keep above the swing floor (read by ``Ground``; see ``update``).
+        self.swing_clear = [False, False]
+        #: While True (the solver converging onto the first frame), the state-based swing rules are off.
+        self.settling = False
+        self._half = [(f.half_length, f.half_width) for f in model.problem.feet]
 
     def _rest_sole_offsets(self) -> list[NDArray[np.float64]]:
         """Per foot, the sole centre relative to the ankle keypoint in the foot's heading frame (xy)."""
@@ -206,8 +229,13 @@ class FootContacts:
                 if contacts[t, i] and (t == 0 or not contacts[t - 1, i]):
                     nxt = t
                 self._next_start[t, i] = nxt if (nxt > t and not contacts[t, i]) else -1
+            run_start = -1
             for t in range(n):
+                if contacts[t, i] and (t == 0 or not contacts[t - 1, i]):
+                    run_start = t
                 start = self._next_start[t, i]
+                if contacts[t, i]:
+                    start = run_start  # a pending contact comes down over its own landing point
                 if start >= 0:
                     a, h = targets[start, ankle, :2], targets[start, toe, :2] - targets[start, ankle, :2]
                     yaw = float(np.arctan2(h[1], h[0]))
@@ -224,11 +252,56 @@ class FootContacts:
             lock.mask.set_axises("xy", "task")
             lock.configure(f"lock_{frame}", "soft", 0.0)
             self._locks.append(lock)
+            drop = solver.add_position_task(frame, np.zeros(3))  # type: ignore[attr-defined]
+            drop.mask.set_axises("z", "task")
+            drop.configure(f"drop_{frame}", "soft", 0.0)
+            self._drops.append(drop)
+            turn = solver.add_orientation_task(frame, np.eye(3))  # type: ignore[attr-defined]
+            turn.configure(f"turn_{frame}", "soft", 0.0)
+            self._turns.append(turn)
+
+    def lowest_m(self, pose: NDArray[np.float64], foot: int) -> float:
+        """Height (m) of the lowest point of foot ``foot``, its sole frame at ``pose`` (4, 4).
+
+        The sole rectangle's lowest corner, less the hull's reach below the sole plane.
+        """
+        hl, hw = self._half[foot]
+        r = pose[2, :3]
+        return float(pose[2, 3] - self._clearance[foot] - abs(r[0]) * hl - abs(r[1]) * hw)
+
+    def _wanted(self, frame: FrameInput, robot: object) -> tuple[list[bool], list[bool]]:
+        """Per foot: (planted this frame, pending).
+
+        A contact is frozen once the foot is down; until then it is *pending* (the foot comes
+        down over its landing point) rather than snapped down in one frame, except when no other
+        foot is planted and it is within ``snap_height_m`` of the ground.
+        """
+        wants = [bool(c) for c in frame.contacts]
+        pending = [False, False]
+        heights = [np.inf, np.inf]
+        for i, name in enumerate(SOLE_FRAMES):
+            if wants[i] and not self._active[i] and self._hard and not self.settling:
+                pose = np.asarray(robot.get_T_world_frame(name))  # type: ignore[attr-defined]
+                heights[i] = self.lowest_m(pose, i)
+                pending[i] = heights[i] > self._freeze_height
+        planted = [w and not p for w, p in zip(wants, pending)]
+        if not any(planted) and any(pending):
+            # The robot would stand on nothing (its free-floating base would jump): the lower
+            # pending foot is planted now if it is nearly down.
+            i = int(np.argmin([h if p else np.inf for h, p in zip(heights, pending)]))
+            if heights[i] <= self._snap_height:
+                planted[i], pending[i] = True, False
+        return planted, pending
 
     def update(self, frame: FrameInput, robot: object) -> None:
         fps_lock = max(1.0, self._lock_s * frame.fps)
+        planted, pendings = self._wanted(frame, robot)
+        self.pending = pendings
         for i, (task, lock, frame_name) in enumerate(zip(self._tasks, self._locks, SOLE_FRAMES)):
-            if frame.contacts[i]:
+            drop = self._drops[i]
+            pending = pendings[i]
+            if planted[i]:
+                drop.configure(f"drop_{frame_name}", "soft", 0.0)  # type: ignore[attr-defined]
                 if not self._active[i]:
                     current = np.asarray(robot.get_T_world_frame(frame_name))  # type: ignore[attr-defined]
                     pose = np.eye(4)
@@ -242,6 +315,9 @@ class FootContacts:
                 self._configure(task, frame_name, hard=self._hard)
                 lock.configure(f"lock_{frame_name}", "soft", 0.0)  # type: ignore[attr-defined]
                 self._last[i] = (frame.index, self.poses[i])  # type: ignore[assignment]
+                self.swing_clear[i] = False
+                self._low_xy[i] = None
+                self._turns[i].configure(f"turn_{frame_name}", "soft", 0.0)  # type: ignore[attr-defined]
                 continue
             if self._active[i]:
                 self._active[i] = False
@@ -250,9 +326,54 @@ class FootContacts:
             # A swing foot is kept level (soft, yaw free): a pitched foot dips its heel or toe
             # into the ground while the keypoints above it clear it.
             current = np.array(robot.get_T_world_frame(frame_name))  # type: ignore[attr-defined]
+            height = self.lowest_m(current, i)
             current[:3, :3] = yaw_rotation(current[:3, :3])
             task.T_world_frame = current  # type: ignore[attr-defined]
             task.configure(frame_name, "soft", 0.0, self._weight)
+            # State rules, the same at any frame rate. Near the ground (lowest point below the
+            # band) a foot moves only vertically: its horizontal position is held, hard, where it
+            # entered the band, so every frame in which it touches (and the central difference
+            # that measures its slip) sees it still. Above the band it keeps above the swing
+            # floor (hard, with the ground constraint) until its contact is pending, and the soft
+            # lift-off and landing pulls apply.
+            band = SWING_FLOOR_M + 0.01
+            low = not self.settling and (height < band or (self._low_xy[i] is not None and height < band + 0.005))
+            if pending:
+                # Down over the landing point at a bounded speed (a hard pull would swing the
+                # leg through an arc and drag the foot back and forth).
+                floor_z = max(self._clearance[i], 0.0)
+                z = max(floor_z, float(current[2, 3]) - self._descent / frame.fps)
+                drop.target_world = np.array([0.0, 0.0, z])  # type: ignore[attr-defined]
+                drop.configure(f"drop_{frame_name}", "soft", self._lock_weight)  # type: ignore[attr-defined]
+            else:
+                drop.configure(f"drop_{frame_name}", "soft", 0.0)  # type: ignore[attr-defined]
+            turn = self._turns[i]
+            if low:
+                if self._low_xy[i] is None:
+                    self._low_xy[i] = current[:2, 3].copy()
+                    self._low_rot[i] = np.array(robot.get_T_world_frame(frame_name))[:3, :3]  # type: ignore[attr-defined]
+                xy = self._low_xy[i]
+                # The orientation is held too: turning about the sole centre would move the
+                # foot's corners (its lowest points) along the ground.
+                turn.R_world_frame = self._low_rot[i]  # type: ignore[attr-defined]
+                if self._hard:
+                    turn.configure(f"turn_{frame_name}", "hard", 1.0)  # type: ignore[attr-defined]
+                else:
+                    turn.configure(f"turn_{frame_name}", "soft", 10.0 * self._lock_weight)  # type: ignore[attr-defined]
+                lock.target_world = np.array([xy[0], xy[1], 0.0])  # type: ignore[attr-defined]
+                if not pending:  # lift out of the band before moving on (soft)
+                    up = float(current[2, 3]) + (band + 0.01 - height)
+                    drop.target_world = np.array([0.0, 0.0, up])  # type: ignore[attr-defined]
+                    drop.configure(f"drop_{frame_name}", "soft", self._lock_weight)  # type: ignore[attr-defined]
+                if self._hard:
+                    lock.configure(f"lock_{frame_name}", "hard", 1.0)  # type: ignore[attr-defined]
+                else:
+                    lock.configure(f"lock_{frame_name}", "soft", 10.0 * self._lock_weight)  # type: ignore[attr-defined]
+                self.swing_clear[i] = False
+                continue
+            self._low_xy[i] = None
+            turn.configure(f"turn_{frame_name}", "soft", 0.0)  # type: ignore[attr-defined]
+            self.swing_clear[i] = not self.settling  # pending too: it reaches the band, then comes down vertically
             w_lift = w_land = 0.0
             last = self._last[i]
             if last is not None:
@@ -260,15 +381,17 @@ class FootContacts:
             start = int(self._next_start[frame.index, i]) if frame.index < len(self._next_start) else -1
             if start >= 0:
                 w_land = _smoothstep(1.0 - (start - frame.index - 1) / fps_lock)
+            if pending:
+                w_land = 1.0
             if max(w_lift, w_land) <= 0.0:
                 lock.configure(f"lock_{frame_name}", "soft", 0.0)  # type: ignore[attr-defined]
                 continue
             if w_lift >= w_land and last is not None:
-                xy = last[1][:2, 3]
+                xy, w = last[1][:2, 3], w_lift
             else:
-                xy = self._landing[frame.index, i]
+                xy, w = self._landing[frame.index, i], w_land
             lock.target_world = np.array([xy[0], xy[1], 0.0])  # type: ignore[attr-defined]
-            lock.configure(f"lock_{frame_name}", "soft", self._lock_weight * max(w_lift, w_land))  # type: ignore[attr-defined]
+            lock.configure(f"lock_{frame_name}", "soft", self._lock_weight * w)  # type: ignore[attr-defined]
 
     def _configure(self, task: object, name: str, hard: bool) -> None:
         if hard:
@@ -277,12 +400,18 @@ class FootContacts:
             task.configure(name, "soft", 1e3, 1e3 * self._weight)  # type: ignore[attr-defined]
 
     def residual_m(self, robot: object) -> float:
-        """Largest distance (metres) of an active contact sole from its frozen pose."""
+        """Largest distance (metres) of a planted sole from its frozen pose, or of a sole held in the
+        low band from its held horizontal position."""
         worst = 0.0
-        for pose, frame_name in zip(self.poses, SOLE_FRAMES):
-            if pose is not None and self._hard:
+        if not self._hard:
+            return worst
+        for pose, xy, frame_name in zip(self.poses, self._low_xy, SOLE_FRAMES):
+            if pose is not None:
                 current = np.asarray(robot.get_T_world_frame(frame_name))  # type: ignore[attr-defined]
                 worst = max(worst, float(np.linalg.norm(current[:3, 3] - pose[:3, 3])))
+            elif xy is not None:  # a foot held in the low band (horizontal position only)
+                current = np.asarray(robot.get_T_world_frame(frame_name))  # type: ignore[attr-defined]
+                worst = max(worst, float(np.linalg.norm(current[:2, 3] - xy)))
         return worst
 
     def support_polygon(self, model: RobotModel) -> list[NDArray[np.float64]]:
@@ -321,6 +450,8 @@ class CollisionBodies:
         frames: per geometry, the placo frame its sphere centre is expressed in ("" for the ground).
         centres: (G, 3) sphere centres in those frames (metres).
         radii: (G,) sphere radii (metres).
+        swing_floor: geometry index of the raised swing-foot floor (-1: none).
+        foot_geometries: per foot (``problem.feet`` order), its geometry indices.
     """
 
     self_pairs: tuple[tuple[int, int], ...]
@@ -328,6 +459,8 @@ class CollisionBodies:
     frames: tuple[str, ...]
     centres: NDArray[np.float64]
     radii: NDArray[np.float64]
+    swing_floor: int = -1
+    foot_geometries: tuple[tuple[int, ...], ...] = ()
 
 
 class CollisionConstraint:
@@ -351,14 +484,16 @@ class CollisionConstraint:
         self._hard = True
         self._attached = False
         self._selected: tuple[tuple[int, int], ...] | None = None
+        self._selected_swing: tuple[tuple[int, int], ...] = ()
         self._last_q: NDArray[np.float64] | None = None
-        self._last_key: tuple[bool, bool] | None = None
+        self._last_key: tuple[object, ...] | None = None
         sp = np.asarray(bodies.self_pairs, dtype=np.int64).reshape(-1, 2)
         gp = np.asarray(bodies.ground_pairs, dtype=np.int64).reshape(-1, 2)
         self._sp, self._gp = sp, gp
         self._all = np.concatenate([sp, gp], axis=0)
         self._mask = np.zeros(len(self._all), dtype=bool)
         self.sphere_gaps = np.full(len(self._all), np.inf)
+        self._swing: tuple[bool, ...] = ()
 
     def attach(self, solver: object, robot: object) -> None:
         """Create the constraint once (both components call this)."""
@@ -377,7 +512,7 @@ class CollisionConstraint:
         """Select this frame's candidate pairs (bounding spheres) and hand them to placo."""
         robot = self._robot
         q = np.asarray(robot.state.q)  # type: ignore[union-attr]
-        key = (self.active["self"], self.active["ground"])
+        key = (self.active["self"], self.active["ground"], self._swing)
         if self._last_q is not None and key == self._last_key and np.array_equal(q, self._last_q):
             return
         self._last_q, self._last_key = q.copy(), key
@@ -400,10 +535,12 @@ class CollisionConstraint:
             gaps[n_self:] = world[body, 2] - b.radii[body]
         self.sphere_gaps = gaps
         mask = (gaps < reach) | (self._mask & (gaps < reach + 0.05))
-        if self._selected is not None and np.array_equal(mask, self._mask):
+        swing = self._swing_pairs()
+        if self._selected is not None and np.array_equal(mask, self._mask) and swing == self._selected_swing:
             return
         self._mask = mask
-        sel = tuple(tuple(p) for p in self._all[mask].tolist())  # type: ignore[misc]
+        self._selected_swing = swing
+        sel = tuple(tuple(p) for p in self._all[mask].tolist()) + swing  # type: ignore[misc]
         if sel == self._selected:
             return
         import pinocchio as pin
@@ -413,6 +550,16 @@ class CollisionConstraint:
         for a, c in sel:
             cm.addCollisionPair(pin.CollisionPair(a, c))
         self._selected = sel
+
+    def _swing_pairs(self) -> tuple[tuple[int, int], ...]:
+        b = self._bodies
+        if not self.active["ground"] or b.swing_floor < 0:
+            return ()
+        return tuple((g, b.swing_floor) for on, geoms in zip(self._swing, b.foot_geometries) if on for g in geoms)
+
+    def set_swing(self, feet: tuple[bool, ...]) -> None:
+        """Which feet keep above the swing floor (pairs handed to placo at the next refresh)."""
+        self._swing = tuple(bool(f) for f in feet)
 
     def candidates(self, within_m: float) -> list[tuple[int, int]]:
         """Active pairs whose bounding spheres were within ``within_m`` at the last selection."""
@@ -475,6 +622,15 @@ class Ground(_SharedCollisionComponent):
     """No body below the ground: limb and foot shapes against a half-space at z = 0 (hard)."""
 
     name = "ground"
+
+    def __init__(self, shared: CollisionConstraint, feet: FootContacts | None = None) -> None:
+        super().__init__(shared)
+        self._feet = feet
+
+    def update(self, frame: FrameInput, robot: object) -> None:
+        if self._feet is not None:
+            self._shared.set_swing(tuple(self._feet.swing_clear))
+        self._shared.refresh()
 
     def relax(self) -> bool:
         return self._shared.set_active("ground", False)

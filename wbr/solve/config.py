@@ -19,11 +19,19 @@ class SolverConfig:
         velocity_limits: enforce URDF joint velocity limits at the clip's frame rate.
         balance_margin_m: margin of the CoM (or ZMP) inside the support polygon (metres).
         ground_margin_m: clearance the ground constraint keeps (metres).
-        initial_iterations: QP iterations to converge onto the first frame from the nominal pose.
+        initial_iterations: most QP iterations to converge onto the first frame from the nominal pose.
+        converged_step: the first frame has converged when an iteration moves no coordinate more
+            than this (rad or m).
         zmp_stencil_s: time step of the finite-difference CoM acceleration in the zmp mode (s).
         max_step_rad: largest joint step of one QP before the frame is split into sub-steps (rad).
         max_substeps: most sub-steps per frame.
         max_travel_m: largest keypoint travel of one sub-step before the frame is split (m).
+        swing_floor: a swing foot, once lifted, keeps its lowest point 1.5 cm above the ground
+            until its next contact (hard, part of the ground constraint): a foot skimming the
+            floor would slide on it.
+        max_rate_hz: working rate cap: a faster clip is solved on every k-th frame
+            (k = ceil(fps / max_rate_hz)) and interpolated back to its own rate (0: solve every
+            frame). See ``wbr.solve.rate``.
     """
 
     balance: str = "static"
@@ -33,11 +41,16 @@ class SolverConfig:
     balance_margin_m: float = 0.01
     ground_margin_m: float = 0.002
     initial_iterations: int = 60
+    converged_step: float = 5e-3
     zmp_stencil_s: float = 0.1
-    max_step_rad: float = 0.15
+    max_step_rad: float = 0.25
     max_substeps: int = 4
-    max_travel_m: float = 0.06
+    max_travel_m: float = 0.12
+    max_rate_hz: float = 0.0
+    swing_floor: bool = True
 
     def __post_init__(self) -> None:
+        if not self.max_rate_hz >= 0:
+            raise ValueError(f"max_rate_hz must be >= 0, found {self.max_rate_hz!r}")
         if self.balance not in BALANCE_MODES:
             raise ValueError(f"balance must be one of {BALANCE_MODES}, found {self.balance!r}")

@@ -54,6 +54,18 @@ RELAXATION_ORDER = ("self_collision", "com_polygon", "foot_contact", "ground")
 _FIRST_PASS = 0.85
 
 
+def _rotation(quat_xyzw: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(3, 3) rotation matrix of a unit quaternion (x, y, z, w)."""
+    x, y, z, w = quat_xyzw
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
 class FrameSolver:
     """Solve a clip frame by frame on one robot (build once, solve many clips).
 
@@ -70,7 +82,7 @@ class FrameSolver:
         self._placo = placo
         self.placo_robot = make_placo_robot(robot)
         self.collision_info = build_solver_collision_model(robot, self.placo_robot, robot.problem.margin_m)
-        self.bodies = collision_bodies(self.placo_robot)
+        self.bodies = collision_bodies(self.placo_robot, robot)
         import pinocchio as pin
 
         self._pdata = self.placo_robot.model.createData()  # type: ignore[attr-defined]
@@ -95,7 +107,7 @@ class FrameSolver:
             if self.config.self_collision:
                 comps.append(SelfCollision(shared))
             if self.config.ground:
-                comps.append(Ground(shared))
+                comps.append(Ground(shared, feet if self.config.swing_floor else None))
         if self.config.balance != "off":
             balance = Balance(self.config, self.robot, feet)
             comps.append(balance)
@@ -173,8 +185,10 @@ class FrameSolver:
                 kps[t, k] = np.asarray(robot.get_T_world_frame(name))[:3, 3]  # type: ignore[attr-defined]
             if t > 0:
                 # Fast hands on long levers move far for small joint steps: the next frame's
-                # sub-step count also bounds each keypoint's travel per sub-step.
-                travel = float(np.max(np.linalg.norm(kps[t] - kps[t - 1], axis=1)))
+                # sub-step count also bounds each keypoint's travel per sub-step, measured in
+                # the root's frame (a translation of the whole body is linear: no error to split).
+                local = (kps[t] - q[0:3]) @ _rotation(q[3:7]) - (kps[t - 1] - qs[t - 1, 0:3]) @ _rotation(qs[t - 1, 3:7])
+                travel = float(np.max(np.linalg.norm(local, axis=1)))
                 k_travel = int(np.ceil(travel / self.config.max_travel_m))
                 self._k_next = min(max(self._k_next, k_travel), self.config.max_substeps)
             enforced[t] = [p is not None for p in feet.poses]
@@ -318,6 +332,9 @@ class FrameSolver:
         """
         solver.enable_velocity_limits(False)  # type: ignore[attr-defined]
         velocity = [c for c in comps if c.name == "velocity_limits"]
+        feet = [c for c in comps if isinstance(c, FootContacts)]
+        for f in feet:
+            f.settling = True
         scratch: list[Relaxation] = []
         # First free (the feet go where the targets put them), then with frame 0's contacts, which
         # freeze the feet where they arrived and set them flat on the ground before the clip starts.
@@ -326,10 +343,16 @@ class FrameSolver:
             for c in comps:
                 c.update(phase, self.placo_robot)
             for _ in range(n):
+                before = np.array(self.placo_robot.state.q)  # type: ignore[attr-defined]
                 for c in self._solve_with_relaxation(solver, comps, phase, scratch):
                     c.tighten()
                 if scratch and scratch[-1].constraint == "hold":
                     break
+                moved = np.asarray(self.placo_robot.state.q) - before  # type: ignore[attr-defined]
+                if float(np.max(np.abs(moved))) < self.config.converged_step:
+                    break  # converged (each iteration is a full Newton step on the soft tasks)
+        for f in feet:
+            f.settling = False
         for c in comps:
             c.update(frame, self.placo_robot)
         for c in velocity:  # the component owns the solver's velocity-limit switch
