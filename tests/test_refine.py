@@ -51,7 +51,10 @@ def _world_corners(kin: Kinematics, frames: np.ndarray, foot: int, corners: np.n
 
 
 def assert_hard_constraints(robot: RobotModel, traj: RobotTrajectory, contacts: Contacts) -> None:
-    """Joint, velocity and acceleration limits, contact feet fixed and flat on z = 0, ground."""
+    """Joint, velocity and acceleration limits, contact feet fixed and flat on z = 0, ground.
+
+    Within OSQP's tolerance (``RefineConfig.osqp_eps`` = 1e-4, m or rad): 0.1 mm.
+    """
     q = trajectory_configurations(robot, traj)
     theta = q[:, 7:]
     assert np.all(theta >= robot.lower - 1e-9) and np.all(theta <= robot.upper + 1e-9)
@@ -72,11 +75,11 @@ def assert_hard_constraints(robot: RobotModel, traj: RobotTrajectory, contacts: 
         # Fixed: the foot does not move between consecutive contact frames.
         same_run = np.flatnonzero(c[1:] & c[:-1])
         moved = np.linalg.norm(kin.foot_pos[same_run + 1, i] - kin.foot_pos[same_run, i], axis=-1)
-        assert np.max(moved, initial=0.0) < 1e-5
+        assert np.max(moved, initial=0.0) < 1e-4
         swing = np.flatnonzero(~c)
         world_corners = _world_corners(kin, swing, i, corners)
-        assert np.min(world_corners[..., 2], initial=1.0) > -1e-5
-    assert np.min(kin.points[:, : pts.num_keypoints, 2]) > -1e-5
+        assert np.min(world_corners[..., 2], initial=1.0) > -2e-4
+    assert np.min(kin.points[:, : pts.num_keypoints, 2]) > -1e-4
 
 
 def test_point_jacobians_match_finite_differences(talos: RobotModel) -> None:
@@ -132,7 +135,7 @@ def test_sqp_keeps_hard_constraints_and_halves_jerk(name: str) -> None:
     problem = window_problem(robot, pts, data, q_out, 0, out.num_frames, 0, cfg)
     worst = slacks(problem, q_out, evaluate(robot, pts, q_out)).max_violation()
     assert np.isfinite(problem.poly_b).any()
-    assert all(v < 1e-5 for v in worst.values()), worst
+    assert all(v < 2e-4 for v in worst.values()), worst
 
 
 def test_sqp_and_nlp_agree_on_a_small_clip(g1: RobotModel) -> None:
@@ -257,3 +260,107 @@ def test_casadi_centre_of_mass_matches_pinocchio(talos: RobotModel) -> None:
     for t in range(len(qs)):
         com = np.array(fk.function(qs[t, 0:3], rot[t], qs[t, 7:])[3]).ravel()
         np.testing.assert_allclose(com, kin.com[t], atol=1e-10)
+
+
+def _metrics(traj: RobotTrajectory, robot: RobotModel) -> dict[str, float]:
+    from wbr.metrics import evaluate as evaluate_metrics
+
+    return dict(evaluate_metrics(traj, robot).values)
+
+
+def assert_metrics_no_worse(robot: RobotModel, before: RobotTrajectory, after: RobotTrajectory) -> None:
+    """The issue's targets as ``wbr eval`` measures them: hard limits kept (or no worse than per-frame),
+    jerk at least halved, tracking at most 10 % worse."""
+    b, a = _metrics(before, robot), _metrics(after, robot)
+    assert a["joint_limit_max_rad"] <= 1e-3
+    assert a["velocity_max_ratio"] <= 1.0
+    assert a["penetration_max_m"] <= max(0.005, b["penetration_max_m"] + 1e-4)
+    assert a["slip_mean_m_s"] <= max(0.02, b["slip_mean_m_s"] + 1e-3), (b["slip_mean_m_s"], a["slip_mean_m_s"])
+    assert a["slip_frac"] <= max(0.02, b["slip_frac"] + 1e-9), (b["slip_frac"], a["slip_frac"])
+    assert a["self_collision_max_m"] <= max(0.002, b["self_collision_max_m"] + 1e-4)
+    assert np.isnan(b["balance_frac"]) or a["balance_frac"] <= b["balance_frac"] + 1e-9
+    assert a["jerk_mean_rad_s3"] <= 0.5 * b["jerk_mean_rad_s3"]
+    assert a["tracking_mm"] <= 1.1 * b["tracking_mm"]
+
+
+def test_sqp_keeps_the_metrics_on_a_shipped_walk(talos: RobotModel) -> None:
+    """The first 2 s of the shipped CMU walk, solved per frame then refined: feet lift off and touch
+    down, frames where a foot touches the ground outside a labelled contact are held."""
+    from pathlib import Path
+
+    from wbr.io.load import load_clip
+    from wbr.pipeline import solve_clip
+
+    clip = load_clip(Path(__file__).resolve().parent.parent / "examples" / "clips" / "walk.npz")
+    clip = dataclasses.replace(clip, positions=clip.positions[:60])
+    traj = solve_clip(clip, talos, refine="none")
+    weights = np.array([talos.problem.keypoint(k).weight for k in traj.keypoint_names])
+    targets = Targets(traj.targets, traj.keypoint_names, weights, traj.fps, traj.prior)
+    contacts = Contacts(traj.contacts[:, 0].copy(), traj.contacts[:, 1].copy())
+    out = refine(traj, talos, targets, contacts, "sqp")
+    assert_metrics_no_worse(talos, traj, out)
+
+
+def test_sqp_holds_touching_feet_and_keeps_slip(talos: RobotModel) -> None:
+    """Synthetic lift: the frames next to the lift touch the ground without a labelled contact."""
+    traj, targets, contacts = synthetic_clip(talos, seconds=3.0, fps=30.0, noise_rad=0.01, seed=8)
+    from wbr.refine.kinematics import foot_heights
+
+    q = trajectory_configurations(talos, traj)
+    touching = foot_heights(talos, q) < RefineConfig().touch_height_m
+    assert np.any(touching & ~contacts.as_array())  # the case the holds are for
+    out = refine(traj, talos, targets, contacts, "sqp")
+    assert_metrics_no_worse(talos, traj, out)
+    # Held frames keep the per-frame pose of the foot (horizontally: a sole below the ground is
+    # lifted straight up onto it).
+    pts = refine_points(talos, self_collision=False)
+    k0, k1 = evaluate(talos, pts, q), evaluate(talos, pts, trajectory_configurations(talos, out))
+    held = touching & ~contacts.as_array()
+    assert np.max(np.linalg.norm(k1.foot_pos[held][:, :2] - k0.foot_pos[held][:, :2], axis=-1)) < 2e-4
+    assert np.all(k1.foot_pos[held][:, 2] >= k0.foot_pos[held][:, 2] - 2e-4)
+
+
+def test_acceleration_no_worse_than_per_frame_and_reported(g1: RobotModel) -> None:
+    """Per-frame accelerations above the limit bound the refinement there, and are reported."""
+    traj, targets, contacts = synthetic_clip(g1, seconds=1.0, fps=30.0, noise_rad=0.03, seed=9)
+    cfg = RefineConfig()
+    pts = refine_points(g1, self_collision=False)
+    q = trajectory_configurations(g1, traj)
+    data = clip_data(g1, pts, q, targets.positions, targets.weights, contacts.as_array(), traj.fps, cfg)
+    acc_ref = np.abs(np.diff(data.q_ref[:, 7:], n=2, axis=0)) * traj.fps**2
+    limit = g1.problem.acceleration_limit_rad_s2 * cfg.limit_margin
+    assert np.any(acc_ref > limit)
+    np.testing.assert_allclose(data.acc_max[1:-1], np.maximum(limit, acc_ref * 1.001 + 1e-6))
+    out = refine(traj, g1, targets, contacts, "sqp")
+    acc = np.abs(np.diff(out.dof_pos, n=2, axis=0)) * traj.fps**2
+    assert np.all(acc <= np.maximum(limit, acc_ref * 1.001 + 1e-6) * (1.0 + 1e-3) + 1e-3)
+    over = {int(t) + 1 for t in np.flatnonzero(np.any(acc > g1.problem.acceleration_limit_rad_s2 * (1 + 1e-6), axis=1))}
+    reported = {r.frame for r in out.relaxations if r.constraint == "acceleration_limit"}
+    assert over <= reported
+
+
+def test_hull_distance_jacobians_match_finite_differences(talos: RobotModel) -> None:
+    from wbr.metrics.geometry import robot_geometry
+
+    pts = refine_points(talos, self_collision=False)
+    traj, _, _ = synthetic_clip(talos, seconds=0.2, fps=30.0, seed=10)
+    qs = trajectory_configurations(talos, traj)[:3]
+    pairs = robot_geometry(talos).pair_index[[0, 50, 200, 400]]
+    hull = (np.repeat(np.arange(3), len(pairs)), np.tile(pairs, 3))
+    kin = evaluate(talos, pts, qs, jacobians=True, hull=hull)
+    assert kin.hull_jac is not None and kin.hull_dist is not None
+    eps = 1e-6
+    for col in (0, 2, 4, 5, 8, 20, pts.nv - 1):
+        dx = np.zeros((3, pts.nv))
+        dx[:, col] = eps
+        hi, lo = evaluate(talos, pts, retract(qs, dx), hull=hull), evaluate(talos, pts, retract(qs, -dx), hull=hull)
+        np.testing.assert_allclose((hi.hull_dist - lo.hull_dist) / (2 * eps), kin.hull_jac[:, col], atol=1e-5)
+
+
+def test_hull_repairs_find_nothing_on_the_per_frame_solution(talos: RobotModel) -> None:
+    from wbr.refine.repair import hull_repairs
+
+    traj, _, _ = synthetic_clip(talos, seconds=0.5, fps=30.0, seed=11)
+    q = trajectory_configurations(talos, traj)
+    rows, frames = hull_repairs(talos, q, q, 1e-3)
+    assert len(rows.frames) == 0 and len(frames) == 0

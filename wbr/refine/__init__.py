@@ -17,13 +17,14 @@ import numpy as np
 
 from wbr.errors import SolverError
 from wbr.refine.config import METHODS, RefineConfig
-from wbr.refine.kinematics import evaluate_chunked, refine_points
+from wbr.refine.kinematics import RefinePoints, evaluate_chunked, foot_heights, refine_points
+from wbr.refine.repair import HullRows, com_outside, hull_repairs
 from wbr.refine.sqp import solve_window_sqp
-from wbr.refine.windows import WindowSolver, clip_data, refine_clip
+from wbr.refine.windows import ClipData, WindowSolver, clip_data, refine_clip
 from wbr.robot.kinematics import trajectory_configurations
 from wbr.robot.model import RobotModel
 from wbr.skeleton import CANONICAL_JOINTS
-from wbr.types import Contacts, RobotTrajectory, Targets
+from wbr.types import Contacts, Relaxation, RobotTrajectory, Targets
 
 __all__ = ["METHODS", "RefineConfig", "refine"]
 
@@ -46,6 +47,88 @@ def _targets_canonical(targets: Targets, t_count: int) -> tuple[np.ndarray, np.n
     if weights.shape != (len(names),):
         raise SolverError(f"refine: targets.weights must be ({len(names)},), found {weights.shape}")
     return pos[:, idx], weights[idx]
+
+
+def _acceleration_exceeded(
+    robot: RobotModel, qs: np.ndarray, fps: float, already: tuple[Relaxation, ...]
+) -> tuple[Relaxation, ...]:
+    """``acceleration_limit`` relaxations of the frames whose acceleration exceeds the limit.
+
+    The refinement never accelerates harder than the per-frame solution (``acc_no_worse``), which
+    may already exceed the problem file's limit; those frames (middle frame of the second
+    difference) are reported, unless a window already reported them.
+    """
+    if len(qs) < 3:
+        return ()
+    acc = np.abs(qs[2:, 7:] - 2.0 * qs[1:-1, 7:] + qs[:-2, 7:]) * fps**2
+    over = np.flatnonzero(np.any(acc > robot.problem.acceleration_limit_rad_s2 * (1.0 + 1e-6), axis=1)) + 1
+    known = {r.frame for r in already if r.constraint == "acceleration_limit"}
+    return tuple(Relaxation(int(f), "acceleration_limit") for f in over if int(f) not in known)
+
+
+def _repair(
+    robot: RobotModel,
+    pts: RefinePoints,
+    data: ClipData,
+    cfg: RefineConfig,
+    solver: WindowSolver,
+    qs: np.ndarray,
+    relaxations: tuple[Relaxation, ...],
+) -> tuple[np.ndarray, ClipData, tuple[Relaxation, ...]]:
+    """Check ``qs`` with the metrics' geometry and re-solve what it finds (``wbr.refine.repair``).
+
+    Up to ``cfg.repair_rounds`` times: frames whose convex hulls penetrate deeper than
+    ``cfg.repair_depth_m`` and than the per-frame solution get hull-distance rows on the offending
+    pairs; frames whose CoM left a support polygon the per-frame solution's CoM was inside get
+    their support edges moved in by ``cfg.repair_balance_m`` more (never past the per-frame CoM).
+    What is still found after the last round is reported (``self_collision`` / ``balance``).
+    """
+    hull = HullRows.empty()
+    plain = dataclasses.replace(pts, capsules=None, capsule_masks=None)
+    kin_ref = evaluate_chunked(robot, plain, data.q_ref)
+    out_ref = com_outside(robot, kin_ref.com, kin_ref.foot_pos, kin_ref.foot_rot, data.balance_contact)
+    rounds = cfg.repair_rounds if cfg.self_collision or cfg.balance else 0
+    # Repair passes start from a converged solution: a few SQP iterations are enough.
+    cfg_repair = dataclasses.replace(cfg, max_iterations=min(cfg.max_iterations, 4))
+    previous: tuple[np.ndarray, ClipData, tuple[Relaxation, ...], int] | None = None
+    for k in range(rounds + 1):
+        bad_hull = np.zeros(0, dtype=np.int64)
+        if cfg.self_collision:
+            rows, bad_hull = hull_repairs(robot, data.q_ref, qs, cfg.repair_depth_m)
+            hull = hull.merged(rows)
+        bad_bal = np.zeros(0, dtype=np.int64)
+        if cfg.balance:
+            kin = evaluate_chunked(robot, plain, qs)
+            out = com_outside(robot, kin.com, kin.foot_pos, kin.foot_rot, data.balance_contact)
+            bad_bal = np.flatnonzero(out & ~out_ref)
+        count = len(bad_hull) + len(bad_bal)
+        if previous is not None and count >= previous[3]:
+            # The last re-solve did not help: keep what it started from.
+            qs, data, relaxations, count = previous
+            bad_hull, bad_bal = previous_bad
+            k = rounds
+        if count == 0:
+            break
+        if k == rounds:
+            log.warning("refine: after %d repair rounds, %d frames still penetrate and %d leave the support",
+                        rounds, len(bad_hull), len(bad_bal))
+            relaxations += tuple(Relaxation(int(f), "self_collision") for f in bad_hull)
+            relaxations += tuple(Relaxation(int(f), "balance") for f in bad_bal)
+            break
+        previous, previous_bad = (qs, data, relaxations, count), (bad_hull, bad_bal)
+        if len(bad_bal):
+            log.info("refine: %d frames left the support polygon; re-solving with tighter edges", len(bad_bal))
+            poly_b = data.poly_b.copy()
+            inner = np.einsum("tei,ti->te", data.poly_a[bad_bal], kin_ref.com[bad_bal, :2]) - 1e-5
+            poly_b[bad_bal] = np.where(
+                np.isfinite(poly_b[bad_bal]), np.maximum(poly_b[bad_bal] - cfg.repair_balance_m, inner), np.inf
+            )
+            data = dataclasses.replace(data, poly_b=poly_b)
+        frames = np.union1d(bad_hull, bad_bal)
+        qs, more = refine_clip(robot, pts, data, cfg_repair, solver, q_start=qs, hull=hull, only=frames)
+        known = {(r.frame, r.constraint) for r in relaxations}
+        relaxations += tuple(r for r in more if (r.frame, r.constraint) not in known)
+    return qs, data, relaxations
 
 
 def _solver(method: str) -> WindowSolver:
@@ -104,8 +187,12 @@ def refine(
     for r in traj.relaxations:
         if r.constraint in RELEASING and 0 <= r.frame < t_count:
             released[r.frame] = True
-    data = clip_data(robot, pts, q_ref, y, w, contacts.as_array(), traj.fps, cfg, released)
-    qs, relaxations = refine_clip(robot, pts, data, cfg, _solver(method))
+    heights = foot_heights(robot, q_ref) if cfg.hold_touching else None
+    data = clip_data(robot, pts, q_ref, y, w, contacts.as_array(), traj.fps, cfg, released, heights)
+    solver = _solver(method)
+    qs, relaxations = refine_clip(robot, pts, data, cfg, solver)
+    qs, data, relaxations = _repair(robot, pts, data, cfg, solver, qs, relaxations)
+    relaxations += _acceleration_exceeded(robot, qs, traj.fps, relaxations)
     kin = evaluate_chunked(robot, dataclasses.replace(pts, capsules=None, capsule_masks=None), qs)
     index = {name: k for k, name in enumerate(robot.joint_names)}
     dof = np.array(traj.dof_pos, dtype=np.float64, copy=True)

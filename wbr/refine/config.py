@@ -37,8 +37,27 @@ class RefineConfig:
         ground_check_height_m: a point is given a ground constraint in a window when it comes
             closer than this to the ground (metres) at that frame; higher points cannot reach the
             ground within one trust-region step.
-        flat_contacts: a foot in contact is held at its pose at the start of the contact run with
-            roll and pitch removed and the sole centre on z = 0 (otherwise: exactly that pose).
+        contact_pose: "per_frame": a foot in contact is held where the per-frame solution had it
+            on each frame (whose solver freezes it flat on the ground from the first frame of a
+            contact, except where it reported relaxing the contact), so the start is feasible and
+            the feet slip exactly as little as per-frame; "run_start": at its pose at the start
+            of the contact run (``flat_contacts``), which also removes per-frame drift but can
+            conflict with the limits the per-frame solution met.
+        flat_contacts: with ``contact_pose="run_start"``, the run's pose has roll and pitch removed
+            and the sole centre on z = 0 (otherwise: exactly that pose).
+        hold_touching: on every frame where the per-frame solution's foot touches the ground by
+            the metrics' rule (lowest collision point below ``touch_height_m``) without being
+            in a labelled contact, and on the frames next to it, the foot keeps the per-frame
+            solution's pose (6 equalities, like a contact): foot slip, measured on touching
+            frames from the neighbouring poses, stays what the per-frame solver made it.
+        touch_height_m: the touching height of ``hold_touching`` (m; the metrics' 1 cm).
+        swing_clearance_m: elsewhere off contact, a foot's sole corners stay at least as high as
+            the per-frame solution had them, up to this height (m), so that smoothing never
+            brings a swing foot down to touching.
+        acc_no_worse: where the per-frame solution already exceeds the acceleration limit, the
+            limit of that frame and joint is raised to the per-frame value (the refinement
+            never accelerates harder than it); frames where the result still exceeds the
+            configured limit are reported as ``acceleration_limit`` relaxations.
         balance: while a foot is in contact, keep the centre of mass's ground projection inside
             the support polygon wherever the per-frame solution had it there, and no further out
             where it did not (linearised, hard); the per-frame solver's balance mode decides.
@@ -48,6 +67,11 @@ class RefineConfig:
             around the collision hulls) at least ``margin_m`` apart, or no closer than in the
             per-frame solution where that was closer (linearised, hard; sqp only: the nlp
             method leaves it out, its segment distances are not smooth).
+        repair_rounds: after the refinement, the result is checked with the metrics' geometry
+            (convex hulls, true CoM) and re-solved at most this many times where it is worse than
+            the per-frame solution (``wbr.refine.repair``).
+        repair_depth_m: hull penetrations deeper than this (and than per-frame's) are repaired (m).
+        repair_balance_m: support edges move in by this much more at each balance repair (m).
         trust_radius: initial trust-region half-width on each increment (rad or m).
         max_trust_radius: upper bound of the trust-region half-width (rad or m).
         max_iterations: SQP iterations per window.
@@ -57,9 +81,14 @@ class RefineConfig:
             steps shrink about quadratically here, so the next one would move ~100× less.
         feasibility_tolerance: largest contact or ground error accepted at convergence (m or rad).
         merit_penalty: weight of the constraint violation (per m or rad, per frame) in the merit.
-        osqp_eps: absolute and relative tolerance given to OSQP (its solution is then polished).
+        osqp_eps: absolute and relative tolerance given to OSQP.
+        osqp_polish: let OSQP polish its solution (an extra KKT solve on the guessed active set;
+            on these QPs it mostly fails and costs a factorisation).
         qp_activation: inequality rows whose slack at the current iterate is below this (rad per
             frame, m) enter the first QP of an iteration; the others are added only if violated.
+        qp_activation_geometric: the same band for the ground, balance and self-collision rows
+            (m): most capsule pairs sit exactly 1 mm inside their bound (``coll_min``), and OSQP
+            converges several times slower with them all in the first QP.
         window_frames: frames per window; longer clips are solved in overlapping windows.
         overlap_frames: frames shared by consecutive windows (the later window re-solves them).
         ipopt_tol: IPOPT's convergence tolerance (nlp method).
@@ -74,19 +103,29 @@ class RefineConfig:
     position_margin_rad: float = 1e-5
     ground_margin_m: float = 0.0
     ground_check_height_m: float = 0.15
+    contact_pose: str = "per_frame"
     flat_contacts: bool = True
+    hold_touching: bool = True
+    touch_height_m: float = 0.01
+    swing_clearance_m: float = 0.02
+    acc_no_worse: bool = True
     balance: bool = True
     balance_margin_m: float = 1e-3
     self_collision: bool = True
+    repair_rounds: int = 2
+    repair_depth_m: float = 1e-3
+    repair_balance_m: float = 2e-3
     trust_radius: float = 0.3
     max_trust_radius: float = 1.0
     max_iterations: int = 8
     tolerance: float = 1e-3
     step_tolerance: float = 5e-3
-    feasibility_tolerance: float = 1e-5
+    feasibility_tolerance: float = 1e-4
     merit_penalty: float = 100.0
-    osqp_eps: float = 1e-5
+    osqp_eps: float = 1e-4
+    osqp_polish: bool = False
     qp_activation: float = 0.1
+    qp_activation_geometric: float = 0.002
     window_frames: int = 400
     overlap_frames: int = 30
     ipopt_tol: float = 1e-8
@@ -98,6 +137,8 @@ class RefineConfig:
                 raise SolverError(f"RefineConfig.{name}: expected >= 0, found {getattr(self, name)}")
         if not 0.0 < self.limit_margin <= 1.0:
             raise SolverError(f"RefineConfig.limit_margin: expected in (0, 1], found {self.limit_margin}")
+        if self.contact_pose not in ("per_frame", "run_start"):
+            raise SolverError(f"RefineConfig.contact_pose: expected per_frame or run_start, found {self.contact_pose!r}")
         if self.window_frames < 8:
             raise SolverError(f"RefineConfig.window_frames: expected >= 8, found {self.window_frames}")
         if not 4 <= self.overlap_frames < self.window_frames // 2:

@@ -70,6 +70,9 @@ class Kinematics:
         coll_dist: (T, M) surface distance of each capsule pair (m), or None.
         coll_near: (N, 2) (frame, pair) of the pairs closer than ``TRIGGER_M``, with Jacobians.
         coll_jac: (N, nv) d distance / d dx of those pairs.
+        hull_dist: (H,) signed distance of each requested (frame, collision pair) of the
+            collision model's convex hulls (m; ``evaluate(..., hull=...)``), or None.
+        hull_jac: (H, nv) d distance / d dx of those, or None.
     """
 
     points: NDArray[np.float64]
@@ -82,6 +85,8 @@ class Kinematics:
     coll_dist: NDArray[np.float64] | None = None
     coll_near: NDArray[np.int64] | None = None
     coll_jac: NDArray[np.float64] | None = None
+    hull_dist: NDArray[np.float64] | None = None
+    hull_jac: NDArray[np.float64] | None = None
 
 
 def sole_plane_z(robot: RobotModel, foot: int) -> float:
@@ -207,10 +212,43 @@ def _skew(v: NDArray[np.float64]) -> NDArray[np.float64]:
     return s
 
 
+def _velocity_at(
+    lin: NDArray[np.float64], ang: NDArray[np.float64], x: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """(..., 3, nv) ``lin + ang × x`` column by column: lin, ang (..., 3, nv), x (..., 3)."""
+    out = np.empty(np.broadcast_shapes(lin.shape, ang.shape, x.shape[:-1] + (1, 1)))
+    xs = [x[..., i, None] for i in range(3)]
+    out[..., 0, :] = lin[..., 0, :] + ang[..., 1, :] * xs[2] - ang[..., 2, :] * xs[1]
+    out[..., 1, :] = lin[..., 1, :] + ang[..., 2, :] * xs[0] - ang[..., 0, :] * xs[2]
+    out[..., 2, :] = lin[..., 2, :] + ang[..., 0, :] * xs[1] - ang[..., 1, :] * xs[0]
+    return out
+
+
+def _joint_masks(robot: RobotModel) -> NDArray[np.bool_]:
+    """(njoints, nv) support mask of every pinocchio joint (velocity columns that move it)."""
+    model = robot.model
+    out = np.zeros((int(model.njoints), int(model.nv)), dtype=bool)  # type: ignore[attr-defined]
+    for joint in range(int(model.njoints)):  # type: ignore[attr-defined]
+        for j in model.supports[joint]:  # type: ignore[attr-defined]
+            jm = model.joints[j]  # type: ignore[attr-defined]
+            if jm.nv > 0:
+                out[joint, jm.idx_v : jm.idx_v + jm.nv] = True
+    return out
+
+
 def evaluate(
-    robot: RobotModel, pts: RefinePoints, qs: NDArray[np.float64], jacobians: bool = False
+    robot: RobotModel,
+    pts: RefinePoints,
+    qs: NDArray[np.float64],
+    jacobians: bool = False,
+    hull: tuple[NDArray[np.int64], NDArray[np.int64]] | None = None,
 ) -> Kinematics:
-    """Forward kinematics (and Jacobians with respect to the increments) of (T, nq) configurations."""
+    """Forward kinematics (and Jacobians with respect to the increments) of (T, nq) configurations.
+
+    ``hull``: (frames, pair indices into ``robot.collision_model.collisionPairs``) whose convex-hull
+    signed distances (coal, as the metrics measure them) are computed too, with their Jacobians
+    when ``jacobians``.
+    """
     import pinocchio as pin
 
     model = robot.model
@@ -227,6 +265,17 @@ def evaluate(
     cj = [] if caps is None else [int(j) for j in caps.joint_ids]
     j_rot = np.empty((t_count, len(cj), 3, 3))
     j_pos = np.empty((t_count, len(cj), 3))
+    h_frames = np.zeros(0, dtype=np.int64) if hull is None else np.asarray(hull[0], dtype=np.int64)
+    h_pairs = np.zeros(0, dtype=np.int64) if hull is None else np.asarray(hull[1], dtype=np.int64)
+    h_dist = np.empty(len(h_frames))
+    h_w = np.empty((len(h_frames), 2, 3))
+    h_n = np.empty((len(h_frames), 3))
+    h_joint = np.empty((len(h_frames), 2), dtype=np.int64)
+    h_rows: dict[int, list[int]] = {}
+    for r, t in enumerate(h_frames):
+        h_rows.setdefault(int(t), []).append(r)
+    coll_model = robot.collision_model
+    gdata = pin.GeometryData(coll_model) if len(h_frames) else None
     for t in range(t_count):
         if jacobians:
             pin.computeJointJacobians(model, data, qs[t])
@@ -245,22 +294,33 @@ def evaluate(
             m = data.oMf[int(f)]
             f_rot[t, i] = m.rotation
             f_pos[t, i] = m.translation
+        if t in h_rows:
+            pin.updateGeometryPlacements(model, data, coll_model, gdata)
+            for r in h_rows[t]:
+                cp = coll_model.collisionPairs[int(h_pairs[r])]  # type: ignore[attr-defined]
+                res = pin.computeDistance(coll_model, gdata, int(h_pairs[r]))
+                h_dist[r] = res.min_distance
+                h_w[r, 0], h_w[r, 1] = res.getNearestPoint1(), res.getNearestPoint2()
+                h_n[r] = res.normal
+                h_joint[r] = [coll_model.geometryObjects[cp.first].parentJoint,  # type: ignore[attr-defined]
+                              coll_model.geometryObjects[cp.second].parentJoint]  # type: ignore[attr-defined]
     pidx = np.array([col[int(f)] for f in pts.frame_ids])
     fidx = np.array([col[int(f)] for f in pts.foot_frame_ids])
     points = f_pos[:, pidx] + np.einsum("tpij,pj->tpi", f_rot[:, pidx], pts.offsets)
     foot_pos = f_pos[:, fidx]
     foot_rot = f_rot[:, fidx]
     coll = capsule_distances(caps, j_rot, j_pos) if caps is not None else None
+    hull_dist = h_dist if hull is not None else None
     if not jacobians:
-        return Kinematics(points, foot_pos, foot_rot, com, coll_dist=None if coll is None else coll[0])
+        return Kinematics(points, foot_pos, foot_rot, com, coll_dist=None if coll is None else coll[0],
+                          hull_dist=hull_dist)
     assert jw is not None and jc is not None
     lin, ang = jw[:, :3], jw[:, 3:]
     base = qs[:, None, 0:3]
 
     def point_jacobian(x: NDArray[np.float64], masks: NDArray[np.bool_]) -> NDArray[np.float64]:
         # Joint columns: spatial velocity at the world origin, v + ω × x at the point x.
-        cross = np.cross(ang[:, None].transpose(0, 1, 3, 2), x[:, :, None, :])  # (T, N, nv, 3)
-        jac = (lin[:, None] + cross.transpose(0, 1, 3, 2)) * masks[None, :, None, :]
+        jac = _velocity_at(lin[:, None], ang[:, None], x) * masks[None, :, None, :]
         jac[..., 0:3] = np.eye(3)
         jac[..., 3:6] = -_skew(x - base)
         return jac
@@ -285,8 +345,7 @@ def evaluate(
 
         def witness_jacobian(x: NDArray[np.float64], masks: NDArray[np.bool_]) -> NDArray[np.float64]:
             # (N, 3, nv) velocity of world point x on a body with support mask ``masks``.
-            cross = np.cross(ang[tn].transpose(0, 2, 1), x[:, None, :])  # (N, nv, 3)
-            jac = (lin[tn] + cross.transpose(0, 2, 1)) * masks[:, None, :]
+            jac = _velocity_at(lin[tn], ang[tn], x) * masks[:, None, :]
             jac[..., 0:3] = np.eye(3)
             jac[..., 3:6] = -_skew(x - qs[tn, 0:3])
             return jac
@@ -294,7 +353,58 @@ def evaluate(
         j1 = witness_jacobian(w1[tn, mn], pts.capsule_masks[i])
         j2 = witness_jacobian(w2[tn, mn], pts.capsule_masks[k])
         jac_near = np.einsum("ni,niv->nv", normal, j1 - j2)
+    hull_jac = None
+    if hull is not None:
+        masks = _joint_masks(robot)
+        hull_jac = np.zeros((len(h_frames), pts.nv))
+        if len(h_frames):
+            tf = h_frames
+
+            def body_jacobian(x: NDArray[np.float64], joint: NDArray[np.int64]) -> NDArray[np.float64]:
+                jac = _velocity_at(lin[tf], ang[tf], x) * masks[joint][:, None, :]
+                jac[..., 0:3] = np.eye(3)
+                jac[..., 3:6] = -_skew(x - qs[tf, 0:3])
+                return jac
+
+            # coal's normal points from the first shape to the second: d grows as they part along it.
+            j1 = body_jacobian(h_w[:, 0], h_joint[:, 0])
+            j2 = body_jacobian(h_w[:, 1], h_joint[:, 1])
+            hull_jac = np.einsum("ni,niv->nv", h_n, j2 - j1)
     return Kinematics(
         points, foot_pos, foot_rot, com, point_jac, foot_jac, jc,
         coll_dist=None if coll is None else coll[0], coll_near=near, coll_jac=jac_near,
+        hull_dist=hull_dist, hull_jac=hull_jac,
     )
+
+
+def foot_heights(robot: RobotModel, qs: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(T, 2) height of the lowest collision point of the left and right foot (m).
+
+    The metrics' definition (``wbr.metrics``: the support point of each collision shape on the
+    foot's joint, straight down), so that "touching" means here what it means to ``wbr eval``.
+    """
+    import pinocchio as pin
+
+    from wbr.metrics.geometry import robot_geometry
+
+    geom = robot_geometry(robot)
+    model = robot.model
+    data = model.createData()  # type: ignore[attr-defined]
+    joints = sorted({geom.shapes[i].joint for members in geom.feet for i in members})
+    rot = np.empty((len(qs), len(joints), 3, 3))
+    pos = np.empty((len(qs), len(joints), 3))
+    for t in range(len(qs)):
+        pin.forwardKinematics(model, data, qs[t])
+        for c, j in enumerate(joints):
+            m = data.oMi[j]
+            rot[t, c] = m.rotation
+            pos[t, c] = m.translation
+    out = np.full((len(qs), 2), np.inf)
+    for f, members in enumerate(geom.feet):
+        for i in members:
+            s = geom.shapes[i]
+            c = joints.index(s.joint)
+            row = rot[:, c, 2, :]  # world z in the joint frame
+            p_joint = s.support(-(row @ s.rot)) @ s.rot.T + s.pos
+            out[:, f] = np.minimum(out[:, f], np.einsum("tj,tj->t", row, p_joint) + pos[:, c, 2])
+    return out

@@ -130,7 +130,7 @@ def solve_window_nlp(
     if len(pidx):
         lin = (tidx * fk.num_points + pidx).tolist()
         cons.append(ca.vec(z)[lin])
-        lbg.append(np.full(len(lin), problem.ground_margin_m))
+        lbg.append(problem.ground_floor()[tidx, pidx])
         ubg.append(np.full(len(lin), np.inf))
 
     tb, eb = np.nonzero(np.isfinite(problem.poly_b) & free[:, None])

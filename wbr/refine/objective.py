@@ -72,7 +72,7 @@ class Slacks:
             + neg(self.acceleration) / self.fps**2
             + neg(np.where(np.isfinite(self.ground), self.ground, 0.0)[f])
             + neg(np.where(np.isfinite(self.balance), self.balance, 0.0)[f])
-            + neg(self.self_collision[f])
+            + neg(np.where(np.isfinite(self.self_collision), self.self_collision, 0.0)[f])
             + float(np.sum(self.contact_pos) + np.sum(self.contact_rot))
         )
 
@@ -86,7 +86,7 @@ class Slacks:
             "acceleration_rad_s2": worst(self.acceleration),
             "ground_m": worst(np.where(np.isfinite(self.ground), self.ground, 0.0)[f]),
             "balance_m": worst(np.where(np.isfinite(self.balance), self.balance, 0.0)[f]),
-            "self_collision_m": worst(self.self_collision[f]),
+            "self_collision_m": worst(np.where(np.isfinite(self.self_collision), self.self_collision, 0.0)[f]),
             "contact_pos_m": float(np.max(self.contact_pos, initial=0.0)),
             "contact_rot_rad": float(np.max(self.contact_rot, initial=0.0)),
         }
@@ -120,7 +120,7 @@ def slacks(problem: WindowProblem, qs: NDArray[np.float64], kin: Kinematics) -> 
     triple = free[2:] | free[1:-1] | free[:-2]
     vel = problem.vel_max - np.abs(np.diff(theta, axis=0)) * fps
     acc = problem.acc_limits()[1:-1] - np.abs(theta[2:] - 2.0 * theta[1:-1] + theta[:-2]) * fps**2
-    ground = kin.points[..., 2] - problem.ground_margin_m
+    ground = kin.points[..., 2] - problem.ground_floor()
     for i in range(2):
         cols = problem.point_foot == i
         ground[:, cols] = np.where(problem.contact[:, i : i + 1], np.inf, ground[:, cols])
@@ -133,6 +133,11 @@ def slacks(problem: WindowProblem, qs: NDArray[np.float64], kin: Kinematics) -> 
         self_coll = np.zeros((problem.num_frames, 0))
     else:
         self_coll = kin.coll_dist - problem.coll_min
+    if kin.hull_dist is not None and len(problem.hull_frames):
+        # Repair rows count as self-collision columns (one per row, +inf on the other frames).
+        extra = np.full((problem.num_frames, len(problem.hull_frames)), np.inf)
+        extra[problem.hull_frames, np.arange(len(problem.hull_frames))] = kin.hull_dist - problem.hull_min
+        self_coll = np.concatenate([self_coll, extra], axis=1)
     return Slacks(
         lower=theta - problem.lower,
         upper=problem.upper - theta,

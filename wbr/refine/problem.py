@@ -10,6 +10,7 @@ stacked frame after frame: ``x[t * nv + i]``.
 
 from __future__ import annotations
 
+import logging
 import os
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -23,6 +24,8 @@ from wbr.errors import SolverError
 from wbr.io.atomic import atomic_open
 from wbr.refine.config import RefineConfig
 from wbr.refine.kinematics import Kinematics, RefinePoints, base_rotations
+
+log = logging.getLogger(__name__)
 
 #: Forward-difference coefficients of the acceleration and the jerk.
 D2 = np.array([1.0, -2.0, 1.0])
@@ -58,6 +61,10 @@ class WindowProblem:
         w_track, w_prox, w_acc, w_jerk: cost weights (see ``RefineConfig``).
         ground_margin_m: lowest allowed height of the sole corners and keypoints (m).
         ground_check_height_m: points higher than this get no ground constraint in a QP (m).
+        ground_min: (T, P) lowest allowed height of each point at each frame (m), at least
+            ``ground_margin_m``: a swing foot's sole corners are kept as high as the per-frame
+            solution had them, up to a clearance, so that no new frame counts as touching the
+            ground; empty: ``ground_margin_m`` everywhere.
     """
 
     start: int
@@ -84,6 +91,10 @@ class WindowProblem:
     w_jerk: float
     ground_margin_m: float
     ground_check_height_m: float
+    ground_min: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 0)))
+    hull_frames: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    hull_pairs: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    hull_min: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
 
     @property
     def num_frames(self) -> int:
@@ -99,6 +110,17 @@ class WindowProblem:
     def free_contact(self) -> NDArray[np.bool_]:
         """(T, 2) contacts on frames that are not fixed (where the contact equalities apply)."""
         return self.contact & ~self.fixed[:, None]
+
+    @property
+    def hull(self) -> tuple[NDArray[np.int64], NDArray[np.int64]] | None:
+        """``evaluate``'s ``hull`` argument for the repair rows, None when there are none."""
+        return (self.hull_frames, self.hull_pairs) if len(self.hull_frames) else None
+
+    def ground_floor(self) -> NDArray[np.float64]:
+        """(T, P) lowest allowed height of each refinement point (m), see ``ground_min``."""
+        if self.ground_min.shape[0] == self.num_frames and self.ground_min.size:
+            return np.maximum(self.ground_min, self.ground_margin_m)
+        return np.full((self.num_frames, len(self.point_foot)), self.ground_margin_m)
 
     def acc_limits(self) -> NDArray[np.float64]:
         """(T, n) acceleration limit per frame (rad/s²)."""
@@ -120,7 +142,7 @@ class WindowProblem:
     def load(path: str | os.PathLike[str]) -> WindowProblem:
         """Read a problem written by ``save``."""
         with np.load(path) as z:
-            values = {f.name: z[f.name] for f in fields(WindowProblem)}
+            values = {f.name: z[f.name] for f in fields(WindowProblem) if f.name in z}
         for name in ("start",):
             values[name] = int(values[name])
         floats = ("fps", "w_track", "w_prox", "w_acc", "w_jerk", "ground_margin_m", "ground_check_height_m")
@@ -172,72 +194,86 @@ class RefineQP:
         initvals: NDArray[np.float64] | None = None,
         activation: float = 0.1,
         max_rounds: int = 8,
+        polish: bool = True,
     ) -> NDArray[np.float64] | None:
-        """Solve with OSQP through qpsolvers; None when OSQP finds no solution.
+        """Solve with OSQP; None when OSQP finds no solution.
 
         Variables with equal bounds are eliminated. Most inequality rows and bounds are far from
         active, so they are added lazily: a first QP holds the rows whose slack at ``x = 0`` is
         below its activation (``row_activation``, else ``activation``; rad per frame, m) and the
-        bounds within ``activation``; every row or bound the solution violates, or comes within a
-        quarter of its band of, is added and the QP solved again, until none is violated (at
-        most ``max_rounds`` solves).
+        bounds within ``activation``; every left-out row or bound the solution violates by more
+        than ``eps``, or comes within a quarter of its band of, is added and the QP solved again,
+        until none is violated (at most ``max_rounds`` solves).
         The result is the solution of the full QP: relaxing constraints that end up satisfied
         does not change the optimum of a convex QP.
+
+        OSQP is called directly (not through qpsolvers) to read its status and iteration count
+        and to warm-start each round from the previous one's primal solution.
 
         Returns:
             (N,) solution, or None (infeasible, or not solved within the rounds).
         """
-        import warnings
-
-        import qpsolvers
+        import osqp
 
         fixed = self.lb >= self.ub
         var = np.flatnonzero(~fixed)
         x_fix = np.where(fixed, 0.5 * (self.lb + self.ub), 0.0)
-        p_vv = self.P[var][:, var]
+        p_vv = sp.triu(self.P[var][:, var], format="csc")
         q_v = self.q[var] + (self.P @ x_fix)[var]
-        g_v = self.G[:, var]
+        g_v = sp.csr_matrix(self.G[:, var])
         h_v = self.h - self.G @ x_fix
-        a_v = self.A[:, var]
+        a_v = sp.csr_matrix(self.A[:, var])
         b_v = self.b - self.A @ x_fix
         lb_v, ub_v = self.lb[var], self.ub[var]
+        nvar = len(var)
         act = self.row_activation if len(self.row_activation) == len(h_v) else np.full(len(h_v), activation)
-        rows = set(np.flatnonzero(h_v < act).tolist())
-        low = set(np.flatnonzero(lb_v > -activation).tolist())
-        high = set(np.flatnonzero(ub_v < activation).tolist())
+        rows = h_v < act
+        low = lb_v > -activation
+        high = ub_v < activation
         x0 = None if initvals is None else initvals[var]
-        tol = eps
-        for _ in range(max_rounds):
-            r, lo, hi = sorted(rows), sorted(low), sorted(high)
-            nvar = len(var)
-            eye_lo = sp.csc_matrix((-np.ones(len(lo)), (np.arange(len(lo)), lo)), shape=(len(lo), nvar))
-            eye_hi = sp.csc_matrix((np.ones(len(hi)), (np.arange(len(hi)), hi)), shape=(len(hi), nvar))
-            g_act = sp.vstack([g_v[r], eye_lo, eye_hi], format="csc")
-            h_act = np.concatenate([h_v[r], -lb_v[lo], ub_v[hi]])
-            problem = qpsolvers.Problem(
-                p_vv, q_v, g_act if g_act.shape[0] else None, h_act if g_act.shape[0] else None,
-                a_v if a_v.shape[0] else None, b_v if a_v.shape[0] else None,
+        y_rows = np.zeros(len(h_v))
+        y_box = np.zeros(nvar)
+        y_eq = np.zeros(len(b_v))
+        for rnd in range(max_rounds):
+            r, lo, hi = np.flatnonzero(rows), np.flatnonzero(low), np.flatnonzero(high)
+            box = np.union1d(lo, hi)
+            eye = sp.csr_matrix((np.ones(len(box)), (np.arange(len(box)), box)), shape=(len(box), nvar))
+            cons = sp.vstack([a_v, g_v[r], eye], format="csc")
+            lower = np.concatenate([b_v, np.full(len(r), -np.inf), np.where(low[box], lb_v[box], -np.inf)])
+            upper = np.concatenate([b_v, h_v[r], np.where(high[box], ub_v[box], np.inf)])
+            solver = osqp.OSQP()
+            solver.setup(
+                p_vv, q_v, cons, lower, upper, eps_abs=eps, eps_rel=eps, polishing=polish,
+                check_termination=5, max_iter=20000, verbose=False,
             )
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                sol = qpsolvers.solve_problem(
-                    problem, solver="osqp", initvals=x0, eps_abs=eps, eps_rel=eps, polish=True,
-                    check_termination=5, max_iter=20000, verbose=False,
-                )
-            if not sol.found or sol.x is None or not np.all(np.isfinite(sol.x)):
+            if x0 is not None:
+                # The previous round's duals on the rows it had, zero on the new ones.
+                solver.warm_start(x=x0, y=np.concatenate([y_eq, y_rows[r], y_box[box]]) if rnd else None)
+            res = solver.solve(raise_error=False)
+            status = str(res.info.status)
+            log.debug("QP round %d: %d rows, %d bounds: %s after %d iterations", rnd, len(r), len(box), status,
+                      res.info.iter)
+            if status not in ("solved", "solved inaccurate") or res.x is None or not np.all(np.isfinite(res.x)):
                 return None
-            xv = np.asarray(sol.x)
+            xv = np.asarray(res.x)
+            y = np.asarray(res.y)
+            y_eq = y[: len(b_v)]
+            y_rows[r] = y[len(b_v) : len(b_v) + len(r)]
+            y_box[box] = y[len(b_v) + len(r) :]
             g_x = g_v @ xv - h_v
-            if not (np.any(g_x > tol) or np.any(lb_v - xv > tol) or np.any(xv - ub_v > tol)):
+            new_rows = ~rows & (g_x > eps)
+            new_low = ~low & (lb_v - xv > eps)
+            new_high = ~high & (xv - ub_v > eps)
+            if not (new_rows.any() or new_low.any() or new_high.any()):
                 x = x_fix.copy()
                 x[var] = np.clip(xv, lb_v, ub_v)
                 return x
             # Add the violated rows and those within a quarter of the activation band of it:
             # a new OSQP setup costs far more than a few more rows.
             near = 0.25 * activation
-            rows |= set(np.flatnonzero(g_x > -0.25 * act).tolist())
-            low |= set(np.flatnonzero(lb_v - xv > -near).tolist())
-            high |= set(np.flatnonzero(xv - ub_v > -near).tolist())
+            rows |= g_x > -0.25 * act
+            low |= lb_v - xv > -near
+            high |= xv - ub_v > -near
             x0 = xv
         return None
 
@@ -438,6 +474,7 @@ def build_qp(
     kin: Kinematics,
     radius: float,
     pattern: NDArray[np.bool_] | None = None,
+    bands: tuple[float, float] | None = None,
 ) -> RefineQP:
     """Linearise ``problem`` at configurations ``qs`` (T, nq) with kinematics ``kin`` (Jacobians needed).
 
@@ -448,6 +485,8 @@ def build_qp(
         kin: ``evaluate(robot, pts, qs, jacobians=True)``.
         radius: trust-region half-width on every increment (rad or m).
         pattern: ``hessian_pattern(pts)`` (recomputed when None).
+        bands: (velocity and acceleration rows, ground/balance/self-collision rows) activation
+            bands of ``RefineQP.row_activation`` (rad per frame, m); None: no per-row bands.
 
     Returns:
         The QP in the increments.
@@ -546,14 +585,15 @@ def build_qp(
         bnd = bound[s_idx] if bound.ndim == 2 else np.broadcast_to(bound, (len(s_idx), n))
         g_rows.extend([d, -d])
         h_parts.extend([(bnd - cur).ravel(), (bnd + cur).ravel()])
-        act_parts.extend([0.5 * bnd.ravel()] * 2)
+        act_parts.extend([np.full(bnd.size, np.inf)] * 2)
 
     difference_rows(np.array([-1.0, 1.0]), problem.vel_max / problem.fps)
     difference_rows(D2, problem.acc_limits()[1:] / problem.fps**2)
 
     # Ground: −J_z δ ≤ z − margin for low points not rigidly on a foot in contact.
     z = kin.points[..., 2]
-    near = (z < problem.ground_check_height_m) & free[:, None]
+    floor = problem.ground_floor()
+    near = (z - floor < problem.ground_check_height_m) & free[:, None]
     on_contact_foot = np.zeros_like(near)
     for i in range(2):
         on_contact_foot[:, problem.point_foot == i] = problem.contact[:, i : i + 1]
@@ -564,8 +604,8 @@ def build_qp(
         r = np.repeat(np.arange(len(tg)), nv)
         c_idx = (tg[:, None] * nv + np.arange(nv)).ravel()
         g_rows.append(sp.coo_matrix((-jz.ravel(), (r, c_idx)), shape=(len(tg), size)))
-        h_parts.append(z[tg, pg] - problem.ground_margin_m)
-        act_parts.append(np.full(len(tg), 0.03))
+        h_parts.append(z[tg, pg] - floor[tg, pg])
+        act_parts.append(np.full(len(tg), -np.inf))
     # Balance: a·(c + J_c[:2] δ) ≤ b on every used support-polygon edge of a free frame.
     if kin.com_jac is not None and kin.com is not None:
         used = np.isfinite(problem.poly_b) & free[:, None]
@@ -577,7 +617,7 @@ def build_qp(
             c_idx = (tb[:, None] * nv + np.arange(nv)).ravel()
             g_rows.append(sp.coo_matrix((rows_b.ravel(), (r, c_idx)), shape=(len(tb), size)))
             h_parts.append(problem.poly_b[tb, eb] - np.einsum("mi,mi->m", a, kin.com[tb, :2]))
-            act_parts.append(np.full(len(tb), 0.02))
+            act_parts.append(np.full(len(tb), -np.inf))
     # Self-collision: −J_d δ ≤ d − d_min for the capsule pairs near each other at this iterate.
     have = kin.coll_near is not None and kin.coll_jac is not None and kin.coll_dist is not None
     if have and len(kin.coll_near):  # type: ignore[arg-type]
@@ -588,7 +628,17 @@ def build_qp(
         c_idx = (tn[:, None] * nv + np.arange(nv)).ravel()
         g_rows.append(sp.coo_matrix((-jd.ravel(), (r, c_idx)), shape=(len(tn), size)))
         h_parts.append(kin.coll_dist[tn, mn] - problem.coll_min[tn, mn])
-        act_parts.append(np.full(len(tn), 0.01))
+        act_parts.append(np.full(len(tn), -np.inf))
+    # Repair rows: −J_h δ ≤ d − d_min on the convex hulls of the pairs the metrics found too close.
+    if kin.hull_dist is not None and kin.hull_jac is not None and len(problem.hull_frames):
+        th = problem.hull_frames
+        keep = free[th]
+        th, jh = th[keep], kin.hull_jac[keep]
+        r = np.repeat(np.arange(len(th)), nv)
+        c_idx = (th[:, None] * nv + np.arange(nv)).ravel()
+        g_rows.append(sp.coo_matrix((-jh.ravel(), (r, c_idx)), shape=(len(th), size)))
+        h_parts.append(kin.hull_dist[keep] - problem.hull_min[keep])
+        act_parts.append(np.full(len(th), -np.inf))
     gmat = sp.vstack(g_rows, format="csc") if g_rows else sp.csc_matrix((0, size))
     h = np.concatenate(h_parts) if h_parts else np.zeros(0)
 
@@ -603,7 +653,22 @@ def build_qp(
         b = np.concatenate([dp[tc, fc], dr[tc, fc]], axis=1).ravel()
     else:
         amat, b = sp.csc_matrix((0, size)), np.zeros(0)
-    # Per-row activation bands (act_parts) are kept for callers that want them; the default solve
-    # uses one scalar band: on TALOS walks, OSQP stalled on the smaller first QPs they give.
-    del act_parts
-    return RefineQP(pmat, grad.ravel(), gmat, h, amat, b, lb.ravel(), ub.ravel(), nv, problem.start, radius)
+    # Activation bands: +inf marks the linear (velocity, acceleration) rows, -inf the geometric ones.
+    kinds = np.concatenate(act_parts) if act_parts else np.zeros(0)
+    row_act = np.zeros(0)
+    if bands is not None:
+        row_act = np.where(np.isposinf(kinds), bands[0], bands[1]) if kinds.size else np.zeros(0)
+    # Explicit zeros (support masks, base columns of relative distances) would only enlarge
+    # OSQP's KKT factorisation: a third of the stored entries.
+    return RefineQP(
+        _pruned(pmat), grad.ravel(), _pruned(gmat), h, _pruned(amat), b, lb.ravel(), ub.ravel(), nv,
+        problem.start, radius, row_act,
+    )
+
+
+def _pruned(m: sp.spmatrix, tol: float = 1e-13) -> sp.csc_matrix:
+    """``m`` as CSC without entries of magnitude below ``tol``."""
+    out = sp.csc_matrix(m)
+    out.data[np.abs(out.data) < tol] = 0.0
+    out.eliminate_zeros()
+    return out

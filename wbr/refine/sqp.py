@@ -50,7 +50,7 @@ def _merit(
     problem: WindowProblem, qs: NDArray[np.float64], robot: RobotModel, pts: RefinePoints, mu: float
 ) -> tuple[float, float, float, float]:
     """(merit, cost, total violation, largest contact or ground error) at ``qs``."""
-    kin = evaluate(robot, pts, qs)
+    kin = evaluate(robot, pts, qs, hull=problem.hull)
     cost = cost_terms(problem, qs, kin).total
     sl = slacks(problem, qs, kin)
     worst = sl.max_violation()
@@ -69,13 +69,13 @@ def solve_window_sqp(
     qs = problem.q_init.copy()
     merit, cost, viol, _ = _merit(problem, qs, robot, pts, mu)
     radius = config.trust_radius
-    kin = evaluate(robot, pts, qs, jacobians=True)
+    kin = evaluate(robot, pts, qs, jacobians=True, hull=problem.hull)
     feasible = converged = False
     x_warm: NDArray[np.float64] | None = None
     it = 0
     for it in range(1, config.max_iterations + 1):
-        qp = build_qp(problem, pts, qs, kin, radius, pattern)
-        x = qp.solve(config.osqp_eps, initvals=x_warm, activation=config.qp_activation)
+        qp = build_qp(problem, pts, qs, kin, radius, pattern, (config.qp_activation, config.qp_activation_geometric))
+        x = qp.solve(config.osqp_eps, initvals=x_warm, activation=config.qp_activation, polish=config.osqp_polish)
         if x is None:
             if radius >= config.max_trust_radius:
                 log.debug("window at %d: QP infeasible at the largest trust region", problem.start)
@@ -101,7 +101,7 @@ def solve_window_sqp(
             if small and worst <= config.feasibility_tolerance:
                 converged = True
                 break
-            kin = evaluate(robot, pts, qs, jacobians=True)
+            kin = evaluate(robot, pts, qs, jacobians=True, hull=problem.hull)
             x_warm = None
         else:
             radius = 0.25 * step

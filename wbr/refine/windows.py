@@ -21,6 +21,7 @@ from wbr.refine.config import RefineConfig
 from wbr.refine.kinematics import RefinePoints, evaluate, evaluate_chunked
 from wbr.refine.objective import slacks
 from wbr.refine.problem import WindowProblem, contact_references, support_halfplanes
+from wbr.refine.repair import HullRows
 from wbr.refine.sqp import WindowResult
 from wbr.robot.model import RobotModel
 from wbr.types import Relaxation
@@ -47,6 +48,12 @@ class ClipData:
         poly_a: (T, E, 2) support-polygon edge normals; poly_b: (T, E) offsets (+inf unused).
         coll_min: (T, M) least distance allowed to each capsule pair (m).
         fps: frame rate.
+        ground_min: (T, P) lowest allowed height of each refinement point (m).
+        acc_max: (T, n) acceleration limit of each frame (middle frame) and joint (rad/s²).
+        held: (T, 2) bool, feet held at ``foot_pos_des``/``foot_rot_des`` that are not labelled
+            contacts (touching frames of the per-frame solution and their neighbours).
+        balance_contact: (T, 2) bool, the labelled contacts (released frames included): the
+            feet whose soles make the support polygon, as in the balance metric.
     """
 
     q_ref: NDArray[np.float64]
@@ -59,6 +66,10 @@ class ClipData:
     poly_b: NDArray[np.float64]
     coll_min: NDArray[np.float64]
     fps: float
+    ground_min: NDArray[np.float64]
+    acc_max: NDArray[np.float64]
+    held: NDArray[np.bool_]
+    balance_contact: NDArray[np.bool_]
 
 
 def point_feet(robot: RobotModel, pts: RefinePoints) -> NDArray[np.int64]:
@@ -79,6 +90,7 @@ def clip_data(
     fps: float,
     config: RefineConfig,
     released: NDArray[np.bool_] | None = None,
+    foot_height: NDArray[np.float64] | None = None,
 ) -> ClipData:
     """Clamp the per-frame solution into the limits and compute the contact poses.
 
@@ -94,6 +106,10 @@ def clip_data(
             them and a contact continuing after them starts a new run, from the pose the
             per-frame solver re-froze: the refinement keeps that solver's decisions, taken for
             self-collision and balance, which the refinement does not model.
+        foot_height: (T, 2) height of each foot's lowest collision point in the per-frame
+            solution (m; ``foot_heights``); with ``config.hold_touching``, feet touching by the
+            metrics' rule outside labelled contacts (and the frames next to them) are held at
+            the per-frame pose. None: no such holds.
     """
     full_contact = contact.astype(bool)
     if released is not None:
@@ -106,6 +122,24 @@ def clip_data(
     q[:, 7:] = np.clip(q[:, 7:], lo, hi)
     kin = evaluate_chunked(robot, pts, q)
     pos, rot = contact_references(pts, kin, contact, config.flat_contacts)
+    if config.contact_pose == "per_frame":
+        pos[contact] = kin.foot_pos[contact]
+        rot[contact] = kin.foot_rot[contact]
+    held = np.zeros_like(contact, dtype=bool)
+    if foot_height is not None and config.hold_touching:
+        touch = np.asarray(foot_height) < config.touch_height_m
+        near = touch.copy()
+        near[1:] |= touch[:-1]
+        near[:-1] |= touch[1:]
+        held = near & ~contact
+        pos[held] = kin.foot_pos[held]
+        rot[held] = kin.foot_rot[held]
+        # A held sole below the ground is lifted straight up onto it (no horizontal motion: no slip).
+        k = pts.num_keypoints
+        for i in range(2):
+            low = kin.points[:, k + 4 * i : k + 4 * i + 4, 2].min(axis=1)
+            lift = np.where(held[:, i], np.maximum(config.ground_margin_m - low, 0.0), 0.0)
+            pos[:, i, 2] += lift
     # Released frames keep a support polygon, at the per-frame solution's foot poses.
     loose = full_contact & ~contact
     poly_a, poly_b = support_halfplanes(
@@ -126,7 +160,20 @@ def clip_data(
         coll_min = np.minimum(robot.problem.margin_m, kin.coll_dist) - 1e-3
     w = np.asarray(kp_weights, dtype=np.float64)
     w = w / max(float(np.mean(w)), 1e-12)
-    return ClipData(q, targets, w, contact.astype(bool), pos, rot, poly_a, poly_b, coll_min, fps)
+    # Swing feet: sole corners no lower than the per-frame solution's, up to the clearance.
+    k = pts.num_keypoints
+    ground_min = np.full((len(q), pts.num_points), config.ground_margin_m)
+    for i in range(2):
+        cols = slice(k + 4 * i, k + 4 * i + 4)
+        swing = ~(contact[:, i] | held[:, i])
+        floor = np.clip(kin.points[:, cols, 2], config.ground_margin_m, max(config.swing_clearance_m, 0.0))
+        ground_min[swing, cols] = np.maximum(ground_min[swing, cols], floor[swing])
+    acc_max = np.full((len(q), len(robot.joint_names)), robot.problem.acceleration_limit_rad_s2 * config.limit_margin)
+    if config.acc_no_worse and len(q) >= 3:
+        acc_ref = np.abs(q[2:, 7:] - 2.0 * q[1:-1, 7:] + q[:-2, 7:]) * fps**2
+        acc_max[1:-1] = np.maximum(acc_max[1:-1], acc_ref * 1.001 + 1e-6)
+    return ClipData(q, targets, w, (contact | held).astype(bool), pos, rot, poly_a, poly_b, coll_min, fps,
+                    ground_min, acc_max, held, full_contact)
 
 
 def window_problem(
@@ -138,9 +185,14 @@ def window_problem(
     end: int,
     history: int,
     config: RefineConfig,
+    hull: HullRows | None = None,
 ) -> WindowProblem:
-    """The problem of frames ``[start, end)`` with the first ``history`` frames fixed at ``q_work``."""
+    """The problem of frames ``[start, end)`` with the first ``history`` frames fixed at ``q_work``.
+
+    ``hull``: repair rows of the clip (``wbr.refine.repair``); those of the window's frames are added.
+    """
     sl = slice(start, end)
+    h_frames, h_pairs, h_min = (hull or HullRows.empty()).window(start, end)
     fixed = np.zeros(end - start, dtype=bool)
     fixed[:history] = True
     margin = config.position_margin_rad
@@ -162,15 +214,17 @@ def window_problem(
         lower=robot.lower + margin,
         upper=robot.upper - margin,
         vel_max=robot.velocity_limit * config.limit_margin,
-        acc_max=np.full(
-            len(robot.joint_names), robot.problem.acceleration_limit_rad_s2 * config.limit_margin
-        ),
+        acc_max=data.acc_max[sl],
         w_track=config.w_track,
         w_prox=config.w_prox,
         w_acc=config.w_acc,
         w_jerk=config.w_jerk,
         ground_margin_m=config.ground_margin_m,
         ground_check_height_m=config.ground_check_height_m,
+        ground_min=data.ground_min[sl],
+        hull_frames=h_frames,
+        hull_pairs=h_pairs,
+        hull_min=h_min,
     )
 
 
@@ -200,13 +254,33 @@ def _relax_acceleration(problem: WindowProblem, qs: NDArray[np.float64]) -> tupl
 
 
 def refine_clip(
-    robot: RobotModel, pts: RefinePoints, data: ClipData, config: RefineConfig, solver: WindowSolver
+    robot: RobotModel,
+    pts: RefinePoints,
+    data: ClipData,
+    config: RefineConfig,
+    solver: WindowSolver,
+    q_start: NDArray[np.float64] | None = None,
+    hull: HullRows | None = None,
+    only: NDArray[np.int64] | None = None,
 ) -> tuple[NDArray[np.float64], tuple[Relaxation, ...]]:
-    """Refine every window of the clip with ``solver``; returns (T, nq) configurations and relaxations."""
-    q_work = data.q_ref.copy()
+    """Refine every window of the clip with ``solver``; returns (T, nq) configurations and relaxations.
+
+    Args:
+        robot, pts, data, config, solver: the clip's problem and the window solver.
+        q_start: (T, nq) starting iterate (default: the per-frame solution ``data.q_ref``).
+        hull: repair rows (``wbr.refine.repair``).
+        only: frames to re-solve: windows before the first one committing any of them keep
+            ``q_start``; that window and every later one are solved again (so that the seams
+            stay continuous). Default: all.
+    """
+    q_work = (data.q_ref if q_start is None else q_start).copy()
     relaxations: list[Relaxation] = []
+    started = only is None
     for start, end, history, commit in window_bounds(len(q_work), config):
-        problem = window_problem(robot, pts, data, q_work, start, end, history, config)
+        started = started or bool(np.any((only >= start + history) & (only < commit)))  # type: ignore[operator]
+        if not started:
+            continue
+        problem = window_problem(robot, pts, data, q_work, start, end, history, config, hull)
         result = solver(robot, pts, problem, config)
         # Relaxation order when the window has no feasible QP, the per-frame solver's: the
         # constraints taken over from the per-frame solution first (self-collision, then balance),
@@ -235,7 +309,7 @@ def refine_clip(
                 log.warning("refine: frames %d-%d kept as they were (no feasible QP)", start, end - 1)
         q_work[start:end] = result.qs
         if log.isEnabledFor(logging.DEBUG):
-            kin = evaluate(robot, pts, result.qs)
+            kin = evaluate(robot, pts, result.qs, hull=problem.hull)
             log.debug("window %d-%d: %d iterations, %s", start, end, result.iterations,
                       slacks(problem, result.qs, kin).max_violation())
     return q_work, tuple(relaxations)

@@ -1,0 +1,173 @@
+"""Sweep the whole-clip refinement over clips and robots: per-frame (``none``) against ``sqp``/``nlp``.
+
+    python examples/sweep_refine.py                        # shipped clips + a CMU/Bandai selection
+    python examples/sweep_refine.py --clips examples/clips/walk.npz --robots talos --methods sqp nlp
+    python examples/sweep_refine.py --cache /tmp/wbr_sweep  # reuse per-frame solutions between runs
+
+Each clip is resampled to about 30 fps (``--fps``) and cut to its first ``--seconds``; it is solved
+per frame once (rotation-copy prior, static balance), then refined with each method. Every row is
+judged by ``wbr.metrics.evaluate`` (the numbers ``wbr eval`` prints) against the issue's targets:
+joint limits within 1e-3 rad, velocity ≤ the URDF limit, ground penetration ≤ 5 mm, foot slip
+mean < 0.02 m/s and < 2 % of touching frames above 0.1 m/s, self-collision ≤ 2 mm, balance no
+worse than per-frame; and, against the per-frame row of the same clip and robot, jerk at most half
+and tracking at most 10 % worse. A hard target the per-frame solution already misses counts as
+kept when the refinement is no worse than per-frame on it (within ``NO_WORSE``). Seconds are CPU seconds of the
+refinement alone (BLAS pinned to one thread).
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[_var] = "1"
+
+import argparse  # noqa: E402
+import dataclasses  # noqa: E402
+import hashlib  # noqa: E402
+import json  # noqa: E402
+import math  # noqa: E402
+import pickle  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+MOCAP = ROOT.parent / "shared" / "data" / "mocap"
+DEFAULT_CLIPS = (
+    "examples/clips/walk.npz",
+    "examples/clips/gesture.npz",
+    "examples/clips/dance.npz",
+    f"{MOCAP}/cmu/02_02.bvh",
+    f"{MOCAP}/cmu/07_12.bvh",
+    f"{MOCAP}/cmu/16_21.bvh",
+    f"{MOCAP}/cmu/05_02.bvh",
+    f"{MOCAP}/cmu/02_05.bvh",
+    f"{MOCAP}/bandai-namco-1/dataset-1_walk_normal_001.bvh",
+    f"{MOCAP}/bandai-namco-1/dataset-1_bow_normal_001.bvh",
+)
+
+#: Hard targets: metric -> absolute bound (a refinement may also keep per-frame's value where
+#: per-frame already misses the bound).
+HARD = {
+    "joint_limit_max_rad": 1e-3,
+    "velocity_max_ratio": 1.0,
+    "penetration_max_m": 0.005,
+    "slip_mean_m_s": 0.02,
+    "slip_frac": 0.02,
+    "self_collision_max_m": 0.002,
+}
+#: "No worse than per-frame" allows this much (metres: 0.1 mm; slip: 1 mm/s; fractions exact).
+NO_WORSE = {"penetration_max_m": 1e-4, "self_collision_max_m": 1e-4, "slip_mean_m_s": 1e-3, "joint_limit_max_rad": 1e-6}
+COLUMNS = (
+    "joint_limit_max_rad", "velocity_max_ratio", "penetration_max_m", "slip_mean_m_s", "slip_frac",
+    "self_collision_max_m", "balance_frac", "jerk_mean_rad_s3", "tracking_mm",
+)
+
+
+def _per_frame(path: str, robot: str, fps: float, seconds: float, cache: Path | None):  # type: ignore[no-untyped-def]
+    """(human clip, per-frame trajectory, targets, contacts), cached on disk when ``cache`` is set."""
+    from wbr.io.load import load_clip
+    from wbr.io.resample import resample_clip
+    from wbr.pipeline import get_solver, prepare
+    from wbr.robot.model import load_robot
+    from wbr.solve.config import SolverConfig
+
+    key = hashlib.sha1(f"{Path(path).resolve()}|{robot}|{fps}|{seconds}".encode()).hexdigest()[:16]
+    file = None if cache is None else cache / f"{Path(path).stem}_{robot}_{key}.pkl"
+    if file is not None and file.exists():
+        with open(file, "rb") as fh:
+            return pickle.load(fh)
+    clip = load_clip(path)
+    if abs(clip.fps - fps) > 1.0:
+        clip = resample_clip(clip, fps)
+    n = min(clip.num_frames, int(round(seconds * clip.fps)))
+    clip = dataclasses.replace(clip, positions=clip.positions[:n])
+    model = load_robot(robot)
+    human, contacts, targets = prepare(clip, model)
+    traj = get_solver(robot, SolverConfig()).solve(targets, contacts)
+    out = (human, traj, targets, contacts)
+    if file is not None:
+        file.parent.mkdir(parents=True, exist_ok=True)
+        with open(file, "wb") as fh:
+            pickle.dump(out, fh)
+    return out
+
+
+def _verdict(m: dict[str, float], base: dict[str, float]) -> list[str]:
+    """Names of the targets row ``m`` misses (against the per-frame row ``base``)."""
+    miss = []
+    for k, bound in HARD.items():
+        v, b = m[k], base[k]
+        if math.isnan(v):
+            continue
+        if v > bound and not v <= b + NO_WORSE.get(k, 1e-9):
+            miss.append(k)
+    if not math.isnan(m["balance_frac"]) and m["balance_frac"] > base["balance_frac"] + 1e-9:
+        miss.append("balance_frac")
+    if m["jerk_mean_rad_s3"] > 0.5 * base["jerk_mean_rad_s3"]:
+        miss.append("jerk")
+    if m["tracking_mm"] > 1.1 * base["tracking_mm"]:
+        miss.append("tracking")
+    return miss
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--clips", nargs="+", default=list(DEFAULT_CLIPS))
+    parser.add_argument("--robots", nargs="+", default=["talos", "g1"])
+    parser.add_argument("--methods", nargs="+", default=["sqp"])
+    parser.add_argument("--fps", type=float, default=30.0)
+    parser.add_argument("--seconds", type=float, default=10.0)
+    parser.add_argument("--cache", type=Path, default=None, help="directory caching the per-frame solutions")
+    parser.add_argument("--json", type=Path, default=None, help="also write the rows as JSON")
+    args = parser.parse_args()
+
+    import logging
+
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    from wbr.metrics import evaluate
+    from wbr.refine import refine
+    from wbr.robot.model import load_robot
+
+    rows: list[dict[str, object]] = []
+    print("| clip | robot | method | frames | cpu s | " + " | ".join(COLUMNS) + " | jerk ratio | tracking ratio | misses |")
+    print("|" + "---|" * (len(COLUMNS) + 8))
+    for robot in args.robots:
+        model = load_robot(robot)
+        for path in args.clips:
+            if not Path(path).exists():
+                print(f"| {Path(path).name} | {robot} | missing | | | " + " | " * len(COLUMNS) + "| | |")
+                continue
+            human, traj, targets, contacts = _per_frame(path, robot, args.fps, args.seconds, args.cache)
+            base = dict(evaluate(traj, model, human).values)
+            results = [("none", traj, 0.0)]
+            for method in args.methods:
+                c0 = time.process_time()
+                out = refine(traj, model, targets, contacts, method)
+                results.append((method, out, time.process_time() - c0))
+            for method, tr, cpu in results:
+                m = dict(evaluate(tr, model, human).values)
+                jr = m["jerk_mean_rad_s3"] / base["jerk_mean_rad_s3"]
+                tr_ratio = m["tracking_mm"] / base["tracking_mm"]
+                miss = [] if method == "none" else _verdict(m, base)
+                row = {"clip": Path(path).name, "robot": robot, "method": method, "frames": tr.num_frames,
+                       "cpu_s": cpu, **{k: m[k] for k in COLUMNS}, "jerk_ratio": jr, "tracking_ratio": tr_ratio,
+                       "misses": miss}
+                rows.append(row)
+                print(f"| {row['clip']} | {robot} | {method} | {tr.num_frames} | {cpu:.2f} | "
+                      + " | ".join(f"{m[k]:.4g}" for k in COLUMNS)
+                      + f" | {jr:.3f} | {tr_ratio:.3f} | {','.join(miss) if miss else ('ok' if method != 'none' else '')} |",
+                      flush=True)
+    refined = [r for r in rows if r["method"] != "none"]
+    ok = sum(1 for r in refined if not r["misses"])
+    print(f"\n{ok}/{len(refined)} refined runs meet every target")
+    if args.json is not None:
+        args.json.write_text(json.dumps(rows, indent=1, default=float))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,171 @@
+"""Check a refined clip with the metrics' own geometry and find what to re-solve.
+
+The refinement's self-collision rows use capsules fitted around the links, and its balance rows a
+linearisation; the metrics (``wbr.metrics``) judge the convex hulls and the true centre of mass.
+After each pass, ``hull_repairs`` finds the frames where the refined trajectory penetrates the
+hulls more deeply than the per-frame solution did (and more than ``repair_depth_m``), and
+``balance_repairs`` the frames where the CoM left the support polygon that the per-frame solution
+kept it in; ``wbr.refine.refine`` then re-solves the windows of those frames with hull-distance
+rows on the offending pairs (``WindowProblem.hull_*``) and tighter support edges.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from wbr.robot.model import RobotModel
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class HullRows:
+    """Hull-distance rows over a whole clip.
+
+    Attributes:
+        frames: (H,) clip frame of each row.
+        pairs: (H,) index into ``robot.collision_model.collisionPairs``.
+        d_min: (H,) least signed distance allowed (m).
+    """
+
+    frames: NDArray[np.int64]
+    pairs: NDArray[np.int64]
+    d_min: NDArray[np.float64]
+
+    @staticmethod
+    def empty() -> HullRows:
+        """No rows."""
+        return HullRows(np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0))
+
+    def merged(self, other: HullRows) -> HullRows:
+        """Both sets of rows; a (frame, pair) in both keeps the smaller ``d_min`` of ``other``'s."""
+        keys = {(int(f), int(p)): float(d) for f, p, d in zip(self.frames, self.pairs, self.d_min)}
+        for f, p, d in zip(other.frames, other.pairs, other.d_min):
+            keys[(int(f), int(p))] = float(d)
+        if not keys:
+            return HullRows.empty()
+        items = sorted(keys.items())
+        return HullRows(
+            np.array([k[0] for k, _ in items], dtype=np.int64),
+            np.array([k[1] for k, _ in items], dtype=np.int64),
+            np.array([v for _, v in items]),
+        )
+
+    def window(self, start: int, end: int) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64]]:
+        """The rows of frames ``[start, end)``, frames relative to ``start``."""
+        sel = (self.frames >= start) & (self.frames < end)
+        return self.frames[sel] - start, self.pairs[sel], self.d_min[sel]
+
+
+def _pair_distances(
+    robot: RobotModel, qs: NDArray[np.float64], frames: NDArray[np.int64], pairs: NDArray[np.int64] | None
+) -> dict[tuple[int, int], float]:
+    """Signed hull distances {(frame, collision pair): m} of the metrics' checked pairs at ``frames``.
+
+    ``pairs`` None: every checked pair whose bounding spheres overlap (the metrics' broad phase);
+    else exactly those collision pairs.
+    """
+    import pinocchio as pin
+
+    from wbr.metrics.geometry import robot_geometry
+
+    geom = robot_geometry(robot)
+    model, coll = robot.model, robot.collision_model
+    data = model.createData()  # type: ignore[attr-defined]
+    gdata = pin.GeometryData(coll)
+    joints = np.array([s.joint for s in geom.shapes])
+    local = np.stack([s.sphere_center for s in geom.shapes])
+    radii = np.array([s.sphere_radius for s in geom.shapes])
+    a, b = geom.pairs[:, 0], geom.pairs[:, 1]
+    out: dict[tuple[int, int], float] = {}
+    for t in frames:
+        pin.forwardKinematics(model, data, qs[int(t)])
+        if pairs is None:
+            rot = np.array([data.oMi[int(j)].rotation for j in joints])
+            pos = np.array([data.oMi[int(j)].translation for j in joints])
+            centres = np.einsum("gij,gj->gi", rot, local) + pos
+            gap = np.linalg.norm(centres[a] - centres[b], axis=-1) - (radii[a] + radii[b])
+            todo = geom.pair_index[gap < 0.0]
+        else:
+            todo = pairs
+        pin.updateGeometryPlacements(model, data, coll, gdata)
+        for p in todo:
+            out[(int(t), int(p))] = float(pin.computeDistance(coll, gdata, int(p)).min_distance)
+    return out
+
+
+def hull_repairs(
+    robot: RobotModel,
+    q_ref: NDArray[np.float64],
+    qs: NDArray[np.float64],
+    depth_m: float,
+    spread: int = 2,
+    clearance_m: float = 5e-4,
+) -> tuple[HullRows, NDArray[np.int64]]:
+    """Hull rows for the pairs ``qs`` penetrates deeper than ``depth_m`` and than ``q_ref`` does.
+
+    Each offending (frame, pair) gets a row on its frame and the ``spread`` frames either side:
+    at least ``clearance_m`` apart, or no closer than in ``q_ref`` where that was closer.
+
+    Returns:
+        (rows, offending frames).
+    """
+    t_count = len(qs)
+    now = _pair_distances(robot, qs, np.arange(t_count), None)
+    deep = [(t, p) for (t, p), d in now.items() if d < -depth_m]
+    if not deep:
+        return HullRows.empty(), np.zeros(0, dtype=np.int64)
+    ref = _pair_distances(robot, q_ref, np.array(sorted({t for t, _ in deep})), np.array(sorted({p for _, p in deep})))
+    bad = [(t, p) for t, p in deep if now[(t, p)] < ref[(t, p)] - 5e-4]
+    if not bad:
+        return HullRows.empty(), np.zeros(0, dtype=np.int64)
+    keys = sorted({(s, p) for t, p in bad for s in range(max(0, t - spread), min(t_count, t + spread + 1))})
+    frames = np.array(sorted({s for s, _ in keys}))
+    pair_ids = np.array(sorted({p for _, p in keys}))
+    ref_all = _pair_distances(robot, q_ref, frames, pair_ids)
+    d_min = np.array([min(ref_all[k], clearance_m) for k in keys])
+    log.info("refine: %d frames penetrate the collision hulls more than the per-frame solution; re-solving",
+             len({t for t, _ in bad}))
+    rows = HullRows(np.array([k[0] for k in keys], dtype=np.int64), np.array([k[1] for k in keys], dtype=np.int64), d_min)
+    return rows, np.array(sorted({t for t, _ in bad}), dtype=np.int64)
+
+
+def hull_depths(robot: RobotModel, qs: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(T,) deepest hull penetration of each frame (m, 0 when none), as the metrics measure it."""
+    depth = np.zeros(len(qs))
+    for (t, _), d in _pair_distances(robot, qs, np.arange(len(qs)), None).items():
+        depth[t] = max(depth[t], -d)
+    return depth
+
+
+def support_corners(robot: RobotModel, foot_pos: NDArray[np.float64], foot_rot: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(T, 2, 4, 2) ground projections of the problem file's sole rectangles at the given foot poses."""
+    out = np.empty(foot_pos.shape[:2] + (4, 2))
+    for f, foot in enumerate(robot.problem.feet):
+        for c, (sx, sy) in enumerate(((1, 1), (-1, 1), (-1, -1), (1, -1))):
+            corner = np.asarray(foot.sole_offset, dtype=np.float64) + np.array(
+                [sx * foot.half_length, sy * foot.half_width, 0.0]
+            )
+            out[:, f, c] = (foot_pos[:, f] + foot_rot[:, f] @ corner)[:, :2]
+    return out
+
+
+def com_outside(
+    robot: RobotModel,
+    com: NDArray[np.float64],
+    foot_pos: NDArray[np.float64],
+    foot_rot: NDArray[np.float64],
+    contact: NDArray[np.bool_],
+) -> NDArray[np.bool_]:
+    """(T,) the metrics' balance test: a foot in contact and the CoM outside the support polygon."""
+    from wbr.metrics.feasibility import inside_convex
+
+    corners = support_corners(robot, foot_pos, foot_rot)
+    out = np.zeros(len(com), dtype=bool)
+    for t in np.flatnonzero(contact.any(axis=1)):
+        out[t] = not inside_convex(com[t, :2], corners[t, contact[t]].reshape(-1, 2))
+    return out
