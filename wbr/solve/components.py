@@ -104,6 +104,7 @@ class BodyOrientation(SoftComponent):
         self._frames = (p.pelvis_frame, p.torso_frame)
         self._weights = (p.weights.pelvis_orientation, p.weights.torso_orientation)
         self._tasks: list[object] = []
+        self._key: tuple[int, object] | None = None
 
     def attach(self, solver: object, robot: object) -> None:
         for frame, w in zip(self._frames, self._weights):
@@ -112,6 +113,9 @@ class BodyOrientation(SoftComponent):
             self._tasks.append(task)
 
     def update(self, frame: FrameInput, robot: object) -> None:
+        if self._key is not None and self._key[0] == frame.index and self._key[1] is frame.targets:
+            return  # the same frame again (sub-steps, relaxation retries): targets already set
+        self._key = (frame.index, frame.targets)
         t = frame.targets
         j = JOINT_INDEX
         pelvis = frame_from_points(t[j["left_hip"]], t[j["right_hip"]], t[j["pelvis"]], t[j["spine"]])
@@ -494,6 +498,7 @@ class CollisionConstraint:
         self._mask = np.zeros(len(self._all), dtype=bool)
         self.sphere_gaps = np.full(len(self._all), np.inf)
         self._swing: tuple[bool, ...] = ()
+        self._last_frame = -1
 
     def attach(self, solver: object, robot: object) -> None:
         """Create the constraint once (both components call this)."""
@@ -508,13 +513,22 @@ class CollisionConstraint:
         self._attached = True
         self.refresh()
 
-    def refresh(self) -> None:
-        """Select this frame's candidate pairs (bounding spheres) and hand them to placo."""
+    def refresh(self, frame_index: int = -1) -> None:
+        """Select this frame's candidate pairs (bounding spheres) and hand them to placo.
+
+        Within one frame (``frame_index`` >= 0 and unchanged) the selection is kept while no
+        coordinate has moved more than 0.05 (rad or m) since it was made: the broad phase's
+        reach already covers a frame's motion.
+        """
         robot = self._robot
         q = np.asarray(robot.state.q)  # type: ignore[union-attr]
         key = (self.active["self"], self.active["ground"], self._swing)
-        if self._last_q is not None and key == self._last_key and np.array_equal(q, self._last_q):
-            return
+        if self._last_q is not None and key == self._last_key:
+            if np.array_equal(q, self._last_q):
+                return
+            if frame_index >= 0 and frame_index == self._last_frame and float(np.max(np.abs(q - self._last_q))) < 0.05:
+                return
+        self._last_frame = frame_index
         self._last_q, self._last_key = q.copy(), key
         b = self._bodies
         n = len(b.frames)
@@ -598,7 +612,7 @@ class _SharedCollisionComponent:
         self._shared.attach(solver, robot)
 
     def update(self, frame: FrameInput, robot: object) -> None:
-        self._shared.refresh()
+        self._shared.refresh(frame.index)
 
 
 class SelfCollision(_SharedCollisionComponent):
@@ -630,7 +644,7 @@ class Ground(_SharedCollisionComponent):
     def update(self, frame: FrameInput, robot: object) -> None:
         if self._feet is not None:
             self._shared.set_swing(tuple(self._feet.swing_clear))
-        self._shared.refresh()
+        self._shared.refresh(frame.index)
 
     def relax(self) -> bool:
         return self._shared.set_active("ground", False)

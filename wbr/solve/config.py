@@ -29,6 +29,8 @@ class SolverConfig:
         swing_floor: a swing foot, once lifted, keeps its lowest point 1.5 cm above the ground
             until its next contact (hard, part of the ground constraint): a foot skimming the
             floor would slide on it.
+        damping: weight of a regulariser on each QP step (||dq||^2, placo's regularization task),
+            which keeps directions no task constrains from chattering between solutions.
         max_rate_hz: working rate cap: a faster clip is solved on every k-th frame
             (k = ceil(fps / max_rate_hz)) and interpolated back to its own rate (0: solve every
             frame). See ``wbr.solve.rate``.
@@ -47,6 +49,7 @@ class SolverConfig:
     max_substeps: int = 4
     max_travel_m: float = 0.12
     max_rate_hz: float = 0.0
+    damping: float = 1e-3
     swing_floor: bool = True
 
     def __post_init__(self) -> None:

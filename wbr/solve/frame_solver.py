@@ -88,12 +88,18 @@ class FrameSolver:
         self._pdata = self.placo_robot.model.createData()  # type: ignore[attr-defined]
         self._pgdata = pin.GeometryData(self.placo_robot.collision_model)  # type: ignore[attr-defined]
         self._collision: CollisionConstraint | None = None
+        self._feet: FootContacts | None = None
 
     def _build(self, weights: NDArray[np.float64], fps: float) -> tuple[object, list[Component], FootContacts, Balance | None]:
         solver = self._placo.KinematicsSolver(self.placo_robot)
         solver.dt = 1.0 / fps
         solver.enable_joint_limits(True)
+        if self.config.damping > 0:
+            # Directions no task sees (a wrist roll under a position-only hand task) would
+            # otherwise jump between solutions from one QP to the next.
+            solver.add_regularization_task(self.config.damping)  # type: ignore[attr-defined]
         feet = FootContacts(self.robot, self.collision_info.foot_clearance_m)
+        self._feet = feet
         comps: list[Component] = [KeypointTracking(self.robot, weights), BodyOrientation(self.robot), Posture(self.robot), feet]
         comps.append(VelocityLimits(self.config.velocity_limits))
         balance = None
@@ -307,6 +313,13 @@ class FrameSolver:
         if shared is None:
             return False
         candidates = shared.candidates(0.05)
+        # A planted foot is held flat at ground level by its (hard) contact: its ground pairs
+        # need no check.
+        feet = self._feet
+        if feet is not None:
+            planted = {g for pose, geoms in zip(feet.poses, self.bodies.foot_geometries) if pose is not None for g in geoms}
+            ground = {self.bodies.swing_floor} | {b for _, b in self.bodies.ground_pairs}
+            candidates = [(a, b) for a, b in candidates if not ((a in planted and b in ground) or (b in planted and a in ground))]
         if not candidates:
             return False
         import coal
