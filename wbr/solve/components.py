@@ -477,7 +477,7 @@ class CollisionConstraint:
     fewer exact distances.
     """
 
-    def __init__(self, model: RobotModel, bodies: CollisionBodies, reach_m: float = 0.15) -> None:
+    def __init__(self, model: RobotModel, bodies: CollisionBodies, reach_m: float = 0.08) -> None:
         self.margin = model.problem.margin_m
         self.trigger = model.problem.trigger_distance_m
         self.active = {"self": True, "ground": True}
