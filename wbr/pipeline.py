@@ -56,6 +56,7 @@ def solve_clip(
     model_path: str | None = None,
     progress: Callable[[int], None] | None = None,
     config: SolverConfig | None = None,
+    max_rate_hz: float = 0.0,
 ) -> RobotTrajectory:
     """Retarget a human clip to a robot.
 
@@ -68,6 +69,9 @@ def solve_clip(
         model_path: checkpoint directory for the learned prior (default: the shipped one).
         progress: called with the number of frames done since the last call.
         config: full solver configuration (overrides ``balance``).
+        max_rate_hz: solve at most this many frames per second: a faster clip is solved on every
+            k-th frame (k = ceil(fps / max_rate_hz)) and interpolated back to its own rate
+            (``wbr.solve.rate``); 0 solves every frame.
 
     Returns:
         The robot trajectory (``wall_time_s`` covers the prior, the solve and the refinement).
@@ -81,7 +85,9 @@ def solve_clip(
         raise ValueError(f"refine must be one of {REFINE_METHODS}, found {refine!r}")
     solver = get_solver(name, cfg)
     t0 = time.perf_counter()
-    k = decimation(clip.fps, cfg.max_rate_hz)
+    if not max_rate_hz >= 0:
+        raise ValueError(f"max_rate_hz must be >= 0, found {max_rate_hz!r}")
+    k = decimation(clip.fps, max_rate_hz)
     if k > 1:
         log.info("solving every %d-th frame (%.4g fps) and interpolating to %.4g fps", k, clip.fps / k, clip.fps)
     work = decimate_clip(clip, k)

@@ -35,6 +35,15 @@ from wbr.cli.common import clip_options, load_clip_from_options, progress_bar
     show_default=True,
     help="Whole-clip refinement after the per-frame QP.",
 )
+@click.option(
+    "--max-rate",
+    "max_rate",
+    type=click.FloatRange(min=0.0),
+    default=0.0,
+    show_default=True,
+    help="Solve at most this many frames per second and interpolate to the clip's rate (faster on "
+    "120 fps mocap; planted feet are re-pinned, but touch-downs are less exact). 0: every frame.",
+)
 @click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path), default=None, help="Output file (default: <clip>_<robot>.npz next to the clip).")
 @click.option("--format", "fmt", type=click.Choice(["npz", "csv"]), default="npz", show_default=True, help="Output format.")
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar and no summary.")
@@ -46,6 +55,7 @@ def solve_cmd(
     model_path: str | None,
     balance: str,
     refine: str,
+    max_rate: float,
     output: Path | None,
     fmt: str,
     quiet: bool,
@@ -62,7 +72,7 @@ def solve_cmd(
     out = output or clip.with_name(f"{clip.stem}_{model.name}.{fmt}")
     t0 = time.perf_counter()
     with progress_bar(human.num_frames, f"solve {clip.name} → {model.name}", disable=quiet or human.duration_s < 3.0) as bar:
-        traj = solve_clip(human, robot, prior, balance=balance, refine=refine, model_path=model_path, progress=bar.update)
+        traj = solve_clip(human, robot, prior, balance=balance, refine=refine, model_path=model_path, progress=bar.update, max_rate_hz=max_rate)
     (save_trajectory_csv if fmt == "csv" else save_trajectory_npz)(traj, out)
     if not quiet:
         click.echo(summarize(traj, model, time.perf_counter() - t0, out))

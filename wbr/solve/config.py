@@ -31,9 +31,6 @@ class SolverConfig:
             floor would slide on it.
         damping: weight of a regulariser on each QP step (||dq||^2, placo's regularization task),
             which keeps directions no task constrains from chattering between solutions.
-        max_rate_hz: working rate cap: a faster clip is solved on every k-th frame
-            (k = ceil(fps / max_rate_hz)) and interpolated back to its own rate (0: solve every
-            frame). See ``wbr.solve.rate``.
     """
 
     balance: str = "static"
@@ -48,12 +45,9 @@ class SolverConfig:
     max_step_rad: float = 0.25
     max_substeps: int = 4
     max_travel_m: float = 0.12
-    max_rate_hz: float = 0.0
     damping: float = 1e-3
     swing_floor: bool = True
 
     def __post_init__(self) -> None:
-        if not self.max_rate_hz >= 0:
-            raise ValueError(f"max_rate_hz must be >= 0, found {self.max_rate_hz!r}")
         if self.balance not in BALANCE_MODES:
             raise ValueError(f"balance must be one of {BALANCE_MODES}, found {self.balance!r}")
