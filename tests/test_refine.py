@@ -135,7 +135,10 @@ def test_sqp_keeps_hard_constraints_and_halves_jerk(name: str) -> None:
     problem = window_problem(robot, pts, data, q_out, 0, out.num_frames, 0, cfg)
     worst = slacks(problem, q_out, evaluate(robot, pts, q_out)).max_violation()
     assert np.isfinite(problem.poly_b).any()
+    # Capsule rows are off by default (capsule_rows="none"): self-collision is judged on the hulls.
+    del worst["self_collision_m"]
     assert all(v < 2e-4 for v in worst.values()), worst
+    assert_metrics_no_worse(robot, traj, out)
 
 
 def test_sqp_and_nlp_agree_on_a_small_clip(g1: RobotModel) -> None:

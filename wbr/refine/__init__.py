@@ -181,7 +181,7 @@ def refine(
     if t_count < 4:
         return traj
     y, w = _targets_canonical(targets, t_count)
-    pts = refine_points(robot, cfg.self_collision and method == "sqp")
+    pts = refine_points(robot, cfg.self_collision and cfg.capsule_rows != "none" and method == "sqp")
     q_ref = trajectory_configurations(robot, traj)
     released = np.zeros(t_count, dtype=bool)
     for r in traj.relaxations:

@@ -72,6 +72,11 @@ class RefineConfig:
             the per-frame solution (``wbr.refine.repair``).
         repair_depth_m: hull penetrations deeper than this (and than per-frame's) are repaired (m).
         repair_balance_m: support edges move in by this much more at each balance repair (m).
+        capsule_rows: with ``self_collision``, which capsule rows the SQP carries: "all" pairs,
+            the pairs the per-frame solution kept at least the margin apart ("separated"), or
+            "none"; the repair pass's convex-hull rows cover the rest, where the metrics'
+            geometry finds a penetration. Overlapping capsules (most of them neighbouring links)
+            are thousands of rows sitting exactly at their bound, which slow OSQP several times.
         trust_radius: initial trust-region half-width on each increment (rad or m).
         max_trust_radius: upper bound of the trust-region half-width (rad or m).
         max_iterations: SQP iterations per window.
@@ -112,6 +117,7 @@ class RefineConfig:
     balance: bool = True
     balance_margin_m: float = 1e-3
     self_collision: bool = True
+    capsule_rows: str = "none"
     repair_rounds: int = 2
     repair_depth_m: float = 1e-3
     repair_balance_m: float = 2e-3
@@ -124,7 +130,7 @@ class RefineConfig:
     merit_penalty: float = 100.0
     osqp_eps: float = 1e-4
     osqp_polish: bool = False
-    qp_activation: float = 0.1
+    qp_activation: float = 0.03
     qp_activation_geometric: float = 0.002
     window_frames: int = 400
     overlap_frames: int = 30
@@ -139,6 +145,8 @@ class RefineConfig:
             raise SolverError(f"RefineConfig.limit_margin: expected in (0, 1], found {self.limit_margin}")
         if self.contact_pose not in ("per_frame", "run_start"):
             raise SolverError(f"RefineConfig.contact_pose: expected per_frame or run_start, found {self.contact_pose!r}")
+        if self.capsule_rows not in ("all", "separated", "none"):
+            raise SolverError(f"RefineConfig.capsule_rows: expected all, separated or none, found {self.capsule_rows!r}")
         if self.window_frames < 8:
             raise SolverError(f"RefineConfig.window_frames: expected >= 8, found {self.window_frames}")
         if not 4 <= self.overlap_frames < self.window_frames // 2:

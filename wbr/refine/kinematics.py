@@ -242,12 +242,14 @@ def evaluate(
     qs: NDArray[np.float64],
     jacobians: bool = False,
     hull: tuple[NDArray[np.int64], NDArray[np.int64]] | None = None,
+    coll_active: NDArray[np.bool_] | None = None,
 ) -> Kinematics:
     """Forward kinematics (and Jacobians with respect to the increments) of (T, nq) configurations.
 
     ``hull``: (frames, pair indices into ``robot.collision_model.collisionPairs``) whose convex-hull
     signed distances (coal, as the metrics measure them) are computed too, with their Jacobians
-    when ``jacobians``.
+    when ``jacobians``. ``coll_active``: (T, M) capsule pairs that may get a row (default all);
+    the others get no Jacobian.
     """
     import pinocchio as pin
 
@@ -337,22 +339,23 @@ def evaluate(
     near = jac_near = None
     if coll is not None and caps is not None and pts.capsule_masks is not None:
         dist, w1, w2 = coll
-        tn, mn = np.nonzero(dist < TRIGGER_M)
+        close = dist < TRIGGER_M
+        if coll_active is not None:
+            close &= coll_active
+        tn, mn = np.nonzero(close)
         near = np.stack([tn, mn], axis=1)
         i, k = caps.pairs[mn, 0], caps.pairs[mn, 1]
-        normal = w1[tn, mn] - w2[tn, mn]
+        x1, x2 = w1[tn, mn], w2[tn, mn]
+        normal = x1 - x2
         normal /= np.maximum(np.linalg.norm(normal, axis=-1, keepdims=True), 1e-12)
-
-        def witness_jacobian(x: NDArray[np.float64], masks: NDArray[np.bool_]) -> NDArray[np.float64]:
-            # (N, 3, nv) velocity of world point x on a body with support mask ``masks``.
-            jac = _velocity_at(lin[tn], ang[tn], x) * masks[:, None, :]
-            jac[..., 0:3] = np.eye(3)
-            jac[..., 3:6] = -_skew(x - qs[tn, 0:3])
-            return jac
-
-        j1 = witness_jacobian(w1[tn, mn], pts.capsule_masks[i])
-        j2 = witness_jacobian(w2[tn, mn], pts.capsule_masks[k])
-        jac_near = np.einsum("ni,niv->nv", normal, j1 - j2)
+        # d distance = n · (v(x1) − v(x2)), v(x) = lin + ang × x per joint column, so
+        # n · v(x) = n · lin + (x × n) · ang. The base columns cancel (both points move with the
+        # base, and (x1 − x2) × n = 0).
+        n_lin = np.einsum("ni,nic->nc", normal, lin[tn])
+        ang_n = ang[tn]
+        jac_near = (n_lin + np.einsum("ni,nic->nc", np.cross(x1, normal), ang_n)) * pts.capsule_masks[i]
+        jac_near -= (n_lin + np.einsum("ni,nic->nc", np.cross(x2, normal), ang_n)) * pts.capsule_masks[k]
+        jac_near[:, 0:6] = 0.0
     hull_jac = None
     if hull is not None:
         masks = _joint_masks(robot)

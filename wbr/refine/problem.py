@@ -622,7 +622,7 @@ def build_qp(
     have = kin.coll_near is not None and kin.coll_jac is not None and kin.coll_dist is not None
     if have and len(kin.coll_near):  # type: ignore[arg-type]
         tn, mn = kin.coll_near[:, 0], kin.coll_near[:, 1]
-        keep = free[tn]
+        keep = free[tn] & np.isfinite(problem.coll_min[tn, mn])
         tn, mn, jd = tn[keep], mn[keep], kin.coll_jac[keep]
         r = np.repeat(np.arange(len(tn)), nv)
         c_idx = (tn[:, None] * nv + np.arange(nv)).ravel()

@@ -67,9 +67,9 @@ def solve_window_sqp(
     mu = config.merit_penalty
     pattern = hessian_pattern(pts)
     qs = problem.q_init.copy()
-    merit, cost, viol, _ = _merit(problem, qs, robot, pts, mu)
+    merit, cost, viol, worst_now = _merit(problem, qs, robot, pts, mu)
     radius = config.trust_radius
-    kin = evaluate(robot, pts, qs, jacobians=True, hull=problem.hull)
+    kin = evaluate(robot, pts, qs, jacobians=True, hull=problem.hull, coll_active=np.isfinite(problem.coll_min))
     feasible = converged = False
     x_warm: NDArray[np.float64] | None = None
     it = 0
@@ -94,16 +94,21 @@ def solve_window_sqp(
             problem.start, it, radius, step, merit, merit_new, predicted, viol_new,
         )
         if actual >= -1e-12 * max(abs(merit), 1.0):
-            qs, merit, cost, viol = trial, merit_new, cost_new, viol_new
+            qs, merit, cost, viol, worst_now = trial, merit_new, cost_new, viol_new, worst
             if predicted > 0 and actual > 0.75 * predicted and step > 0.9 * radius:
                 radius = min(2.0 * radius, config.max_trust_radius)
             small = actual <= config.tolerance * max(abs(merit), 1e-12) or step < config.step_tolerance
             if small and worst <= config.feasibility_tolerance:
                 converged = True
                 break
-            kin = evaluate(robot, pts, qs, jacobians=True, hull=problem.hull)
+            kin = evaluate(robot, pts, qs, jacobians=True, hull=problem.hull, coll_active=np.isfinite(problem.coll_min))
             x_warm = None
         else:
+            # A rejected small step from a feasible iterate: nothing left to gain (the merit's
+            # rise is the linearisation's error, e.g. a hull witness point switching faces).
+            if step < config.step_tolerance and worst_now <= config.feasibility_tolerance:
+                converged = True
+                break
             radius = 0.25 * step
             x_warm = None
             if radius < 1e-3 * config.step_tolerance:

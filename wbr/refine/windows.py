@@ -31,6 +31,9 @@ log = logging.getLogger(__name__)
 #: Frames of fixed history at the start of each window after the first (jerk spans 4 frames).
 HISTORY = 3
 
+#: Frames around the frames a repair re-solves (``refine_clip(..., only=...)``).
+LOCAL_PAD = 20
+
 WindowSolver = Callable[[RobotModel, RefinePoints, WindowProblem, RefineConfig], WindowResult]
 
 
@@ -158,6 +161,10 @@ def clip_data(
         # 1 mm of slack: contact and ground corrections may bring fixed-together bodies (the two
         # planted feet's capsules) a hair closer; capsules contain the hulls with room to spare.
         coll_min = np.minimum(robot.problem.margin_m, kin.coll_dist) - 1e-3
+        if config.capsule_rows == "separated":
+            # Capsules already closer than the margin in the per-frame solution (fat capsules of
+            # neighbouring links, mostly) say little about the hulls: the repair pass checks those.
+            coll_min = np.where(kin.coll_dist >= robot.problem.margin_m, coll_min, -np.inf)
     w = np.asarray(kp_weights, dtype=np.float64)
     w = w / max(float(np.mean(w)), 1e-12)
     # Swing feet: sole corners no lower than the per-frame solution's, up to the clearance.
@@ -186,15 +193,19 @@ def window_problem(
     history: int,
     config: RefineConfig,
     hull: HullRows | None = None,
+    tail: int = 0,
 ) -> WindowProblem:
     """The problem of frames ``[start, end)`` with the first ``history`` frames fixed at ``q_work``.
 
     ``hull``: repair rows of the clip (``wbr.refine.repair``); those of the window's frames are added.
+    ``tail``: the last frames are fixed too (a local re-solve inside an already refined clip).
     """
     sl = slice(start, end)
     h_frames, h_pairs, h_min = (hull or HullRows.empty()).window(start, end)
     fixed = np.zeros(end - start, dtype=bool)
     fixed[:history] = True
+    if tail:
+        fixed[-tail:] = True
     margin = config.position_margin_rad
     return WindowProblem(
         start=start,
@@ -253,6 +264,18 @@ def _relax_acceleration(problem: WindowProblem, qs: NDArray[np.float64]) -> tupl
     return problem.with_acc_max(limits), frames
 
 
+def _groups(frames: NDArray[np.int64], gap: int, longest: int) -> list[tuple[int, int]]:
+    """(first, last) of runs of sorted ``frames`` whose neighbours are at most ``gap`` apart,
+    each spanning at most ``longest`` frames."""
+    out: list[tuple[int, int]] = []
+    for f in np.unique(frames):
+        if out and f - out[-1][1] <= gap and f - out[-1][0] < longest:
+            out[-1] = (out[-1][0], int(f))
+        else:
+            out.append((int(f), int(f)))
+    return out
+
+
 def refine_clip(
     robot: RobotModel,
     pts: RefinePoints,
@@ -269,18 +292,24 @@ def refine_clip(
         robot, pts, data, config, solver: the clip's problem and the window solver.
         q_start: (T, nq) starting iterate (default: the per-frame solution ``data.q_ref``).
         hull: repair rows (``wbr.refine.repair``).
-        only: frames to re-solve: windows before the first one committing any of them keep
-            ``q_start``; that window and every later one are solved again (so that the seams
-            stay continuous). Default: all.
+        only: frames to re-solve: only windows around them are solved again, each from
+            ``LOCAL_PAD`` frames before to ``LOCAL_PAD`` after a group of them, with ``HISTORY``
+            frames held fixed at both ends so that the seams stay continuous. Default: all.
     """
     q_work = (data.q_ref if q_start is None else q_start).copy()
     relaxations: list[Relaxation] = []
-    started = only is None
-    for start, end, history, commit in window_bounds(len(q_work), config):
-        started = started or bool(np.any((only >= start + history) & (only < commit)))  # type: ignore[operator]
-        if not started:
-            continue
-        problem = window_problem(robot, pts, data, q_work, start, end, history, config, hull)
+    t_count = len(q_work)
+    if only is not None:
+        bounds = []
+        longest = max(1, config.window_frames - 2 * LOCAL_PAD)
+        for lo, hi in _groups(np.asarray(only, dtype=np.int64), 2 * LOCAL_PAD, longest):
+            start, end = max(0, lo - LOCAL_PAD), min(t_count, hi + LOCAL_PAD + 1)
+            tail = HISTORY if end < t_count else 0
+            bounds.append((start, end, HISTORY if start > 0 else 0, end - tail, tail))
+    else:
+        bounds = [(s, e, h, c, 0) for s, e, h, c in window_bounds(t_count, config)]
+    for start, end, history, commit, tail in bounds:
+        problem = window_problem(robot, pts, data, q_work, start, end, history, config, hull, tail)
         result = solver(robot, pts, problem, config)
         # Relaxation order when the window has no feasible QP, the per-frame solver's: the
         # constraints taken over from the per-frame solution first (self-collision, then balance),
