@@ -146,18 +146,23 @@ def test_solver_shapes_contain_the_hulls(robot) -> None:
     import coal
 
     from wbr.pipeline import get_solver
-    from wbr.solve.collision_model import GROUND_NAME, geometry_points
+    from wbr.solve.collision_model import GROUND_NAME, SWING_FLOOR_NAME, geometry_points
     from wbr.solve.config import SolverConfig
 
     solver_cm = get_solver(robot.name, SolverConfig()).placo_robot.collision_model
+    group_of = {link: g for g, links in robot.problem.collision_groups.items() for link in links}
+    source = {str(sg.name): sg for sg in robot.collision_model.geometryObjects}
     checked = 0
     for g in solver_cm.geometryObjects:
-        if g.name == GROUND_NAME:
+        if g.name in (GROUND_NAME, SWING_FLOOR_NAME):
             continue
+        # A solver body stands for the hulls of one group on one joint; it is named after the first.
+        first = source[str(g.name).removesuffix("_body")]
+        group = group_of[robot.model.frames[first.parentFrame].name]
         for sg in robot.collision_model.geometryObjects:
             if sg.parentJoint != g.parentJoint or not (g.name.startswith(sg.name) or isinstance(g.geometry, coal.Capsule)):
                 continue
-            if robot.model.frames[sg.parentFrame].name not in {l for ls in robot.problem.collision_groups.values() for l in ls}:
+            if group_of.get(robot.model.frames[sg.parentFrame].name) != group:
                 continue
             pts = geometry_points(sg.geometry) @ np.asarray(sg.placement.rotation).T + np.asarray(sg.placement.translation)
             local = (pts - np.asarray(g.placement.translation)) @ np.asarray(g.placement.rotation)
