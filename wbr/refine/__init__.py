@@ -131,6 +131,23 @@ def _repair(
     return qs, data, relaxations
 
 
+def _enforced_contacts(traj: RobotTrajectory, contacts: Contacts) -> np.ndarray:
+    """(T, 2) the contacts the per-frame solver enforced (``traj.contacts``), else ``contacts``.
+
+    The per-frame solver may plant a foot later or earlier than the detected contacts (pending
+    touch-downs, lift-off locks); the refinement keeps its decisions, and the refined trajectory
+    carries the same contacts, so that the balance metric compares like with like.
+    """
+    given = contacts.as_array()
+    if traj.contacts is None or np.asarray(traj.contacts).shape != given.shape:
+        return given
+    enforced = np.asarray(traj.contacts, dtype=bool)
+    if not np.array_equal(enforced, given):
+        log.info("refine: using the per-frame solver's contacts (%d foot-frames differ from the detected ones)",
+                 int(np.sum(enforced != given)))
+    return enforced
+
+
 def _solver(method: str) -> WindowSolver:
     if method == "sqp":
         return solve_window_sqp
@@ -153,13 +170,15 @@ def refine(
         traj: the per-frame solver's trajectory (T frames).
         robot: the robot it was solved for.
         targets: the prior's keypoint targets, positions (T, 18, 3) metres and weights (18,).
-        contacts: foot contacts (T,) each, held fixed and flat on the ground where True, except
-            at frames where the per-frame solver reported releasing them (``RELEASING``).
+        contacts: foot contacts (T,) each, held where the per-frame solution had the foot, except
+            at frames where the per-frame solver reported releasing them (``RELEASING``); when
+            ``traj.contacts`` (the contacts the per-frame solver enforced) has the same shape, it
+            is used instead.
         method: "sqp" (OSQP, fast), "nlp" (casadi + IPOPT, exact FK) or "none".
         config: weights and solver settings (defaults: ``RefineConfig()``).
 
     Returns:
-        A new trajectory: same joint names, fps and contacts; keypoints recomputed; relaxations of
+        A new trajectory: same joint names, fps and contacts (``traj.contacts``); keypoints recomputed; relaxations of
         the input plus any frame whose acceleration limit had to be relaxed; ``wall_time_s``
         increased by the refinement time.
 
@@ -188,7 +207,14 @@ def refine(
         if r.constraint in RELEASING and 0 <= r.frame < t_count:
             released[r.frame] = True
     heights = foot_heights(robot, q_ref) if cfg.hold_touching else None
-    data = clip_data(robot, pts, q_ref, y, w, contacts.as_array(), traj.fps, cfg, released, heights)
+    labels = _enforced_contacts(traj, contacts)
+    data = clip_data(robot, pts, q_ref, y, w, labels, traj.fps, cfg, released, heights)
+    if pts.capsules is not None and data.coll_min.shape[1]:
+        # Only the capsule pairs that get a row somewhere are evaluated from here on.
+        used = np.isfinite(data.coll_min).any(axis=0)
+        pts = dataclasses.replace(pts, capsules=dataclasses.replace(pts.capsules, pairs=pts.capsules.pairs[used]))
+        data = dataclasses.replace(data, coll_min=data.coll_min[:, used])
+        log.debug("refine: %d of %d capsule pairs carry rows", int(used.sum()), len(used))
     solver = _solver(method)
     qs, relaxations = refine_clip(robot, pts, data, cfg, solver)
     qs, data, relaxations = _repair(robot, pts, data, cfg, solver, qs, relaxations)
@@ -211,7 +237,7 @@ def refine(
         targets=y,
         keypoints=kin.points[:, : len(CANONICAL_JOINTS)],
         keypoint_names=CANONICAL_JOINTS,
-        contacts=contacts.as_array(),
+        contacts=labels,
         prior=traj.prior,
         wall_time_s=traj.wall_time_s + elapsed,
         relaxations=traj.relaxations + relaxations,

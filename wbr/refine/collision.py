@@ -83,6 +83,26 @@ def capsule_distances(
     return dist, c1, c2
 
 
+def capsule_distances_at(
+    caps: CapsuleSet,
+    joint_rot: NDArray[np.float64],
+    joint_pos: NDArray[np.float64],
+    frames: NDArray[np.int64],
+    pairs: NDArray[np.int64],
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """``capsule_distances`` of the (frame, pair) entries ``(frames[n], pairs[n])`` only: (N,), (N, 3) x2."""
+    i, j = caps.pairs[pairs, 0], caps.pairs[pairs, 1]
+
+    def ends(c: NDArray[np.int64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        rot, pos = joint_rot[frames, c], joint_pos[frames, c]
+        return pos + np.einsum("nij,nj->ni", rot, caps.a[c]), pos + np.einsum("nij,nj->ni", rot, caps.b[c])
+
+    (a1, b1), (a2, b2) = ends(i), ends(j)
+    c1, c2 = closest_points(a1, b1, a2, b2)
+    dist = np.linalg.norm(c1 - c2, axis=-1) - caps.radius[i] - caps.radius[j]
+    return dist, c1, c2
+
+
 _CACHE: dict[int, CapsuleSet] = {}
 
 

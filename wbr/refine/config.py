@@ -117,7 +117,7 @@ class RefineConfig:
     balance: bool = True
     balance_margin_m: float = 1e-3
     self_collision: bool = True
-    capsule_rows: str = "none"
+    capsule_rows: str = "separated"
     repair_rounds: int = 2
     repair_depth_m: float = 1e-3
     repair_balance_m: float = 2e-3

@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
-from wbr.refine.collision import TRIGGER_M, CapsuleSet, build_capsules, capsule_distances
+from wbr.refine.collision import TRIGGER_M, CapsuleSet, build_capsules, capsule_distances, capsule_distances_at
 from wbr.robot.model import RobotModel
 from wbr.skeleton import CANONICAL_JOINTS
 
@@ -258,6 +258,7 @@ def evaluate(
     t_count = qs.shape[0]
     frames = np.unique(np.concatenate([pts.frame_ids, pts.foot_frame_ids]))
     col = {int(f): i for i, f in enumerate(frames)}
+    frame_list = [int(f) for f in frames]
     f_rot = np.empty((t_count, len(frames), 3, 3))
     f_pos = np.empty((t_count, len(frames), 3))
     jw = np.empty((t_count, 6, pts.nv)) if jacobians else None
@@ -288,14 +289,11 @@ def evaluate(
             pin.framesForwardKinematics(model, data, qs[t])
             pin.centerOfMass(model, data, qs[t], False)
         com[t] = data.com[0]
-        for c, j in enumerate(cj):
-            m = data.oMi[j]
-            j_rot[t, c] = m.rotation
-            j_pos[t, c] = m.translation
-        for i, f in enumerate(frames):
-            m = data.oMf[int(f)]
-            f_rot[t, i] = m.rotation
-            f_pos[t, i] = m.translation
+        if cj:
+            jh = np.array([data.oMi[j].homogeneous for j in cj])
+            j_rot[t], j_pos[t] = jh[:, :3, :3], jh[:, :3, 3]
+        fh = np.array([data.oMf[f].homogeneous for f in frame_list])
+        f_rot[t], f_pos[t] = fh[:, :3, :3], fh[:, :3, 3]
         if t in h_rows:
             pin.updateGeometryPlacements(model, data, coll_model, gdata)
             for r in h_rows[t]:
@@ -311,7 +309,20 @@ def evaluate(
     points = f_pos[:, pidx] + np.einsum("tpij,pj->tpi", f_rot[:, pidx], pts.offsets)
     foot_pos = f_pos[:, fidx]
     foot_rot = f_rot[:, fidx]
-    coll = capsule_distances(caps, j_rot, j_pos) if caps is not None else None
+    coll = None
+    if caps is not None:
+        if coll_active is None:
+            coll = capsule_distances(caps, j_rot, j_pos)
+        else:
+            # Only the (frame, pair) entries that may carry a row; +inf elsewhere.
+            at, am = np.nonzero(coll_active)
+            d_at, c1_at, c2_at = capsule_distances_at(caps, j_rot, j_pos, at, am)
+            dense = np.full(coll_active.shape, np.inf)
+            dense[at, am] = d_at
+            w1 = np.zeros(coll_active.shape + (3,))
+            w2 = np.zeros(coll_active.shape + (3,))
+            w1[at, am], w2[at, am] = c1_at, c2_at
+            coll = (dense, w1, w2)
     hull_dist = h_dist if hull is not None else None
     if not jacobians:
         return Kinematics(points, foot_pos, foot_rot, com, coll_dist=None if coll is None else coll[0],

@@ -78,17 +78,18 @@ def _pair_distances(
     data = model.createData()  # type: ignore[attr-defined]
     gdata = pin.GeometryData(coll)
     joints = np.array([s.joint for s in geom.shapes])
-    local = np.stack([s.sphere_center for s in geom.shapes])
+    unique, which = np.unique(joints, return_inverse=True)
+    local = np.concatenate([np.stack([s.sphere_center for s in geom.shapes]), np.ones((len(joints), 1))], axis=1)
     radii = np.array([s.sphere_radius for s in geom.shapes])
     a, b = geom.pairs[:, 0], geom.pairs[:, 1]
+    reach = radii[a] + radii[b]
     out: dict[tuple[int, int], float] = {}
     for t in frames:
         pin.forwardKinematics(model, data, qs[int(t)])
         if pairs is None:
-            rot = np.array([data.oMi[int(j)].rotation for j in joints])
-            pos = np.array([data.oMi[int(j)].translation for j in joints])
-            centres = np.einsum("gij,gj->gi", rot, local) + pos
-            gap = np.linalg.norm(centres[a] - centres[b], axis=-1) - (radii[a] + radii[b])
+            placements = np.array([data.oMi[int(j)].homogeneous for j in unique])  # (J, 4, 4)
+            centres = np.einsum("gij,gj->gi", placements[which, :3], local)
+            gap = np.linalg.norm(centres[a] - centres[b], axis=-1) - reach
             todo = geom.pair_index[gap < 0.0]
         else:
             todo = pairs

@@ -50,7 +50,7 @@ def _merit(
     problem: WindowProblem, qs: NDArray[np.float64], robot: RobotModel, pts: RefinePoints, mu: float
 ) -> tuple[float, float, float, float]:
     """(merit, cost, total violation, largest contact or ground error) at ``qs``."""
-    kin = evaluate(robot, pts, qs, hull=problem.hull)
+    kin = evaluate(robot, pts, qs, hull=problem.hull, coll_active=np.isfinite(problem.coll_min))
     cost = cost_terms(problem, qs, kin).total
     sl = slacks(problem, qs, kin)
     worst = sl.max_violation()

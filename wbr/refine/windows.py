@@ -31,6 +31,9 @@ log = logging.getLogger(__name__)
 #: Frames of fixed history at the start of each window after the first (jerk spans 4 frames).
 HISTORY = 3
 
+#: Capsule pairs further apart than this in the per-frame solution get no rows (m).
+CAPSULE_REACH_M = 0.3
+
 #: Frames around the frames a repair re-solves (``refine_clip(..., only=...)``).
 LOCAL_PAD = 20
 
@@ -165,6 +168,9 @@ def clip_data(
             # Capsules already closer than the margin in the per-frame solution (fat capsules of
             # neighbouring links, mostly) say little about the hulls: the repair pass checks those.
             coll_min = np.where(kin.coll_dist >= robot.problem.margin_m, coll_min, -np.inf)
+        # Pairs far apart in the per-frame solution cannot come near within the trust region's
+        # steps: no row (and no distance evaluation) for them.
+        coll_min = np.where(kin.coll_dist < CAPSULE_REACH_M, coll_min, -np.inf)
     w = np.asarray(kp_weights, dtype=np.float64)
     w = w / max(float(np.mean(w)), 1e-12)
     # Swing feet: sole corners no lower than the per-frame solution's, up to the clearance.
