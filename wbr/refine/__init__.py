@@ -2,9 +2,15 @@
 
 ``refine(traj, robot, targets, contacts, method)`` optimises all frames at once: keypoint tracking,
 proximity to the per-frame solution and a jerk (and/or acceleration) penalty, under hard joint
-position, velocity and acceleration limits, contact feet fixed and flat, and the ground.
+position, velocity and acceleration limits (never tighter than what the per-frame solution
+already does), feet held where the per-frame solution had them on contact frames and on every
+frame a foot touches the ground by the metrics' rule, swing soles no lower than per-frame (up to
+2 cm), the ground, the CoM over the support where the per-frame solution had it there, and
+self-collision (capsule rows for pairs the per-frame solution kept apart). The result is then
+checked with the metrics' own geometry (convex hulls, true CoM; ``wbr.refine.repair``) and
+re-solved locally where it is worse than the per-frame solution.
 ``method="sqp"`` linearises and solves sparse QPs with OSQP (fast path); ``"nlp"`` solves the same
-problem exactly with casadi + IPOPT; ``"none"`` returns the input.
+problem exactly with casadi + IPOPT (no self-collision rows); ``"none"`` returns the input.
 """
 
 from __future__ import annotations
@@ -74,6 +80,7 @@ def _repair(
     solver: WindowSolver,
     qs: np.ndarray,
     relaxations: tuple[Relaxation, ...],
+    hulls: bool = True,
 ) -> tuple[np.ndarray, ClipData, tuple[Relaxation, ...]]:
     """Check ``qs`` with the metrics' geometry and re-solve what it finds (``wbr.refine.repair``).
 
@@ -82,6 +89,7 @@ def _repair(
     pairs; frames whose CoM left a support polygon the per-frame solution's CoM was inside get
     their support edges moved in by ``cfg.repair_balance_m`` more (never past the per-frame CoM).
     What is still found after the last round is reported (``self_collision`` / ``balance``).
+    ``hulls`` False (the nlp method, which has no self-collision rows): balance repairs only.
     """
     hull = HullRows.empty()
     plain = dataclasses.replace(pts, capsules=None, capsule_masks=None)
@@ -93,7 +101,7 @@ def _repair(
     previous: tuple[np.ndarray, ClipData, tuple[Relaxation, ...], int] | None = None
     for k in range(rounds + 1):
         bad_hull = np.zeros(0, dtype=np.int64)
-        if cfg.self_collision:
+        if cfg.self_collision and hulls:
             rows, bad_hull = hull_repairs(robot, data.q_ref, qs, cfg.repair_depth_m)
             hull = hull.merged(rows)
         bad_bal = np.zeros(0, dtype=np.int64)
@@ -117,11 +125,14 @@ def _repair(
             break
         previous, previous_bad = (qs, data, relaxations, count), (bad_hull, bad_bal)
         if len(bad_bal):
-            log.info("refine: %d frames left the support polygon; re-solving with tighter edges", len(bad_bal))
+            log.info("refine: %d frames left the support polygon; re-solving with tighter edges",
+                     len(bad_bal))
             poly_b = data.poly_b.copy()
             inner = np.einsum("tei,ti->te", data.poly_a[bad_bal], kin_ref.com[bad_bal, :2]) - 1e-5
             poly_b[bad_bal] = np.where(
-                np.isfinite(poly_b[bad_bal]), np.maximum(poly_b[bad_bal] - cfg.repair_balance_m, inner), np.inf
+                np.isfinite(poly_b[bad_bal]),
+                np.maximum(poly_b[bad_bal] - cfg.repair_balance_m, inner),
+                np.inf,
             )
             data = dataclasses.replace(data, poly_b=poly_b)
         frames = np.union1d(bad_hull, bad_bal)
@@ -143,7 +154,7 @@ def _enforced_contacts(traj: RobotTrajectory, contacts: Contacts) -> np.ndarray:
         return given
     enforced = np.asarray(traj.contacts, dtype=bool)
     if not np.array_equal(enforced, given):
-        log.info("refine: using the per-frame solver's contacts (%d foot-frames differ from the detected ones)",
+        log.info("refine: using the per-frame solver's contacts (%d foot-frames differ from detected)",
                  int(np.sum(enforced != given)))
     return enforced
 
@@ -178,7 +189,8 @@ def refine(
         config: weights and solver settings (defaults: ``RefineConfig()``).
 
     Returns:
-        A new trajectory: same joint names, fps and contacts (``traj.contacts``); keypoints recomputed; relaxations of
+        A new trajectory: same joint names, fps and contacts (``traj.contacts``); keypoints
+        recomputed; relaxations of
         the input plus any frame whose acceleration limit had to be relaxed; ``wall_time_s``
         increased by the refinement time.
 
@@ -212,12 +224,13 @@ def refine(
     if pts.capsules is not None and data.coll_min.shape[1]:
         # Only the capsule pairs that get a row somewhere are evaluated from here on.
         used = np.isfinite(data.coll_min).any(axis=0)
-        pts = dataclasses.replace(pts, capsules=dataclasses.replace(pts.capsules, pairs=pts.capsules.pairs[used]))
+        caps = dataclasses.replace(pts.capsules, pairs=pts.capsules.pairs[used])
+        pts = dataclasses.replace(pts, capsules=caps)
         data = dataclasses.replace(data, coll_min=data.coll_min[:, used])
         log.debug("refine: %d of %d capsule pairs carry rows", int(used.sum()), len(used))
     solver = _solver(method)
     qs, relaxations = refine_clip(robot, pts, data, cfg, solver)
-    qs, data, relaxations = _repair(robot, pts, data, cfg, solver, qs, relaxations)
+    qs, data, relaxations = _repair(robot, pts, data, cfg, solver, qs, relaxations, hulls=method == "sqp")
     relaxations += _acceleration_exceeded(robot, qs, traj.fps, relaxations)
     kin = evaluate_chunked(robot, dataclasses.replace(pts, capsules=None, capsule_masks=None), qs)
     index = {name: k for k, name in enumerate(robot.joint_names)}

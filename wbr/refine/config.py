@@ -144,9 +144,13 @@ class RefineConfig:
         if not 0.0 < self.limit_margin <= 1.0:
             raise SolverError(f"RefineConfig.limit_margin: expected in (0, 1], found {self.limit_margin}")
         if self.contact_pose not in ("per_frame", "run_start"):
-            raise SolverError(f"RefineConfig.contact_pose: expected per_frame or run_start, found {self.contact_pose!r}")
+            raise SolverError(
+                f"RefineConfig.contact_pose: expected per_frame or run_start, found {self.contact_pose!r}"
+            )
         if self.capsule_rows not in ("all", "separated", "none"):
-            raise SolverError(f"RefineConfig.capsule_rows: expected all, separated or none, found {self.capsule_rows!r}")
+            raise SolverError(
+                f"RefineConfig.capsule_rows: expected all, separated or none, found {self.capsule_rows!r}"
+            )
         if self.window_frames < 8:
             raise SolverError(f"RefineConfig.window_frames: expected >= 8, found {self.window_frames}")
         if not 4 <= self.overlap_frames < self.window_frames // 2:

@@ -86,7 +86,9 @@ class Slacks:
             "acceleration_rad_s2": worst(self.acceleration),
             "ground_m": worst(np.where(np.isfinite(self.ground), self.ground, 0.0)[f]),
             "balance_m": worst(np.where(np.isfinite(self.balance), self.balance, 0.0)[f]),
-            "self_collision_m": worst(np.where(np.isfinite(self.self_collision), self.self_collision, 0.0)[f]),
+            "self_collision_m": worst(
+                np.where(np.isfinite(self.self_collision), self.self_collision, 0.0)[f]
+            ),
             "contact_pos_m": float(np.max(self.contact_pos, initial=0.0)),
             "contact_rot_rad": float(np.max(self.contact_rot, initial=0.0)),
         }

@@ -251,9 +251,10 @@ class RefineQP:
                 solver.warm_start(x=x0, y=np.concatenate([y_eq, y_rows[r], y_box[box]]) if rnd else None)
             res = solver.solve(raise_error=False)
             status = str(res.info.status)
-            log.debug("QP round %d: %d rows, %d bounds: %s after %d iterations", rnd, len(r), len(box), status,
-                      res.info.iter)
-            if status not in ("solved", "solved inaccurate") or res.x is None or not np.all(np.isfinite(res.x)):
+            log.debug("QP round %d: %d rows, %d bounds: %s after %d iterations",
+                      rnd, len(r), len(box), status, res.info.iter)
+            solved = status in ("solved", "solved inaccurate")
+            if not solved or res.x is None or not np.all(np.isfinite(res.x)):
                 return None
             xv = np.asarray(res.x)
             y = np.asarray(res.y)

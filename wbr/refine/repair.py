@@ -55,7 +55,9 @@ class HullRows:
             np.array([v for _, v in items]),
         )
 
-    def window(self, start: int, end: int) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64]]:
+    def window(
+        self, start: int, end: int
+    ) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64]]:
         """The rows of frames ``[start, end)``, frames relative to ``start``."""
         sel = (self.frames >= start) & (self.frames < end)
         return self.frames[sel] - start, self.pairs[sel], self.d_min[sel]
@@ -79,7 +81,8 @@ def _pair_distances(
     gdata = pin.GeometryData(coll)
     joints = np.array([s.joint for s in geom.shapes])
     unique, which = np.unique(joints, return_inverse=True)
-    local = np.concatenate([np.stack([s.sphere_center for s in geom.shapes]), np.ones((len(joints), 1))], axis=1)
+    centres = np.stack([s.sphere_center for s in geom.shapes])
+    local = np.concatenate([centres, np.ones((len(joints), 1))], axis=1)
     radii = np.array([s.sphere_radius for s in geom.shapes])
     a, b = geom.pairs[:, 0], geom.pairs[:, 1]
     reach = radii[a] + radii[b]
@@ -120,7 +123,9 @@ def hull_repairs(
     deep = [(t, p) for (t, p), d in now.items() if d < -depth_m]
     if not deep:
         return HullRows.empty(), np.zeros(0, dtype=np.int64)
-    ref = _pair_distances(robot, q_ref, np.array(sorted({t for t, _ in deep})), np.array(sorted({p for _, p in deep})))
+    ref = _pair_distances(
+        robot, q_ref, np.array(sorted({t for t, _ in deep})), np.array(sorted({p for _, p in deep}))
+    )
     bad = [(t, p) for t, p in deep if now[(t, p)] < ref[(t, p)] - 5e-4]
     if not bad:
         return HullRows.empty(), np.zeros(0, dtype=np.int64)
@@ -131,7 +136,9 @@ def hull_repairs(
     d_min = np.array([min(ref_all[k], clearance_m) for k in keys])
     log.info("refine: %d frames penetrate the collision hulls more than the per-frame solution; re-solving",
              len({t for t, _ in bad}))
-    rows = HullRows(np.array([k[0] for k in keys], dtype=np.int64), np.array([k[1] for k in keys], dtype=np.int64), d_min)
+    rows = HullRows(
+        np.array([k[0] for k in keys], dtype=np.int64), np.array([k[1] for k in keys], dtype=np.int64), d_min
+    )
     return rows, np.array(sorted({t for t, _ in bad}), dtype=np.int64)
 
 
@@ -143,7 +150,9 @@ def hull_depths(robot: RobotModel, qs: NDArray[np.float64]) -> NDArray[np.float6
     return depth
 
 
-def support_corners(robot: RobotModel, foot_pos: NDArray[np.float64], foot_rot: NDArray[np.float64]) -> NDArray[np.float64]:
+def support_corners(
+    robot: RobotModel, foot_pos: NDArray[np.float64], foot_rot: NDArray[np.float64]
+) -> NDArray[np.float64]:
     """(T, 2, 4, 2) ground projections of the problem file's sole rectangles at the given foot poses."""
     out = np.empty(foot_pos.shape[:2] + (4, 2))
     for f, foot in enumerate(robot.problem.feet):

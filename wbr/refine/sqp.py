@@ -1,9 +1,9 @@
 """Sequential QP refinement of one window: Gauss-Newton linearisation, OSQP, trust region.
 
 Each iteration linearises the keypoints and the contact feet (pinocchio Jacobians), solves the
-sparse QP of ``build_qp`` with OSQP (through qpsolvers) inside a box trust region, and accepts the
-step when the merit (true cost + penalty × constraint violation, recomputed with forward
-kinematics) decreases; otherwise the box shrinks. Joint, velocity and acceleration limits are
+sparse QP of ``build_qp`` with OSQP (called directly, see ``RefineQP.solve``) inside a box trust
+region, and accepts the step when the merit (true cost + penalty × constraint violation,
+recomputed with forward kinematics) decreases; otherwise the box shrinks. Joint, velocity and acceleration limits are
 linear in the joint angles, so an accepted step keeps them exactly (to OSQP's tolerance, inside
 the margins of ``RefineConfig``); the contact and ground constraints converge with the iterations.
 """
@@ -69,13 +69,17 @@ def solve_window_sqp(
     qs = problem.q_init.copy()
     merit, cost, viol, worst_now = _merit(problem, qs, robot, pts, mu)
     radius = config.trust_radius
-    kin = evaluate(robot, pts, qs, jacobians=True, hull=problem.hull, coll_active=np.isfinite(problem.coll_min))
+    active = np.isfinite(problem.coll_min)
+    kin = evaluate(robot, pts, qs, jacobians=True, hull=problem.hull, coll_active=active)
     feasible = converged = False
     x_warm: NDArray[np.float64] | None = None
     it = 0
     for it in range(1, config.max_iterations + 1):
-        qp = build_qp(problem, pts, qs, kin, radius, pattern, (config.qp_activation, config.qp_activation_geometric))
-        x = qp.solve(config.osqp_eps, initvals=x_warm, activation=config.qp_activation, polish=config.osqp_polish)
+        bands = (config.qp_activation, config.qp_activation_geometric)
+        qp = build_qp(problem, pts, qs, kin, radius, pattern, bands)
+        x = qp.solve(
+            config.osqp_eps, initvals=x_warm, activation=config.qp_activation, polish=config.osqp_polish
+        )
         if x is None:
             if radius >= config.max_trust_radius:
                 log.debug("window at %d: QP infeasible at the largest trust region", problem.start)
@@ -101,7 +105,7 @@ def solve_window_sqp(
             if small and worst <= config.feasibility_tolerance:
                 converged = True
                 break
-            kin = evaluate(robot, pts, qs, jacobians=True, hull=problem.hull, coll_active=np.isfinite(problem.coll_min))
+            kin = evaluate(robot, pts, qs, jacobians=True, hull=problem.hull, coll_active=active)
             x_warm = None
         else:
             # A rejected small step from a feasible iterate: nothing left to gain (the merit's

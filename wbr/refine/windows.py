@@ -181,7 +181,8 @@ def clip_data(
         swing = ~(contact[:, i] | held[:, i])
         floor = np.clip(kin.points[:, cols, 2], config.ground_margin_m, max(config.swing_clearance_m, 0.0))
         ground_min[swing, cols] = np.maximum(ground_min[swing, cols], floor[swing])
-    acc_max = np.full((len(q), len(robot.joint_names)), robot.problem.acceleration_limit_rad_s2 * config.limit_margin)
+    acc_limit = robot.problem.acceleration_limit_rad_s2 * config.limit_margin
+    acc_max = np.full((len(q), len(robot.joint_names)), acc_limit)
     if config.acc_no_worse and len(q) >= 3:
         acc_ref = np.abs(q[2:, 7:] - 2.0 * q[1:-1, 7:] + q[:-2, 7:]) * fps**2
         acc_max[1:-1] = np.maximum(acc_max[1:-1], acc_ref * 1.001 + 1e-6)
