@@ -142,6 +142,26 @@ def _repair(
     return qs, data, relaxations
 
 
+def _capsule_subset(pts: RefinePoints, used: np.ndarray) -> RefinePoints:
+    """``pts`` with only the capsule pairs ``used`` (M,) bool, and only the capsules they involve."""
+    caps = pts.capsules
+    assert caps is not None and pts.capsule_masks is not None
+    pairs = caps.pairs[used]
+    keep = np.unique(pairs)
+    index = np.full(len(caps.joint_ids), -1, dtype=np.int64)
+    index[keep] = np.arange(len(keep))
+    sub = dataclasses.replace(
+        caps,
+        links=tuple(caps.links[int(c)] for c in keep),
+        joint_ids=caps.joint_ids[keep],
+        a=caps.a[keep],
+        b=caps.b[keep],
+        radius=caps.radius[keep],
+        pairs=index[pairs],
+    )
+    return dataclasses.replace(pts, capsules=sub, capsule_masks=pts.capsule_masks[keep])
+
+
 def _enforced_contacts(traj: RobotTrajectory, contacts: Contacts) -> np.ndarray:
     """(T, 2) the contacts the per-frame solver enforced (``traj.contacts``), else ``contacts``.
 
@@ -224,8 +244,7 @@ def refine(
     if pts.capsules is not None and data.coll_min.shape[1]:
         # Only the capsule pairs that get a row somewhere are evaluated from here on.
         used = np.isfinite(data.coll_min).any(axis=0)
-        caps = dataclasses.replace(pts.capsules, pairs=pts.capsules.pairs[used])
-        pts = dataclasses.replace(pts, capsules=caps)
+        pts = _capsule_subset(pts, used)
         data = dataclasses.replace(data, coll_min=data.coll_min[:, used])
         log.debug("refine: %d of %d capsule pairs carry rows", int(used.sum()), len(used))
     solver = _solver(method)

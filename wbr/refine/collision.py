@@ -65,10 +65,18 @@ def closest_points(
     return p1 + d1 * s[..., None], p2 + d2 * t[..., None]
 
 
+#: Pairs whose bounding estimate is further apart than this get that lower bound as their
+#: distance (and their segment midpoints as witnesses) instead of an exact distance (m).
+BROAD_PHASE_M = 0.5
+
+
 def capsule_distances(
     caps: CapsuleSet, joint_rot: NDArray[np.float64], joint_pos: NDArray[np.float64]
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """Surface distances (T, M) and witness points (T, M, 3) x2 of every pair.
+
+    Distances above ``BROAD_PHASE_M`` are lower bounds (midpoint distance less the half lengths
+    and radii), with the segment midpoints as witness points.
 
     Args:
         caps: the capsules.
@@ -78,8 +86,16 @@ def capsule_distances(
     wa = joint_pos + np.einsum("tcij,cj->tci", joint_rot, caps.a)
     wb = joint_pos + np.einsum("tcij,cj->tci", joint_rot, caps.b)
     i, j = caps.pairs[:, 0], caps.pairs[:, 1]
-    c1, c2 = closest_points(wa[:, i], wb[:, i], wa[:, j], wb[:, j])
-    dist = np.linalg.norm(c1 - c2, axis=-1) - caps.radius[i] - caps.radius[j]
+    mid = 0.5 * (wa + wb)
+    half = 0.5 * np.linalg.norm(caps.b - caps.a, axis=-1)
+    c1, c2 = mid[:, i], mid[:, j]
+    dist = np.linalg.norm(c1 - c2, axis=-1) - (half + caps.radius)[i] - (half + caps.radius)[j]
+    tn, mn = np.nonzero(dist <= BROAD_PHASE_M)
+    if len(tn):
+        ii, jj = i[mn], j[mn]
+        p1, p2 = closest_points(wa[tn, ii], wb[tn, ii], wa[tn, jj], wb[tn, jj])
+        c1[tn, mn], c2[tn, mn] = p1, p2
+        dist[tn, mn] = np.linalg.norm(p1 - p2, axis=-1) - caps.radius[ii] - caps.radius[jj]
     return dist, c1, c2
 
 
