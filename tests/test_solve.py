@@ -154,7 +154,7 @@ def test_solver_shapes_contain_the_hulls(robot) -> None:
     source = {str(sg.name): sg for sg in robot.collision_model.geometryObjects}
     checked = 0
     for g in solver_cm.geometryObjects:
-        if g.name in (GROUND_NAME, SWING_FLOOR_NAME):
+        if g.name in (GROUND_NAME, SWING_FLOOR_NAME) or g.name.startswith("wbr_corner"):
             continue
         # A solver body stands for the hulls of one group on one joint; it is named after the first.
         first = source[str(g.name).removesuffix("_body")]

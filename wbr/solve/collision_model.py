@@ -156,9 +156,37 @@ def build_solver_collision_model(robot: RobotModel, placo_robot: object, margin_
                 local = (pts - np.asarray(sole_in_joint.translation)) @ np.asarray(sole_in_joint.rotation)
                 lowest = min(lowest, float(local[:, 2].min()))
         clearance.append(-lowest)
+    _add_sole_corners(robot, dst, pmodel, clearance, ground_id)
     info = SolverCollisionInfo(n_caps, len(kept), len(ground_ids), (clearance[0], clearance[1]), len(use_hull))
     log.info("solver collision model: %s", info)
     return info
+
+
+#: Radius (m) of the spheres at each sole corner (see ``_add_sole_corners``).
+CORNER_RADIUS_M = 0.005
+
+
+def _add_sole_corners(robot: RobotModel, dst: object, pmodel: object, clearance: list[float], ground_id: int) -> None:
+    """Four small spheres at each sole's corners, at the hull's lowest level, paired with the ground.
+
+    placo's avoidance constraint holds one witness point per pair: a foot hull that pitches or
+    rolls in a step can dip the opposite end through the ground (or the swing floor) while its
+    witness point stays clear. A sphere per corner gives each end its own witness point.
+    """
+    import coal
+    import pinocchio as pin
+
+    for foot, drop in zip(robot.problem.feet, clearance):
+        fid = pmodel.getFrameId(foot.frame)  # type: ignore[attr-defined]
+        frame = pmodel.frames[fid]  # type: ignore[attr-defined]
+        sole_in_joint = frame.placement * pin.SE3(np.eye(3), np.asarray(foot.sole_offset))
+        for c, (sx, sy) in enumerate(((1, 1), (1, -1), (-1, -1), (-1, 1))):
+            local = np.array([sx * foot.half_length, sy * foot.half_width, -drop + CORNER_RADIUS_M])
+            placement = pin.SE3(np.eye(3), sole_in_joint.act(local))
+            gid = dst.addGeometryObject(  # type: ignore[attr-defined]
+                pin.GeometryObject(f"wbr_corner{c}_{foot.frame}", frame.parentJoint, fid, placement, coal.Sphere(CORNER_RADIUS_M))
+            )
+            dst.addCollisionPair(pin.CollisionPair(gid, ground_id))  # type: ignore[attr-defined]
 
 
 def _populate(

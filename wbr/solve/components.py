@@ -178,6 +178,8 @@ class FootContacts:
         self._drops: list[object] = []
         self._low_xy: list[NDArray[np.float64] | None] = [None, None]
         self._low_rot: list[NDArray[np.float64] | None] = [None, None]
+        self._band_frame = [-1, -1]
+        self._band_low = [False, False]
         self._turns: list[object] = []
         self._clearance = clearance_m
         self._weight = model.problem.weights.foot_orientation
@@ -341,7 +343,12 @@ class FootContacts:
             # floor (hard, with the ground constraint) until its contact is pending, and the soft
             # lift-off and landing pulls apply.
             band = SWING_FLOOR_M + 0.01
-            low = not self.settling and (height < band or (self._low_xy[i] is not None and height < band + 0.005))
+            # Decided at a frame's first update and kept through its sub-steps: a foot that rises
+            # out of the band half-way through a frame must not slide in the rest of it.
+            if self._band_frame[i] != frame.index or self.settling:
+                self._band_frame[i] = frame.index
+                self._band_low[i] = not self.settling and (height < band or (self._low_xy[i] is not None and height < band + 0.005))
+            low = self._band_low[i]
             if pending:
                 # Down over the landing point at a bounded speed (a hard pull would swing the
                 # leg through an arc and drag the foot back and forth).
@@ -402,6 +409,10 @@ class FootContacts:
             task.configure(name, "hard", 1.0, 1.0)  # type: ignore[attr-defined]
         else:
             task.configure(name, "soft", 1e3, 1e3 * self._weight)  # type: ignore[attr-defined]
+
+    def holding_low(self) -> bool:
+        """Whether a foot is held in the low band (horizontally fixed near the ground) now."""
+        return any(xy is not None for xy in self._low_xy)
 
     def residual_m(self, robot: object) -> float:
         """Largest distance (metres) of a planted sole from its frozen pose, or of a sole held in the
@@ -554,7 +565,11 @@ class CollisionConstraint:
             return
         self._mask = mask
         self._selected_swing = swing
-        sel = tuple(tuple(p) for p in self._all[mask].tolist()) + swing  # type: ignore[misc]
+        # A foot above the swing floor is paired with it instead of with the ground (placo keeps
+        # one of two half-space pairs of the same body; the floor is the stricter of the two).
+        lifted = {a for a, _ in swing}
+        ground = {b for _, b in self._bodies.ground_pairs}
+        sel = tuple(tuple(p) for p in self._all[mask].tolist() if not (p[0] in lifted and p[1] in ground)) + swing  # type: ignore[misc]
         if sel == self._selected:
             return
         import pinocchio as pin
@@ -587,7 +602,7 @@ class CollisionConstraint:
         if hard:
             self._constraint.configure("self_collisions", "hard", 1.0)  # type: ignore[union-attr]
         else:
-            self._constraint.configure("self_collisions", "soft", 1e4)  # type: ignore[union-attr]
+            self._constraint.configure("self_collisions", "soft", 1e6)  # type: ignore[union-attr]
         return True
 
     def set_active(self, key: str, on: bool) -> bool:

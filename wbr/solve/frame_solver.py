@@ -235,6 +235,10 @@ class FrameSolver:
         q0 = np.array(robot.state.q)  # type: ignore[attr-defined]
         mark = len(relaxations)
         k = self._k_next
+        if self._feet is not None and self._feet.holding_low() and self.config.max_substeps > 1:
+            # A foot leaving or reaching the ground is held horizontally, hard and linearised:
+            # its lift is split so the hold does not drift (the drift reads as slip).
+            k = max(k, 2)
         if k <= 1:
             solver.dt = budget  # type: ignore[attr-defined]
             relaxed = self._solve_with_relaxation(solver, comps, frame, relaxations)
@@ -314,12 +318,16 @@ class FrameSolver:
             return False
         candidates = shared.candidates(0.05)
         # A planted foot is held flat at ground level by its (hard) contact: its ground pairs
-        # need no check.
+        # need no check. A swing foot can drop further in one frame than the selection's sphere
+        # gaps foresee (a fast robot's foot moves decimetres): its ground pairs are always checked.
         feet = self._feet
         if feet is not None:
             planted = {g for pose, geoms in zip(feet.poses, self.bodies.foot_geometries) if pose is not None for g in geoms}
             ground = {self.bodies.swing_floor} | {b for _, b in self.bodies.ground_pairs}
             candidates = [(a, b) for a, b in candidates if not ((a in planted and b in ground) or (b in planted and a in ground))]
+            swinging = {g for pose, geoms in zip(feet.poses, self.bodies.foot_geometries) if pose is None for g in geoms}
+            seen = set(candidates)
+            candidates += [(a, b) for a, b in self.bodies.ground_pairs if a in swinging and (a, b) not in seen]
         if not candidates:
             return False
         import coal
@@ -330,10 +338,14 @@ class FrameSolver:
         pin.updateGeometryPlacements(pr.model, self._pdata, cm, self._pgdata, np.asarray(pr.state.q))  # type: ignore[attr-defined]
         objs = cm.geometryObjects
         req = coal.DistanceRequest()
+        # The ground half-space sits margin + 1 mm below z = 0: a body more than 2 mm below the
+        # ground is as far inside the margin as the metric's tolerance allows for, and is redone.
+        floors = {self.bodies.swing_floor} | {b for _, b in self.bodies.ground_pairs}
+        ground_limit = self.robot.problem.margin_m - 1e-3
         for a, b in candidates:
             res = coal.DistanceResult()
             d = coal.distance(objs[a].geometry, coal.Transform3s(self._pgdata.oMg[a]), objs[b].geometry, coal.Transform3s(self._pgdata.oMg[b]), req, res)
-            if d < 0.0:
+            if d < (ground_limit if (a in floors or b in floors) else 0.0):
                 return True
         return False
 
