@@ -4,6 +4,7 @@
     python examples/bench_refine.py                    # synthetic jittery 10 s clip, sqp + nlp, memory
     python examples/bench_refine.py --clip examples/clips/walk.npz --robot g1 --no-memory
     python examples/bench_refine.py --memory-only --minutes 10
+    python examples/bench_refine.py --no-memory --methods sqp --config '{"capsule_rows": "none"}'
 
 The synthetic per-frame solution is ``wbr.refine.synthetic.synthetic_clip`` (smooth upper-body
 motion and a foot lift, plus 0.01 rad white jitter); ``--clip`` runs the real per-frame solver on a
@@ -55,7 +56,9 @@ def _per_frame(args: argparse.Namespace):  # type: ignore[no-untyped-def]
 
 def bench_speed(args: argparse.Namespace) -> dict[str, object]:
     """Seconds of each method on one clip, with jerk and tracking before and after."""
-    from wbr.refine import refine
+    from wbr.refine import RefineConfig, refine
+
+    config = RefineConfig(**json.loads(args.config)) if args.config else None
 
     robot, traj, targets, contacts = _per_frame(args)
     out: dict[str, object] = {"robot": args.robot, "frames": traj.num_frames, "fps": traj.fps}
@@ -63,7 +66,7 @@ def bench_speed(args: argparse.Namespace) -> dict[str, object]:
     out["none"] = {"jerk_rad_s3": _jerk(traj.dof_pos, traj.fps), "tracking_mm": track0}
     for method in args.methods:
         t0, c0 = time.perf_counter(), time.process_time()
-        res = refine(traj, robot, targets, contacts, method)
+        res = refine(traj, robot, targets, contacts, method, config)
         seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
         out[method] = {
             "seconds": round(seconds, 3),
@@ -106,6 +109,7 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=10.0, help="synthetic clip length (s)")
     parser.add_argument("--methods", nargs="+", default=["sqp", "nlp"])
     parser.add_argument("--minutes", type=float, default=10.0, help="clip length of the memory test")
+    parser.add_argument("--config", default=None, help="RefineConfig overrides as JSON (speed runs)")
     parser.add_argument("--no-memory", action="store_true")
     parser.add_argument("--memory-only", action="store_true")
     parser.add_argument("--memory-child", action="store_true", help=argparse.SUPPRESS)

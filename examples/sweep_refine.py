@@ -11,8 +11,8 @@ joint limits within 1e-3 rad, velocity ≤ the URDF limit, ground penetration �
 mean < 0.02 m/s and < 2 % of touching frames above 0.1 m/s, self-collision ≤ 2 mm, balance no
 worse than per-frame; and, against the per-frame row of the same clip and robot, jerk at most half
 and tracking at most 10 % worse. A hard target the per-frame solution already misses counts as
-kept when the refinement is no worse than per-frame on it (within ``NO_WORSE``). Seconds are CPU seconds of the
-refinement alone (BLAS pinned to one thread).
+kept when the refinement is no worse than per-frame on it (within ``NO_WORSE``). Seconds are CPU
+seconds of the refinement alone (BLAS pinned to one thread).
 """
 
 from __future__ import annotations
@@ -60,14 +60,21 @@ HARD = {
     "self_collision_max_m": 0.002,
 }
 #: "No worse than per-frame" allows this much (metres: 0.1 mm; slip: 1 mm/s; fractions exact).
-NO_WORSE = {"penetration_max_m": 1e-4, "self_collision_max_m": 1e-4, "slip_mean_m_s": 1e-3, "joint_limit_max_rad": 1e-6}
+NO_WORSE = {
+    "penetration_max_m": 1e-4,
+    "self_collision_max_m": 1e-4,
+    "slip_mean_m_s": 1e-3,
+    "joint_limit_max_rad": 1e-6,
+}
 COLUMNS = (
     "joint_limit_max_rad", "velocity_max_ratio", "penetration_max_m", "slip_mean_m_s", "slip_frac",
     "self_collision_max_m", "balance_frac", "jerk_mean_rad_s3", "tracking_mm",
 )
 
 
-def _per_frame(path: str, robot: str, fps: float, seconds: float, cache: Path | None):  # type: ignore[no-untyped-def]
+def _per_frame(  # type: ignore[no-untyped-def]
+    path: str, robot: str, fps: float, seconds: float, cache: Path | None
+):
     """(human clip, per-frame trajectory, targets, contacts), cached on disk when ``cache`` is set."""
     from wbr.io.load import load_clip
     from wbr.io.resample import resample_clip
@@ -123,17 +130,21 @@ def main() -> int:
     parser.add_argument("--seconds", type=float, default=10.0)
     parser.add_argument("--cache", type=Path, default=None, help="directory caching the per-frame solutions")
     parser.add_argument("--json", type=Path, default=None, help="also write the rows as JSON")
+    parser.add_argument("--config", default=None, help="RefineConfig overrides as JSON")
     args = parser.parse_args()
 
     import logging
 
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     from wbr.metrics import evaluate
-    from wbr.refine import refine
+    from wbr.refine import RefineConfig, refine
     from wbr.robot.model import load_robot
 
+    config = RefineConfig(**json.loads(args.config)) if args.config else None
+
     rows: list[dict[str, object]] = []
-    print("| clip | robot | method | frames | cpu s | " + " | ".join(COLUMNS) + " | jerk ratio | tracking ratio | misses |")
+    head = " | ".join(COLUMNS)
+    print(f"| clip | robot | method | frames | cpu s | {head} | jerk ratio | tracking ratio | misses |")
     print("|" + "---|" * (len(COLUMNS) + 8))
     for robot in args.robots:
         model = load_robot(robot)
@@ -146,20 +157,23 @@ def main() -> int:
             results = [("none", traj, 0.0)]
             for method in args.methods:
                 c0 = time.process_time()
-                out = refine(traj, model, targets, contacts, method)
+                out = refine(traj, model, targets, contacts, method, config)
                 results.append((method, out, time.process_time() - c0))
             for method, tr, cpu in results:
                 m = dict(evaluate(tr, model, human).values)
                 jr = m["jerk_mean_rad_s3"] / base["jerk_mean_rad_s3"]
                 tr_ratio = m["tracking_mm"] / base["tracking_mm"]
                 miss = [] if method == "none" else _verdict(m, base)
-                row = {"clip": Path(path).name, "robot": robot, "method": method, "frames": tr.num_frames,
-                       "cpu_s": cpu, **{k: m[k] for k in COLUMNS}, "jerk_ratio": jr, "tracking_ratio": tr_ratio,
-                       "misses": miss}
+                row = {
+                    "clip": Path(path).name, "robot": robot, "method": method, "frames": tr.num_frames,
+                    "cpu_s": cpu, **{k: m[k] for k in COLUMNS}, "jerk_ratio": jr, "tracking_ratio": tr_ratio,
+                    "misses": miss,
+                }
+                verdict = ",".join(miss) if miss else ("ok" if method != "none" else "")
                 rows.append(row)
                 print(f"| {row['clip']} | {robot} | {method} | {tr.num_frames} | {cpu:.2f} | "
                       + " | ".join(f"{m[k]:.4g}" for k in COLUMNS)
-                      + f" | {jr:.3f} | {tr_ratio:.3f} | {','.join(miss) if miss else ('ok' if method != 'none' else '')} |",
+                      + f" | {jr:.3f} | {tr_ratio:.3f} | {verdict} |",
                       flush=True)
     refined = [r for r in rows if r["method"] != "none"]
     ok = sum(1 for r in refined if not r["misses"])
