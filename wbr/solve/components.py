@@ -142,6 +142,31 @@ class Posture(SoftComponent):
         pass
 
 
+def _settle(
+    pose: NDArray[np.float64], final: NDArray[np.float64], step_m: float, step_rad: float
+) -> NDArray[np.float64] | None:
+    """``pose`` (4, 4) moved toward ``final`` by at most ``step_m`` and ``step_rad``; None once there.
+
+    Only the height and the rotation change (a settling foot keeps its horizontal position).
+    """
+    out = pose.copy()
+    dz = final[2, 3] - pose[2, 3]
+    out[2, 3] = pose[2, 3] + float(np.clip(dz, -step_m, step_m))
+    out[:2, 3] = final[:2, 3]
+    rel = pose[:3, :3].T @ final[:3, :3]
+    angle = float(np.arccos(np.clip((np.trace(rel) - 1.0) / 2.0, -1.0, 1.0)))
+    if angle <= step_rad:
+        out[:3, :3] = final[:3, :3]
+    else:
+        axis = np.array([rel[2, 1] - rel[1, 2], rel[0, 2] - rel[2, 0], rel[1, 0] - rel[0, 1]]) / (2.0 * np.sin(angle))
+        k = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+        a = step_rad
+        out[:3, :3] = pose[:3, :3] @ (np.eye(3) + np.sin(a) * k + (1.0 - np.cos(a)) * (k @ k))
+    if abs(dz) <= step_m and angle <= step_rad:
+        return None
+    return out
+
+
 def _smoothstep(x: float) -> float:
     x = min(max(x, 0.0), 1.0)
     return x * x * (3.0 - 2.0 * x)
@@ -169,6 +194,8 @@ class FootContacts:
         freeze_height_m: float = 0.015,
         descent_m_s: float = 1.0,
         snap_height_m: float = 0.05,
+        settle_m_s: float = 0.3,
+        settle_rad_s: float = 3.0,
     ) -> None:
         self._model = model
         self._freeze_height = freeze_height_m
@@ -179,6 +206,10 @@ class FootContacts:
         self._low_xy: list[NDArray[np.float64] | None] = [None, None]
         self._low_rot: list[NDArray[np.float64] | None] = [None, None]
         self._band_frame = [-1, -1]
+        self._approach: list[NDArray[np.float64] | None] = [None, None]
+        self._approach_frame = [-1, -1]
+        self._settle_m_s = settle_m_s
+        self._settle_rad_s = settle_rad_s
         self._band_low = [False, False]
         self._turns: list[object] = []
         self._clearance = clearance_m
@@ -317,7 +348,18 @@ class FootContacts:
                     self.poses[i] = pose
                     self._active[i] = True
                     self.version += 1
-                task.T_world_frame = self.poses[i]  # type: ignore[attr-defined]
+                    # The foot is held where it is and settles onto that pose at a bounded speed:
+                    # snapped down and flattened in one step, the linearised hard contacts of
+                    # both feet drift (a centimetre on the other, planted foot).
+                    self._approach[i] = current.copy()
+                    self._approach_frame[i] = frame.index
+                if self._approach[i] is not None and self._approach_frame[i] != frame.index:
+                    self._approach_frame[i] = frame.index
+                    self._approach[i] = _settle(self._approach[i], self.poses[i], self._settle_m_s / frame.fps, self._settle_rad_s / frame.fps)
+                    if self._approach[i] is None:
+                        self.version += 1
+                target = self.poses[i] if self._approach[i] is None else self._approach[i]
+                task.T_world_frame = target  # type: ignore[attr-defined]
                 self._configure(task, frame_name, hard=self._hard)
                 lock.configure(f"lock_{frame_name}", "soft", 0.0)  # type: ignore[attr-defined]
                 self._last[i] = (frame.index, self.poses[i])  # type: ignore[assignment]
@@ -328,6 +370,7 @@ class FootContacts:
             if self._active[i]:
                 self._active[i] = False
                 self.poses[i] = None
+                self._approach[i] = None
                 self.version += 1
             # A swing foot is kept level (soft, yaw free): a pitched foot dips its heel or toe
             # into the ground while the keypoints above it clear it.
@@ -420,7 +463,8 @@ class FootContacts:
         worst = 0.0
         if not self._hard:
             return worst
-        for pose, xy, frame_name in zip(self.poses, self._low_xy, SOLE_FRAMES):
+        for final, approach, xy, frame_name in zip(self.poses, self._approach, self._low_xy, SOLE_FRAMES):
+            pose = final if approach is None else approach
             if pose is not None:
                 current = np.asarray(robot.get_T_world_frame(frame_name))  # type: ignore[attr-defined]
                 worst = max(worst, float(np.linalg.norm(current[:3, 3] - pose[:3, 3])))
