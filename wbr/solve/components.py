@@ -175,12 +175,20 @@ def _smoothstep(x: float) -> float:
 class FootContacts:
     """A foot in contact is flat on the ground and does not move until the contact ends (hard).
 
-    At the first frame of a contact the foot's pose is frozen: its horizontal position and yaw as
-    reached, its sole on the ground and flat. Around contacts the swing foot lifts off and touches
-    down vertically: a soft horizontal (xy-masked) task holds it over its last contact pose for
-    ``lock_s`` after lift-off and pulls it over its landing point for ``lock_s`` before touch-down
-    (landing point and heading from the targets' ankle and toe at the contact's first frame), so
-    the frames around a contact, which a central-difference slip measure spans, do not slide.
+    When a contact starts and the foot is down (lowest point within ``freeze_height_m``; until
+    then the contact is *pending*: the foot comes down over its landing point at ``descent_m_s``,
+    soft), its pose is frozen: horizontal position and yaw as reached, sole on the ground and flat,
+    settled onto at ``settle_m_s`` / ``settle_rad_s`` (hard throughout). With no other foot planted
+    a pending foot within ``snap_height_m`` is planted at once (the floating base must not jump).
+
+    Around contacts a soft horizontal (xy-masked) task holds the swing foot over its last contact
+    pose for ``lock_s`` after lift-off and pulls it over its landing point for ``lock_s`` before
+    touch-down (landing point and heading from the targets' ankle and toe at the contact's first
+    frame). Two rules depend on the robot's state, not on time, so they hold at any frame rate:
+    within the low band (lowest point under ``SWING_FLOOR_M`` + 1 cm, decided once per frame) a
+    foot's horizontal position and orientation are held (hard) while it lifts; above it, a swing
+    foot keeps over the swing floor (``swing_clear``, read by ``Ground``). Every frame in which a
+    foot touches, and the central difference that measures its slip, so sees it still.
     """
 
     name = "foot_contact"
