@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 from wbr.errors import SolverError
 
@@ -65,8 +66,9 @@ class RefineConfig:
             the per-frame solution's CoM) (m).
         self_collision: keep the capsules of the problem file's collision group pairs (fitted
             around the collision hulls) at least ``margin_m`` apart, or no closer than in the
-            per-frame solution where that was closer (linearised, hard; sqp only: the nlp
-            method leaves it out, its segment distances are not smooth).
+            per-frame solution where that was closer (linearised, hard; which pairs:
+            ``capsule_rows``), and repair convex-hull penetrations (``repair_rounds``); sqp only:
+            the nlp method leaves it out, its segment distances are not smooth.
         repair_rounds: after the refinement, the result is checked with the metrics' geometry
             (convex hulls, true CoM) and re-solved at most this many times where it is worse than
             the per-frame solution (``wbr.refine.repair``).
@@ -108,7 +110,7 @@ class RefineConfig:
     position_margin_rad: float = 1e-5
     ground_margin_m: float = 0.0
     ground_check_height_m: float = 0.15
-    contact_pose: str = "per_frame"
+    contact_pose: Literal["per_frame", "run_start"] = "per_frame"
     flat_contacts: bool = True
     hold_touching: bool = True
     touch_height_m: float = 0.01
@@ -117,7 +119,7 @@ class RefineConfig:
     balance: bool = True
     balance_margin_m: float = 1e-3
     self_collision: bool = True
-    capsule_rows: str = "separated"
+    capsule_rows: Literal["all", "separated", "none"] = "separated"
     repair_rounds: int = 2
     repair_depth_m: float = 1e-3
     repair_balance_m: float = 2e-3
