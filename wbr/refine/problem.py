@@ -215,6 +215,8 @@ class RefineQP:
         """
         import osqp
 
+        # The setting was renamed in osqp 1.0 (the old name still works there, with a warning).
+        polish_key = "polish" if str(getattr(osqp, "__version__", "1")).startswith("0.") else "polishing"
         fixed = self.lb >= self.ub
         var = np.flatnonzero(~fixed)
         x_fix = np.where(fixed, 0.5 * (self.lb + self.ub), 0.0)
@@ -243,13 +245,16 @@ class RefineQP:
             upper = np.concatenate([b_v, h_v[r], np.where(high[box], ub_v[box], np.inf)])
             solver = osqp.OSQP()
             solver.setup(
-                p_vv, q_v, cons, lower, upper, eps_abs=eps, eps_rel=eps, polishing=polish,
-                check_termination=5, max_iter=20000, verbose=False,
+                p_vv, q_v, cons, lower, upper, eps_abs=eps, eps_rel=eps, check_termination=5,
+                max_iter=20000, verbose=False, **{polish_key: polish},
             )
             if x0 is not None:
                 # The previous round's duals on the rows it had, zero on the new ones.
                 solver.warm_start(x=x0, y=np.concatenate([y_eq, y_rows[r], y_box[box]]) if rnd else None)
-            res = solver.solve(raise_error=False)
+            try:
+                res = solver.solve(raise_error=False)
+            except TypeError:  # osqp < 1.0: no raise_error, never raises
+                res = solver.solve()
             status = str(res.info.status)
             log.debug("QP round %d: %d rows, %d bounds: %s after %d iterations",
                       rnd, len(r), len(box), status, res.info.iter)
