@@ -37,6 +37,20 @@ def test_feasibility_targets_hold(robot, clip_name: str) -> None:
     assert m["self_collision_max_m"] <= 0.002
 
 
+def test_feasibility_holds_at_mocap_rate(robot) -> None:
+    """The walk at 120 fps (how CMU records): the foot rules depend on state, not frame counts."""
+    from wbr.io.resample import resample_clip
+
+    clip = resample_clip(load_clip_npz(CLIPS / "walk.npz"), 120.0)
+    traj = solve_clip(clip, robot.name, "rotation-copy")
+    m = evaluate(traj, robot, clip)
+    assert m["velocity_max_ratio"] <= 1.0
+    assert m["penetration_max_m"] <= 0.005
+    assert m["slip_mean_m_s"] < 0.02
+    assert m["slip_frac"] < 0.02
+    assert m["self_collision_max_m"] <= 0.002
+
+
 def test_limits_hold_even_where_constraints_are_relaxed(robot) -> None:
     """The dance with the ik-only prior forces relaxations; joint and velocity limits still hold."""
     clip = load_clip_npz(CLIPS / "dance.npz")
