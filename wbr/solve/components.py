@@ -627,10 +627,24 @@ class CollisionConstraint:
         import pinocchio as pin
 
         cm = robot.collision_model  # type: ignore[union-attr]
-        cm.removeAllCollisionPairs()
-        for a, c in sel:
+        old = set(self._selected or ())
+        if self._selected is None:
+            cm.removeAllCollisionPairs()
+        new = set(sel)
+        for a, c in old - new:  # only the pairs that changed (the list changes a little at a time)
+            cm.removeCollisionPair(pin.CollisionPair(a, c))
+        for a, c in new - old:
             cm.addCollisionPair(pin.CollisionPair(a, c))
         self._selected = sel
+
+    def reset(self) -> None:
+        """Forget the selection: the next refresh rebuilds the pair list from scratch (a new clip
+        starts from its own pose, so its solution does not depend on the previous clip)."""
+        self._selected = None
+        self._selected_swing = ()
+        self._last_q = None
+        self._last_frame = -1
+        self._mask[:] = False
 
     def _swing_pairs(self) -> tuple[tuple[int, int], ...]:
         b = self._bodies

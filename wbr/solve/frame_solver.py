@@ -83,6 +83,7 @@ class FrameSolver:
         self.placo_robot = make_placo_robot(robot)
         self.collision_info = build_solver_collision_model(robot, self.placo_robot, robot.problem.margin_m)
         self.bodies = collision_bodies(self.placo_robot, robot)
+        self._floors = {self.bodies.swing_floor} | {b for _, b in self.bodies.ground_pairs}
         import pinocchio as pin
 
         self._pdata = self.placo_robot.model.createData()  # type: ignore[attr-defined]
@@ -157,6 +158,8 @@ class FrameSolver:
         feet.plan(pos, cts)
         robot = self.placo_robot
         self._initial_state(pos[0])
+        if self._collision is not None:
+            self._collision.reset()
         qs = np.empty((n_frames, self.robot.model.nq))  # type: ignore[attr-defined]
         kps = np.empty_like(pos)
         enforced = np.zeros((n_frames, 2), dtype=bool)
@@ -308,44 +311,30 @@ class FrameSolver:
         return kept
 
     def _penetrates(self) -> bool:
-        """Whether two solver bodies (or a body and the ground) interpenetrate now.
+        """Whether two solver bodies interpenetrate, or a body is more than 2 mm below the ground.
 
-        Exact (coal) distances, but only for the pairs whose bounding spheres were within 5 cm at
-        the last pair selection: the rest cannot have met within one frame's sub-steps.
+        Exact distances (placo's, in C++) of the pairs handed to the constraint at the last
+        selection, whose broad phase covers a frame's motion. A planted foot is held at ground
+        level by its hard contact: its ground pairs need no check.
         """
-        shared = self._collision
-        if shared is None:
+        if self._collision is None:
             return False
-        candidates = shared.candidates(0.05)
-        # A planted foot is held flat at ground level by its (hard) contact: its ground pairs
-        # need no check. A swing foot can drop further in one frame than the selection's sphere
-        # gaps foresee (a fast robot's foot moves decimetres): its ground pairs are always checked.
+        pr = self.placo_robot
         feet = self._feet
+        planted: set[int] = set()
         if feet is not None:
             planted = {g for pose, geoms in zip(feet.poses, self.bodies.foot_geometries) if pose is not None for g in geoms}
-            ground = {self.bodies.swing_floor} | {b for _, b in self.bodies.ground_pairs}
-            candidates = [(a, b) for a, b in candidates if not ((a in planted and b in ground) or (b in planted and a in ground))]
-            swinging = {g for pose, geoms in zip(feet.poses, self.bodies.foot_geometries) if pose is None for g in geoms}
-            seen = set(candidates)
-            candidates += [(a, b) for a, b in self.bodies.ground_pairs if a in swinging and (a, b) not in seen]
-        if not candidates:
-            return False
-        import coal
-        import pinocchio as pin
-
-        pr = self.placo_robot
-        cm = pr.collision_model  # type: ignore[attr-defined]
-        pin.updateGeometryPlacements(pr.model, self._pdata, cm, self._pgdata, np.asarray(pr.state.q))  # type: ignore[attr-defined]
-        objs = cm.geometryObjects
-        req = coal.DistanceRequest()
-        # The ground half-space sits margin + 1 mm below z = 0: a body more than 2 mm below the
-        # ground is as far inside the margin as the metric's tolerance allows for, and is redone.
-        floors = {self.bodies.swing_floor} | {b for _, b in self.bodies.ground_pairs}
+        # The ground half-space sits margin + 1 mm below z = 0 (the swing floor likewise below its
+        # height): a body more than 2 mm below it is past the metric's tolerance and is redone.
         ground_limit = self.robot.problem.margin_m - 1e-3
-        for a, b in candidates:
-            res = coal.DistanceResult()
-            d = coal.distance(objs[a].geometry, coal.Transform3s(self._pgdata.oMg[a]), objs[b].geometry, coal.Transform3s(self._pgdata.oMg[b]), req, res)
-            if d < (ground_limit if (a in floors or b in floors) else 0.0):
+        floors = self._floors
+        for dist in pr.distances():  # type: ignore[attr-defined]
+            a, b = int(dist.objA), int(dist.objB)
+            if a in floors or b in floors:
+                if (a in planted or b in planted) or dist.min_distance >= ground_limit:
+                    continue
+                return True
+            if dist.min_distance < 0.0:
                 return True
         return False
 
