@@ -181,3 +181,17 @@ def test_constraints_can_be_switched_off(robot, walk) -> None:
     traj = solve_clip(walk, robot.name, "rotation-copy", config=SolverConfig(balance="off", self_collision=False, ground=False))
     assert np.all(traj.dof_pos >= robot.lower - 1e-9) and np.all(traj.dof_pos <= robot.upper + 1e-9)
     assert not any(r.constraint in ("self_collision", "ground", "com_polygon") for r in traj.relaxations)
+
+
+def test_solve_stats_account_for_the_qps(robot, walk) -> None:
+    """The benchmark's breakdown: every frame costs at least one QP, and QP time is part of the wall time."""
+    from wbr.pipeline import get_solver, prepare
+    from wbr.solve.config import SolverConfig
+
+    _, contacts, targets = prepare(walk, robot, "rotation-copy")
+    solver = get_solver(robot.name, SolverConfig())
+    solver.solve(targets, contacts)
+    st = solver.last_stats
+    assert st is not None and st.frames == walk.num_frames
+    assert st.qp_solves >= st.frames
+    assert 0.0 < st.qp_s < st.wall_s

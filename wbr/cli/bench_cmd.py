@@ -20,7 +20,9 @@ def bench_cmd(clip: Path, robots: str, repeat: int) -> None:
 
     The baseline is the same QP with self-collision, ground and balance off (joint and velocity
     limits and contacts kept), so the ratio shows what the feasibility constraints cost.
-    Single-threaded BLAS is forced (one core).
+    Single-threaded BLAS is forced (one core). The last columns say what dominates: placo QP solves
+    per frame (sub-steps, corrections and relaxation retries included), milliseconds per QP, and
+    the share of the time spent inside placo's solve (the rest is Python around it).
     """
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")
@@ -34,7 +36,7 @@ def bench_cmd(clip: Path, robots: str, repeat: int) -> None:
     human = load_clip(clip)
     click.echo(f"machine: {platform.machine()} {platform.processor() or ''} {os.cpu_count()} cores, python {platform.python_version()}")
     click.echo(f"clip: {clip.name}, {human.num_frames} frames at {human.fps:g} fps")
-    click.echo(f"{'robot':<8} {'config':<26} {'frames/s':>9} {'ms/frame':>9} {'ratio':>6}")
+    click.echo(f"{'robot':<8} {'config':<26} {'frames/s':>9} {'ms/frame':>9} {'ratio':>6} {'QPs/frame':>9} {'ms/QP':>6} {'in QP':>6}")
     for name in robots.split(","):
         model = load_robot(name)
         _, contacts, targets = prepare(human, model, "rotation-copy")
@@ -44,15 +46,20 @@ def bench_cmd(clip: Path, robots: str, repeat: int) -> None:
             ("all constraints (static)", SolverConfig(balance="static")),
         ):
             solver = get_solver(name, cfg)
-            best = float("inf")
+            best, stats = float("inf"), None
             for _ in range(repeat):
                 t0 = time.perf_counter()
                 solver.solve(targets, contacts)
-                best = min(best, time.perf_counter() - t0)
-            results[label] = human.num_frames / best
-        base = results["baseline (limits+contacts)"]
-        for label, fps in results.items():
-            click.echo(f"{name:<8} {label:<26} {fps:>9.0f} {1000.0 / fps:>9.3f} {fps / base:>6.2f}")
+                elapsed = time.perf_counter() - t0
+                if elapsed < best:
+                    best, stats = elapsed, solver.last_stats
+            results[label] = (human.num_frames / best, stats)
+        base = results["baseline (limits+contacts)"][0]
+        for label, (fps, st) in results.items():
+            qps = st.qp_solves / st.frames if st else float("nan")
+            ms_qp = 1000.0 * st.qp_s / max(st.qp_solves, 1) if st else float("nan")
+            share = st.qp_s / st.wall_s if st else float("nan")
+            click.echo(f"{name:<8} {label:<26} {fps:>9.0f} {1000.0 / fps:>9.3f} {fps / base:>6.2f} {qps:>9.2f} {ms_qp:>6.3f} {share:>6.0%}")
 
 
 COMMANDS = [bench_cmd]

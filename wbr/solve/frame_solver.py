@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+from dataclasses import dataclass
 import time
 from collections.abc import Callable
 
@@ -66,6 +67,23 @@ def _rotation(quat_xyzw: NDArray[np.float64]) -> NDArray[np.float64]:
     )
 
 
+@dataclass(frozen=True)
+class SolveStats:
+    """Where the time of the last ``FrameSolver.solve`` went.
+
+    Attributes:
+        frames: frames solved.
+        wall_s: seconds for the whole clip (first-frame convergence included).
+        qp_solves: placo QP solves (feasible or not), sub-steps, corrections and retries included.
+        qp_s: seconds inside placo's ``solve`` (building and solving the QP, collision distances).
+    """
+
+    frames: int
+    wall_s: float
+    qp_solves: int
+    qp_s: float
+
+
 class FrameSolver:
     """Solve a clip frame by frame on one robot (build once, solve many clips).
 
@@ -90,6 +108,8 @@ class FrameSolver:
         self._pgdata = pin.GeometryData(self.placo_robot.collision_model)  # type: ignore[attr-defined]
         self._collision: CollisionConstraint | None = None
         self._feet: FootContacts | None = None
+        self._qp_count, self._qp_time = 0, 0.0
+        self.last_stats: SolveStats | None = None
 
     def _build(self, weights: NDArray[np.float64], fps: float) -> tuple[object, list[Component], FootContacts, Balance | None]:
         solver = self._placo.KinematicsSolver(self.placo_robot)
@@ -165,6 +185,7 @@ class FrameSolver:
         enforced = np.zeros((n_frames, 2), dtype=bool)
         relaxations: list[Relaxation] = []
         kp_frames = [keypoint_frame(k.name) for k in self.robot.problem.keypoints]
+        self._qp_count, self._qp_time = 0, 0.0
         t0 = time.perf_counter()
         for t in range(n_frames):
             frame = FrameInput(t, pos[t], cts[t], targets.fps)
@@ -206,6 +227,7 @@ class FrameSolver:
             if progress is not None and (t + 1) % 50 == 0:
                 progress(50)
         wall = time.perf_counter() - t0
+        self.last_stats = SolveStats(n_frames, wall, self._qp_count, self._qp_time)
         if progress is not None and n_frames % 50:
             progress(n_frames % 50)
         return trajectory_from_configurations(
@@ -418,10 +440,14 @@ class FrameSolver:
     def _try(self, solver: object) -> bool:
         """One QP step; on success the state is updated (joints clamped into their limits)."""
         robot = self.placo_robot
+        start = time.perf_counter()
         try:
             solver.solve(True)  # type: ignore[attr-defined]
         except RuntimeError:
             return False
+        finally:
+            self._qp_count += 1
+            self._qp_time += time.perf_counter() - start
         # The QP meets the limits to solver tolerance; a joint left 1e-16 beyond its limit makes
         # the next hard QP infeasible, so clamp into the limits exactly.
         q = np.asarray(robot.state.q)  # type: ignore[attr-defined]
