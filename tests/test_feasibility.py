@@ -24,9 +24,8 @@ def robot(request: pytest.FixtureRequest):
     return load_robot(request.param)
 
 
-@pytest.mark.parametrize("clip_name", ["walk", "gesture"])
-def test_feasibility_targets_hold(robot, clip_name: str) -> None:
-    clip = load_clip_npz(CLIPS / f"{clip_name}.npz")
+def assert_targets_hold(robot, clip) -> None:
+    """Solve ``clip`` (rotation-copy) and check every target of the main job on the result."""
     traj = solve_clip(clip, robot.name, "rotation-copy")
     m = evaluate(traj, robot, clip)
     assert m["joint_limit_max_rad"] <= 1e-3
@@ -37,18 +36,16 @@ def test_feasibility_targets_hold(robot, clip_name: str) -> None:
     assert m["self_collision_max_m"] <= 0.002
 
 
+@pytest.mark.parametrize("clip_name", ["walk", "gesture"])
+def test_feasibility_targets_hold(robot, clip_name: str) -> None:
+    assert_targets_hold(robot, load_clip_npz(CLIPS / f"{clip_name}.npz"))
+
+
 def test_feasibility_holds_at_mocap_rate(robot) -> None:
     """The walk at 120 fps (how CMU records): the foot rules depend on state, not frame counts."""
     from wbr.io.resample import resample_clip
 
-    clip = resample_clip(load_clip_npz(CLIPS / "walk.npz"), 120.0)
-    traj = solve_clip(clip, robot.name, "rotation-copy")
-    m = evaluate(traj, robot, clip)
-    assert m["velocity_max_ratio"] <= 1.0
-    assert m["penetration_max_m"] <= 0.005
-    assert m["slip_mean_m_s"] < 0.02
-    assert m["slip_frac"] < 0.02
-    assert m["self_collision_max_m"] <= 0.002
+    assert_targets_hold(robot, resample_clip(load_clip_npz(CLIPS / "walk.npz"), 120.0))
 
 
 def test_limits_hold_even_where_constraints_are_relaxed(robot) -> None:
