@@ -559,7 +559,6 @@ class CollisionConstraint:
         self._sp, self._gp = sp, gp
         self._all = np.concatenate([sp, gp], axis=0)
         self._mask = np.zeros(len(self._all), dtype=bool)
-        self.sphere_gaps = np.full(len(self._all), np.inf)
         self._swing: tuple[bool, ...] = ()
         self._last_frame = -1
 
@@ -610,7 +609,6 @@ class CollisionConstraint:
         if self.active["ground"] and len(self._gp):
             body = self._gp[:, 0]
             gaps[n_self:] = world[body, 2] - b.radii[body]
-        self.sphere_gaps = gaps
         mask = (gaps < reach) | (self._mask & (gaps < reach + 0.05))
         swing = self._swing_pairs()
         if self._selected is not None and np.array_equal(mask, self._mask) and swing == self._selected_swing:
@@ -655,10 +653,6 @@ class CollisionConstraint:
     def set_swing(self, feet: tuple[bool, ...]) -> None:
         """Which feet keep above the swing floor (pairs handed to placo at the next refresh)."""
         self._swing = tuple(bool(f) for f in feet)
-
-    def candidates(self, within_m: float) -> list[tuple[int, int]]:
-        """Active pairs whose bounding spheres were within ``within_m`` at the last selection."""
-        return [tuple(p) for p in self._all[self._mask & (self.sphere_gaps < within_m)].tolist()]  # type: ignore[misc]
 
     def set_hard(self, hard: bool) -> bool:
         """Hard, or soft with a large weight; returns whether anything changed."""

@@ -102,10 +102,6 @@ class FrameSolver:
         self.collision_info = build_solver_collision_model(robot, self.placo_robot, robot.problem.margin_m)
         self.bodies = collision_bodies(self.placo_robot, robot)
         self._floors = {self.bodies.swing_floor} | {b for _, b in self.bodies.ground_pairs}
-        import pinocchio as pin
-
-        self._pdata = self.placo_robot.model.createData()  # type: ignore[attr-defined]
-        self._pgdata = pin.GeometryData(self.placo_robot.collision_model)  # type: ignore[attr-defined]
         self._collision: CollisionConstraint | None = None
         self._feet: FootContacts | None = None
         self._qp_count, self._qp_time = 0, 0.0
