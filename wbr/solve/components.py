@@ -206,26 +206,29 @@ class FootContacts:
         settle_rad_s: float = 3.0,
     ) -> None:
         self._model = model
+        # Touch-down: pending until the foot is down, then settling onto the frozen pose.
         self._freeze_height = freeze_height_m
         self._descent = descent_m_s
         self._snap_height = snap_height_m
+        self._settle_m_s = settle_m_s
+        self._settle_rad_s = settle_rad_s
         self.pending = [False, False]
-        self._drops: list[object] = []
+        self._approach: list[NDArray[np.float64] | None] = [None, None]
+        self._approach_frame = [-1, -1]
+        # The low band: the held horizontal position and orientation, decided once per frame.
         self._low_xy: list[NDArray[np.float64] | None] = [None, None]
         self._low_rot: list[NDArray[np.float64] | None] = [None, None]
         self._band_frame = [-1, -1]
-        self._approach: list[NDArray[np.float64] | None] = [None, None]
-        self._approach_frame = [-1, -1]
-        self._settle_m_s = settle_m_s
-        self._settle_rad_s = settle_rad_s
         self._band_low = [False, False]
+        # placo tasks per foot: sole pose, xy lock, z pull, orientation hold.
+        self._tasks: list[object] = []
+        self._locks: list[object] = []
+        self._drops: list[object] = []
         self._turns: list[object] = []
         self._clearance = clearance_m
         self._weight = model.problem.weights.foot_orientation
         self._lock_s = lock_s
         self._lock_weight = lock_weight
-        self._tasks: list[object] = []
-        self._locks: list[object] = []
         self._active = [False, False]
         self._hard = True
         self.poses: list[NDArray[np.float64] | None] = [None, None]

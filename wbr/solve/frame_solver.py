@@ -6,8 +6,8 @@ Soft: keypoint tracking, pelvis/torso orientation, posture.
 
 A frame that cannot meet every hard constraint is re-solved with the hard set relaxed in this
 order and reported: first each alone (the first that makes the frame feasible is the culprit),
-then cumulatively: self-collision, balance, foot contacts, ground. Joint and velocity limits are
-never relaxed. If even the fully relaxed problem fails, the previous configuration is
+then cumulatively: self-collision, balance, foot contacts, ground. Joint and velocity limits
+are never relaxed. If even the fully relaxed problem fails, the previous configuration is
 kept for that frame and reported as ``"hold"``.
 """
 
