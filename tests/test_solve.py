@@ -15,7 +15,8 @@ from wbr.robot.kinematics import rest_keypoints, trajectory_configurations
 from wbr.robot.model import load_robot
 from wbr.skeleton import bone_lengths, leg_length
 from wbr.solve.capsules import fit_capsule
-from wbr.solve.geometry import convex_polygon_clockwise, point_in_convex_polygon
+from wbr.solve.components import FootContacts
+from wbr.solve.geometry import convex_polygon_clockwise, point_in_convex_polygon, separation
 
 CLIPS = Path(__file__).resolve().parents[1] / "examples" / "clips"
 
@@ -51,6 +52,56 @@ def test_polygon_is_clockwise_and_contains_centre() -> None:
     assert area2 < 0  # clockwise
     assert point_in_convex_polygon(np.array([0.5, 0.5]), poly, margin=0.4)
     assert not point_in_convex_polygon(np.array([1.5, 0.5]), poly)
+
+
+def test_separation_of_polygons_by_hand() -> None:
+    square = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], dtype=float)
+    gap, axis = separation(square + [1.5, 0.0], square)
+    assert gap == pytest.approx(0.5) and np.allclose(axis, [1.0, 0.0])
+    gap, axis = separation(square + [0.8, 0.1], square)  # overlap: depth along x is the smallest
+    assert gap == pytest.approx(-0.2) and np.allclose(axis, [1.0, 0.0])
+    gap, _ = separation(square + [2.0, 2.0], square)  # corner to corner: a lower bound of sqrt(2)
+    assert 0.99 < gap <= np.sqrt(2.0)
+
+
+def _foot_distance(robot, poses) -> float:
+    """Smallest coal distance between the two feet's collision geometries, soles at ``poses``."""
+    import coal
+    import pinocchio as pin
+
+    model, cm = robot.model, robot.collision_model
+    placed = []
+    for foot, pose in zip(robot.problem.feet, poses):
+        frame = model.frames[model.getFrameId(foot.frame)]
+        sole_in_joint = frame.placement * pin.SE3(np.eye(3), np.asarray(foot.sole_offset))
+        world_joint = pin.SE3(pose[:3, :3], pose[:3, 3]) * sole_in_joint.inverse()
+        placed.append([(go.geometry, world_joint * go.placement) for go in cm.geometryObjects if go.parentJoint == frame.parentJoint])
+    best = np.inf
+    for ga, ma in placed[0]:
+        for gb, mb in placed[1]:
+            res = coal.DistanceResult()
+            coal.distance(ga, coal.Transform3s(ma.rotation, ma.translation), gb, coal.Transform3s(mb.rotation, mb.translation), coal.DistanceRequest(), res)
+            best = min(best, res.min_distance)
+    return float(best)
+
+
+def test_new_contact_is_moved_clear_of_the_planted_foot(robot) -> None:
+    """Two flat feet closer than the collision margin cannot both be held: the new one moves away."""
+    feet = FootContacts(robot, (0.0, 0.0))
+    right = np.eye(4)
+    feet.poses[1] = right
+    yaw = np.radians(30.0)  # toes turned in, over the other foot
+    left = np.eye(4)
+    left[:3, :3] = [[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]]
+    left[:2, 3] = [0.05, 0.08]
+    assert _foot_distance(robot, (left, right)) < 0.0  # the feet overlap as placed
+    moved = feet.clear_of_other(left, 0)
+    assert np.allclose(moved[:3, :3], left[:3, :3]) and moved[2, 3] == left[2, 3]  # only slid
+    assert _foot_distance(robot, (moved, right)) >= robot.problem.margin_m
+    assert np.linalg.norm(moved[:2, 3] - left[:2, 3]) < 0.25
+    apart = left.copy()
+    apart[:2, 3] = [0.0, 0.4]
+    assert np.array_equal(feet.clear_of_other(apart, 0), apart)  # already clear: unchanged
 
 
 def test_rotation_copy_has_robot_bone_lengths(robot, walk) -> None:

@@ -17,8 +17,8 @@ from numpy.typing import NDArray
 from wbr.robot.model import RobotModel
 from wbr.skeleton import JOINT_INDEX
 from wbr.solve.config import SolverConfig
-from wbr.solve.geometry import convex_polygon_clockwise, frame_from_points, sole_corners, yaw_rotation
-from wbr.solve.collision_model import SWING_FLOOR_M
+from wbr.solve.geometry import convex_polygon_clockwise, frame_from_points, separation, sole_corners, yaw_rotation
+from wbr.solve.collision_model import SWING_FLOOR_M, geometry_points
 from wbr.solve.placo_robot import SOLE_FRAMES, keypoint_frame
 
 GRAVITY = 9.81
@@ -143,16 +143,25 @@ class Posture(SoftComponent):
 
 
 def _settle(
-    pose: NDArray[np.float64], final: NDArray[np.float64], step_m: float, step_rad: float
+    pose: NDArray[np.float64], final: NDArray[np.float64], step_m: float, step_rad: float, step_xy_m: float
 ) -> NDArray[np.float64] | None:
-    """``pose`` (4, 4) moved toward ``final`` by at most ``step_m`` and ``step_rad``; None once there.
+    """``pose`` (4, 4) moved toward ``final`` by at most ``step_m`` vertically, ``step_xy_m``
+    horizontally and ``step_rad`` in rotation; None once there.
 
-    Only the height and the rotation change (a settling foot keeps its horizontal position).
+    A settling foot keeps its horizontal position unless its frozen pose was moved clear of the
+    other foot (``FootContacts.clear_of_other``); it then first slides there, as it is, along
+    the separating axis, and only then comes down and turns flat (flattening next to the other
+    foot would swing its heel or toe into it).
     """
     out = pose.copy()
+    dxy = final[:2, 3] - pose[:2, 3]
+    dist = float(np.hypot(dxy[0], dxy[1]))
+    if dist > step_xy_m:
+        out[:2, 3] = pose[:2, 3] + dxy * (step_xy_m / dist)
+        return out
+    out[:2, 3] = final[:2, 3]
     dz = final[2, 3] - pose[2, 3]
     out[2, 3] = pose[2, 3] + float(np.clip(dz, -step_m, step_m))
-    out[:2, 3] = final[:2, 3]
     rel = pose[:3, :3].T @ final[:3, :3]
     angle = float(np.arccos(np.clip((np.trace(rel) - 1.0) / 2.0, -1.0, 1.0)))
     if angle <= step_rad:
@@ -178,7 +187,9 @@ class FootContacts:
     When a contact starts and the foot is down (lowest point within ``freeze_height_m``; until
     then the contact is *pending*: the foot comes down over its landing point at ``descent_m_s``,
     soft), its pose is frozen: horizontal position and yaw as reached, sole on the ground and flat,
-    settled onto at ``settle_m_s`` / ``settle_rad_s`` (hard throughout). With no other foot planted
+    settled onto at ``settle_m_s`` / ``settle_rad_s`` (hard throughout); a frozen pose closer to the
+    other planted foot than the collision margin is first slid clear of it, at ``settle_xy_m_s``
+    (``clear_of_other``). With no other foot planted
     a pending foot within ``snap_height_m`` is planted at once (the floating base must not jump).
 
     Around contacts a soft horizontal (xy-masked) task holds the swing foot over its last contact
@@ -204,6 +215,7 @@ class FootContacts:
         snap_height_m: float = 0.05,
         settle_m_s: float = 0.3,
         settle_rad_s: float = 3.0,
+        settle_xy_m_s: float = 0.08,
     ) -> None:
         self._model = model
         # Touch-down: pending until the foot is down, then settling onto the frozen pose.
@@ -212,6 +224,9 @@ class FootContacts:
         self._snap_height = snap_height_m
         self._settle_m_s = settle_m_s
         self._settle_rad_s = settle_rad_s
+        self._settle_xy_m_s = settle_xy_m_s
+        self._footprints = self._foot_footprints()
+        self._feet_gap = model.problem.margin_m + 2e-3
         self.pending = [False, False]
         self._approach: list[NDArray[np.float64] | None] = [None, None]
         self._approach_frame = [-1, -1]
@@ -263,6 +278,51 @@ class FootContacts:
             c, s_ = np.cos(-yaw), np.sin(-yaw)
             d = sole[:2] - kp[ankle, :2]
             out.append(np.array([c * d[0] - s_ * d[1], s_ * d[0] + c * d[1]]))
+        return out
+
+    def _foot_footprints(self) -> list[NDArray[np.float64]]:
+        """Per foot, the ground projection (N, 2) of its collision geometry in its sole frame (m)."""
+        m = self._model
+        model, cm = m.model, m.collision_model
+        out = []
+        for foot in m.problem.feet:
+            fid = model.getFrameId(foot.frame)  # type: ignore[attr-defined]
+            frame = model.frames[fid]  # type: ignore[attr-defined]
+            fr, ft = np.asarray(frame.placement.rotation), np.asarray(frame.placement.translation)
+            pts = []
+            for go in cm.geometryObjects:  # type: ignore[attr-defined]
+                if go.parentJoint != frame.parentJoint:
+                    continue
+                p = geometry_points(go.geometry) @ np.asarray(go.placement.rotation).T + np.asarray(go.placement.translation)
+                pts.append((p - ft) @ fr - np.asarray(foot.sole_offset))  # joint frame -> sole frame
+            if pts:
+                out.append(np.concatenate(pts)[:, :2])
+            else:
+                out.append(sole_corners(np.eye(4), foot.half_length, foot.half_width))
+        return out
+
+    def _footprint(self, pose: NDArray[np.float64], foot: int) -> NDArray[np.float64]:
+        """(N, 2) ground projection of foot ``foot`` flat at ``pose`` (4, 4)."""
+        return self._footprints[foot] @ pose[:2, :2].T + pose[:2, 3]
+
+    def clear_of_other(self, pose: NDArray[np.float64], foot: int) -> NDArray[np.float64]:
+        """A flat contact pose for ``foot``, moved horizontally clear of the other planted foot.
+
+        Two flat feet on the ground closer than the collision margin (plus 2 mm) cannot both be
+        held: the hard contacts and the hard self-collision constraint conflict for the whole
+        stance. The new contact is moved along the separating axis of the two footprints (the
+        ground projections of the feet's collision geometry), by as little as is needed.
+        """
+        other = 1 - foot
+        if self.poses[other] is None:
+            return pose
+        fixed = self._footprint(self.poses[other], other)
+        out = pose.copy()
+        for _ in range(3):
+            gap, axis = separation(self._footprint(out, foot), fixed)
+            if gap >= self._feet_gap - 1e-6:
+                break
+            out[:2, 3] += (self._feet_gap - gap) * axis
         return out
 
     def plan(self, targets: NDArray[np.float64], contacts: NDArray[np.bool_]) -> None:
@@ -356,7 +416,7 @@ class FootContacts:
                     pose[:3, :3] = yaw_rotation(current[:3, :3])
                     pose[:2, 3] = current[:2, 3]
                     pose[2, 3] = max(self._clearance[i], 0.0) + 1e-4
-                    self.poses[i] = pose
+                    self.poses[i] = self.clear_of_other(pose, i)
                     self._active[i] = True
                     self.version += 1
                     # The foot is held where it is and settles onto that pose at a bounded speed:
@@ -366,7 +426,9 @@ class FootContacts:
                     self._approach_frame[i] = frame.index
                 if self._approach[i] is not None and self._approach_frame[i] != frame.index:
                     self._approach_frame[i] = frame.index
-                    self._approach[i] = _settle(self._approach[i], self.poses[i], self._settle_m_s / frame.fps, self._settle_rad_s / frame.fps)
+                    self._approach[i] = _settle(
+                        self._approach[i], self.poses[i], self._settle_m_s / frame.fps, self._settle_rad_s / frame.fps, self._settle_xy_m_s / frame.fps
+                    )
                     if self._approach[i] is None:
                         self.version += 1
                 target = self.poses[i] if self._approach[i] is None else self._approach[i]

@@ -78,3 +78,35 @@ def point_in_convex_polygon(point: NDArray, polygon_cw: list[NDArray], margin: f
         if cross / max(np.linalg.norm(edge), 1e-12) > -margin:
             return False
     return True
+
+
+def separation(moving: NDArray, fixed: NDArray) -> tuple[float, NDArray[np.float64]]:
+    """Signed separation of two convex polygons along their best separating axis.
+
+    Args:
+        moving: (N, 2) vertices of one convex polygon (any order), metres.
+        fixed: (M, 2) vertices of the other.
+
+    Returns:
+        ``(gap, axis)``: over the edge normals of both polygons, the largest gap between their
+        projections (m; negative: the depth of the overlap, which is then the smallest
+        translation that separates them) and its unit axis, pointing from ``fixed`` toward
+        ``moving``. A positive gap is a lower bound of the true distance, so moving ``moving``
+        by ``d - gap`` along ``axis`` always leaves the two at least ``d`` apart.
+    """
+    a = np.asarray(moving, dtype=float)
+    b = np.asarray(fixed, dtype=float)
+    best, best_axis = -np.inf, np.array([1.0, 0.0])
+    for poly in (convex_polygon_clockwise(a), convex_polygon_clockwise(b)):
+        n = len(poly)
+        for i in range(n):
+            edge = poly[(i + 1) % n] - poly[i]
+            norm = float(np.hypot(edge[0], edge[1]))
+            if norm < 1e-12:
+                continue
+            axis = np.array([edge[1], -edge[0]]) / norm
+            pa, pb = a @ axis, b @ axis
+            for s, gap in ((1.0, pa.min() - pb.max()), (-1.0, pb.min() - pa.max())):
+                if gap > best:
+                    best, best_axis = float(gap), s * axis
+    return best, best_axis
