@@ -145,7 +145,8 @@ def test_sqp_and_nlp_agree_on_a_small_clip(g1: RobotModel) -> None:
     """Same optimum: costs within 1 %, the same inequality constraints active."""
     traj, targets, contacts = synthetic_clip(g1, seconds=0.6, fps=30.0, noise_rad=0.03, seed=3)
     cfg = RefineConfig(
-        tolerance=1e-8, step_tolerance=1e-7, feasibility_tolerance=1e-9, max_iterations=40, osqp_eps=1e-6
+        tolerance=1e-8, step_tolerance=1e-7, feasibility_tolerance=1e-9, max_iterations=40, osqp_eps=1e-6,
+        osqp_eps_rel=1e-6,
     )
     pts = refine_points(g1, self_collision=False)  # the nlp has no self-collision rows
     data = clip_data(g1, pts, trajectory_configurations(g1, traj), targets.positions, targets.weights,
@@ -367,3 +368,30 @@ def test_hull_repairs_find_nothing_on_the_per_frame_solution(talos: RobotModel) 
     q = trajectory_configurations(talos, traj)
     rows, frames = hull_repairs(talos, q, q, 1e-3)
     assert len(rows.frames) == 0 and len(frames) == 0
+
+
+def test_sqp_keeps_the_metrics_at_120_fps(talos: RobotModel) -> None:
+    """The shipped walk resampled to 120 fps (the rate of raw CMU mocap), 1.5 s: the per-frame
+    solution's jitter is frame-to-frame, so a smoothing weight stated in physical units (the
+    30 fps one applied as is) over-smooths at 120 fps and loses tracking; stated per frame
+    (``RefineConfig.smoothing_fps``) it halves the jerk and keeps tracking and the hard targets."""
+    from pathlib import Path
+
+    from wbr.io.load import load_clip
+    from wbr.io.resample import resample_clip
+    from wbr.pipeline import solve_clip
+
+    clip = load_clip(Path(__file__).resolve().parent.parent / "examples" / "clips" / "walk.npz")
+    clip = resample_clip(dataclasses.replace(clip, positions=clip.positions[:46]), 120.0)
+    assert clip.fps == 120.0 and clip.num_frames == 181
+    traj = solve_clip(clip, talos, refine="none")
+    weights = np.array([talos.problem.keypoint(k).weight for k in traj.keypoint_names])
+    targets = Targets(traj.targets, traj.keypoint_names, weights, traj.fps, traj.prior)
+    contacts = Contacts(traj.contacts[:, 0].copy(), traj.contacts[:, 1].copy())
+    out = refine(traj, talos, targets, contacts, "sqp")
+    assert_metrics_no_worse(talos, traj, out)
+    # The velocity and acceleration rows are closed to a fraction of their limit, not to a
+    # tolerance in rad per frame (1e-4 rad/frame is 0.012 rad/s at 120 fps).
+    q = trajectory_configurations(talos, out)
+    vel = np.abs(np.diff(q[:, 7:], axis=0)) * out.fps
+    assert np.all(vel <= talos.velocity_limit * 0.998)

@@ -19,18 +19,31 @@ class RefineConfig:
 
     ``w_track Σ_k w_k |x_k(q) − y_k|²``  (keypoints x against targets y, metres)
     ``+ w_prox (|θ − θ⁰|² + |p − p⁰|² + ½|R − R⁰|²_F)``  (stay near the per-frame solution)
-    ``+ w_acc |D²g|² fps⁴ + w_jerk |D³g|² fps⁶``  (finite-difference smoothness)
+    ``+ w_acc |D²g|² f⁴ + w_jerk |D³g|² f⁶``  (finite-difference smoothness, f = ``smoothing_fps``)
 
     where ``g`` stacks the joint angles θ (rad), the base position p (m) and the base rotation
     matrix entries R/√2 (so that ``|ΔR|²/2 ≈ |Δangle|²``), and ``D^k`` is the k-th forward
     difference over frames. The keypoint weights ``w_k`` are the targets' weights normalised to a
     mean of 1.
 
+    The smoothness term weighs the per-frame differences ``D^k g`` as the acceleration and jerk of
+    a clip at ``smoothing_fps`` (30 fps) would be weighed, whatever the clip's own rate: at 30 fps
+    it is the physical ``w_jerk |jerk|²``; at 120 fps the same per-frame weight, i.e. a physical
+    jerk weight 120⁶/30⁶ = 4096 times smaller. The smoothing then acts as a filter whose cutoff is a
+    fixed fraction of the frame rate, so its effect on the metrics (the jerk and tracking ratios
+    against the per-frame solution, whose jitter is frame-to-frame) and the QP's conditioning do
+    not depend on the rate. A physical weight (``smoothing_fps=None``) would weigh jitter 4096
+    times more at 120 fps: the jerk term then dominates the Hessian by four orders of magnitude
+    (OSQP needs ~2000 iterations per QP) and it smooths away real motion (tracking 14 % worse on
+    CMU 02_01 at 120 fps).
+
     Attributes:
         w_track: keypoint tracking weight (per m²).
         w_prox: proximity to the per-frame solution (per rad² or m²).
-        w_acc: acceleration penalty (per (rad/s²)²).
-        w_jerk: jerk penalty (per (rad/s³)²).
+        w_acc: acceleration penalty (per (rad/s²)² at ``smoothing_fps``).
+        w_jerk: jerk penalty (per (rad/s³)² at ``smoothing_fps``).
+        smoothing_fps: the frame rate at which ``w_acc`` and ``w_jerk`` are physical weights (see
+            above); None: the clip's own rate (a physical weight at every rate).
         limit_margin: fraction of the velocity and acceleration limits the refinement may use
             (a little below 1 so that solver tolerances never cross the true limits).
         position_margin_rad: inward margin on the joint position limits (rad).
@@ -88,11 +101,28 @@ class RefineConfig:
             steps shrink about quadratically here, so the next one would move ~100× less.
         feasibility_tolerance: largest contact or ground error accepted at convergence (m or rad).
         merit_penalty: weight of the constraint violation (per m or rad, per frame) in the merit.
-        osqp_eps: absolute and relative tolerance given to OSQP.
+        filter_violation: a step whose merit rose is still accepted when it lowers the true cost
+            by at least a tenth of the quadratic model's cost decrease and the total constraint
+            violation stays below this much per frame (m or rad), or below the current one, and
+            no single contact, ground, balance or collision error exceeds ten times this (a
+            filter with an envelope: the next linearisation corrects the error); 0: merit
+            decrease only.
+        osqp_eps: absolute tolerance given to OSQP (m, rad, or for the velocity and acceleration
+            rows, which are divided by their bound, a fraction of the limit).
+        osqp_eps_rel: relative tolerance given to OSQP (None: ``osqp_eps``). 1e-3 lets the
+            velocity and acceleration rows (of size ~1) close to 0.1-0.2 % of their limit, inside
+            ``limit_margin``, and halves OSQP's iterations against 1e-4; the contact, ground and
+            collision rows (of size ~1e-2 m) still close to ~1e-5 m.
         osqp_polish: let OSQP polish its solution (an extra KKT solve on the guessed active set;
             on these QPs it mostly fails and costs a factorisation).
-        qp_activation: inequality rows whose slack at the current iterate is below this (rad per
-            frame, m) enter the first QP of an iteration; the others are added only if violated.
+        qp_activation: joint-limit and trust-region bounds closer than this to the current
+            iterate (rad or m) enter the first QP of an iteration; the others are added only if
+            violated.
+        qp_activation_limits: the same for the velocity and acceleration rows, as a fraction of
+            each row's bound: a row enters the first QP when the current iterate uses more than
+            ``1 − qp_activation_limits`` of its limit. (A fixed band in rad per frame would take
+            in every acceleration row at 120 fps, where the per-frame bound is 16× smaller
+            than at 30 fps.)
         qp_activation_geometric: the same band for the ground, balance and self-collision rows
             (m): most capsule pairs sit exactly 1 mm inside their bound (``coll_min``), and OSQP
             converges several times slower with them all in the first QP.
@@ -106,6 +136,7 @@ class RefineConfig:
     w_prox: float = 1.0
     w_acc: float = 0.0
     w_jerk: float = 2e-9
+    smoothing_fps: float | None = 30.0
     limit_margin: float = 0.995
     position_margin_rad: float = 1e-5
     ground_margin_m: float = 0.0
@@ -130,9 +161,12 @@ class RefineConfig:
     step_tolerance: float = 5e-3
     feasibility_tolerance: float = 1e-4
     merit_penalty: float = 100.0
+    filter_violation: float = 2e-3
     osqp_eps: float = 1e-4
+    osqp_eps_rel: float | None = 1e-3
     osqp_polish: bool = False
     qp_activation: float = 0.03
+    qp_activation_limits: float = 0.5
     qp_activation_geometric: float = 0.002
     window_frames: int = 400
     overlap_frames: int = 30
@@ -143,6 +177,8 @@ class RefineConfig:
         for name in ("w_track", "w_prox", "w_acc", "w_jerk"):
             if getattr(self, name) < 0.0:
                 raise SolverError(f"RefineConfig.{name}: expected >= 0, found {getattr(self, name)}")
+        if self.smoothing_fps is not None and not self.smoothing_fps > 0.0:
+            raise SolverError(f"RefineConfig.smoothing_fps: expected > 0 or None, found {self.smoothing_fps}")
         if not 0.0 < self.limit_margin <= 1.0:
             raise SolverError(f"RefineConfig.limit_margin: expected in (0, 1], found {self.limit_margin}")
         if self.contact_pose not in ("per_frame", "run_start"):

@@ -91,10 +91,11 @@ def solve_window_nlp(
     r_ref = base_rotations(problem.q_ref).reshape(t_count, 9) / np.sqrt(2.0)
     g_ref = np.concatenate([problem.q_ref[:, 0:3], problem.q_ref[:, 7:], r_ref], axis=1).T
     cost = cost + problem.w_prox * inv_t * ca.sumsqr(g_all - g_ref)
+    rate = problem.smoothing_rate
     if problem.w_acc > 0.0 and t_count >= 3:
-        cost = cost + problem.w_acc * problem.fps**4 * inv_t * ca.sumsqr(_difference(ca, g_all, D2))
+        cost = cost + problem.w_acc * rate**4 * inv_t * ca.sumsqr(_difference(ca, g_all, D2))
     if problem.w_jerk > 0.0 and t_count >= 4:
-        cost = cost + problem.w_jerk * problem.fps**6 * inv_t * ca.sumsqr(_difference(ca, g_all, D3))
+        cost = cost + problem.w_jerk * rate**6 * inv_t * ca.sumsqr(_difference(ca, g_all, D3))
 
     cons, lbg, ubg = [], [], []
     free = ~problem.fixed

@@ -108,7 +108,7 @@ def cost_terms(problem: WindowProblem, qs: NDArray[np.float64], kin: Kinematics)
         + 0.5 * np.sum((rot - ref_rot) ** 2)
     )
     g = np.concatenate([qs[:, 0:3], qs[:, 7:], rot.reshape(t_count, 9) / np.sqrt(2.0)], axis=1)
-    lmat = smoothing_matrix(t_count, problem.fps, problem.w_acc, problem.w_jerk)
+    lmat = smoothing_matrix(t_count, problem.smoothing_rate, problem.w_acc, problem.w_jerk)
     smooth = inv_t * float(np.sum(g * (lmat @ g)))
     return CostTerms(tracking, prox, smooth)
 

@@ -59,6 +59,8 @@ class WindowProblem:
         vel_max: (n,) velocity limits, margin included (rad/s).
         acc_max: (n,) acceleration limits, margin included (rad/s²); per frame when (T, n).
         w_track, w_prox, w_acc, w_jerk: cost weights (see ``RefineConfig``).
+        smoothing_fps: the rate whose physical acceleration and jerk the smoothness weights are
+            stated at (``RefineConfig.smoothing_fps``); 0: ``fps``.
         ground_margin_m: lowest allowed height of the sole corners and keypoints (m).
         ground_check_height_m: points higher than this get no ground constraint in a QP (m).
         ground_min: (T, P) lowest allowed height of each point at each frame (m), at least
@@ -95,6 +97,12 @@ class WindowProblem:
     hull_frames: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     hull_pairs: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     hull_min: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    smoothing_fps: float = 0.0
+
+    @property
+    def smoothing_rate(self) -> float:
+        """The rate of the smoothness term's differences (``smoothing_fps``, else ``fps``)."""
+        return float(self.smoothing_fps) if self.smoothing_fps > 0.0 else float(self.fps)
 
     @property
     def num_frames(self) -> int:
@@ -145,10 +153,45 @@ class WindowProblem:
             values = {f.name: z[f.name] for f in fields(WindowProblem) if f.name in z}
         for name in ("start",):
             values[name] = int(values[name])
-        floats = ("fps", "w_track", "w_prox", "w_acc", "w_jerk", "ground_margin_m", "ground_check_height_m")
+        floats = ("fps", "w_track", "w_prox", "w_acc", "w_jerk", "ground_margin_m", "ground_check_height_m",
+                  "smoothing_fps")
         for name in floats:
-            values[name] = float(values[name])
+            if name in values:
+                values[name] = float(values[name])
         return WindowProblem(**values)
+
+
+@dataclass(frozen=True)
+class QPHint:
+    """What one QP of a window tells the next (``RefineQP.solve_hinted``): which velocity and
+    acceleration rows and which bounds it needed, their multipliers, and OSQP's step size.
+
+    Attributes:
+        rows: (L,) bool, velocity/acceleration rows (the first ``RefineQP.linear_rows`` of ``G``)
+            in the QP at its solution.
+        y_rows: (L,) their multipliers.
+        low, high: (N,) bool, lower and upper bounds in the QP.
+        y_box: (N,) the bounds' multipliers.
+        y_eq: (e,) the contact equalities' multipliers.
+        rho: OSQP's last step size (``rho_estimate``).
+    """
+
+    rows: NDArray[np.bool_]
+    y_rows: NDArray[np.float64]
+    low: NDArray[np.bool_]
+    high: NDArray[np.bool_]
+    y_box: NDArray[np.float64]
+    y_eq: NDArray[np.float64]
+    rho: float
+
+    def active(self) -> QPHint:
+        """The hint with only the rows and bounds that were active (nonzero multiplier)."""
+        return QPHint(self.rows & (self.y_rows != 0.0), self.y_rows, self.low & (self.y_box != 0.0),
+                      self.high & (self.y_box != 0.0), self.y_box, self.y_eq, self.rho)
+
+    def fits(self, linear_rows: int, size: int, equalities: int) -> bool:
+        """Whether the hint's shapes match a QP with these counts."""
+        return len(self.rows) == linear_rows and len(self.low) == size and len(self.y_eq) == equalities
 
 
 @dataclass(frozen=True)
@@ -158,7 +201,8 @@ class RefineQP:
     Attributes:
         P: (N, N) symmetric cost matrix, N = T * nv.
         q: (N,) cost vector.
-        G: (m, N) inequality matrix (velocity, acceleration, ground rows).
+        G: (m, N) inequality matrix: velocity and acceleration rows (each divided by its bound,
+            so in fractions of the limit), ground, balance, self-collision and repair rows (m).
         h: (m,) inequality bounds.
         A: (e, N) equality matrix (contact feet).
         b: (e,) equality right-hand side.
@@ -169,6 +213,8 @@ class RefineQP:
         radius: trust-region half-width used.
         row_activation: (m,) slack below which each inequality row enters the first QP of a
             solve (units of the row); empty: ``solve``'s scalar ``activation`` for every row.
+        linear_rows: the first rows of ``G`` that are velocity and acceleration rows (their
+            number and order depend only on the window, not on the iterate: see ``QPHint``).
     """
 
     P: sp.csc_matrix
@@ -183,6 +229,7 @@ class RefineQP:
     start: int
     radius: float
     row_activation: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    linear_rows: int = 0
 
     def model_decrease(self, x: NDArray[np.float64]) -> float:
         """Decrease of the quadratic model from 0 to ``x``: −(½ xᵀPx + qᵀx)."""
@@ -196,22 +243,43 @@ class RefineQP:
         max_rounds: int = 8,
         polish: bool = True,
     ) -> NDArray[np.float64] | None:
-        """Solve with OSQP; None when OSQP finds no solution.
+        """Solve with OSQP; None when OSQP finds no solution (``solve_hinted`` without a hint)."""
+        return self.solve_hinted(eps, initvals, activation, max_rounds, polish)[0]
+
+    def solve_hinted(
+        self,
+        eps: float = 1e-5,
+        initvals: NDArray[np.float64] | None = None,
+        activation: float = 0.1,
+        max_rounds: int = 8,
+        polish: bool = True,
+        hint: QPHint | None = None,
+        eps_rel: float | None = None,
+    ) -> tuple[NDArray[np.float64] | None, QPHint | None]:
+        """Solve with OSQP; (None, None) when OSQP finds no solution.
 
         Variables with equal bounds are eliminated. Most inequality rows and bounds are far from
         active, so they are added lazily: a first QP holds the rows whose slack at ``x = 0`` is
-        below its activation (``row_activation``, else ``activation``; rad per frame, m) and the
+        below its activation (``row_activation``, else ``activation``; units of the row) and the
         bounds within ``activation``; every left-out row or bound the solution violates by more
         than ``eps``, or comes within a quarter of its band of, is added and the QP solved again,
         until none is violated (at most ``max_rounds`` solves).
         The result is the solution of the full QP: relaxing constraints that end up satisfied
         does not change the optimum of a convex QP.
 
+        ``eps`` is OSQP's absolute tolerance, ``eps_rel`` its relative one (default ``eps``).
+        ``hint``, the ``QPHint`` of the previous QP of the same window (an earlier SQP
+        iteration): its velocity/acceleration rows and bounds enter the first QP too, with its
+        multipliers and OSQP step size as a warm start, so that the rows an earlier iteration
+        had to add lazily are not found again one round at a time. Which rows enter the QP
+        changes only the work, not the solution.
+
         OSQP is called directly (not through qpsolvers) to read its status and iteration count
-        and to warm-start each round from the previous one's primal solution.
+        and to warm-start each round from the previous one's solution.
 
         Returns:
-            (N,) solution, or None (infeasible, or not solved within the rounds).
+            (N,) solution, or None (infeasible, or not solved within the rounds); and the hint
+            for the next QP of the window.
         """
         import osqp
 
@@ -232,10 +300,22 @@ class RefineQP:
         rows = h_v < act
         low = lb_v > -activation
         high = ub_v < activation
-        x0 = None if initvals is None else initvals[var]
         y_rows = np.zeros(len(h_v))
         y_box = np.zeros(nvar)
         y_eq = np.zeros(len(b_v))
+        rho: float | None = None
+        nl = self.linear_rows
+        usable = hint is not None and hint.fits(nl, len(fixed), len(b_v))
+        if usable:
+            assert hint is not None
+            rows[:nl] |= hint.rows
+            y_rows[:nl] = np.where(hint.rows, hint.y_rows, 0.0)
+            low |= hint.low[var]
+            high |= hint.high[var]
+            y_box = np.where(low | high, hint.y_box[var], 0.0)
+            y_eq = hint.y_eq.copy()
+            rho = hint.rho
+        x0 = None if initvals is None else initvals[var]
         for rnd in range(max_rounds):
             r, lo, hi = np.flatnonzero(rows), np.flatnonzero(low), np.flatnonzero(high)
             box = np.union1d(lo, hi)
@@ -244,13 +324,18 @@ class RefineQP:
             lower = np.concatenate([b_v, np.full(len(r), -np.inf), np.where(low[box], lb_v[box], -np.inf)])
             upper = np.concatenate([b_v, h_v[r], np.where(high[box], ub_v[box], np.inf)])
             solver = osqp.OSQP()
+            extra = {} if rho is None else {"rho": rho}
             solver.setup(
-                p_vv, q_v, cons, lower, upper, eps_abs=eps, eps_rel=eps, check_termination=5,
-                max_iter=20000, verbose=False, **{polish_key: polish},
+                p_vv, q_v, cons, lower, upper, eps_abs=eps, eps_rel=eps if eps_rel is None else eps_rel,
+                check_termination=5,
+                max_iter=20000, verbose=False, **{polish_key: polish}, **extra,
             )
-            if x0 is not None:
-                # The previous round's duals on the rows it had, zero on the new ones.
-                solver.warm_start(x=x0, y=np.concatenate([y_eq, y_rows[r], y_box[box]]) if rnd else None)
+            if x0 is not None or rnd or usable:
+                # The previous round's (or QP's) duals on the rows it had, zero on the new ones.
+                solver.warm_start(
+                    x=x0 if x0 is not None else np.zeros(nvar),
+                    y=np.concatenate([y_eq, y_rows[r], y_box[box]]),
+                )
             try:
                 res = solver.solve(raise_error=False)
             except TypeError:  # osqp < 1.0: no raise_error, never raises
@@ -260,7 +345,8 @@ class RefineQP:
                       rnd, len(r), len(box), status, res.info.iter)
             solved = status in ("solved", "solved inaccurate")
             if not solved or res.x is None or not np.all(np.isfinite(res.x)):
-                return None
+                return None, None
+            rho = float(getattr(res.info, "rho_estimate", 0.0)) or None
             xv = np.asarray(res.x)
             y = np.asarray(res.y)
             y_eq = y[: len(b_v)]
@@ -273,7 +359,13 @@ class RefineQP:
             if not (new_rows.any() or new_low.any() or new_high.any()):
                 x = x_fix.copy()
                 x[var] = np.clip(xv, lb_v, ub_v)
-                return x
+                full_low, full_high = np.zeros(len(fixed), dtype=bool), np.zeros(len(fixed), dtype=bool)
+                full_low[var], full_high[var] = low, high
+                full_y = np.zeros(len(fixed))
+                full_y[var] = y_box
+                nxt = QPHint(rows[:nl].copy(), y_rows[:nl].copy(), full_low, full_high, full_y, y_eq.copy(),
+                             rho or 0.1)
+                return x, nxt
             # Add the violated rows and those within a quarter of the activation band of it:
             # a new OSQP setup costs far more than a few more rows.
             near = 0.25 * activation
@@ -281,12 +373,13 @@ class RefineQP:
             low |= lb_v - xv > -near
             high |= xv - ub_v > -near
             x0 = xv
-        return None
+        return None, None
 
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Write the QP as ``.npz`` (atomically), sparse matrices as COO triplets."""
         arrays: dict[str, NDArray] = {
-            "nv": np.int64(self.nv), "start": np.int64(self.start), "radius": np.float64(self.radius)
+            "nv": np.int64(self.nv), "start": np.int64(self.start), "radius": np.float64(self.radius),
+            "linear_rows": np.int64(self.linear_rows),
         }
         for name in ("P", "G", "A"):
             m = getattr(self, name).tocoo()
@@ -309,11 +402,16 @@ class RefineQP:
                 for name in ("P", "G", "A")
             }
             vecs = {name: z[name] for name in ("q", "h", "b", "lb", "ub", "row_activation") if name in z}
-            return RefineQP(**mats, **vecs, nv=int(z["nv"]), start=int(z["start"]), radius=float(z["radius"]))
+            return RefineQP(
+                **mats, **vecs, nv=int(z["nv"]), start=int(z["start"]), radius=float(z["radius"]),
+                linear_rows=int(z["linear_rows"]) if "linear_rows" in z else 0,
+            )
 
 
 def smoothing_matrix(t_count: int, fps: float, w_acc: float, w_jerk: float) -> sp.csr_matrix:
     """(T, T) banded ``L = w_acc fps⁴ D2ᵀD2 + w_jerk fps⁶ D3ᵀD3``.
+
+    ``fps`` is the smoothing rate (``WindowProblem.smoothing_rate``), not necessarily the clip's.
 
     The smoothness cost of coordinates g (T, c) is ``Σ L[t, t'] g_t·g_t'``.
     """
@@ -491,8 +589,9 @@ def build_qp(
         kin: ``evaluate(robot, pts, qs, jacobians=True)``.
         radius: trust-region half-width on every increment (rad or m).
         pattern: ``hessian_pattern(pts)`` (recomputed when None).
-        bands: (velocity and acceleration rows, ground/balance/self-collision rows) activation
-            bands of ``RefineQP.row_activation`` (rad per frame, m); None: no per-row bands.
+        bands: activation bands of ``RefineQP.row_activation``: (velocity and acceleration rows,
+            as a fraction of each row's bound; ground/balance/self-collision rows, m); None: no
+            per-row bands.
 
     Returns:
         The QP in the increments.
@@ -526,7 +625,7 @@ def build_qp(
     blocks[:, 3:6, 3:6] += 0.5 * wp * np.einsum("tai,taj->tij", brot, brot) - wp * np.eye(3)
 
     # Smoothness: band over frames, per linear coordinate (base position, joints) and base rotation.
-    lmat = smoothing_matrix(t_count, problem.fps, problem.w_acc, problem.w_jerk).tocoo()
+    lmat = smoothing_matrix(t_count, problem.smoothing_rate, problem.w_acc, problem.w_jerk).tocoo()
     lin_idx = np.concatenate([np.arange(3), np.arange(6, nv)])
     g_lin = np.concatenate([base_p, theta], axis=1)  # (T, 3 + n)
     lmat_csr = lmat.tocsr()
@@ -570,7 +669,9 @@ def build_qp(
     joint_cols = 6 + np.arange(n)
 
     def difference_rows(coef: NDArray[np.float64], bound: NDArray[np.float64]) -> None:
-        # |Σ_j c_j (θ + δ)_{s+j}| ≤ bound  for windows s touching a free frame.
+        # |Σ_j c_j (θ + δ)_{s+j}| ≤ bound  for windows s touching a free frame, each row divided
+        # by its bound (a fraction of the limit): the rows, OSQP's tolerance on them and their
+        # activation band read the same at every frame rate.
         k = len(coef)
         if t_count < k:
             return
@@ -583,18 +684,21 @@ def build_qp(
             return
         cur = sum(c * theta[s_idx + j] for j, c in enumerate(coef))  # (S, n)
         m = len(s_idx) * n
+        bnd = bound[s_idx] if bound.ndim == 2 else np.broadcast_to(bound, (len(s_idx), n))
+        inv = 1.0 / bnd.ravel()
         r = np.repeat(np.arange(m), k)
         frames = s_idx[:, None, None] + np.arange(k)[None, None, :]
         c_idx = (frames * nv + joint_cols[None, :, None]).reshape(-1)
-        v = np.tile(coef, m)
+        v = (coef[None, :] * inv[:, None]).ravel()
         d = sp.coo_matrix((v, (r, c_idx)), shape=(m, size))
-        bnd = bound[s_idx] if bound.ndim == 2 else np.broadcast_to(bound, (len(s_idx), n))
         g_rows.extend([d, -d])
-        h_parts.extend([(bnd - cur).ravel(), (bnd + cur).ravel()])
-        act_parts.extend([np.full(bnd.size, np.inf)] * 2)
+        rel = cur.ravel() * inv
+        h_parts.extend([1.0 - rel, 1.0 + rel])
+        act_parts.extend([np.full(m, np.inf)] * 2)
 
     difference_rows(np.array([-1.0, 1.0]), problem.vel_max / problem.fps)
     difference_rows(D2, problem.acc_limits()[1:] / problem.fps**2)
+    linear_rows = int(sum(len(part) for part in h_parts))
 
     # Ground: −J_z δ ≤ z − margin for low points not rigidly on a foot in contact.
     z = kin.points[..., 2]
@@ -668,7 +772,7 @@ def build_qp(
     # OSQP's KKT factorisation: a third of the stored entries.
     return RefineQP(
         _pruned(pmat), grad.ravel(), _pruned(gmat), h, _pruned(amat), b, lb.ravel(), ub.ravel(), nv,
-        problem.start, radius, row_act,
+        problem.start, radius, row_act, linear_rows,
     )
 
 

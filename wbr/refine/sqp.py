@@ -3,9 +3,12 @@
 Each iteration linearises the keypoints and the contact feet (pinocchio Jacobians), solves the
 sparse QP of ``build_qp`` with OSQP (called directly, see ``RefineQP.solve``) inside a box trust
 region, and accepts the step when the merit (true cost + penalty × constraint violation,
-recomputed with forward kinematics) decreases; otherwise the box shrinks. Joint, velocity and acceleration limits are
-linear in the joint angles, so an accepted step keeps them exactly (to OSQP's tolerance, inside
-the margins of ``RefineConfig``); the contact and ground constraints converge with the iterations.
+recomputed with forward kinematics) decreases, or when the true cost decreases and the violation
+stays inside a small envelope (``RefineConfig.filter_violation``); otherwise the box shrinks. A
+window that stops before converging returns its lowest-merit iterate. Joint, velocity and
+acceleration limits are linear in the joint angles, so an accepted step keeps them exactly (to
+OSQP's tolerance, inside the margins of ``RefineConfig``); the contact and ground constraints
+converge with the iterations.
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ from numpy.typing import NDArray
 from wbr.refine.config import RefineConfig
 from wbr.refine.kinematics import RefinePoints, evaluate, retract
 from wbr.refine.objective import cost_terms, slacks
-from wbr.refine.problem import WindowProblem, build_qp, hessian_pattern
+from wbr.refine.problem import QPHint, WindowProblem, build_qp, hessian_pattern
 from wbr.robot.model import RobotModel
 
 log = logging.getLogger(__name__)
@@ -73,12 +76,15 @@ def solve_window_sqp(
     kin = evaluate(robot, pts, qs, jacobians=True, hull=problem.hull, coll_active=active)
     feasible = converged = False
     x_warm: NDArray[np.float64] | None = None
+    hint: QPHint | None = None
+    best = (merit, qs, cost, viol)
     it = 0
     for it in range(1, config.max_iterations + 1):
-        bands = (config.qp_activation, config.qp_activation_geometric)
+        bands = (config.qp_activation_limits, config.qp_activation_geometric)
         qp = build_qp(problem, pts, qs, kin, radius, pattern, bands)
-        x = qp.solve(
-            config.osqp_eps, initvals=x_warm, activation=config.qp_activation, polish=config.osqp_polish
+        x, new_hint = qp.solve_hinted(
+            config.osqp_eps, initvals=x_warm, activation=config.qp_activation, polish=config.osqp_polish,
+            hint=hint, eps_rel=config.osqp_eps_rel,
         )
         if x is None:
             if radius >= config.max_trust_radius:
@@ -97,16 +103,32 @@ def solve_window_sqp(
             "window %d it %d: radius %.3g step %.3g merit %.6g -> %.6g (predicted %.3g) viol %.3g",
             problem.start, it, radius, step, merit, merit_new, predicted, viol_new,
         )
-        if actual >= -1e-12 * max(abs(merit), 1.0):
+        decreased = actual >= -1e-12 * max(abs(merit), 1.0)
+        # Filter acceptance: a step that lowers the cost by a tenth of the model's prediction while
+        # its linearisation error stays inside the envelope (per frame) is taken even if the
+        # merit rose; the next Gauss-Newton step removes that error about quadratically. Without
+        # it a long step (the first one, mostly) is rejected for contact errors under a
+        # millimetre per frame and the trust region shrinks for the rest of the window.
+        cost_model = qp.model_decrease(x)
+        envelope = config.filter_violation * problem.num_frames
+        filtered = (
+            not decreased and cost_model > 0.0 and cost - cost_new >= 0.1 * cost_model
+            and viol_new <= max(envelope, viol) and worst <= 10.0 * config.filter_violation
+        )
+        if decreased or filtered:
             qs, merit, cost, viol, worst_now = trial, merit_new, cost_new, viol_new, worst
-            if predicted > 0 and actual > 0.75 * predicted and step > 0.9 * radius:
+            if merit < best[0]:
+                best = (merit, qs, cost, viol)
+            if decreased and predicted > 0 and actual > 0.75 * predicted and step > 0.9 * radius:
                 radius = min(2.0 * radius, config.max_trust_radius)
             small = actual <= config.tolerance * max(abs(merit), 1e-12) or step < config.step_tolerance
-            if small and worst <= config.feasibility_tolerance:
+            if decreased and small and worst <= config.feasibility_tolerance:
                 converged = True
                 break
             kin = evaluate(robot, pts, qs, jacobians=True, hull=problem.hull, coll_active=active)
             x_warm = None
+            # A new linearisation: its QP starts from the rows this one found active.
+            hint = new_hint.active() if new_hint is not None else None
         else:
             # A rejected small step from a feasible iterate: nothing left to gain (the merit's
             # rise is the linearisation's error, e.g. a hull witness point switching faces).
@@ -115,6 +137,11 @@ def solve_window_sqp(
                 break
             radius = 0.25 * step
             x_warm = None
+            # The same linearisation in a smaller box: every row this QP needed.
+            hint = new_hint
             if radius < 1e-3 * config.step_tolerance:
                 break
+    if not converged and best[0] < merit:
+        # Stopped right after a filtered step: the best merit seen is the better answer.
+        _, qs, cost, viol = best
     return WindowResult(qs, cost, viol, it, converged, feasible)

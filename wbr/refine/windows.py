@@ -243,6 +243,7 @@ def window_problem(
         hull_frames=h_frames,
         hull_pairs=h_pairs,
         hull_min=h_min,
+        smoothing_fps=config.smoothing_fps or 0.0,
     )
 
 
