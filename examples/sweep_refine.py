@@ -3,8 +3,10 @@
     python examples/sweep_refine.py                        # shipped clips + a CMU/Bandai selection
     python examples/sweep_refine.py --clips examples/clips/walk.npz --robots talos --methods sqp nlp
     python examples/sweep_refine.py --cache /tmp/wbr_sweep  # reuse per-frame solutions between runs
+    python examples/sweep_refine.py --fps 0 --seconds 3 --clips ../shared/data/mocap/cmu/02_01.bvh
 
-Each clip is resampled to about 30 fps (``--fps``) and cut to its first ``--seconds``; it is solved
+Each clip is resampled to about 30 fps (``--fps``; 0: kept at its own rate, 120 fps for CMU) and
+cut to its first ``--seconds``; it is solved
 per frame once (rotation-copy prior, static balance), then refined with each method. Every row is
 judged by ``wbr.metrics.evaluate`` (the numbers ``wbr eval`` prints) against the issue's targets:
 joint limits within 1e-3 rad, velocity ≤ the URDF limit, ground penetration ≤ 5 mm, foot slip
@@ -12,7 +14,8 @@ mean < 0.02 m/s and < 2 % of touching frames above 0.1 m/s, self-collision ≤ 2
 worse than per-frame; and, against the per-frame row of the same clip and robot, jerk at most half
 and tracking at most 10 % worse. A hard target the per-frame solution already misses counts as
 kept when the refinement is no worse than per-frame on it (within ``NO_WORSE``). Seconds are CPU
-seconds of the refinement alone (BLAS pinned to one thread).
+seconds of the refinement alone (BLAS pinned to one thread); on the ``none`` rows, the per-frame
+solver's own ``wall_time_s``.
 """
 
 from __future__ import annotations
@@ -88,7 +91,7 @@ def _per_frame(  # type: ignore[no-untyped-def]
         with open(file, "rb") as fh:
             return pickle.load(fh)
     clip = load_clip(path)
-    if abs(clip.fps - fps) > 1.0:
+    if fps > 0 and abs(clip.fps - fps) > 1.0:
         clip = resample_clip(clip, fps)
     n = min(clip.num_frames, int(round(seconds * clip.fps)))
     clip = dataclasses.replace(clip, positions=clip.positions[:n])
@@ -126,7 +129,7 @@ def main() -> int:
     parser.add_argument("--clips", nargs="+", default=list(DEFAULT_CLIPS))
     parser.add_argument("--robots", nargs="+", default=["talos", "g1"])
     parser.add_argument("--methods", nargs="+", default=["sqp"])
-    parser.add_argument("--fps", type=float, default=30.0)
+    parser.add_argument("--fps", type=float, default=30.0, help="resample to this rate (0: the clip's own)")
     parser.add_argument("--seconds", type=float, default=10.0)
     parser.add_argument("--cache", type=Path, default=None, help="directory caching the per-frame solutions")
     parser.add_argument("--json", type=Path, default=None, help="also write the rows as JSON")
@@ -144,17 +147,17 @@ def main() -> int:
 
     rows: list[dict[str, object]] = []
     head = " | ".join(COLUMNS)
-    print(f"| clip | robot | method | frames | cpu s | {head} | jerk ratio | tracking ratio | misses |")
-    print("|" + "---|" * (len(COLUMNS) + 8))
+    print(f"| clip | robot | method | frames | fps | cpu s | {head} | jerk ratio | tracking ratio | misses |")
+    print("|" + "---|" * (len(COLUMNS) + 9))
     for robot in args.robots:
         model = load_robot(robot)
         for path in args.clips:
             if not Path(path).exists():
-                print(f"| {Path(path).name} | {robot} | missing | | | " + " | " * len(COLUMNS) + "| | |")
+                print(f"| {Path(path).name} | {robot} | missing | | | | " + " | " * len(COLUMNS) + "| | |")
                 continue
             human, traj, targets, contacts = _per_frame(path, robot, args.fps, args.seconds, args.cache)
             base = dict(evaluate(traj, model, human).values)
-            results = [("none", traj, 0.0)]
+            results = [("none", traj, float(traj.wall_time_s))]
             for method in args.methods:
                 c0 = time.process_time()
                 out = refine(traj, model, targets, contacts, method, config)
@@ -166,12 +169,13 @@ def main() -> int:
                 miss = [] if method == "none" else _verdict(m, base)
                 row = {
                     "clip": Path(path).name, "robot": robot, "method": method, "frames": tr.num_frames,
+                    "fps": tr.fps,
                     "cpu_s": cpu, **{k: m[k] for k in COLUMNS}, "jerk_ratio": jr, "tracking_ratio": tr_ratio,
                     "misses": miss,
                 }
                 verdict = ",".join(miss) if miss else ("ok" if method != "none" else "")
                 rows.append(row)
-                print(f"| {row['clip']} | {robot} | {method} | {tr.num_frames} | {cpu:.2f} | "
+                print(f"| {row['clip']} | {robot} | {method} | {tr.num_frames} | {tr.fps:g} | {cpu:.2f} | "
                       + " | ".join(f"{m[k]:.4g}" for k in COLUMNS)
                       + f" | {jr:.3f} | {tr_ratio:.3f} | {verdict} |",
                       flush=True)
