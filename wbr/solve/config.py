@@ -25,6 +25,9 @@ class SolverConfig:
         zmp_stencil_s: time step of the finite-difference CoM acceleration in the zmp mode (s).
         max_step_rad: largest joint step of one QP before the frame is split into sub-steps (rad).
         max_substeps: most sub-steps per frame.
+        max_substeps_crossing: most sub-steps of a frame redone because two bodies still crossed
+            in ``max_substeps`` (hands swinging past each other: the distances' linearisation
+            is only good for short steps).
         max_travel_m: largest keypoint travel of one sub-step before the frame is split (m).
         swing_floor: a swing foot, once lifted, keeps its lowest point 1.5 cm above the ground
             until its next contact (hard, part of the ground constraint): a foot skimming the
@@ -44,6 +47,7 @@ class SolverConfig:
     zmp_stencil_s: float = 0.1
     max_step_rad: float = 0.25
     max_substeps: int = 4
+    max_substeps_crossing: int = 8
     max_travel_m: float = 0.12
     damping: float = 1e-3
     swing_floor: bool = True

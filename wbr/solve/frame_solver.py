@@ -271,10 +271,21 @@ class FrameSolver:
             k = max(k, 2)
             self._undo(comps, relaxed, relaxations, mark, q0, frame)
         kept = self._substeps(solver, comps, frame, relaxations, k, budget)
-        if self._penetrates() and k < self.config.max_substeps:
-            # The linearised avoidance let two bodies cross within the step: redo finer.
+        cap = self.config.max_substeps
+        while True:
+            step = float(np.max(np.abs(np.asarray(robot.state.q)[7:] - q0[7:]), initial=0.0))  # type: ignore[attr-defined]
+            need = min(int(np.ceil(step / self.config.max_step_rad)), cap)
+            if need > k:
+                # The predicted split was too coarse (each sub-step moved a joint further than
+                # max_step_rad; the hard contacts drift with the square of the step): redo.
+                k_new = need
+            elif k < self.config.max_substeps_crossing and self._penetrates():
+                # The linearised avoidance let two bodies cross within the step: redo finer.
+                k_new = cap if k < cap else self.config.max_substeps_crossing
+            else:
+                break
             self._undo(comps, kept, relaxations, mark, q0, frame)
-            k = self.config.max_substeps
+            k = k_new
             kept = self._substeps(solver, comps, frame, relaxations, k, budget)
         step = float(np.max(np.abs(np.asarray(robot.state.q)[7:] - q0[7:]), initial=0.0))  # type: ignore[attr-defined]
         self._k_next = min(int(np.ceil(step / self.config.max_step_rad)), self.config.max_substeps)
@@ -331,12 +342,15 @@ class FrameSolver:
     def _penetrates(self) -> bool:
         """Whether two solver bodies interpenetrate, or a body is more than 2 mm below the ground.
 
-        Exact distances (placo's, in C++) of the pairs handed to the constraint at the last
-        selection, whose broad phase covers a frame's motion. A planted foot is held at ground
+        Exact distances (placo's, in C++) of the pairs the broad phase selects at the pose
+        reached (added to the constraint's list, so a redo constrains them). A planted foot is held at ground
         level by its hard contact: its ground pairs need no check.
         """
         if self._collision is None:
             return False
+        # Pairs that were beyond the broad phase's reach at the step's start (two hands swinging
+        # past each other close at twice a hand's speed) are selected from the pose reached.
+        self._collision.refresh()
         pr = self.placo_robot
         feet = self._feet
         planted: set[int] = set()
