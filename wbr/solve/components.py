@@ -54,7 +54,8 @@ class Component(Protocol):
         """Set this frame's targets (called before each solve)."""
 
     def relax(self) -> bool:
-        """Make the hard part soft; return True if anything changed."""
+        """Make the hard part soft, or its next part when it relaxes in stages (least important
+        first); return True if anything changed (False once everything is soft)."""
 
     def tighten(self) -> None:
         """Restore the hard part."""
@@ -246,6 +247,7 @@ class FootContacts:
         self._lock_weight = lock_weight
         self._active = [False, False]
         self._hard = True
+        self._band_hard = True  # the low-band holds (a lifting or landing foot), relaxed first
         self.poses: list[NDArray[np.float64] | None] = [None, None]
         self._last: list[tuple[int, NDArray[np.float64]] | None] = [None, None]
         self._next_start: NDArray[np.int64] = np.zeros((0, 2), dtype=np.int64)
@@ -483,7 +485,7 @@ class FootContacts:
                 # The orientation is held too: turning about the sole centre would move the
                 # foot's corners (its lowest points) along the ground.
                 turn.R_world_frame = self._low_rot[i]  # type: ignore[attr-defined]
-                if self._hard:
+                if self._band_hard:
                     turn.configure(f"turn_{frame_name}", "hard", 1.0)  # type: ignore[attr-defined]
                 else:
                     turn.configure(f"turn_{frame_name}", "soft", 10.0 * self._lock_weight)  # type: ignore[attr-defined]
@@ -492,7 +494,7 @@ class FootContacts:
                     up = float(current[2, 3]) + (band + 0.01 - height)
                     drop.target_world = np.array([0.0, 0.0, up])  # type: ignore[attr-defined]
                     drop.configure(f"drop_{frame_name}", "soft", self._lock_weight)  # type: ignore[attr-defined]
-                if self._hard:
+                if self._band_hard:
                     lock.configure(f"lock_{frame_name}", "hard", 1.0)  # type: ignore[attr-defined]
                 else:
                     lock.configure(f"lock_{frame_name}", "soft", 10.0 * self._lock_weight)  # type: ignore[attr-defined]
@@ -508,6 +510,11 @@ class FootContacts:
             start = int(self._next_start[frame.index, i]) if frame.index < len(self._next_start) else -1
             if start >= 0:
                 w_land = _smoothstep(1.0 - (start - frame.index - 1) / fps_lock)
+            if not any(planted):
+                # In flight nothing holds the floating base: a pull toward the last or the next
+                # contact would drag the whole robot there (and the two feet's pulls, traded off
+                # one QP to the next, made it jump back and forth by decimetres).
+                w_lift = w_land = 0.0
             if pending:
                 w_land = 1.0
             if max(w_lift, w_land) <= 0.0:
@@ -524,7 +531,12 @@ class FootContacts:
         if hard:
             task.configure(name, "hard", 1.0, 1.0)  # type: ignore[attr-defined]
         else:
-            task.configure(name, "soft", 1e3, 1e3 * self._weight)  # type: ignore[attr-defined]
+            task.configure(name, "soft", 1e5, 1e5 * self._weight)  # type: ignore[attr-defined]
+
+    @property
+    def contacts_hard(self) -> bool:
+        """Whether the planted contacts are hard (not relaxed) now."""
+        return self._hard
 
     def holding_low(self) -> bool:
         """Whether a foot is held in the low band (horizontally fixed near the ground) now."""
@@ -541,7 +553,7 @@ class FootContacts:
             if pose is not None:
                 current = np.asarray(robot.get_T_world_frame(frame_name))  # type: ignore[attr-defined]
                 worst = max(worst, float(np.linalg.norm(current[:3, 3] - pose[:3, 3])))
-            elif xy is not None:  # a foot held in the low band (horizontal position only)
+            elif xy is not None and self._band_hard:  # a foot held in the low band (horizontal position only)
                 current = np.asarray(robot.get_T_world_frame(frame_name))  # type: ignore[attr-defined]
                 worst = max(worst, float(np.linalg.norm(current[:2, 3] - xy)))
         return worst
@@ -561,9 +573,15 @@ class FootContacts:
         return self._polygon
 
     def relax(self) -> bool:
+        """Relax in two stages: first the low-band holds of a lifting or landing foot, then the
+        planted contacts (each call relaxes one more stage; False when nothing is left)."""
+        if self._band_hard and self.holding_low():
+            self._band_hard = False
+            return True
         if not self._hard or not any(self._active):
             return False
         self._hard = False
+        self._band_hard = False
         for i, (task, name) in enumerate(zip(self._tasks, SOLE_FRAMES)):
             if self._active[i]:
                 self._configure(task, name, hard=False)
@@ -571,6 +589,7 @@ class FootContacts:
 
     def tighten(self) -> None:
         self._hard = True
+        self._band_hard = True
 
 
 @dataclass(frozen=True)
@@ -699,6 +718,11 @@ class CollisionConstraint:
         for a, c in new - old:
             cm.addCollisionPair(pin.CollisionPair(a, c))
         self._selected = sel
+
+    def refresh_moved(self) -> None:
+        """``refresh`` within the frame of the last selection (re-selects once a coordinate has
+        moved more than 0.05 since it)."""
+        self.refresh(self._last_frame)
 
     def reset(self) -> None:
         """Forget the selection: the next refresh rebuilds the pair list from scratch (a new clip
@@ -862,8 +886,11 @@ class Balance:
 
     def update(self, frame: FrameInput, robot: object) -> None:
         c = self._constraint
+        # A support polygon is only as firm as the contacts that make it: with the contacts
+        # relaxed, a hard CoM bound would drag the whole robot (feet included) over it.
+        hard = self._hard and self._feet.contacts_hard
         if self._mode == "static" and self._cached_version == self._feet.version:
-            if self._hard:
+            if hard:
                 c.configure("com_polygon", "hard", 1.0)  # type: ignore[union-attr]
             else:
                 c.configure("com_polygon", "soft", 1e3)  # type: ignore[union-attr]
@@ -886,7 +913,7 @@ class Balance:
             pts = (pts - k * b) / (1.0 - k)
         c.polygon = convex_polygon_clockwise(pts)  # type: ignore[union-attr]
         c.margin = 0.0  # type: ignore[union-attr]
-        if self._hard:
+        if hard:
             c.configure("com_polygon", "hard", 1.0)  # type: ignore[union-attr]
         else:
             c.configure("com_polygon", "soft", 1e3)  # type: ignore[union-attr]

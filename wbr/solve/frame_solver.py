@@ -5,8 +5,11 @@ fixed, every listed body above the ground, no self-collision, CoM (or ZMP) over 
 Soft: keypoint tracking, pelvis/torso orientation, posture.
 
 A frame that cannot meet every hard constraint is re-solved with the hard set relaxed in this
-order and reported: first each alone (the first that makes the frame feasible is the culprit),
-then cumulatively: self-collision, balance, foot contacts, ground. Joint and velocity limits
+order and reported: first self-collision alone, then balance alone (the first that makes the
+frame feasible is the culprit), then cumulatively: self-collision, balance, foot contacts, ground
+(a foot contact or the ground is never relaxed while the others are held hard). The foot contacts relax in
+two stages, the low-band hold of a lifting or landing foot first, then the planted feet (whose
+support polygon then bounds the CoM softly too: it is only as firm as they are). Joint and velocity limits
 are never relaxed. If even the fully relaxed problem fails, the previous configuration is
 kept for that frame and reported as ``"hold"``.
 """
@@ -50,6 +53,11 @@ log = logging.getLogger(__name__)
 #: limits never are: with the configuration clamped into its limits, standing still (dq = 0)
 #: always meets both, so a frame whose other constraints are all relaxed is never infeasible.
 RELAXATION_ORDER = ("self_collision", "com_polygon", "foot_contact", "ground")
+
+#: Constraints first tried relaxed alone (the first that makes a frame feasible is the culprit).
+#: The others are relaxed only on top of these: a relaxed foot contact slides a planted foot, and
+#: a frame whose knees touch over a narrow stance is better solved with both of these soft.
+RELAX_ALONE = ("self_collision", "com_polygon")
 
 #: Share of a frame's velocity budget given to the main QP step; the rest is for the correction pass.
 _FIRST_PASS = 0.85
@@ -350,7 +358,7 @@ class FrameSolver:
             return False
         # Pairs that were beyond the broad phase's reach at the step's start (two hands swinging
         # past each other close at twice a hand's speed) are selected from the pose reached.
-        self._collision.refresh()
+        self._collision.refresh_moved()
         pr = self.placo_robot
         feet = self._feet
         planted: set[int] = set()
@@ -420,27 +428,34 @@ class FrameSolver:
         if self._try(solver):
             return []
         order = [c for name in RELAXATION_ORDER for c in comps if c.name == name]
-        for c in order:  # one culprit?
-            if not c.relax():
+        for c in order:  # one culprit? (a component may relax in stages, least first)
+            if c.name not in RELAX_ALONE:
                 continue
-            for comp in comps:
-                comp.update(frame, robot)
-            if self._try(solver):
-                relaxations.append(Relaxation(frame.index, c.name))
-                return [c]
+            changed = False
+            while c.relax():
+                changed = True
+                for comp in comps:
+                    comp.update(frame, robot)
+                if self._try(solver):
+                    relaxations.append(Relaxation(frame.index, c.name))
+                    return [c]
+            if not changed:
+                continue
             c.tighten()
             for comp in comps:
                 comp.update(frame, robot)
         relaxed: list[Component] = []
         for c in order:  # several: relax in the stated order until feasible
-            if not c.relax():
-                continue
-            relaxed.append(c)
-            relaxations.append(Relaxation(frame.index, c.name))
-            for comp in comps:
-                comp.update(frame, robot)
-            if self._try(solver):
-                return relaxed
+            while c.relax():
+                if c not in relaxed:
+                    relaxed.append(c)
+                    relaxations.append(Relaxation(frame.index, c.name))
+                for comp in comps:
+                    comp.update(frame, robot)
+                if len(relaxed) == 1 and c.name in RELAX_ALONE:
+                    continue  # tried alone above
+                if self._try(solver):
+                    return relaxed
         log.warning("frame %d: infeasible even relaxed; holding the previous pose", frame.index)
         if log.isEnabledFor(logging.DEBUG):
             solver.dump_status()  # type: ignore[attr-defined]
