@@ -3,7 +3,7 @@
     python examples/convert_cmu_clips.py [--cmu-dir /work/shared/data/mocap/cmu] [--out examples/clips]
 
 Each clip is a window of a CMU file (after the calibration T-pose is dropped), downsampled from
-120 to 30 fps by keeping every 4th frame, mapped to the canonical skeleton (wbr.io.load) and
+120 to 30 fps by keeping every 4th frame (the leap stays at the recorded 120 fps), mapped to the canonical skeleton (wbr.io.load) and
 re-grounded on its own frames. Sources and frame ranges are written to examples/clips/NOTICE.md
 (kept by hand) and into each file's ``source`` field.
 """
@@ -36,6 +36,7 @@ CLIPS = (
     ClipSpec("walk", "06_01.bvh", "walk, straight, ~1.0 m/s", 0, 492),
     ClipSpec("gesture", "02_07.bvh", "swordplay, arms moving fast, feet nearly still", 1420, 2020),
     ClipSpec("dance", "05_02.bvh", "modern dance, expressive arms and a pirouette", 380, 980),
+    ClipSpec("leap", "49_04.bvh", "run and leap, with a flight phase; kept at 120 fps", 0, 251, step=1),
 )
 
 
@@ -46,9 +47,10 @@ def convert(spec: ClipSpec, cmu_dir: Path, out_dir: Path) -> Path:
     window = full.positions[spec.start : spec.stop : spec.step]
     first_line = spec.start + report.dropped_frames
     last_line = spec.stop - 1 + report.dropped_frames
+    every = f"every {spec.step}th frame" if spec.step > 1 else "every frame"
     source = (
         f"CMU mocap {spec.file} ({spec.description}), MOTION frames {first_line}-{last_line} "
-        f"(0-based, T-pose frame 0 dropped), every {spec.step}th frame: {full.fps / spec.step:g} fps; "
+        f"(0-based, T-pose frame 0 dropped), {every}: {full.fps / spec.step:g} fps; "
         f"{CMU_ACKNOWLEDGEMENT}"
     )
     clip = replace(full, positions=window, fps=full.fps / spec.step, source=source)
@@ -63,9 +65,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cmu-dir", type=Path, default=Path("/work/shared/data/mocap/cmu"))
     parser.add_argument("--out", type=Path, default=Path(__file__).parent / "clips")
+    parser.add_argument("--only", nargs="*", default=None, help="convert only these clip names")
     args = parser.parse_args()
     for spec in CLIPS:
-        convert(spec, args.cmu_dir, args.out)
+        if args.only is None or spec.name in args.only:
+            convert(spec, args.cmu_dir, args.out)
 
 
 if __name__ == "__main__":
