@@ -187,7 +187,7 @@ def test_windows_cover_the_clip_and_stitch(talos: RobotModel) -> None:
         assert s1 == c0 - HISTORY and h1 == HISTORY and c1 > c0
     traj, targets, contacts = synthetic_clip(talos, seconds=100 / 30.0, fps=30.0, noise_rad=0.01, seed=4)
     windowed = refine(traj, talos, targets, contacts, "sqp", cfg)
-    whole = refine(traj, talos, targets, contacts, "sqp")
+    whole = refine(traj, talos, targets, contacts, "sqp", RefineConfig(window_frames=400, overlap_frames=30))
     assert_hard_constraints(talos, windowed, contacts)
     assert _jerk(windowed) < 0.5 * _jerk(traj)
     # Windows end early in joints the keypoints barely see (wrist rolls); the keypoints agree.

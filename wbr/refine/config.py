@@ -126,7 +126,13 @@ class RefineConfig:
         qp_activation_geometric: the same band for the ground, balance and self-collision rows
             (m): most capsule pairs sit exactly 1 mm inside their bound (``coll_min``), and OSQP
             converges several times slower with them all in the first QP.
-        window_frames: frames per window; longer clips are solved in overlapping windows.
+        window_frames: frames per window; longer clips are solved in overlapping windows. Short
+            windows are faster: OSQP's factorisation and iteration count grow faster than the
+            window, and the rows a step violates (added one round at a time) are found per
+            window. 60 frames (2 s at 30 fps, 0.5 s at 120 fps): 0.75x the time of 400-frame
+            windows on a 10 s TALOS clip at 30 fps, 0.57x on CMU 02_01 at 120 fps, same
+            result; below ~40 frames windows start to have no feasible QP (fixed history and
+            contact equalities over too few free frames).
         overlap_frames: frames shared by consecutive windows (the later window re-solves them).
         ipopt_tol: IPOPT's convergence tolerance (nlp method).
         ipopt_max_iter: IPOPT's iteration limit (nlp method).
@@ -168,8 +174,8 @@ class RefineConfig:
     qp_activation: float = 0.03
     qp_activation_limits: float = 0.5
     qp_activation_geometric: float = 0.002
-    window_frames: int = 400
-    overlap_frames: int = 30
+    window_frames: int = 60
+    overlap_frames: int = 12
     ipopt_tol: float = 1e-8
     ipopt_max_iter: int = 500
 
