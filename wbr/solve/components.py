@@ -297,8 +297,8 @@ class FootContacts:
                     continue
                 p = geometry_points(go.geometry) @ np.asarray(go.placement.rotation).T + np.asarray(go.placement.translation)
                 pts.append((p - ft) @ fr - np.asarray(foot.sole_offset))  # joint frame -> sole frame
-            if pts:
-                out.append(np.concatenate(pts)[:, :2])
+            if pts:  # the outline only (G1's foot meshes have over a thousand vertices)
+                out.append(np.asarray(convex_polygon_clockwise(np.concatenate(pts)[:, :2])))
             else:
                 out.append(sole_corners(np.eye(4), foot.half_length, foot.half_width))
         return out

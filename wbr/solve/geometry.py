@@ -84,8 +84,8 @@ def separation(moving: NDArray, fixed: NDArray) -> tuple[float, NDArray[np.float
     """Signed separation of two convex polygons along their best separating axis.
 
     Args:
-        moving: (N, 2) vertices of one convex polygon (any order), metres.
-        fixed: (M, 2) vertices of the other.
+        moving: (N, 2) vertices of one convex polygon, in order around it (either direction), m.
+        fixed: (M, 2) vertices of the other, likewise.
 
     Returns:
         ``(gap, axis)``: over the edge normals of both polygons, the largest gap between their
@@ -96,17 +96,14 @@ def separation(moving: NDArray, fixed: NDArray) -> tuple[float, NDArray[np.float
     """
     a = np.asarray(moving, dtype=float)
     b = np.asarray(fixed, dtype=float)
-    best, best_axis = -np.inf, np.array([1.0, 0.0])
-    for poly in (convex_polygon_clockwise(a), convex_polygon_clockwise(b)):
-        n = len(poly)
-        for i in range(n):
-            edge = poly[(i + 1) % n] - poly[i]
-            norm = float(np.hypot(edge[0], edge[1]))
-            if norm < 1e-12:
-                continue
-            axis = np.array([edge[1], -edge[0]]) / norm
-            pa, pb = a @ axis, b @ axis
-            for s, gap in ((1.0, pa.min() - pb.max()), (-1.0, pb.min() - pa.max())):
-                if gap > best:
-                    best, best_axis = float(gap), s * axis
-    return best, best_axis
+    edges = np.concatenate([np.roll(a, -1, axis=0) - a, np.roll(b, -1, axis=0) - b])
+    norm = np.hypot(edges[:, 0], edges[:, 1])
+    keep = norm > 1e-12
+    axes = np.stack([edges[keep, 1], -edges[keep, 0]], axis=1) / norm[keep, None]  # (K, 2)
+    pa, pb = a @ axes.T, b @ axes.T  # (N, K), (M, K)
+    forward = pa.min(axis=0) - pb.max(axis=0)  # gap with ``moving`` on the +axis side
+    backward = pb.min(axis=0) - pa.max(axis=0)
+    i, j = int(np.argmax(forward)), int(np.argmax(backward))
+    if forward[i] >= backward[j]:
+        return float(forward[i]), axes[i]
+    return float(backward[j]), -axes[j]
