@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from wbr.refine.config import RefineConfig
-from wbr.refine.kinematics import RefinePoints, evaluate, retract
+from wbr.refine.kinematics import Kinematics, RefinePoints, evaluate, retract
 from wbr.refine.objective import cost_terms, slacks
 from wbr.refine.problem import QPHint, WindowProblem, build_qp, hessian_pattern
 from wbr.robot.model import RobotModel
@@ -50,17 +50,28 @@ class WindowResult:
 
 
 def _merit(
-    problem: WindowProblem, qs: NDArray[np.float64], robot: RobotModel, pts: RefinePoints, mu: float
-) -> tuple[float, float, float, float]:
-    """(merit, cost, total violation, largest contact or ground error) at ``qs``."""
-    kin = evaluate(robot, pts, qs, hull=problem.hull, coll_active=np.isfinite(problem.coll_min))
+    problem: WindowProblem,
+    qs: NDArray[np.float64],
+    robot: RobotModel,
+    pts: RefinePoints,
+    mu: float,
+    jacobians: bool = False,
+) -> tuple[float, float, float, float, Kinematics]:
+    """(merit, cost, total violation, largest contact or ground error, kinematics) at ``qs``.
+
+    ``jacobians``: the kinematics carry the Jacobians too (for the next linearisation, if the
+    step is accepted: one forward-kinematics pass instead of two).
+    """
+    kin = evaluate(
+        robot, pts, qs, jacobians=jacobians, hull=problem.hull, coll_active=np.isfinite(problem.coll_min)
+    )
     cost = cost_terms(problem, qs, kin).total
     sl = slacks(problem, qs, kin)
     worst = sl.max_violation()
     nonlinear = max(worst["contact_pos_m"], worst["contact_rot_rad"], worst["ground_m"], worst["balance_m"],
                     worst["self_collision_m"])
     viol = sl.violation()
-    return cost + mu * viol / problem.num_frames, cost, viol, nonlinear
+    return cost + mu * viol / problem.num_frames, cost, viol, nonlinear, kin
 
 
 def solve_window_sqp(
@@ -70,10 +81,8 @@ def solve_window_sqp(
     mu = config.merit_penalty
     pattern = hessian_pattern(pts)
     qs = problem.q_init.copy()
-    merit, cost, viol, worst_now = _merit(problem, qs, robot, pts, mu)
+    merit, cost, viol, worst_now, kin = _merit(problem, qs, robot, pts, mu, jacobians=True)
     radius = config.trust_radius
-    active = np.isfinite(problem.coll_min)
-    kin = evaluate(robot, pts, qs, jacobians=True, hull=problem.hull, coll_active=active)
     feasible = converged = False
     x_warm: NDArray[np.float64] | None = None
     hint: QPHint | None = None
@@ -96,7 +105,7 @@ def solve_window_sqp(
         dx = x.reshape(problem.num_frames, problem.nv)
         step = float(np.max(np.abs(dx))) if dx.size else 0.0
         trial = retract(qs, dx)
-        merit_new, cost_new, viol_new, worst = _merit(problem, trial, robot, pts, mu)
+        merit_new, cost_new, viol_new, worst, kin_new = _merit(problem, trial, robot, pts, mu, jacobians=True)
         predicted = qp.model_decrease(x) + mu * viol / problem.num_frames
         actual = merit - merit_new
         log.debug(
@@ -125,7 +134,7 @@ def solve_window_sqp(
             if decreased and small and worst <= config.feasibility_tolerance:
                 converged = True
                 break
-            kin = evaluate(robot, pts, qs, jacobians=True, hull=problem.hull, coll_active=active)
+            kin = kin_new
             x_warm = None
             # A new linearisation: its QP starts from the rows this one found active.
             hint = new_hint.active() if new_hint is not None else None
