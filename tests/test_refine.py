@@ -395,3 +395,35 @@ def test_sqp_keeps_the_metrics_at_120_fps(talos: RobotModel) -> None:
     q = trajectory_configurations(talos, out)
     vel = np.abs(np.diff(q[:, 7:], axis=0)) * out.fps
     assert np.all(vel <= talos.velocity_limit * 0.998)
+
+
+def test_qp_conditioning_does_not_depend_on_the_frame_rate(talos: RobotModel) -> None:
+    """The same window read at 30 and at 120 fps: the cost matrix is the same (the smoothing weight
+    is stated per frame at ``smoothing_fps``), and the velocity/acceleration rows are in fractions
+    of their limit (slack 1 at rest), so OSQP sees the same scales at both rates. With a physical
+    weight (``smoothing_fps=None``) the smoothing entries grow by 4⁶ = 4096."""
+    traj, targets, contacts = synthetic_clip(
+        talos, seconds=0.5, fps=30.0, noise_rad=0.01, seed=12, lift_rad=0.0
+    )
+    pts = refine_points(talos, self_collision=False)
+    q = trajectory_configurations(talos, traj)
+
+    def qp_at(fps: float, smoothing_fps: float | None) -> RefineQP:
+        cfg = RefineConfig(smoothing_fps=smoothing_fps)
+        data = clip_data(talos, pts, q, targets.positions, targets.weights, contacts.as_array(), fps, cfg)
+        problem = window_problem(talos, pts, data, data.q_ref, 0, len(q), 0, cfg)
+        kin = evaluate(talos, pts, problem.q_init, jacobians=True)
+        return build_qp(problem, pts, problem.q_init, kin, 0.1)
+
+    slow, fast = qp_at(30.0, 30.0), qp_at(120.0, 30.0)
+    assert abs(slow.P - fast.P).max() < 1e-12 * abs(slow.P).max()
+    for qp in (slow, fast):
+        # Slack 1 − (used fraction of the limit): near 1 for the slow joints of the clip at both
+        # rates (in rad per frame the 120 fps acceleration slacks would be 16 times smaller).
+        linear = qp.h[: qp.linear_rows]
+        assert qp.linear_rows > 0 and 0.5 < np.median(linear) < 1.5
+    # The smoothing part of P (P less P with a negligible smoothing weight).
+    physical = qp_at(120.0, None)
+    smooth_slow = abs(slow.P - qp_at(30.0, 1e-3).P).max()
+    smooth_fast = abs(physical.P - qp_at(120.0, 1e-3).P).max()
+    np.testing.assert_allclose(smooth_fast / smooth_slow, 4.0**6, rtol=1e-6)
