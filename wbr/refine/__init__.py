@@ -99,16 +99,20 @@ def _repair(
     # Repair passes start from a converged solution: a few SQP iterations are enough.
     cfg_repair = dataclasses.replace(cfg, max_iterations=min(cfg.max_iterations, 4))
     previous: tuple[np.ndarray, ClipData, tuple[Relaxation, ...], int] | None = None
+    # Frames to check: all at first; after a re-solve, the frames it changed and those it was
+    # for (the others were found clean and have not moved).
+    check: np.ndarray | None = None
     for k in range(rounds + 1):
         bad_hull = np.zeros(0, dtype=np.int64)
         if cfg.self_collision and hulls:
-            rows, bad_hull = hull_repairs(robot, data.q_ref, qs, cfg.repair_depth_m)
+            rows, bad_hull = hull_repairs(robot, data.q_ref, qs, cfg.repair_depth_m, frames=check)
             hull = hull.merged(rows)
         bad_bal = np.zeros(0, dtype=np.int64)
         if cfg.balance:
-            kin = evaluate_chunked(robot, plain, qs)
-            out = com_outside(robot, kin.com, kin.foot_pos, kin.foot_rot, data.balance_contact)
-            bad_bal = np.flatnonzero(out & ~out_ref)
+            sel = np.arange(len(qs)) if check is None else check
+            kin = evaluate_chunked(robot, plain, qs[sel])
+            out = com_outside(robot, kin.com, kin.foot_pos, kin.foot_rot, data.balance_contact[sel])
+            bad_bal = sel[out & ~out_ref[sel]]
         count = len(bad_hull) + len(bad_bal)
         if previous is not None and count >= previous[3]:
             # The last re-solve did not help: keep what it started from.
@@ -136,7 +140,9 @@ def _repair(
             )
             data = dataclasses.replace(data, poly_b=poly_b)
         frames = np.union1d(bad_hull, bad_bal)
+        q_before = qs
         qs, more = refine_clip(robot, pts, data, cfg_repair, solver, q_start=qs, hull=hull, only=frames)
+        check = np.union1d(np.flatnonzero(np.any(qs != q_before, axis=1)), frames).astype(np.int64)
         known = {(r.frame, r.constraint) for r in relaxations}
         relaxations += tuple(r for r in more if (r.frame, r.constraint) not in known)
     return qs, data, relaxations

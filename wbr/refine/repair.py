@@ -109,8 +109,11 @@ def hull_repairs(
     depth_m: float,
     spread: int = 2,
     clearance_m: float = 5e-4,
+    frames: NDArray[np.int64] | None = None,
 ) -> tuple[HullRows, NDArray[np.int64]]:
     """Hull rows for the pairs ``qs`` penetrates deeper than ``depth_m`` and than ``q_ref`` does.
+
+    ``frames``: only these frames are checked (default: all).
 
     Each offending (frame, pair) gets a row on its frame and the ``spread`` frames either side:
     at least ``clearance_m`` apart, or no closer than in ``q_ref`` where that was closer.
@@ -119,7 +122,7 @@ def hull_repairs(
         (rows, offending frames).
     """
     t_count = len(qs)
-    now = _pair_distances(robot, qs, np.arange(t_count), None)
+    now = _pair_distances(robot, qs, np.arange(t_count) if frames is None else np.asarray(frames), None)
     deep = [(t, p) for (t, p), d in now.items() if d < -depth_m]
     if not deep:
         return HullRows.empty(), np.zeros(0, dtype=np.int64)
