@@ -102,6 +102,9 @@ def test_new_contact_is_moved_clear_of_the_planted_foot(robot) -> None:
     apart = left.copy()
     apart[:2, 3] = [0.0, 0.4]
     assert np.array_equal(feet.clear_of_other(apart, 0), apart)  # already clear: unchanged
+    feet.poses[1] = None  # the other foot down but not planted (held in the low band): given
+    assert np.array_equal(feet.clear_of_other(left, 0), left)
+    assert _foot_distance(robot, (feet.clear_of_other(left, 0, right), right)) >= robot.problem.margin_m
 
 
 def test_rotation_copy_has_robot_bone_lengths(robot, walk) -> None:

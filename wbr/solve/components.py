@@ -307,18 +307,23 @@ class FootContacts:
         """(N, 2) ground projection of foot ``foot`` flat at ``pose`` (4, 4)."""
         return self._footprints[foot] @ pose[:2, :2].T + pose[:2, 3]
 
-    def clear_of_other(self, pose: NDArray[np.float64], foot: int) -> NDArray[np.float64]:
-        """A flat contact pose for ``foot``, moved horizontally clear of the other planted foot.
+    def clear_of_other(
+        self, pose: NDArray[np.float64], foot: int, other_pose: NDArray[np.float64] | None = None
+    ) -> NDArray[np.float64]:
+        """A flat contact pose for ``foot``, moved horizontally clear of the other foot.
 
         Two flat feet on the ground closer than the collision margin (plus 2 mm) cannot both be
         held: the hard contacts and the hard self-collision constraint conflict for the whole
         stance. The new contact is moved along the separating axis of the two footprints (the
-        ground projections of the feet's collision geometry), by as little as is needed.
+        ground projections of the feet's collision geometry), by as little as is needed. The
+        other foot is taken at its frozen pose when planted, else at ``other_pose`` (a foot on
+        or near the ground, held there by the low band), if given.
         """
         other = 1 - foot
-        if self.poses[other] is None:
+        held = self.poses[other] if self.poses[other] is not None else other_pose
+        if held is None:
             return pose
-        fixed = self._footprint(self.poses[other], other)
+        fixed = self._footprint(held, other)
         out = pose.copy()
         for _ in range(3):
             gap, axis = separation(self._footprint(out, foot), fixed)
@@ -418,7 +423,9 @@ class FootContacts:
                     pose[:3, :3] = yaw_rotation(current[:3, :3])
                     pose[:2, 3] = current[:2, 3]
                     pose[2, 3] = max(self._clearance[i], 0.0) + 1e-4
-                    self.poses[i] = self.clear_of_other(pose, i)
+                    other = np.asarray(robot.get_T_world_frame(SOLE_FRAMES[1 - i]))  # type: ignore[attr-defined]
+                    near = self.lowest_m(other, 1 - i) < SWING_FLOOR_M + 0.01  # the other foot is down or in the low band
+                    self.poses[i] = self.clear_of_other(pose, i, other if near else None)
                     self._active[i] = True
                     self.version += 1
                     # The foot is held where it is and settles onto that pose at a bounded speed:

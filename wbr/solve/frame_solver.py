@@ -62,6 +62,9 @@ RELAX_ALONE = ("self_collision", "com_polygon")
 #: Share of a frame's velocity budget given to the main QP step; the rest is for the correction pass.
 _FIRST_PASS = 0.85
 
+#: A held foot further than this (m) from its pose after a frame's step redoes the frame finer.
+_REDO_RESIDUAL_M = 3e-3
+
 
 def _rotation(quat_xyzw: NDArray[np.float64]) -> NDArray[np.float64]:
     """(3, 3) rotation matrix of a unit quaternion (x, y, z, w)."""
@@ -274,7 +277,7 @@ class FrameSolver:
             step = float(np.max(np.abs(np.asarray(robot.state.q)[7:] - q0[7:]), initial=0.0))  # type: ignore[attr-defined]
             k = min(int(np.ceil(step / self.config.max_step_rad)), self.config.max_substeps)
             self._k_next = k
-            if k <= 1 and not (self._penetrates() and self.config.max_substeps > 1):
+            if k <= 1 and not (self.config.max_substeps > 1 and (self._drifted() or self._penetrates())):
                 return relaxed
             k = max(k, 2)
             self._undo(comps, relaxed, relaxations, mark, q0, frame)
@@ -287,6 +290,8 @@ class FrameSolver:
                 # The predicted split was too coarse (each sub-step moved a joint further than
                 # max_step_rad; the hard contacts drift with the square of the step): redo.
                 k_new = need
+            elif k < cap and self._drifted():
+                k_new = min(2 * k, cap)
             elif k < self.config.max_substeps_crossing and self._penetrates():
                 # The linearised avoidance let two bodies cross within the step: redo finer.
                 k_new = cap if k < cap else self.config.max_substeps_crossing
@@ -346,6 +351,12 @@ class FrameSolver:
                 if c not in kept:
                     kept.append(c)
         return kept
+
+    def _drifted(self) -> bool:
+        """Whether a held foot drifted further from its pose than the correction passes can take
+        back (their velocity budget is a few percent of the frame's): a fast swing leg moves the
+        planted one's linearised contact off by a centimetre in one step."""
+        return self._feet is not None and self._feet.residual_m(self.placo_robot) > _REDO_RESIDUAL_M
 
     def _penetrates(self) -> bool:
         """Whether two solver bodies interpenetrate, or a body is more than 2 mm below the ground.
