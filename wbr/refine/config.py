@@ -30,12 +30,14 @@ class RefineConfig:
     a clip at ``smoothing_fps`` (30 fps) would be weighed, whatever the clip's own rate: at 30 fps
     it is the physical ``w_jerk |jerk|²``; at 120 fps the same per-frame weight, i.e. a physical
     jerk weight 120⁶/30⁶ = 4096 times smaller. The smoothing then acts as a filter whose cutoff is a
-    fixed fraction of the frame rate, so its effect on the metrics (the jerk and tracking ratios
-    against the per-frame solution, whose jitter is frame-to-frame) and the QP's conditioning do
-    not depend on the rate. A physical weight (``smoothing_fps=None``) would weigh jitter 4096
-    times more at 120 fps: the jerk term then dominates the Hessian by four orders of magnitude
-    (OSQP needs ~2000 iterations per QP) and it smooths away real motion (tracking 14 % worse on
-    CMU 02_01 at 120 fps).
+    fixed fraction of the frame rate: the QP's cost matrix is the same at every rate, and its
+    effect on the metrics (jerk and tracking against the per-frame solution, whose jitter is
+    frame-to-frame) hardly depends on the rate (sweeps: jerk 0.12-0.44x, tracking 0.86-1.00x of
+    per-frame at 30 fps; 0.06-0.31x and 0.88-1.00x on CMU clips at 120 fps). A physical weight
+    (``smoothing_fps=None``) weighs jitter 4096 times more at 120 fps: the jerk term then
+    dominates the Hessian by four orders of magnitude (OSQP took 1000-2600 iterations per QP
+    instead of ~100) and smooths away real motion (tracking 14 % worse than per-frame on CMU
+    02_01 at 120 fps, 83 % worse on G1).
 
     Attributes:
         w_track: keypoint tracking weight (per m²).

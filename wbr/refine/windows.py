@@ -37,6 +37,11 @@ CAPSULE_REACH_M = 0.3
 #: Frames around the frames a repair re-solves (``refine_clip(..., only=...)``).
 LOCAL_PAD = 20
 
+#: Longest window of a repair re-solve (frames, pads included) when ``window_frames`` is shorter:
+#: a group of offending frames cut into 20-frame pieces, each held fixed at both ends, can leave
+#: a piece with no feasible QP (CMU 60_10 on TALOS at 120 fps with 60-frame windows).
+LOCAL_WINDOW = 160
+
 WindowSolver = Callable[[RobotModel, RefinePoints, WindowProblem, RefineConfig], WindowResult]
 
 
@@ -301,15 +306,16 @@ def refine_clip(
         q_start: (T, nq) starting iterate (default: the per-frame solution ``data.q_ref``).
         hull: repair rows (``wbr.refine.repair``).
         only: frames to re-solve: only windows around them are solved again, each from
-            ``LOCAL_PAD`` frames before to ``LOCAL_PAD`` after a group of them, with ``HISTORY``
-            frames held fixed at both ends so that the seams stay continuous. Default: all.
+            ``LOCAL_PAD`` frames before to ``LOCAL_PAD`` after a group of them (groups span at most
+            ``max(window_frames, LOCAL_WINDOW) − 2 LOCAL_PAD`` frames), with ``HISTORY`` frames
+            held fixed at both ends so that the seams stay continuous. Default: all.
     """
     q_work = (data.q_ref if q_start is None else q_start).copy()
     relaxations: list[Relaxation] = []
     t_count = len(q_work)
     if only is not None:
         bounds = []
-        longest = max(1, config.window_frames - 2 * LOCAL_PAD)
+        longest = max(1, max(config.window_frames, LOCAL_WINDOW) - 2 * LOCAL_PAD)
         for lo, hi in _groups(np.asarray(only, dtype=np.int64), 2 * LOCAL_PAD, longest):
             start, end = max(0, lo - LOCAL_PAD), min(t_count, hi + LOCAL_PAD + 1)
             tail = HISTORY if end < t_count else 0
