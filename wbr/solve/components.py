@@ -518,10 +518,11 @@ class FootContacts:
             if start >= 0:
                 w_land = _smoothstep(1.0 - (start - frame.index - 1) / fps_lock)
             if not any(planted):
-                # In flight nothing holds the floating base: a pull toward the last or the next
-                # contact would drag the whole robot there (and the two feet's pulls, traded off
-                # one QP to the next, made it jump back and forth by decimetres).
-                w_lift = w_land = 0.0
+                # In flight nothing holds the floating base: a pull back toward the contact a foot
+                # left would drag the whole robot there (traded off against the other foot's pull
+                # toward its landing point, one QP to the next, it jumped back and forth by
+                # decimetres). The landing pulls stay: they agree with each other.
+                w_lift = 0.0
             if pending:
                 w_land = 1.0
             if max(w_lift, w_land) <= 0.0:
