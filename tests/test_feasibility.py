@@ -36,7 +36,7 @@ def assert_targets_hold(robot, clip) -> None:
     assert m["self_collision_max_m"] <= 0.002
 
 
-@pytest.mark.parametrize("clip_name", ["walk", "gesture", "leap"])
+@pytest.mark.parametrize("clip_name", ["walk", "gesture", "dance", "leap"])
 def test_feasibility_targets_hold(robot, clip_name: str) -> None:
     """The leap (120 fps) has a flight phase: nothing holds the floating base then."""
     assert_targets_hold(robot, load_clip_npz(CLIPS / f"{clip_name}.npz"))
