@@ -287,21 +287,27 @@ def assert_metrics_no_worse(robot: RobotModel, before: RobotTrajectory, after: R
     assert a["tracking_mm"] <= 1.1 * b["tracking_mm"]
 
 
+def _per_frame_and_sqp(robot: RobotModel, clip) -> tuple[RobotTrajectory, RobotTrajectory]:
+    """The per-frame solution of ``clip`` and its sqp refinement (targets and contacts as solved)."""
+    from wbr.pipeline import solve_clip
+
+    traj = solve_clip(clip, robot, refine="none")
+    weights = np.array([robot.problem.keypoint(k).weight for k in traj.keypoint_names])
+    targets = Targets(traj.targets, traj.keypoint_names, weights, traj.fps, traj.prior)
+    contacts = Contacts(traj.contacts[:, 0].copy(), traj.contacts[:, 1].copy())
+    return traj, refine(traj, robot, targets, contacts, "sqp")
+
+
 def test_sqp_keeps_the_metrics_on_a_shipped_walk(talos: RobotModel) -> None:
     """The first 2 s of the shipped CMU walk, solved per frame then refined: feet lift off and touch
     down, frames where a foot touches the ground outside a labelled contact are held."""
     from pathlib import Path
 
     from wbr.io.load import load_clip
-    from wbr.pipeline import solve_clip
 
     clip = load_clip(Path(__file__).resolve().parent.parent / "examples" / "clips" / "walk.npz")
     clip = dataclasses.replace(clip, positions=clip.positions[:60])
-    traj = solve_clip(clip, talos, refine="none")
-    weights = np.array([talos.problem.keypoint(k).weight for k in traj.keypoint_names])
-    targets = Targets(traj.targets, traj.keypoint_names, weights, traj.fps, traj.prior)
-    contacts = Contacts(traj.contacts[:, 0].copy(), traj.contacts[:, 1].copy())
-    out = refine(traj, talos, targets, contacts, "sqp")
+    traj, out = _per_frame_and_sqp(talos, clip)
     assert_metrics_no_worse(talos, traj, out)
 
 
@@ -379,16 +385,11 @@ def test_sqp_keeps_the_metrics_at_120_fps(talos: RobotModel) -> None:
 
     from wbr.io.load import load_clip
     from wbr.io.resample import resample_clip
-    from wbr.pipeline import solve_clip
 
     clip = load_clip(Path(__file__).resolve().parent.parent / "examples" / "clips" / "walk.npz")
     clip = resample_clip(dataclasses.replace(clip, positions=clip.positions[:46]), 120.0)
     assert clip.fps == 120.0 and clip.num_frames == 181
-    traj = solve_clip(clip, talos, refine="none")
-    weights = np.array([talos.problem.keypoint(k).weight for k in traj.keypoint_names])
-    targets = Targets(traj.targets, traj.keypoint_names, weights, traj.fps, traj.prior)
-    contacts = Contacts(traj.contacts[:, 0].copy(), traj.contacts[:, 1].copy())
-    out = refine(traj, talos, targets, contacts, "sqp")
+    traj, out = _per_frame_and_sqp(talos, clip)
     assert_metrics_no_worse(talos, traj, out)
     # The velocity and acceleration rows are closed to a fraction of their limit, not to a
     # tolerance in rad per frame (1e-4 rad/frame is 0.012 rad/s at 120 fps).
