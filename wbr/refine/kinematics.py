@@ -26,7 +26,8 @@ class RefinePoints:
 
     Attributes:
         frame_ids: (P,) pinocchio frame of each point; points 0..K-1 are the canonical keypoints,
-            then 4 sole corners of the left foot, then 4 of the right foot.
+            then 4 sole corners of the left foot, then 4 of the right foot, then the corners of a
+            box around each hand (``hand_ground_points``; ground rows only).
         offsets: (P, 3) offset of each point in its frame (m).
         masks: (P, nv) True where a velocity column moves the point (its joint supports the frame).
         foot_frame_ids: (2,) frames of the left and right foot.
@@ -132,8 +133,45 @@ def _support_mask(model: object, frame_id: int) -> NDArray[np.bool_]:
     return mask
 
 
+#: Keypoints whose link and everything beyond it (a hand with its gripper) also get ground points.
+HAND_KEYPOINTS = ("left_wrist", "right_wrist")
+
+
+def hand_ground_points(robot: RobotModel, keypoint: str) -> NDArray[np.float64]:
+    """(8, 3) corners of a box around a hand's collision geometry, in the wrist keypoint's frame (m).
+
+    The box holds the hull vertices of every geometry on the wrist's joint and the joints beyond
+    it (fingers, gripper), placed at the nominal configuration; a corner above the ground keeps
+    the hull above it (the fingers move little: the posture task holds them). Empty (0, 3) when
+    the hand has no collision geometry.
+    """
+    import pinocchio as pin
+
+    from wbr.solve.collision_model import geometry_points
+
+    model, cm = robot.model, robot.collision_model
+    fid = int(model.getFrameId(robot.problem.keypoint(keypoint).frame))  # type: ignore[attr-defined]
+    joint = int(model.frames[fid].parentJoint)  # type: ignore[attr-defined]
+    beyond = set(int(j) for j in model.subtrees[joint])  # type: ignore[attr-defined]
+    data = model.createData()  # type: ignore[attr-defined]
+    pin.framesForwardKinematics(model, data, robot.q_nominal)
+    world_to_frame = data.oMf[fid].inverse()
+    pts = []
+    for go in cm.geometryObjects:  # type: ignore[attr-defined]
+        if int(go.parentJoint) not in beyond:
+            continue
+        placement = world_to_frame * data.oMi[int(go.parentJoint)] * go.placement
+        v = geometry_points(go.geometry)
+        pts.append(v @ np.asarray(placement.rotation).T + np.asarray(placement.translation))
+    if not pts:
+        return np.zeros((0, 3))
+    allp = np.concatenate(pts)
+    lo, hi = allp.min(axis=0), allp.max(axis=0)
+    return np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+
+
 def refine_points(robot: RobotModel, self_collision: bool = True) -> RefinePoints:
-    """The keypoints (canonical order) and sole corners of ``robot`` (and its capsules)."""
+    """The keypoints (canonical order), sole corners and hand box corners of ``robot`` (and its capsules)."""
     model = robot.model
     kps = [robot.problem.keypoint(name) for name in CANONICAL_JOINTS]
     frames = [int(model.getFrameId(k.frame)) for k in kps]  # type: ignore[attr-defined]
@@ -143,6 +181,10 @@ def refine_points(robot: RobotModel, self_collision: bool = True) -> RefinePoint
     for i in range(2):
         frames += [foot_ids[i]] * 4
         offsets += list(corners[i])
+    for name in HAND_KEYPOINTS:  # ground points only (after the sole corners)
+        box = hand_ground_points(robot, name)
+        frames += [int(model.getFrameId(robot.problem.keypoint(name).frame))] * len(box)  # type: ignore[attr-defined]
+        offsets += list(box)
     caps = build_capsules(robot) if self_collision else None
     cap_masks = None
     if caps is not None:

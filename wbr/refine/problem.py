@@ -63,10 +63,11 @@ class WindowProblem:
             stated at (``RefineConfig.smoothing_fps``); 0: ``fps``.
         ground_margin_m: lowest allowed height of the sole corners and keypoints (m).
         ground_check_height_m: points higher than this get no ground constraint in a QP (m).
-        ground_min: (T, P) lowest allowed height of each point at each frame (m), at least
-            ``ground_margin_m``: a swing foot's sole corners are kept as high as the per-frame
-            solution had them, up to a clearance, so that no new frame counts as touching the
-            ground; empty: ``ground_margin_m`` everywhere.
+        ground_min: (T, P) lowest allowed height of each point at each frame (m): at least
+            ``ground_margin_m`` for the keypoints and sole corners (a swing foot's sole corners
+            are kept as high as the per-frame solution had them, up to a clearance, so that no
+            new frame counts as touching the ground); the hand box corners may sit lower where
+            the per-frame solution had them lower; empty: ``ground_margin_m`` everywhere.
     """
 
     start: int
@@ -127,7 +128,7 @@ class WindowProblem:
     def ground_floor(self) -> NDArray[np.float64]:
         """(T, P) lowest allowed height of each refinement point (m), see ``ground_min``."""
         if self.ground_min.shape[0] == self.num_frames and self.ground_min.size:
-            return np.maximum(self.ground_min, self.ground_margin_m)
+            return self.ground_min
         return np.full((self.num_frames, len(self.point_foot)), self.ground_margin_m)
 
     def acc_limits(self) -> NDArray[np.float64]:

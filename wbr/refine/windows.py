@@ -186,6 +186,10 @@ def clip_data(
         swing = ~(contact[:, i] | held[:, i])
         floor = np.clip(kin.points[:, cols, 2], config.ground_margin_m, max(config.swing_clearance_m, 0.0))
         ground_min[swing, cols] = np.maximum(ground_min[swing, cols], floor[swing])
+    # Hand box corners: above the ground, or no lower than the per-frame solution had them (the box
+    # is larger than the hulls in it, so a hand resting on the ground has corners below it).
+    hands = slice(k + 8, pts.num_points)
+    ground_min[:, hands] = np.minimum(config.ground_margin_m, kin.points[:, hands, 2] - 1e-4)
     acc_limit = robot.problem.acceleration_limit_rad_s2 * config.limit_margin
     acc_max = np.full((len(q), len(robot.joint_names)), acc_limit)
     if config.acc_no_worse and len(q) >= 3:
