@@ -428,3 +428,31 @@ def test_qp_conditioning_does_not_depend_on_the_frame_rate(talos: RobotModel) ->
     smooth_slow = abs(slow.P - qp_at(30.0, 1e-3).P).max()
     smooth_fast = abs(physical.P - qp_at(120.0, 1e-3).P).max()
     np.testing.assert_allclose(smooth_fast / smooth_slow, 4.0**6, rtol=1e-6)
+
+
+@pytest.mark.parametrize("name", ["talos", "g1"])
+def test_hand_box_contains_the_hand_hulls_in_any_arm_pose(name: str) -> None:
+    """The hand's ground points bound its collision geometry wherever the arm puts it."""
+    import pinocchio as pin
+
+    from wbr.refine.kinematics import HAND_KEYPOINTS, hand_ground_points
+    from wbr.solve.collision_model import geometry_points
+
+    robot = load_robot(name)
+    model, cm = robot.model, robot.collision_model
+    data, gdata = model.createData(), pin.GeometryData(cm)
+    for q in _random_configurations(robot, 3, seed=5):
+        q = q.copy()
+        pin.framesForwardKinematics(model, data, q)
+        pin.updateGeometryPlacements(model, data, cm, gdata)
+        for kp in HAND_KEYPOINTS:
+            box = hand_ground_points(robot, kp)
+            assert box.shape == (8, 3)
+            fid = model.getFrameId(robot.problem.keypoint(kp).frame)
+            to_wrist = data.oMf[fid].inverse()
+            for g, go in enumerate(cm.geometryObjects):
+                if go.parentJoint != model.frames[fid].parentJoint:
+                    continue  # fingers move with their own joints; the wrist link's hulls are rigid
+                world = geometry_points(go.geometry) @ np.asarray(gdata.oMg[g].rotation).T + np.asarray(gdata.oMg[g].translation)
+                local = world @ np.asarray(to_wrist.rotation).T + np.asarray(to_wrist.translation)
+                assert np.all(local >= box.min(axis=0) - 1e-9) and np.all(local <= box.max(axis=0) + 1e-9)
