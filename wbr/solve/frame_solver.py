@@ -6,12 +6,12 @@ Soft: keypoint tracking, pelvis/torso orientation, posture.
 
 A frame that cannot meet every hard constraint is re-solved with the hard set relaxed in this
 order and reported: first self-collision alone, then balance alone (the first that makes the
-frame feasible is the culprit), then cumulatively: self-collision, balance, foot contacts, ground
-(a foot contact or the ground is never relaxed while the others are held hard). The foot contacts relax in
-two stages, the low-band hold of a lifting or landing foot first, then the planted feet (whose
-support polygon then bounds the CoM softly too: it is only as firm as they are). Joint and velocity limits
-are never relaxed. If even the fully relaxed problem fails, the previous configuration is
-kept for that frame and reported as ``"hold"``.
+frame feasible is the culprit), then cumulatively: self-collision, balance, foot contacts,
+ground (a foot contact or the ground is never relaxed while the others are held hard). The foot
+contacts relax in two stages, the low-band hold of a lifting or landing foot first, then the
+planted feet (whose support polygon then bounds the CoM softly too: it is only as firm as they
+are). Joint and velocity limits are never relaxed. If even the fully relaxed problem fails, the
+previous configuration is kept for that frame and reported as ``"hold"``.
 """
 
 from __future__ import annotations
@@ -362,8 +362,8 @@ class FrameSolver:
         """Whether two solver bodies interpenetrate, or a body is more than 2 mm below the ground.
 
         Exact distances (placo's, in C++) of the pairs the broad phase selects at the pose
-        reached (added to the constraint's list, so a redo constrains them). A planted foot is held at ground
-        level by its hard contact: its ground pairs need no check.
+        reached (added to the constraint's list, so a redo constrains them). A planted foot is
+        held at ground level by its hard contact: its ground pairs need no check.
         """
         if self._collision is None:
             return False
