@@ -274,7 +274,7 @@ class FrameSolver:
         if k <= 1:
             solver.dt = budget  # type: ignore[attr-defined]
             relaxed = self._solve_with_relaxation(solver, comps, frame, relaxations)
-            step = float(np.max(np.abs(np.asarray(robot.state.q)[7:] - q0[7:]), initial=0.0))  # type: ignore[attr-defined]
+            step = self._joint_step(q0)
             k = min(int(np.ceil(step / self.config.max_step_rad)), self.config.max_substeps)
             self._k_next = k
             if k <= 1 and not (self.config.max_substeps > 1 and (self._drifted() or self._penetrates())):
@@ -284,7 +284,7 @@ class FrameSolver:
         kept = self._substeps(solver, comps, frame, relaxations, k, budget)
         cap = self.config.max_substeps
         while True:
-            step = float(np.max(np.abs(np.asarray(robot.state.q)[7:] - q0[7:]), initial=0.0))  # type: ignore[attr-defined]
+            step = self._joint_step(q0)
             need = min(int(np.ceil(step / self.config.max_step_rad)), cap)
             if need > k:
                 # The predicted split was too coarse (each sub-step moved a joint further than
@@ -300,7 +300,7 @@ class FrameSolver:
             self._undo(comps, kept, relaxations, mark, q0, frame)
             k = k_new
             kept = self._substeps(solver, comps, frame, relaxations, k, budget)
-        step = float(np.max(np.abs(np.asarray(robot.state.q)[7:] - q0[7:]), initial=0.0))  # type: ignore[attr-defined]
+        step = self._joint_step(q0)
         self._k_next = min(int(np.ceil(step / self.config.max_step_rad)), self.config.max_substeps)
         seen: set[str] = set()
         unique = []
@@ -351,6 +351,10 @@ class FrameSolver:
                 if c not in kept:
                     kept.append(c)
         return kept
+
+    def _joint_step(self, q0: NDArray[np.float64]) -> float:
+        """Largest joint move (rad) from configuration ``q0`` to the current one."""
+        return float(np.max(np.abs(np.asarray(self.placo_robot.state.q)[7:] - q0[7:]), initial=0.0))  # type: ignore[attr-defined]
 
     def _drifted(self) -> bool:
         """Whether a held foot drifted further from its pose than the correction passes can take
