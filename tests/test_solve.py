@@ -15,8 +15,8 @@ from wbr.robot.kinematics import rest_keypoints, trajectory_configurations
 from wbr.robot.model import load_robot
 from wbr.skeleton import bone_lengths, leg_length
 from wbr.solve.capsules import fit_capsule
-from wbr.solve.components import FootContacts
-from wbr.solve.geometry import convex_polygon_clockwise, point_in_convex_polygon, separation
+from wbr.solve.components import FootContacts, _settle
+from wbr.solve.geometry import convex_polygon_clockwise, point_in_convex_polygon, segment_segment_distance, separation
 
 CLIPS = Path(__file__).resolve().parents[1] / "examples" / "clips"
 
@@ -62,6 +62,70 @@ def test_separation_of_polygons_by_hand() -> None:
     assert gap == pytest.approx(-0.2) and np.allclose(axis, [1.0, 0.0])
     gap, _ = separation(square + [2.0, 2.0], square)  # corner to corner: a lower bound of sqrt(2)
     assert 0.99 < gap <= np.sqrt(2.0)
+
+
+def test_segment_distance_by_hand_and_by_sampling() -> None:
+    o = np.zeros((1, 3))
+    x, y, z = (np.eye(3)[i : i + 1] for i in range(3))
+    assert segment_segment_distance(o, x, o + z, x + z) == pytest.approx(1.0)  # parallel
+    assert segment_segment_distance(o, x, 2 * x + y, 3 * x + y) == pytest.approx(np.sqrt(2.0))  # end to end
+    assert segment_segment_distance(-x, x, -y + z, y + z) == pytest.approx(1.0)  # crossing, one above
+    assert segment_segment_distance(o, o, 2 * y - x, 2 * y + x) == pytest.approx(2.0)  # a point
+    assert segment_segment_distance(o, o, 3 * z, 3 * z) == pytest.approx(3.0)  # two points
+    rng = np.random.default_rng(1)
+    p1, q1, p2, q2 = (rng.normal(size=(300, 3)) for _ in range(4))
+    q2[:50] = p2[:50] + 0.3 * (q1[:50] - p1[:50])  # parallel pairs
+    d = segment_segment_distance(p1, q1, p2, q2)
+    s = np.linspace(0.0, 1.0, 201)
+    a = p1[:, None, :] + s[None, :, None] * (q1 - p1)[:, None, :]
+    b = p2[:, None, :] + s[None, :, None] * (q2 - p2)[:, None, :]
+    sampled = np.linalg.norm(a[:, :, None, :] - b[:, None, :, :], axis=-1).min(axis=(1, 2))
+    assert np.all(d <= sampled + 1e-12) and np.all(sampled - d < 0.01)  # exact: at most the sampling error
+
+
+def test_broad_phase_bounds_never_exceed_exact_distances(robot, walk) -> None:
+    """The capsules contain the bodies, so their gaps never exceed placo's exact distances, and the
+    interpenetration check's own exact distances are placo's."""
+    from wbr.pipeline import get_solver, prepare
+    from wbr.solve.config import SolverConfig
+
+    solver = get_solver(robot.name, SolverConfig())
+    _, contacts, targets = prepare(walk, robot, "rotation-copy")
+    solver.solve(targets, contacts)  # leaves the robot at the walk's last pose, pairs selected
+    placo_robot = solver.placo_robot
+    results = placo_robot.distances()
+    pairs = [(int(r.objA), int(r.objB)) for r in results]
+    exact = np.array([r.min_distance for r in results])
+    assert len(pairs) > 10
+    selected, bounds = solver._collision.lower_bounds()
+    bound = dict(zip(selected, bounds))
+    assert all(bound[p] <= d + 1e-9 for p, d in zip(pairs, exact))
+    assert np.allclose(solver._exact(np.asarray(placo_robot.state.q), pairs), exact, atol=1e-5)
+
+
+def test_a_tilted_foot_rolls_flat_about_its_lowest_corner() -> None:
+    """A foot that comes down on a corner turns flat about it: that corner does not slide."""
+    roll, pitch = np.radians(20.0), np.radians(-25.0)
+    rx = np.array([[1, 0, 0], [0, np.cos(roll), -np.sin(roll)], [0, np.sin(roll), np.cos(roll)]])
+    ry = np.array([[np.cos(pitch), 0, np.sin(pitch)], [0, 1, 0], [-np.sin(pitch), 0, np.cos(pitch)]])
+    pose = np.eye(4)
+    pose[:3, :3] = rx @ ry
+    pose[:3, 3] = [0.3, -0.1, 0.05]
+    hl, hw = 0.1, 0.05
+    r = pose[2, :3]
+    corner = np.array([-np.sign(r[0]) * hl, -np.sign(r[1]) * hw, 0.0])  # the lowest one
+    start = pose[:3, :3] @ corner + pose[:3, 3]
+    final = np.eye(4)
+    final[:2, 3] = start[:2] - corner[:2]
+    steps, current = 0, pose
+    while current is not None:
+        point = current[:3, :3] @ corner + current[:3, 3]
+        assert np.allclose(point[:2], start[:2], atol=1e-12)  # no horizontal motion of the corner
+        corners = [current[:3, :3] @ [sx * hl, sy * hw, 0.0] + current[:3, 3] for sx in (-1, 1) for sy in (-1, 1)]
+        assert min(c[2] for c in corners) >= point[2] - 1e-12  # and it stays the lowest
+        current = _settle(current, final, corner, 0.01, 0.1, 0.003)
+        steps += 1
+    assert 5 < steps < 20
 
 
 def _foot_distance(robot, poses) -> float:

@@ -288,8 +288,27 @@ def _populate(
     return kept, pruned, ground_ids, n_caps
 
 
+def _bounding_capsule(geometry: object, placement: object) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
+    """Segment ends (in the parent joint's frame) and radius of a capsule containing ``geometry``.
+
+    Capsules, cylinders and spheres are bounded exactly; convex meshes and boxes by the capsule
+    fitted to their vertices (a capsule is convex, so containing the vertices contains the hull).
+    """
+    import coal
+
+    rot, trans = np.asarray(placement.rotation), np.asarray(placement.translation)
+    if isinstance(geometry, (coal.Capsule, coal.Cylinder)):
+        hl = float(geometry.halfLength)
+        ends = np.array([[0.0, 0.0, -hl], [0.0, 0.0, hl]]) @ rot.T + trans
+        return ends[0], ends[1], float(geometry.radius)
+    if isinstance(geometry, coal.Sphere):
+        return trans.copy(), trans.copy(), float(geometry.radius)
+    cap = fit_capsule(geometry_points(geometry) @ rot.T + trans)
+    return cap.a, cap.b, float(cap.radius)
+
+
 def collision_bodies(placo_robot: object, robot: RobotModel | None = None) -> "CollisionBodies":
-    """Pairs and bounding spheres of the solver collision model (read once, before any solve).
+    """Pairs and bounding capsules of the solver collision model (read once, before any solve).
 
     With ``robot``, also the geometries of each foot (``problem.feet`` order) and the swing floor.
     """
@@ -311,22 +330,62 @@ def collision_bodies(placo_robot: object, robot: RobotModel | None = None) -> "C
             ground_pairs.append((int(body), int(ground)))
         else:
             self_pairs.append((int(cp.first), int(cp.second)))
-    frames, centres, radii = [], [], []
+    n = len(cm.geometryObjects)
+    frames: list[str] = []
+    ends_a, ends_b, radii, plane_z = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n), np.zeros(n)
     for i, go in enumerate(cm.geometryObjects):
         if i in (ground, floor):
             frames.append("")
-            centres.append(np.zeros(3))
-            radii.append(0.0)
+            plane_z[i] = float(go.placement.translation[2])
             continue
-        pts = geometry_points(go.geometry) @ np.asarray(go.placement.rotation).T + np.asarray(go.placement.translation)
-        c = 0.5 * (pts.min(axis=0) + pts.max(axis=0))  # in the joint frame
+        a, b, radii[i] = _bounding_capsule(go.geometry, go.placement)
         frame = model.frames[go.parentFrame]
-        # Express the centre in the geometry's link frame (what placo can give a pose for).
+        # Express the segment in the geometry's link frame (what placo can give a pose for).
         fp = frame.placement
-        centres.append(np.asarray(fp.rotation).T @ (c - np.asarray(fp.translation)))
-        radii.append(float(np.max(np.linalg.norm(pts - c, axis=1))))
+        rot_t, trans = np.asarray(fp.rotation).T, np.asarray(fp.translation)
+        ends_a[i], ends_b[i] = rot_t @ (a - trans), rot_t @ (b - trans)
         frames.append(str(frame.name))
     return CollisionBodies(
-        tuple(self_pairs), tuple(ground_pairs), tuple(frames), np.asarray(centres), np.asarray(radii),
+        tuple(self_pairs), tuple(ground_pairs), tuple(frames), ends_a, ends_b, radii, plane_z,
         swing_floor=int(floor), foot_geometries=tuple(feet),
     )
+
+
+class ExactDistances:
+    """Exact distances of chosen pairs of the solver collision model, at a given configuration.
+
+    placo's ``distances()`` computes every pair it holds (≈0.3 ms for TALOS's 130); checking a
+    step for interpenetration needs only the few pairs whose bounding capsules overlap. This keeps
+    its own copy of the model with every pair the solver can select, and pinocchio/coal data.
+    """
+
+    def __init__(self, placo_robot: object, bodies: "CollisionBodies") -> None:
+        import pinocchio as pin
+
+        self._model = placo_robot.model  # type: ignore[attr-defined]
+        self._data = self._model.createData()
+        geom = placo_robot.collision_model.copy()  # type: ignore[attr-defined]
+        geom.removeAllCollisionPairs()
+        pairs = list(bodies.self_pairs) + list(bodies.ground_pairs)
+        if bodies.swing_floor >= 0:
+            pairs += [(g, bodies.swing_floor) for geoms in bodies.foot_geometries for g in geoms]
+        self._index: dict[tuple[int, int], int] = {}
+        for a, b in pairs:
+            if (a, b) not in self._index:
+                self._index[(a, b)] = len(self._index)
+                geom.addCollisionPair(pin.CollisionPair(a, b))
+        self._geom = geom
+        self._gdata = geom.createData()
+        self._q: NDArray[np.float64] | None = None
+
+    def __call__(self, q: NDArray[np.float64], pairs: list[tuple[int, int]]) -> NDArray[np.float64]:
+        """(P,) signed distances (m; negative: penetration depth) of ``pairs`` at configuration ``q``."""
+        import pinocchio as pin
+
+        if self._q is None or not np.array_equal(q, self._q):
+            pin.updateGeometryPlacements(self._model, self._data, self._geom, self._gdata, q)
+            self._q = np.array(q, copy=True)
+        out = np.empty(len(pairs))
+        for k, p in enumerate(pairs):
+            out[k] = pin.computeDistance(self._geom, self._gdata, self._index[p]).min_distance
+        return out

@@ -17,7 +17,14 @@ from numpy.typing import NDArray
 from wbr.robot.model import RobotModel
 from wbr.skeleton import JOINT_INDEX
 from wbr.solve.config import SolverConfig
-from wbr.solve.geometry import convex_polygon_clockwise, frame_from_points, separation, sole_corners, yaw_rotation
+from wbr.solve.geometry import (
+    convex_polygon_clockwise,
+    frame_from_points,
+    segment_segment_distance,
+    separation,
+    sole_corners,
+    yaw_rotation,
+)
 from wbr.solve.collision_model import SWING_FLOOR_M, geometry_points
 from wbr.solve.placo_robot import SOLE_FRAMES, keypoint_frame
 
@@ -144,25 +151,35 @@ class Posture(SoftComponent):
 
 
 def _settle(
-    pose: NDArray[np.float64], final: NDArray[np.float64], step_m: float, step_rad: float, step_xy_m: float
+    pose: NDArray[np.float64],
+    final: NDArray[np.float64],
+    pivot: NDArray[np.float64],
+    step_m: float,
+    step_rad: float,
+    step_xy_m: float,
 ) -> NDArray[np.float64] | None:
     """``pose`` (4, 4) moved toward ``final`` by at most ``step_m`` vertically, ``step_xy_m``
     horizontally and ``step_rad`` in rotation; None once there.
 
-    A settling foot keeps its horizontal position unless its frozen pose was moved clear of the
-    other foot (``FootContacts.clear_of_other``); it then first slides there, as it is, along
-    the separating axis, and only then comes down and turns flat (flattening next to the other
-    foot would swing its heel or toe into it).
+    The foot turns about ``pivot`` (3,), a point fixed in the sole frame (its lowest corner when
+    it came down): a foot landing on a corner rolls onto its sole about that corner instead of
+    dragging it along the ground (a foot landing 25° tilted and turned flat about its sole centre
+    slid its corner 4–5 mm per frame). ``final`` must put the pivot where ``pose`` has it,
+    horizontally. A settling foot keeps its horizontal position unless its frozen pose was moved
+    clear of the other foot (``FootContacts.clear_of_other``); it then first slides there, as it
+    is, along the separating axis, and only then comes down and turns flat (flattening next to
+    the other foot would swing its heel or toe into it).
     """
     out = pose.copy()
-    dxy = final[:2, 3] - pose[:2, 3]
+    here = pose[:3, :3] @ pivot + pose[:3, 3]
+    there = final[:3, :3] @ pivot + final[:3, 3]
+    dxy = there[:2] - here[:2]
     dist = float(np.hypot(dxy[0], dxy[1]))
     if dist > step_xy_m:
         out[:2, 3] = pose[:2, 3] + dxy * (step_xy_m / dist)
         return out
-    out[:2, 3] = final[:2, 3]
-    dz = final[2, 3] - pose[2, 3]
-    out[2, 3] = pose[2, 3] + float(np.clip(dz, -step_m, step_m))
+    dz = there[2] - here[2]
+    point = np.array([there[0], there[1], here[2] + float(np.clip(dz, -step_m, step_m))])
     rel = pose[:3, :3].T @ final[:3, :3]
     angle = float(np.arccos(np.clip((np.trace(rel) - 1.0) / 2.0, -1.0, 1.0)))
     if angle <= step_rad:
@@ -172,6 +189,7 @@ def _settle(
         k = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
         a = step_rad
         out[:3, :3] = pose[:3, :3] @ (np.eye(3) + np.sin(a) * k + (1.0 - np.cos(a)) * (k @ k))
+    out[:3, 3] = point - out[:3, :3] @ pivot
     if abs(dz) <= step_m and angle <= step_rad:
         return None
     return out
@@ -231,6 +249,7 @@ class FootContacts:
         self.pending = [False, False]
         self._approach: list[NDArray[np.float64] | None] = [None, None]
         self._approach_frame = [-1, -1]
+        self._pivots = [np.zeros(3), np.zeros(3)]  # per foot, the sole-frame point a settling foot turns about
         # The low band: the held horizontal position and orientation, decided once per frame.
         self._low_xy: list[NDArray[np.float64] | None] = [None, None]
         self._low_rot: list[NDArray[np.float64] | None] = [None, None]
@@ -375,6 +394,13 @@ class FootContacts:
             turn.configure(f"turn_{frame}", "soft", 0.0)
             self._turns.append(turn)
 
+    def _lowest_corner(self, pose: NDArray[np.float64], foot: int) -> NDArray[np.float64]:
+        """(3,) the lowest corner of foot ``foot``'s sole rectangle at ``pose`` (4, 4), in the sole
+        frame, at the hull's reach below the sole plane (the point ``lowest_m`` measures)."""
+        hl, hw = self._half[foot]
+        r = pose[2, :3]
+        return np.array([-np.sign(r[0]) * hl, -np.sign(r[1]) * hw, -self._clearance[foot]])
+
     def lowest_m(self, pose: NDArray[np.float64], foot: int) -> float:
         """Height (m) of the lowest point of foot ``foot``, its sole frame at ``pose`` (4, 4).
 
@@ -419,9 +445,11 @@ class FootContacts:
                 drop.configure(f"drop_{frame_name}", "soft", 0.0)  # type: ignore[attr-defined]
                 if not self._active[i]:
                     current = np.asarray(robot.get_T_world_frame(frame_name))  # type: ignore[attr-defined]
+                    # Flat, at the yaw reached, with the sole's lowest corner where it came down.
+                    self._pivots[i] = self._lowest_corner(current, i)
                     pose = np.eye(4)
                     pose[:3, :3] = yaw_rotation(current[:3, :3])
-                    pose[:2, 3] = current[:2, 3]
+                    pose[:2, 3] = (current[:3, :3] @ self._pivots[i])[:2] + current[:2, 3] - (pose[:3, :3] @ self._pivots[i])[:2]
                     pose[2, 3] = max(self._clearance[i], 0.0) + 1e-4
                     other = np.asarray(robot.get_T_world_frame(SOLE_FRAMES[1 - i]))  # type: ignore[attr-defined]
                     near = self.lowest_m(other, 1 - i) < SWING_FLOOR_M + 0.01  # the other foot is down or in the low band
@@ -436,7 +464,7 @@ class FootContacts:
                 if self._approach[i] is not None and self._approach_frame[i] != frame.index:
                     self._approach_frame[i] = frame.index
                     self._approach[i] = _settle(
-                        self._approach[i], self.poses[i], self._settle_m_s / frame.fps, self._settle_rad_s / frame.fps, self._settle_xy_m_s / frame.fps
+                        self._approach[i], self.poses[i], self._pivots[i], self._settle_m_s / frame.fps, self._settle_rad_s / frame.fps, self._settle_xy_m_s / frame.fps
                     )
                     if self._approach[i] is None:
                         self.version += 1
@@ -602,13 +630,14 @@ class FootContacts:
 
 @dataclass(frozen=True)
 class CollisionBodies:
-    """The solver's collision pairs and a bounding sphere per shape, for a per-frame broad phase.
+    """The solver's collision pairs and a bounding capsule per shape, for a per-frame broad phase.
 
     Attributes:
         self_pairs / ground_pairs: (a, b) geometry indices of limb pairs and body-ground pairs.
-        frames: per geometry, the placo frame its sphere centre is expressed in ("" for the ground).
-        centres: (G, 3) sphere centres in those frames (metres).
-        radii: (G,) sphere radii (metres).
+        frames: per geometry, the placo frame its capsule is expressed in ("" for a plane).
+        ends_a, ends_b: (G, 3) capsule segment ends in those frames (metres).
+        radii: (G,) capsule radii (metres); each capsule contains its geometry.
+        plane_z: (G,) height of each plane geometry (the ground, the swing floor; metres).
         swing_floor: geometry index of the raised swing-foot floor (-1: none).
         foot_geometries: per foot (``problem.feet`` order), its geometry indices.
     """
@@ -616,8 +645,10 @@ class CollisionBodies:
     self_pairs: tuple[tuple[int, int], ...]
     ground_pairs: tuple[tuple[int, int], ...]
     frames: tuple[str, ...]
-    centres: NDArray[np.float64]
+    ends_a: NDArray[np.float64]
+    ends_b: NDArray[np.float64]
     radii: NDArray[np.float64]
+    plane_z: NDArray[np.float64]
     swing_floor: int = -1
     foot_geometries: tuple[tuple[int, ...], ...] = ()
 
@@ -653,6 +684,15 @@ class CollisionConstraint:
         self._mask = np.zeros(len(self._all), dtype=bool)
         self._swing: tuple[bool, ...] = ()
         self._last_frame = -1
+        # Capsule transforms: one placo frame lookup per distinct link, not per geometry.
+        self._frame_names = tuple(sorted({f for f in bodies.frames if f}))
+        lookup = {f: k for k, f in enumerate(self._frame_names)}
+        self._frame_of = np.array([lookup.get(f, 0) for f in bodies.frames], dtype=np.int64)
+        self._live = np.array([bool(f) for f in bodies.frames], dtype=bool)
+        self._caps: tuple[NDArray[np.float64], NDArray[np.float64]] = (bodies.ends_a, bodies.ends_b)
+        self._caps_q: NDArray[np.float64] | None = None
+        self._sphere_radii = bodies.radii + 0.5 * np.linalg.norm(bodies.ends_b - bodies.ends_a, axis=1)
+        self._ends = np.stack([bodies.ends_a[self._live], bodies.ends_b[self._live]], axis=2)  # (L, 3, 2)
 
     def attach(self, solver: object, robot: object) -> None:
         """Create the constraint once (both components call this)."""
@@ -666,6 +706,50 @@ class CollisionConstraint:
         self._robot = robot
         self._attached = True
         self.refresh()
+
+    def _world_capsules(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(G, 3) world segment ends of every geometry's capsule at the robot's current pose
+        (planes: zeros), computed once per pose."""
+        robot = self._robot
+        q = np.asarray(robot.state.q)  # type: ignore[union-attr]
+        if self._caps_q is not None and np.array_equal(q, self._caps_q):
+            return self._caps
+        poses = np.array([robot.get_T_world_frame(name) for name in self._frame_names])  # type: ignore[union-attr]
+        idx = self._frame_of[self._live]
+        ends = poses[idx, :3, :3] @ self._ends + poses[idx, :3, 3:4]  # (L, 3, 2)
+        wa = np.zeros_like(self._bodies.ends_a)
+        wb = np.zeros_like(self._bodies.ends_b)
+        wa[self._live], wb[self._live] = ends[:, :, 0], ends[:, :, 1]
+        self._caps, self._caps_q = (wa, wb), q.copy()
+        return self._caps
+
+    def _gaps(self, pairs: NDArray[np.int64]) -> NDArray[np.float64]:
+        """(P,) lower bounds of the distances of ``pairs`` (P, 2) at the current pose (m).
+
+        Limb pairs: the capsules' gap; a body and a plane: the capsule's lowest point above the
+        plane. Each capsule contains its geometry, so neither exceeds the exact distance.
+        """
+        wa, wb = self._world_capsules()
+        b = self._bodies
+        first, second = pairs[:, 0], pairs[:, 1]
+        plane = ~self._live[second]
+        out = np.empty(len(pairs))
+        lim = ~plane
+        if lim.any():
+            f, g = first[lim], second[lim]
+            out[lim] = segment_segment_distance(wa[f], wb[f], wa[g], wb[g]) - b.radii[f] - b.radii[g]
+        if plane.any():
+            f = first[plane]
+            out[plane] = np.minimum(wa[f, 2], wb[f, 2]) - b.radii[f] - b.plane_z[second[plane]]
+        return out
+
+    def lower_bounds(self) -> tuple[tuple[tuple[int, int], ...], NDArray[np.float64]]:
+        """The pairs handed to placo and (P,) lower bounds of their distances at the current pose
+        (see ``_gaps``; metres)."""
+        sel = self._selected or ()
+        if not sel:
+            return sel, np.zeros(0)
+        return sel, self._gaps(np.asarray(sel, dtype=np.int64).reshape(-1, 2))
 
     def refresh(self, frame_index: int = -1) -> None:
         """Select this frame's candidate pairs (bounding spheres) and hand them to placo.
@@ -684,23 +768,22 @@ class CollisionConstraint:
                 return
         self._last_frame = frame_index
         self._last_q, self._last_key = q.copy(), key
-        b = self._bodies
-        n = len(b.frames)
-        world = np.zeros((n, 3))
-        for i, name in enumerate(b.frames):
-            if name:
-                t = robot.get_T_world_frame(name)  # type: ignore[union-attr]
-                world[i] = t[:3, :3] @ b.centres[i] + t[:3, 3]
         # Hysteresis: a selected pair stays selected until its gap exceeds the reach by 5 cm,
         # so the pair list handed to placo (rebuilt in Python) changes rarely.
         reach = self.trigger + self._reach
         n_self = len(self._sp)
-        gaps = np.full(n_self + len(self._gp), np.inf)
+        # Bounding spheres of the capsules: a looser bound than ``_gaps`` but a few numpy
+        # operations over every pair (the exact check of a step uses the capsules).
+        wa, wb = self._world_capsules()
+        centres = 0.5 * (wa + wb)
+        radii = self._sphere_radii
+        gaps = np.full(len(self._all), np.inf)
         if self.active["self"] and n_self:
-            gaps[:n_self] = np.linalg.norm(world[self._sp[:, 0]] - world[self._sp[:, 1]], axis=1) - b.radii[self._sp[:, 0]] - b.radii[self._sp[:, 1]]
+            sa, sb = self._sp[:, 0], self._sp[:, 1]
+            gaps[:n_self] = np.linalg.norm(centres[sa] - centres[sb], axis=1) - radii[sa] - radii[sb]
         if self.active["ground"] and len(self._gp):
             body = self._gp[:, 0]
-            gaps[n_self:] = world[body, 2] - b.radii[body]
+            gaps[n_self:] = centres[body, 2] - radii[body] - self._bodies.plane_z[self._gp[:, 1]]
         mask = (gaps < reach) | (self._mask & (gaps < reach + 0.05))
         swing = self._swing_pairs()
         if self._selected is not None and np.array_equal(mask, self._mask) and swing == self._selected_swing:

@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 
 from wbr.robot.model import RobotModel
 from wbr.robot.kinematics import trajectory_from_configurations
-from wbr.solve.collision_model import build_solver_collision_model, collision_bodies
+from wbr.solve.collision_model import ExactDistances, build_solver_collision_model, collision_bodies
 from wbr.solve.components import (
     Balance,
     BodyOrientation,
@@ -113,6 +113,7 @@ class FrameSolver:
         self.collision_info = build_solver_collision_model(robot, self.placo_robot, robot.problem.margin_m)
         self.bodies = collision_bodies(self.placo_robot, robot)
         self._floors = {self.bodies.swing_floor} | {b for _, b in self.bodies.ground_pairs}
+        self._exact = ExactDistances(self.placo_robot, self.bodies)
         self._collision: CollisionConstraint | None = None
         self._feet: FootContacts | None = None
         self._qp_count, self._qp_time = 0, 0.0
@@ -365,9 +366,9 @@ class FrameSolver:
     def _penetrates(self) -> bool:
         """Whether two solver bodies interpenetrate, or a body is more than 2 mm below the ground.
 
-        Exact distances (placo's, in C++) of the pairs the broad phase selects at the pose
-        reached (added to the constraint's list, so a redo constrains them). A planted foot is
-        held at ground level by its hard contact: its ground pairs need no check.
+        The pairs the broad phase selects at the pose reached (added to the constraint's list, so
+        a redo constrains them), exact distances where their bounding capsules overlap. A planted
+        foot is held at ground level by its hard contact: its ground pairs need no check.
         """
         if self._collision is None:
             return False
@@ -383,15 +384,23 @@ class FrameSolver:
         # height): a body more than 2 mm below it is past the metric's tolerance and is redone.
         ground_limit = self.robot.problem.margin_m - 1e-3
         floors = self._floors
-        for dist in pr.distances():  # type: ignore[attr-defined]
-            a, b = int(dist.objA), int(dist.objB)
-            if a in floors or b in floors:
-                if (a in planted or b in planted) or dist.min_distance >= ground_limit:
-                    continue
-                return True
-            if dist.min_distance < 0.0:
-                return True
-        return False
+        # Each capsule contains its body: only pairs whose capsules overlap (or reach below their
+        # limit) can, and only those get an exact distance.
+        pairs, bounds = self._collision.lower_bounds()
+        check: list[tuple[int, int]] = []
+        limits: list[float] = []
+        for (a, b), bound in zip(pairs, bounds.tolist()):
+            plane = a in floors or b in floors
+            if plane and (a in planted or b in planted):
+                continue
+            limit = ground_limit if plane else 0.0
+            if bound < limit:
+                check.append((a, b))
+                limits.append(limit)
+        if not check:
+            return False
+        exact = self._exact(np.asarray(pr.state.q), check)  # type: ignore[attr-defined]
+        return bool(np.any(exact < np.asarray(limits)))
 
     def _converge_first(self, solver: object, comps: list[Component], frame: FrameInput) -> None:
         """Converge onto the first frame without velocity limits (the clip starts at rest).

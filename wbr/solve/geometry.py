@@ -107,3 +107,38 @@ def separation(moving: NDArray, fixed: NDArray) -> tuple[float, NDArray[np.float
     if forward[i] >= backward[j]:
         return float(forward[i]), axes[i]
     return float(backward[j]), -axes[j]
+
+
+def segment_segment_distance(p1: NDArray, q1: NDArray, p2: NDArray, q2: NDArray) -> NDArray[np.float64]:
+    """Distances between segments [p1, q1] and [p2, q2], row by row.
+
+    Args:
+        p1, q1: (P, 3) end points of the first segments (m).
+        p2, q2: (P, 3) end points of the second segments (m).
+
+    Returns:
+        (P,) smallest distance between each pair of segments (m); a segment may be a point.
+        The closest parameters are found as in Ericson, *Real-Time Collision Detection* §5.1.9:
+        the unconstrained lines' closest points, clamped to the first segment, the second's
+        parameter recomputed from it and clamped, and the first's recomputed once more.
+    """
+    d1, d2, r = q1 - p1, q2 - p2, p1 - p2
+    a = np.einsum("ij,ij->i", d1, d1)
+    e = np.einsum("ij,ij->i", d2, d2)
+    b = np.einsum("ij,ij->i", d1, d2)
+    c = np.einsum("ij,ij->i", d1, r)
+    f = np.einsum("ij,ij->i", d2, r)
+    eps = 1e-18
+    a_ok, e_ok = a > eps, e > eps
+    safe_a, safe_e = np.where(a_ok, a, 1.0), np.where(e_ok, e, 1.0)
+    denom = a * e - b * b
+    # s on the first segment: from the lines' closest points (parallel lines: s = 0).
+    s = np.where(denom > eps * np.maximum(a * e, eps), (b * f - c * e) / np.where(denom > 0, denom, 1.0), 0.0)
+    s = np.where(e_ok, s, -c / safe_a)  # the second segment a point: closest s to it
+    s = np.where(a_ok, np.clip(s, 0.0, 1.0), 0.0)
+    t = np.where(e_ok, (b * s + f) / safe_e, 0.0)
+    # t outside [0, 1]: clamp it and recompute s for the clamped t.
+    t_c = np.clip(t, 0.0, 1.0)
+    s = np.where((t != t_c) & a_ok, np.clip((b * t_c - c) / safe_a, 0.0, 1.0), s)
+    diff = (p1 + s[:, None] * d1) - (p2 + t_c[:, None] * d2)
+    return np.sqrt(np.einsum("ij,ij->i", diff, diff))
