@@ -24,7 +24,7 @@ import numpy as np
 from wbr.errors import SolverError
 from wbr.refine.config import METHODS, RefineConfig
 from wbr.refine.kinematics import RefinePoints, evaluate_chunked, foot_heights, refine_points
-from wbr.refine.repair import HullRows, com_outside, hull_repairs
+from wbr.refine.repair import HullRows, com_outside, hull_repairs, hull_rows_near
 from wbr.refine.sqp import solve_window_sqp
 from wbr.refine.windows import ClipData, WindowSolver, clip_data, refine_clip
 from wbr.robot.kinematics import trajectory_configurations
@@ -81,6 +81,7 @@ def _repair(
     qs: np.ndarray,
     relaxations: tuple[Relaxation, ...],
     hulls: bool = True,
+    hull: HullRows | None = None,
 ) -> tuple[np.ndarray, ClipData, tuple[Relaxation, ...]]:
     """Check ``qs`` with the metrics' geometry and re-solve what it finds (``wbr.refine.repair``).
 
@@ -91,7 +92,7 @@ def _repair(
     What is still found after the last round is reported (``self_collision`` / ``balance``).
     ``hulls`` False (the nlp method, which has no self-collision rows): balance repairs only.
     """
-    hull = HullRows.empty()
+    hull = hull or HullRows.empty()
     plain = dataclasses.replace(pts, capsules=None, capsule_masks=None)
     kin_ref = evaluate_chunked(robot, plain, data.q_ref)
     out_ref = com_outside(robot, kin_ref.com, kin_ref.foot_pos, kin_ref.foot_rot, data.balance_contact)
@@ -254,8 +255,13 @@ def refine(
         data = dataclasses.replace(data, coll_min=data.coll_min[:, used])
         log.debug("refine: %d of %d capsule pairs carry rows", int(used.sum()), len(used))
     solver = _solver(method)
-    qs, relaxations = refine_clip(robot, pts, data, cfg, solver)
-    qs, data, relaxations = _repair(robot, pts, data, cfg, solver, qs, relaxations, hulls=method == "sqp")
+    hull = HullRows.empty()
+    if cfg.self_collision and method == "sqp" and cfg.hull_reach_m > 0.0:
+        hull = hull_rows_near(robot, data.q_ref, cfg.hull_reach_m)
+        log.debug("refine: %d hull rows from the per-frame solution", len(hull.frames))
+    qs, relaxations = refine_clip(robot, pts, data, cfg, solver, hull=hull)
+    qs, data, relaxations = _repair(robot, pts, data, cfg, solver, qs, relaxations, hulls=method == "sqp",
+                                    hull=hull)
     relaxations += _acceleration_exceeded(robot, qs, traj.fps, relaxations)
     kin = evaluate_chunked(robot, dataclasses.replace(pts, capsules=None, capsule_masks=None), qs)
     index = {name: k for k, name in enumerate(robot.joint_names)}

@@ -77,6 +77,9 @@ class RefineConfig:
         balance: while a foot is in contact, keep the centre of mass's ground projection inside
             the support polygon wherever the per-frame solution had it there, and no further out
             where it did not (linearised, hard); the per-frame solver's balance mode decides.
+        balance_free_outside: frames where the per-frame solution's CoM is already outside the
+            support polygon get no balance rows (the metric counts frames outside; see
+            ``support_halfplanes``); False: no further out than per-frame there.
         balance_margin_m: the support polygon's edges are moved in by this much (but never past
             the per-frame solution's CoM) (m).
         self_collision: keep the capsules of the problem file's collision group pairs (fitted
@@ -84,6 +87,11 @@ class RefineConfig:
             per-frame solution where that was closer (linearised, hard; which pairs:
             ``capsule_rows``), and repair convex-hull penetrations (``repair_rounds``); sqp only:
             the nlp method leaves it out, its segment distances are not smooth.
+        hull_reach_m: with ``self_collision`` (sqp), every (frame, pair of convex hulls the metrics
+            check) closer than this in the per-frame solution gets a hull-distance row from the
+            start (at least 0.5 mm apart, or no closer than per-frame), as the repair pass would
+            add; 0: none. Capsules of some links are far fatter than their hulls (G1's hands), so
+            the capsule rows leave those pairs unguarded.
         repair_rounds: after the refinement, the result is checked with the metrics' geometry
             (convex hulls, true CoM) and re-solved at most this many times where it is worse than
             the per-frame solution (``wbr.refine.repair``).
@@ -157,8 +165,10 @@ class RefineConfig:
     acc_no_worse: bool = True
     balance: bool = True
     balance_margin_m: float = 1e-3
+    balance_free_outside: bool = True
     self_collision: bool = True
     capsule_rows: Literal["all", "separated", "none"] = "separated"
+    hull_reach_m: float = 0.05
     repair_rounds: int = 2
     repair_depth_m: float = 1e-3
     repair_balance_m: float = 2e-3

@@ -497,6 +497,7 @@ def support_halfplanes(
     contact: NDArray[np.bool_],
     com_ref: NDArray[np.float64],
     margin_m: float = 1e-3,
+    free_outside: bool = True,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Half-planes of the support polygon of each frame, loosened to the per-frame solution's CoM.
 
@@ -506,6 +507,13 @@ def support_halfplanes(
     solution had it there, and never moves it further out than the per-frame solution did.
     Edges are moved in by ``margin_m``, but not past the per-frame CoM, then all by 10 µm more so
     that solver tolerances never put the CoM exactly on an edge the per-frame solution touched.
+
+    ``free_outside``: a frame whose per-frame CoM is outside the polygon gets no half-planes at
+    all (the balance metric counts frames outside, not how far). Such frames are the per-frame
+    solver's relaxed ones at contact switches, where it threw the arms to the velocity limit to
+    pull the CoM toward the new stance foot in one frame (G1: shoulders 1.2 rad out and back over
+    two frames); holding the refined CoM to that frame's CoM made the refinement reproduce the
+    throw against its own smoothing, and its windows stop with centimetres of contact error.
 
     Returns:
         poly_a (T, MAX_EDGES, 2) outward unit normals, poly_b (T, MAX_EDGES) offsets (m; +inf unused).
@@ -529,6 +537,8 @@ def support_halfplanes(
         offsets = np.einsum("ei,ei->e", normals, hull)
         e = len(hull)
         poly_a[t, :e] = normals
+        if free_outside and np.any(normals @ com_ref[t, :2] > offsets + 1e-9):
+            continue
         poly_b[t, :e] = np.maximum(offsets - margin_m, normals @ com_ref[t, :2]) - 1e-5
     return poly_a, poly_b
 

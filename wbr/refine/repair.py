@@ -145,6 +145,51 @@ def hull_repairs(
     return rows, np.array(sorted({t for t, _ in bad}), dtype=np.int64)
 
 
+def hull_rows_near(
+    robot: RobotModel,
+    q_ref: NDArray[np.float64],
+    reach_m: float,
+    skip: set[tuple[str, str]] | None = None,
+    clearance_m: float = 5e-4,
+) -> HullRows:
+    """Hull rows, before any refinement, on the pairs the per-frame solution has near each other.
+
+    Every (frame, checked pair) whose hulls are closer than ``reach_m`` in ``q_ref`` (only pairs
+    whose bounding spheres overlap are measured) gets a row: at least ``clearance_m`` apart, or
+    no closer than in ``q_ref`` where that was closer (as ``hull_repairs``). ``skip``: link-name
+    pairs (either order) left out, e.g. those a capsule row already covers.
+
+    The capsules of some links are much fatter than their hulls (G1's rubber hands: capsules
+    22 mm into the pelvis's while the hulls are 6 mm apart), so the capsule rows leave those
+    pairs free; without these rows smoothing swung the hand 40 mm into the pelvis on G1 walks and
+    the repair pass then spent tens of seconds failing to pull it back out.
+    """
+    from wbr.metrics.geometry import robot_geometry
+
+    geom = robot_geometry(robot)
+    coll = robot.collision_model
+    dist = _pair_distances(robot, q_ref, np.arange(len(q_ref)), None)
+    keys: list[tuple[int, int]] = []
+    d_min: list[float] = []
+    for (t, p), d in sorted(dist.items()):
+        if d >= reach_m:
+            continue
+        if skip:
+            cp = coll.collisionPairs[p]  # type: ignore[attr-defined]
+            a = geom.shapes[int(cp.first)].link
+            b = geom.shapes[int(cp.second)].link
+            if (a, b) in skip or (b, a) in skip:
+                continue
+        keys.append((t, p))
+        d_min.append(min(d, clearance_m))
+    if not keys:
+        return HullRows.empty()
+    return HullRows(
+        np.array([k[0] for k in keys], dtype=np.int64), np.array([k[1] for k in keys], dtype=np.int64),
+        np.array(d_min),
+    )
+
+
 def hull_depths(robot: RobotModel, qs: NDArray[np.float64]) -> NDArray[np.float64]:
     """(T,) deepest hull penetration of each frame (m, 0 when none), as the metrics measure it."""
     depth = np.zeros(len(qs))

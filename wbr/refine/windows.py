@@ -160,6 +160,7 @@ def clip_data(
         full_contact,
         kin.com,
         config.balance_margin_m,
+        config.balance_free_outside,
     )
     if not config.balance:
         poly_b[:] = np.inf
