@@ -34,6 +34,21 @@ def assert_targets_hold(robot, clip) -> None:
     assert m["slip_mean_m_s"] < 0.02
     assert m["slip_frac"] < 0.02
     assert m["self_collision_max_m"] <= 0.002
+    assert_crossings_reported(robot, traj)
+
+
+def assert_crossings_reported(robot, traj) -> None:
+    """On every frame not reported as relaxed, the solver's own bodies do not cross (exact distances)."""
+    from wbr.pipeline import get_solver
+    from wbr.robot.kinematics import trajectory_configurations
+    from wbr.solve.config import SolverConfig
+
+    solver = get_solver(robot.name, SolverConfig())
+    pairs = list(solver.bodies.self_pairs)
+    reported = {r.frame for r in traj.relaxations if r.constraint in ("self_collision", "hold")}
+    for t, q in enumerate(trajectory_configurations(robot, traj)):
+        if t not in reported:
+            assert solver._exact(q, pairs).min() >= -1e-4, t
 
 
 @pytest.mark.parametrize("clip_name", ["walk", "gesture", "dance", "leap"])

@@ -202,16 +202,7 @@ class FrameSolver:
             for c in comps:
                 c.update(frame, robot)
             relaxed = self._main_pass(solver, comps, frame, relaxations)
-            for _ in range(2):
-                if feet.residual_m(robot) <= 5e-4:
-                    break
-                # One linearised step leaves a second-order residual on the hard contacts (~1 cm
-                # after 0.2 rad joint steps); up to two correction passes, each within half of
-                # the frame's remaining velocity budget and with the same constraints relaxed,
-                # remove it.
-                solver.dt = 0.5 * (1.0 - _FIRST_PASS) / targets.fps  # type: ignore[attr-defined]
-                if not self._try(solver):
-                    break
+            self._correct(solver, feet, targets.fps)
             for c in relaxed:
                 c.tighten()
             if relaxed:
@@ -250,6 +241,32 @@ class FrameSolver:
             wall_time_s=wall,
             relaxations=tuple(relaxations),
         )
+
+    def _correct(self, solver: object, feet: FootContacts, fps: float) -> None:
+        """Remove the second-order residual a linearised step leaves on the hard contacts.
+
+        ~1 cm after 0.2 rad joint steps: up to two correction passes, each within half of the
+        frame's remaining velocity budget and with the same constraints relaxed. A correction
+        that makes two bodies cross (a flat palm along the torso: the avoidance constraint holds
+        one witness point per pair, and a small turn swung the hand's far edge 9 mm into it) is
+        undone: the residual is under ``_REDO_RESIDUAL_M`` (or the frame was redone finer).
+        """
+        if feet.residual_m(self.placo_robot) <= 5e-4:
+            return
+        robot = self.placo_robot
+        q_before = np.array(robot.state.q)  # type: ignore[attr-defined]
+        clear_before = self._penetration() is None
+        moved = False
+        for _ in range(2):
+            if feet.residual_m(robot) <= 5e-4:
+                break
+            solver.dt = 0.5 * (1.0 - _FIRST_PASS) / fps  # type: ignore[attr-defined]
+            if not self._try(solver):
+                break
+            moved = True
+        if moved and clear_before and self._penetration() is not None:
+            robot.state.q = q_before  # type: ignore[attr-defined]
+            robot.update_kinematics()  # type: ignore[attr-defined]
 
     def _main_pass(
         self, solver: object, comps: list[Component], frame: FrameInput, relaxations: list[Relaxation]
@@ -301,6 +318,11 @@ class FrameSolver:
             self._undo(comps, kept, relaxations, mark, q0, frame)
             k = k_new
             kept = self._substeps(solver, comps, frame, relaxations, k, budget)
+        if k >= self.config.max_substeps_crossing:
+            # Redone as finely as allowed and still crossing: reported, not hidden.
+            kind = self._penetration()
+            if kind is not None:
+                relaxations.append(Relaxation(frame.index, kind))
         step = self._joint_step(q0)
         self._k_next = min(int(np.ceil(step / self.config.max_step_rad)), self.config.max_substeps)
         seen: set[str] = set()
@@ -364,14 +386,19 @@ class FrameSolver:
         return self._feet is not None and self._feet.residual_m(self.placo_robot) > _REDO_RESIDUAL_M
 
     def _penetrates(self) -> bool:
-        """Whether two solver bodies interpenetrate, or a body is more than 2 mm below the ground.
+        """Whether two solver bodies interpenetrate, or a body is more than 2 mm below the ground."""
+        return self._penetration() is not None
+
+    def _penetration(self) -> str | None:
+        """"self_collision" if two solver bodies interpenetrate, "ground" if a body is more than
+        2 mm below the ground (or a lifted foot below the swing floor), else None.
 
         The pairs the broad phase selects at the pose reached (added to the constraint's list, so
         a redo constrains them), exact distances where their bounding capsules overlap. A planted
         foot is held at ground level by its hard contact: its ground pairs need no check.
         """
         if self._collision is None:
-            return False
+            return None
         # Pairs that were beyond the broad phase's reach at the step's start (two hands swinging
         # past each other close at twice a hand's speed) are selected from the pose reached.
         self._collision.refresh_moved()
@@ -398,9 +425,12 @@ class FrameSolver:
                 check.append((a, b))
                 limits.append(limit)
         if not check:
-            return False
+            return None
         exact = self._exact(np.asarray(pr.state.q), check)  # type: ignore[attr-defined]
-        return bool(np.any(exact < np.asarray(limits)))
+        hit = [limit for d, limit in zip(exact.tolist(), limits) if d < limit]
+        if not hit:
+            return None
+        return "self_collision" if any(limit == 0.0 for limit in hit) else "ground"
 
     def _converge_first(self, solver: object, comps: list[Component], frame: FrameInput) -> None:
         """Converge onto the first frame without velocity limits (the clip starts at rest).
