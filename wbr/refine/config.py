@@ -44,6 +44,13 @@ class RefineConfig:
         w_prox: proximity to the per-frame solution (per rad² or m²).
         w_acc: acceleration penalty (per (rad/s²)² at ``smoothing_fps``).
         w_jerk: jerk penalty (per (rad/s³)² at ``smoothing_fps``).
+        base_smoothing: factor on ``w_acc`` and ``w_jerk`` for the floating base's coordinates
+            (position and rotation; the jerk metric reads the joints only). On G1 dashes and runs
+            the per-frame base stalls over the stance foot (static balance) while the targets run
+            on, up to 25 cm behind, then jumps 35-40 cm at the first flight frame; fully smoothed,
+            the refined base lagged there by 10-14 cm (tracking 1.10-1.15x per-frame, jerk
+            0.14-0.16x). At 0.1: tracking 1.05-1.10x, joint jerk unchanged, base jerk 0.5x
+            per-frame instead of 0.4x (G1 dash_childish); TALOS tracking 0-3 % better.
         smoothing_fps: the frame rate at which ``w_acc`` and ``w_jerk`` are physical weights (see
             above); None: the clip's own rate (a physical weight at every rate).
         limit_margin: fraction of the velocity and acceleration limits the refinement may use
@@ -152,6 +159,7 @@ class RefineConfig:
     w_prox: float = 1.0
     w_acc: float = 0.0
     w_jerk: float = 2e-9
+    base_smoothing: float = 0.1
     smoothing_fps: float | None = 30.0
     limit_margin: float = 0.995
     position_margin_rad: float = 1e-5

@@ -92,10 +92,14 @@ def solve_window_nlp(
     g_ref = np.concatenate([problem.q_ref[:, 0:3], problem.q_ref[:, 7:], r_ref], axis=1).T
     cost = cost + problem.w_prox * inv_t * ca.sumsqr(g_all - g_ref)
     rate = problem.smoothing_rate
+    # The base's coordinates (position, rotation entries) weighed by ``base_smoothing``.
+    sb = np.sqrt(float(problem.base_smoothing))
+    scale = np.concatenate([np.full(3, sb), np.ones(n), np.full(9, sb)])
+    g_smooth = g_all * ca.DM(np.repeat(scale[:, None], t_count, axis=1))
     if problem.w_acc > 0.0 and t_count >= 3:
-        cost = cost + problem.w_acc * rate**4 * inv_t * ca.sumsqr(_difference(ca, g_all, D2))
+        cost = cost + problem.w_acc * rate**4 * inv_t * ca.sumsqr(_difference(ca, g_smooth, D2))
     if problem.w_jerk > 0.0 and t_count >= 4:
-        cost = cost + problem.w_jerk * rate**6 * inv_t * ca.sumsqr(_difference(ca, g_all, D3))
+        cost = cost + problem.w_jerk * rate**6 * inv_t * ca.sumsqr(_difference(ca, g_smooth, D3))
 
     cons, lbg, ubg = [], [], []
     free = ~problem.fixed

@@ -61,6 +61,8 @@ class WindowProblem:
         w_track, w_prox, w_acc, w_jerk: cost weights (see ``RefineConfig``).
         smoothing_fps: the rate whose physical acceleration and jerk the smoothness weights are
             stated at (``RefineConfig.smoothing_fps``); 0: ``fps``.
+        base_smoothing: factor on the smoothness weights of the floating base's coordinates
+            (``RefineConfig.base_smoothing``).
         ground_margin_m: lowest allowed height of the sole corners and keypoints (m).
         ground_check_height_m: points higher than this get no ground constraint in a QP (m).
         ground_min: (T, P) lowest allowed height of each point at each frame (m): at least
@@ -99,6 +101,7 @@ class WindowProblem:
     hull_pairs: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     hull_min: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
     smoothing_fps: float = 0.0
+    base_smoothing: float = 1.0
 
     @property
     def smoothing_rate(self) -> float:
@@ -155,7 +158,7 @@ class WindowProblem:
         for name in ("start",):
             values[name] = int(values[name])
         floats = ("fps", "w_track", "w_prox", "w_acc", "w_jerk", "ground_margin_m", "ground_check_height_m",
-                  "smoothing_fps")
+                  "smoothing_fps", "base_smoothing")
         for name in floats:
             if name in values:
                 values[name] = float(values[name])
@@ -640,9 +643,12 @@ def build_qp(
     lin_idx = np.concatenate([np.arange(3), np.arange(6, nv)])
     g_lin = np.concatenate([base_p, theta], axis=1)  # (T, 3 + n)
     lmat_csr = lmat.tocsr()
-    grad[:, lin_idx] += 2.0 * inv_t * (lmat_csr @ g_lin)
+    sb = float(problem.base_smoothing)
+    col_scale = np.ones(len(lin_idx))
+    col_scale[:3] = sb
+    grad[:, lin_idx] += 2.0 * inv_t * (lmat_csr @ g_lin) * col_scale
     vec_r = rot.reshape(t_count, 9)
-    grad[:, 3:6] += inv_t * np.einsum("tai,ta->ti", brot, lmat_csr @ vec_r)
+    grad[:, 3:6] += sb * inv_t * np.einsum("tai,ta->ti", brot, lmat_csr @ vec_r)
 
     rows, cols, vals = [], [], []
     bi, bj = np.nonzero(pattern)
@@ -653,8 +659,8 @@ def build_qp(
     lr, lc, lv = lmat.row, lmat.col, lmat.data
     rows.append((lr[:, None] * nv + lin_idx).ravel())
     cols.append((lc[:, None] * nv + lin_idx).ravel())
-    vals.append(np.repeat(2.0 * inv_t * lv, len(lin_idx)))
-    rr = inv_t * lv[:, None, None] * np.einsum("sai,saj->sij", brot[lr], brot[lc])  # (nnzL, 3, 3)
+    vals.append((2.0 * inv_t * lv[:, None] * col_scale[None, :]).ravel())
+    rr = sb * inv_t * lv[:, None, None] * np.einsum("sai,saj->sij", brot[lr], brot[lc])  # (nnzL, 3, 3)
     ii, jj = np.meshgrid(np.arange(3), np.arange(3), indexing="ij")
     rows.append((lr[:, None, None] * nv + 3 + ii).ravel())
     cols.append((lc[:, None, None] * nv + 3 + jj).ravel())

@@ -254,6 +254,7 @@ def window_problem(
         hull_pairs=h_pairs,
         hull_min=h_min,
         smoothing_fps=config.smoothing_fps or 0.0,
+        base_smoothing=config.base_smoothing,
     )
 
 
