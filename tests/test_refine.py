@@ -456,3 +456,106 @@ def test_hand_box_contains_the_hand_hulls_in_any_arm_pose(name: str) -> None:
                 world = geometry_points(go.geometry) @ np.asarray(gdata.oMg[g].rotation).T + np.asarray(gdata.oMg[g].translation)
                 local = world @ np.asarray(to_wrist.rotation).T + np.asarray(to_wrist.translation)
                 assert np.all(local >= box.min(axis=0) - 1e-9) and np.all(local <= box.max(axis=0) + 1e-9)
+
+
+def test_no_balance_rows_where_the_per_frame_com_is_outside(talos: RobotModel) -> None:
+    """The balance metric counts frames outside the support: where the per-frame CoM is already
+    outside, the refinement gets no half-planes (it was held to that CoM, and reproduced the
+    per-frame solver's arm throws at contact switches); inside, the polygon holds it."""
+    from wbr.refine.problem import support_halfplanes
+
+    pts = refine_points(talos, self_collision=False)
+    qs = np.tile(talos.q_nominal, (2, 1))
+    kin = evaluate(talos, pts, qs)
+    contact = np.array([[True, False], [True, False]])
+    centre = kin.foot_pos[:, 0] + np.einsum("tij,j->ti", kin.foot_rot[:, 0], pts.sole_centres[0])
+    com = centre.copy()
+    com[1, 1] += 0.3  # 30 cm beside the left foot
+    poly_a, poly_b = support_halfplanes(pts, kin.foot_pos, kin.foot_rot, contact, com)
+    assert np.isfinite(poly_b[0]).sum() >= 4
+    assert np.all(poly_a[0, np.isfinite(poly_b[0])] @ com[0, :2] < poly_b[0, np.isfinite(poly_b[0])])
+    assert not np.isfinite(poly_b[1]).any()
+
+
+def _g1_hand_by_the_pelvis(g1: RobotModel) -> tuple[RobotTrajectory, Targets, Contacts]:
+    """1 s standing, right hand 2 mm from the pelvis's hull and 6 mm from the torso's (capsules
+    25-40 mm into each other), the arm jittering; the targets pull the hand in toward the torso."""
+    from wbr.robot.kinematics import keypoint_positions
+    from wbr.skeleton import CANONICAL_JOINTS
+
+    names = list(g1.joint_names)
+    arm = {"right_shoulder_pitch_joint": -0.37, "right_shoulder_roll_joint": -0.45, "waist_pitch_joint": 0.08,
+           "right_shoulder_yaw_joint": 1.78, "right_elbow_joint": 0.7, "right_wrist_roll_joint": 0.72,
+           "right_wrist_pitch_joint": -1.15, "right_wrist_yaw_joint": 1.57}
+    t_count = 30
+    q = np.tile(g1.q_nominal, (t_count, 1))
+    cols = [7 + names.index(n) for n in arm]
+    q[:, cols] = list(arm.values())
+    noisy = q.copy()
+    noisy[:, cols] += 0.01 * np.random.default_rng(0).standard_normal((t_count, len(cols)))
+    inward = q.copy()
+    inward[:, 7 + names.index("right_shoulder_roll_joint")] = -0.3
+    clean = keypoint_positions(g1, inward)
+    weights = np.array([g1.problem.keypoint(k).weight for k in CANONICAL_JOINTS])
+    contacts = Contacts(np.ones(t_count, dtype=bool), np.ones(t_count, dtype=bool))
+    traj = RobotTrajectory(
+        root_pos=noisy[:, :3], root_quat_xyzw=noisy[:, 3:7], joint_names=g1.joint_names, dof_pos=noisy[:, 7:],
+        fps=30.0, robot="g1", targets=clean, keypoints=keypoint_positions(g1, noisy),
+        keypoint_names=CANONICAL_JOINTS, contacts=contacts.as_array(), prior="synthetic",
+    )
+    return traj, Targets(clean, CANONICAL_JOINTS, weights, 30.0, "synthetic"), contacts
+
+
+def test_hull_rows_guard_pairs_the_capsules_leave_free(g1: RobotModel) -> None:
+    """G1's hand capsule is far fatter than its hull: the capsule rows leave hand-pelvis/torso free
+    (capsules overlapping in the per-frame solution), and smoothing used to push the hand into
+    the body (6 mm here, 40 mm on a Bandai walk). The hull rows taken from the per-frame solution
+    keep it no deeper than per-frame, without the repair pass."""
+    from wbr.refine.repair import hull_depths
+
+    traj, targets, contacts = _g1_hand_by_the_pelvis(g1)
+    depth0 = float(hull_depths(g1, trajectory_configurations(g1, traj)).max())
+    bare = RefineConfig(repair_rounds=0, fallback=False)
+    out = refine(traj, g1, targets, contacts, "sqp", bare)
+    assert float(hull_depths(g1, trajectory_configurations(g1, out)).max()) <= depth0 + 2e-4
+    assert _jerk(out) < 0.5 * _jerk(traj)
+    # Without them (capsule rows only), the case this is for.
+    free = refine(traj, g1, targets, contacts, "sqp", dataclasses.replace(bare, hull_reach_m=0.0))
+    assert float(hull_depths(g1, trajectory_configurations(g1, free)).max()) > depth0 + 2e-3
+
+
+def test_fall_back_replaces_unresolved_frames_within_the_velocity_limits(g1: RobotModel) -> None:
+    """Frames the refinement could not make as good as per-frame are replaced by a span of per-frame
+    frames whose seams keep every joint step within the velocity limit; the span is reported."""
+    from wbr.refine import _broken_contacts, _fall_back
+
+    traj, targets, contacts = synthetic_clip(g1, seconds=2.0, fps=30.0, noise_rad=0.0, seed=3)
+    cfg = RefineConfig()
+    pts = refine_points(g1)
+    q_ref = trajectory_configurations(g1, traj)
+    data = clip_data(g1, pts, q_ref, targets.positions, targets.weights, contacts.as_array(), traj.fps, cfg)
+    # A "refined" clip far from per-frame in the middle (a 1.5 rad hump on a wrist): a seam in the
+    # middle of the hump would step further than the velocity limit allows in one frame.
+    qs = data.q_ref.copy()
+    j = 7 + g1.joint_names.index("right_wrist_yaw_joint")
+    t = np.arange(len(qs))
+    qs[:, j] += 1.5 * np.exp(-(((t - 30) / 8.0) ** 2))
+    assert len(_broken_contacts(data, *_feet(g1, pts, qs))) == 0
+    out, rel = _fall_back(g1, data, qs, np.array([29, 31]), cfg.limit_margin)
+    frames = sorted(r.frame for r in rel)
+    assert {r.constraint for r in rel} == {"refinement"}
+    assert frames == list(range(frames[0], frames[-1] + 1)) and frames[0] <= 26 and frames[-1] >= 34
+    np.testing.assert_array_equal(out[frames], data.q_ref[frames])
+    outside = np.setdiff1d(t, frames)
+    np.testing.assert_array_equal(out[outside], qs[outside])
+    step = np.abs(np.diff(out[:, 7:], axis=0)) * traj.fps
+    assert np.all(step <= g1.velocity_limit * cfg.limit_margin * (1 + 1e-9))
+    # A contact foot moved off its pose is found.
+    moved = data.q_ref.copy()
+    moved[10, 0] += 0.005
+    assert list(_broken_contacts(data, *_feet(g1, pts, moved))) == [10]
+
+
+def _feet(robot: RobotModel, pts, qs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    kin = evaluate(robot, pts, qs)
+    return kin.foot_pos, kin.foot_rot

@@ -82,15 +82,17 @@ def _repair(
     relaxations: tuple[Relaxation, ...],
     hulls: bool = True,
     hull: HullRows | None = None,
-) -> tuple[np.ndarray, ClipData, tuple[Relaxation, ...]]:
+) -> tuple[np.ndarray, ClipData, tuple[Relaxation, ...], np.ndarray]:
     """Check ``qs`` with the metrics' geometry and re-solve what it finds (``wbr.refine.repair``).
 
     Up to ``cfg.repair_rounds`` times: frames whose convex hulls penetrate deeper than
     ``cfg.repair_depth_m`` and than the per-frame solution get hull-distance rows on the offending
     pairs; frames whose CoM left a support polygon the per-frame solution's CoM was inside get
     their support edges moved in by ``cfg.repair_balance_m`` more (never past the per-frame CoM).
-    What is still found after the last round is reported (``self_collision`` / ``balance``).
-    ``hulls`` False (the nlp method, which has no self-collision rows): balance repairs only.
+    What is still found after the last round is returned (the last value: those frames), for
+    ``_fall_back``; with ``cfg.fallback`` False it is reported instead (``self_collision`` /
+    ``balance`` relaxations). ``hulls`` False (the nlp method, which has no self-collision rows):
+    balance repairs only. ``hull``: rows to start from (``hull_rows_near``).
     """
     hull = hull or HullRows.empty()
     plain = dataclasses.replace(pts, capsules=None, capsule_masks=None)
@@ -103,6 +105,7 @@ def _repair(
     # Frames to check: all at first; after a re-solve, the frames it changed and those it was
     # for (the others were found clean and have not moved).
     check: np.ndarray | None = None
+    unresolved = np.zeros(0, dtype=np.int64)
     for k in range(rounds + 1):
         bad_hull = np.zeros(0, dtype=np.int64)
         if cfg.self_collision and hulls:
@@ -125,8 +128,10 @@ def _repair(
         if k == rounds:
             log.warning("refine: after %d repair rounds, %d frames still penetrate and %d leave the support",
                         rounds, len(bad_hull), len(bad_bal))
-            relaxations += tuple(Relaxation(int(f), "self_collision") for f in bad_hull)
-            relaxations += tuple(Relaxation(int(f), "balance") for f in bad_bal)
+            if not cfg.fallback:
+                relaxations += tuple(Relaxation(int(f), "self_collision") for f in bad_hull)
+                relaxations += tuple(Relaxation(int(f), "balance") for f in bad_bal)
+            unresolved = np.union1d(bad_hull, bad_bal).astype(np.int64)
             break
         previous, previous_bad = (qs, data, relaxations, count), (bad_hull, bad_bal)
         if len(bad_bal):
@@ -146,7 +151,79 @@ def _repair(
         check = np.union1d(np.flatnonzero(np.any(qs != q_before, axis=1)), frames).astype(np.int64)
         known = {(r.frame, r.constraint) for r in relaxations}
         relaxations += tuple(r for r in more if (r.frame, r.constraint) not in known)
-    return qs, data, relaxations
+    return qs, data, relaxations, unresolved
+
+
+#: Frames either side of a group of unresolved frames that also fall back to per-frame (at least).
+FALLBACK_PAD = 3
+
+#: Furthest (frames) a fallback seam is looked for beyond the pad.
+FALLBACK_SEARCH = 15
+
+
+def _broken_contacts(data: ClipData, kin_foot_pos: np.ndarray, kin_foot_rot: np.ndarray,
+                     pos_m: float = 2e-3, rot_rad: float = 2e-2) -> np.ndarray:
+    """Frames where a held or contact foot is further than ``pos_m``/``rot_rad`` from its pose."""
+    dp = np.linalg.norm(kin_foot_pos - data.foot_pos_des, axis=-1)
+    rel = np.einsum("tfij,tfkj->tfik", data.foot_rot_des, kin_foot_rot)
+    angle = np.arccos(np.clip((np.trace(rel, axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0))
+    bad = data.contact & ((dp > pos_m) | (angle > rot_rad))
+    return np.flatnonzero(bad.any(axis=1)).astype(np.int64)
+
+
+def _fall_back(
+    robot: RobotModel, data: ClipData, qs: np.ndarray, frames: np.ndarray, limit_margin: float
+) -> tuple[np.ndarray, tuple[Relaxation, ...]]:
+    """Per-frame frames (``data.q_ref``) around each group of ``frames``; reported as ``refinement``.
+
+    The refinement never returns something worse than per-frame on what the repair pass checks:
+    where it could not make frames as good (self-collision, balance, a contact foot off its pose),
+    a span around them is replaced by the per-frame solution. Each seam is the frame within
+    ``FALLBACK_SEARCH`` frames beyond ``FALLBACK_PAD`` where the jump between the refined and the
+    per-frame configurations is smallest among those within the velocity limits (feet in contact
+    are at the per-frame poses in both, so a seam does not make them slip); with none, the span
+    runs to the clip's end.
+    """
+    t_count = len(qs)
+    out = qs.copy()
+    vmax = robot.velocity_limit * limit_margin / data.fps
+
+    def jump(a: int, b: int) -> float:
+        # Largest joint step between out[a] and q_ref[b] in fractions of the per-frame velocity bound.
+        return float(np.max(np.abs(out[a, 7:] - data.q_ref[b, 7:]) / vmax))
+
+    spans: list[tuple[int, int]] = []
+    for lo, hi in _fallback_groups(np.unique(frames), 2 * (FALLBACK_PAD + FALLBACK_SEARCH)):
+        # Start a: frames [a, ...) per-frame, the step a-1 -> a crosses the seam.
+        best_a, cost_a = 0, np.inf
+        for a in range(max(1, lo - FALLBACK_PAD - FALLBACK_SEARCH), lo - FALLBACK_PAD + 1):
+            c = jump(a - 1, a)
+            if c <= 1.0 and c < cost_a:
+                best_a, cost_a = a, c
+        best_b, cost_b = t_count, np.inf
+        for b in range(hi + FALLBACK_PAD + 1, min(t_count - 1, hi + FALLBACK_PAD + FALLBACK_SEARCH) + 1):
+            # End b: frames [..., b) per-frame, the step b-1 -> b crosses the seam.
+            c = float(np.max(np.abs(data.q_ref[b - 1, 7:] - out[b, 7:]) / vmax))
+            if c <= 1.0 and c < cost_b:
+                best_b, cost_b = b, c
+        spans.append((best_a, best_b))
+    relaxations: list[Relaxation] = []
+    for a, b in spans:
+        out[a:b] = data.q_ref[a:b]
+        relaxations += [Relaxation(f, "refinement") for f in range(a, b)]
+        log.warning("refine: frames %d-%d fall back to the per-frame solution", a, b - 1)
+    return out, tuple(relaxations)
+
+
+def _fallback_groups(frames: np.ndarray, gap: int) -> list[tuple[int, int]]:
+    """(first, last) of runs of sorted ``frames`` whose neighbours are at most ``gap`` apart."""
+    out: list[tuple[int, int]] = []
+    for f in frames:
+        if out and f - out[-1][1] <= gap:
+            out[-1] = (out[-1][0], int(f))
+        else:
+            out.append((int(f), int(f)))
+    return out
 
 
 def _capsule_subset(pts: RefinePoints, used: np.ndarray) -> RefinePoints:
@@ -260,10 +337,17 @@ def refine(
         hull = hull_rows_near(robot, data.q_ref, cfg.hull_reach_m)
         log.debug("refine: %d hull rows from the per-frame solution", len(hull.frames))
     qs, relaxations = refine_clip(robot, pts, data, cfg, solver, hull=hull)
-    qs, data, relaxations = _repair(robot, pts, data, cfg, solver, qs, relaxations, hulls=method == "sqp",
-                                    hull=hull)
+    qs, data, relaxations, unresolved = _repair(robot, pts, data, cfg, solver, qs, relaxations,
+                                                hulls=method == "sqp", hull=hull)
+    plain = dataclasses.replace(pts, capsules=None, capsule_masks=None)
+    kin = evaluate_chunked(robot, plain, qs)
+    if cfg.fallback:
+        unresolved = np.union1d(unresolved, _broken_contacts(data, kin.foot_pos, kin.foot_rot))
+        if len(unresolved):
+            qs, more = _fall_back(robot, data, qs, unresolved, cfg.limit_margin)
+            relaxations += more
+            kin = evaluate_chunked(robot, plain, qs)
     relaxations += _acceleration_exceeded(robot, qs, traj.fps, relaxations)
-    kin = evaluate_chunked(robot, dataclasses.replace(pts, capsules=None, capsule_masks=None), qs)
     index = {name: k for k, name in enumerate(robot.joint_names)}
     dof = np.array(traj.dof_pos, dtype=np.float64, copy=True)
     for col, name in enumerate(traj.joint_names):

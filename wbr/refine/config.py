@@ -102,6 +102,11 @@ class RefineConfig:
         repair_rounds: after the refinement, the result is checked with the metrics' geometry
             (convex hulls, true CoM) and re-solved at most this many times where it is worse than
             the per-frame solution (``wbr.refine.repair``).
+        fallback: frames the repair pass could not make as good as per-frame (self-collision,
+            balance), and frames where a contact foot is more than 2 mm or 0.02 rad off its pose,
+            fall back to the per-frame solution over a span around them whose seams stay within
+            the velocity limits (reported as ``refinement`` relaxations); False: they are kept
+            and reported (``self_collision`` / ``balance``).
         repair_depth_m: hull penetrations deeper than this (and than per-frame's) are repaired (m).
         repair_balance_m: support edges move in by this much more at each balance repair (m).
         capsule_rows: with ``self_collision``, which capsule rows the SQP carries: "all" pairs,
@@ -178,6 +183,7 @@ class RefineConfig:
     capsule_rows: Literal["all", "separated", "none"] = "separated"
     hull_reach_m: float = 0.05
     repair_rounds: int = 2
+    fallback: bool = True
     repair_depth_m: float = 1e-3
     repair_balance_m: float = 2e-3
     trust_radius: float = 0.3
