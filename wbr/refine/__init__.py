@@ -334,7 +334,12 @@ def refine(
     solver = _solver(method)
     hull = HullRows.empty()
     if cfg.self_collision and method == "sqp" and cfg.hull_reach_m > 0.0:
-        hull = hull_rows_near(robot, data.q_ref, cfg.hull_reach_m)
+        covered: dict[tuple[str, str], np.ndarray] = {}
+        if pts.capsules is not None:
+            for m, (i, k) in enumerate(pts.capsules.pairs):
+                a, b = pts.capsules.links[int(i)], pts.capsules.links[int(k)]
+                covered[(a, b)] = covered[(b, a)] = np.isfinite(data.coll_min[:, m])
+        hull = hull_rows_near(robot, data.q_ref, cfg.hull_reach_m, covered)
         log.debug("refine: %d hull rows from the per-frame solution", len(hull.frames))
     qs, relaxations = refine_clip(robot, pts, data, cfg, solver, hull=hull)
     qs, data, relaxations, unresolved = _repair(robot, pts, data, cfg, solver, qs, relaxations,

@@ -149,15 +149,16 @@ def hull_rows_near(
     robot: RobotModel,
     q_ref: NDArray[np.float64],
     reach_m: float,
-    skip: set[tuple[str, str]] | None = None,
+    covered: dict[tuple[str, str], NDArray[np.bool_]] | None = None,
     clearance_m: float = 5e-4,
 ) -> HullRows:
     """Hull rows, before any refinement, on the pairs the per-frame solution has near each other.
 
     Every (frame, checked pair) whose hulls are closer than ``reach_m`` in ``q_ref`` (only pairs
     whose bounding spheres overlap are measured) gets a row: at least ``clearance_m`` apart, or
-    no closer than in ``q_ref`` where that was closer (as ``hull_repairs``). ``skip``: link-name
-    pairs (either order) left out, e.g. those a capsule row already covers.
+    no closer than in ``q_ref`` where that was closer (as ``hull_repairs``). ``covered``: link-name
+    pairs (both orders) -> (T,) frames where a capsule row already keeps them apart (capsules
+    contain the hulls); those (frame, pair) get no hull row.
 
     The capsules of some links are much fatter than their hulls (G1's rubber hands: capsules
     22 mm into the pelvis's while the hulls are 6 mm apart), so the capsule rows leave those
@@ -174,11 +175,10 @@ def hull_rows_near(
     for (t, p), d in sorted(dist.items()):
         if d >= reach_m:
             continue
-        if skip:
+        if covered:
             cp = coll.collisionPairs[p]  # type: ignore[attr-defined]
-            a = geom.shapes[int(cp.first)].link
-            b = geom.shapes[int(cp.second)].link
-            if (a, b) in skip or (b, a) in skip:
+            rows = covered.get((geom.shapes[int(cp.first)].link, geom.shapes[int(cp.second)].link))
+            if rows is not None and rows[t]:
                 continue
         keys.append((t, p))
         d_min.append(min(d, clearance_m))
