@@ -87,6 +87,7 @@ def solve_window_sqp(
     x_warm: NDArray[np.float64] | None = None
     hint: QPHint | None = None
     best = (merit, qs, cost, viol)
+    rejected: list[float] = []  # lengths of the steps rejected at the current linearisation
     it = 0
     for it in range(1, config.max_iterations + 1):
         bands = (config.qp_activation_limits, config.qp_activation_geometric)
@@ -125,6 +126,7 @@ def solve_window_sqp(
             and viol_new <= max(envelope, viol) and worst <= 10.0 * config.filter_violation
         )
         if decreased or filtered:
+            rejected = []
             qs, merit, cost, viol, worst_now = trial, merit_new, cost_new, viol_new, worst
             if merit < best[0]:
                 best = (merit, qs, cost, viol)
@@ -144,6 +146,13 @@ def solve_window_sqp(
             if step < config.step_tolerance and worst_now <= config.feasibility_tolerance:
                 converged = True
                 break
+            if any(abs(step - r) <= 1e-3 * step for r in rejected):
+                # The same linearisation's QP gave the same step again (the box shrank, its QP
+                # failed, the box grew back): it would go on alternating until the iterations
+                # run out (G1 walks: ~30000 OSQP iterations per failed QP).
+                log.debug("window at %d: the rejected step came back; stopping", problem.start)
+                break
+            rejected.append(step)
             radius = 0.25 * step
             x_warm = None
             # The same linearisation in a smaller box: every row this QP needed.
