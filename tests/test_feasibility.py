@@ -71,3 +71,43 @@ def test_limits_hold_even_where_constraints_are_relaxed(robot) -> None:
     m = evaluate(traj, robot, clip)
     assert m["joint_limit_max_rad"] <= 1e-3
     assert m["velocity_max_ratio"] <= 1.0
+
+
+def _widened(clip, degrees: float):
+    """The clip with each leg turned outward by ``degrees`` about its hip (a "giant" stance),
+    lowered back onto the ground."""
+    import dataclasses
+
+    import numpy as np
+
+    from wbr.skeleton import JOINT_INDEX as J
+
+    p = clip.positions.copy()
+    feet = [J[f"{s}_{j}"] for s in ("left", "right") for j in ("ankle", "toe")]
+    before = p[:, feet, 2].min(axis=1)
+    lateral = p[:, J["left_hip"]] - p[:, J["right_hip"]]
+    lateral[:, 2] = 0.0
+    lateral /= np.linalg.norm(lateral, axis=1, keepdims=True)
+    forward = np.cross(lateral, [0.0, 0.0, 1.0])
+    for side, sign in (("left", 1.0), ("right", -1.0)):
+        hip = p[:, J[f"{side}_hip"]].copy()
+        c, s = np.cos(np.radians(degrees) * sign), np.sin(np.radians(degrees) * sign)
+        for joint in ("knee", "ankle", "toe"):
+            v = p[:, J[f"{side}_{joint}"]] - hip
+            along = np.sum(forward * v, axis=1, keepdims=True) * forward
+            p[:, J[f"{side}_{joint}"]] = hip + v * c + np.cross(forward, v) * s + along * (1.0 - c)
+    p[:, :, 2] -= (p[:, feet, 2].min(axis=1) - before)[:, None]
+    return dataclasses.replace(clip, positions=p)
+
+
+def test_a_stance_wider_than_the_legs_keeps_the_feet_planted() -> None:
+    """G1's ankle roll stops at 15°: with the legs spread 25° its feet cannot be flat where they
+    stand. They are re-planted as they are instead of being let slide (the start-of-round
+    solver: 7% of touching frames slipping, 0.022 m/s)."""
+    clip = _widened(load_clip_npz(CLIPS / "gesture.npz"), 25.0)
+    robot = load_robot("g1")
+    traj = solve_clip(clip, "g1", "rotation-copy")
+    m = evaluate(traj, robot, clip)
+    assert m["slip_mean_m_s"] < 0.01
+    assert m["slip_frac"] < 0.01
+    assert m["penetration_max_m"] <= 0.005

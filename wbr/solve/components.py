@@ -29,6 +29,9 @@ from wbr.solve.collision_model import SWING_FLOOR_M, geometry_points
 from wbr.solve.placo_robot import SOLE_FRAMES, keypoint_frame
 
 GRAVITY = 9.81
+#: A planted foot is re-planted where it is (``FootContacts.relax``) only if its lowest point is
+#: this close to the ground (m): a foot still settling from higher up keeps its flat pose.
+_REPLANT_HEIGHT_M = 0.003
 _FREE_POLYGON = [np.array([-100.0, 100.0]), np.array([100.0, 100.0]), np.array([100.0, -100.0]), np.array([-100.0, -100.0])]
 
 
@@ -267,6 +270,8 @@ class FootContacts:
         self._active = [False, False]
         self._hard = True
         self._band_hard = True  # the low-band holds (a lifting or landing foot), relaxed first
+        self._replanted = False  # this frame's planted feet were re-planted where they are (relax stage 2)
+        self._robot: object | None = None
         self.poses: list[NDArray[np.float64] | None] = [None, None]
         self._last: list[tuple[int, NDArray[np.float64]] | None] = [None, None]
         self._next_start: NDArray[np.int64] = np.zeros((0, 2), dtype=np.int64)
@@ -378,6 +383,7 @@ class FootContacts:
                     self._landing[t, i] = a + np.array([c * o[0] - s_ * o[1], s_ * o[0] + c * o[1]])
 
     def attach(self, solver: object, robot: object) -> None:
+        self._robot = robot
         for frame in SOLE_FRAMES:
             task = solver.add_frame_task(frame, np.eye(4))  # type: ignore[attr-defined]
             task.configure(frame, "soft", 0.0, 0.0)
@@ -609,13 +615,32 @@ class FootContacts:
         return self._polygon
 
     def relax(self) -> bool:
-        """Relax in two stages: first the low-band holds of a lifting or landing foot, then the
-        planted contacts (each call relaxes one more stage; False when nothing is left)."""
+        """Relax in three stages: first the low-band holds of a lifting or landing foot, then the
+        planted feet's poses (each re-planted where it is now, as it is, hard), then the planted
+        contacts (soft). Each call relaxes one more stage; False when nothing is left.
+
+        The second stage is for a pose the leg cannot reach: G1's ankle roll stops at 15°, so in
+        a stance wider than its legs' the frozen flat pose stays out of reach, the hard contacts
+        were infeasible on every frame, and soft contacts let the feet slide (Bandai "giant"
+        clips: 54% of touching frames slipping). Re-planted as they are, they stay put.
+        """
         if self._band_hard and self.holding_low():
             self._band_hard = False
             return True
         if not self._hard or not any(self._active):
             return False
+        if not self._replanted and self._robot is not None and not self.settling:
+            self._replanted = True
+            moved = False
+            for i, name in enumerate(SOLE_FRAMES):
+                current = np.array(self._robot.get_T_world_frame(name))  # type: ignore[attr-defined]
+                if self._active[i] and self.lowest_m(current, i) <= _REPLANT_HEIGHT_M:  # down, not settling in the air
+                    self.poses[i] = current
+                    self._approach[i] = None
+                    moved = True
+            if moved:
+                self.version += 1
+                return True
         self._hard = False
         self._band_hard = False
         for i, (task, name) in enumerate(zip(self._tasks, SOLE_FRAMES)):
@@ -626,6 +651,7 @@ class FootContacts:
     def tighten(self) -> None:
         self._hard = True
         self._band_hard = True
+        self._replanted = False
 
 
 @dataclass(frozen=True)
