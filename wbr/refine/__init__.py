@@ -8,7 +8,9 @@ frame a foot touches the ground by the metrics' rule, swing soles no lower than 
 2 cm), the ground, the CoM over the support where the per-frame solution had it there, and
 self-collision (capsule rows for pairs the per-frame solution kept apart). The result is then
 checked with the metrics' own geometry (convex hulls, true CoM; ``wbr.refine.repair``) and
-re-solved locally where it is worse than the per-frame solution.
+re-solved locally where it is worse than the per-frame solution; frames still worse after that
+(or with a contact foot off its pose) fall back to the per-frame solution over a span around
+them (``RefineConfig.fallback``, reported as ``refinement`` relaxations).
 ``method="sqp"`` linearises and solves sparse QPs with OSQP (fast path); ``"nlp"`` solves the same
 problem exactly with casadi + IPOPT (no self-collision rows); ``"none"`` returns the input.
 """
@@ -294,9 +296,9 @@ def refine(
 
     Returns:
         A new trajectory: same joint names, fps and contacts (``traj.contacts``); keypoints
-        recomputed; relaxations of
-        the input plus any frame whose acceleration limit had to be relaxed; ``wall_time_s``
-        increased by the refinement time.
+        recomputed; relaxations of the input plus any frame whose acceleration limit had to be
+        relaxed and the frames that fell back to the per-frame solution (``refinement``);
+        ``wall_time_s`` increased by the refinement time.
 
     Raises:
         SolverError: unknown method, or inputs whose shapes do not match the trajectory.
