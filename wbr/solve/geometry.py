@@ -109,25 +109,27 @@ def separation(moving: NDArray, fixed: NDArray) -> tuple[float, NDArray[np.float
     return float(backward[j]), -axes[j]
 
 
-def segment_segment_distance(p1: NDArray, q1: NDArray, p2: NDArray, q2: NDArray) -> NDArray[np.float64]:
-    """Distances between segments [p1, q1] and [p2, q2], row by row.
+def segment_closest_points(
+    p1: NDArray, q1: NDArray, p2: NDArray, q2: NDArray
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Closest points of segments [p1, q1] and [p2, q2], element by element.
 
     Args:
-        p1, q1: (P, 3) end points of the first segments (m).
-        p2, q2: (P, 3) end points of the second segments (m).
+        p1, q1: (..., 3) end points of the first segments (m).
+        p2, q2: (..., 3) end points of the second segments (m), same shape.
 
     Returns:
-        (P,) smallest distance between each pair of segments (m); a segment may be a point.
-        The closest parameters are found as in Ericson, *Real-Time Collision Detection* §5.1.9:
-        the unconstrained lines' closest points, clamped to the first segment, the second's
-        parameter recomputed from it and clamped, and the first's recomputed once more.
+        ``(on_first, on_second)``, each (..., 3): a closest pair of points (m); a segment may be
+        a point. As in Ericson, *Real-Time Collision Detection* §5.1.9: the unconstrained lines'
+        closest points, clamped to the first segment, the second's parameter recomputed from it
+        and clamped, and the first's recomputed once more.
     """
     d1, d2, r = q1 - p1, q2 - p2, p1 - p2
-    a = np.einsum("ij,ij->i", d1, d1)
-    e = np.einsum("ij,ij->i", d2, d2)
-    b = np.einsum("ij,ij->i", d1, d2)
-    c = np.einsum("ij,ij->i", d1, r)
-    f = np.einsum("ij,ij->i", d2, r)
+    a = np.einsum("...i,...i->...", d1, d1)
+    e = np.einsum("...i,...i->...", d2, d2)
+    b = np.einsum("...i,...i->...", d1, d2)
+    c = np.einsum("...i,...i->...", d1, r)
+    f = np.einsum("...i,...i->...", d2, r)
     eps = 1e-18
     a_ok, e_ok = a > eps, e > eps
     safe_a, safe_e = np.where(a_ok, a, 1.0), np.where(e_ok, e, 1.0)
@@ -140,5 +142,12 @@ def segment_segment_distance(p1: NDArray, q1: NDArray, p2: NDArray, q2: NDArray)
     # t outside [0, 1]: clamp it and recompute s for the clamped t.
     t_c = np.clip(t, 0.0, 1.0)
     s = np.where((t != t_c) & a_ok, np.clip((b * t_c - c) / safe_a, 0.0, 1.0), s)
-    diff = (p1 + s[:, None] * d1) - (p2 + t_c[:, None] * d2)
-    return np.sqrt(np.einsum("ij,ij->i", diff, diff))
+    return p1 + s[..., None] * d1, p2 + t_c[..., None] * d2
+
+
+def segment_segment_distance(p1: NDArray, q1: NDArray, p2: NDArray, q2: NDArray) -> NDArray[np.float64]:
+    """(...,) smallest distances between segments [p1, q1] and [p2, q2], each (..., 3) (m); see
+    ``segment_closest_points``."""
+    on_first, on_second = segment_closest_points(p1, q1, p2, q2)
+    diff = on_first - on_second
+    return np.sqrt(np.einsum("...i,...i->...", diff, diff))
