@@ -106,7 +106,10 @@ def solve_window_sqp(
         dx = x.reshape(problem.num_frames, problem.nv)
         step = float(np.max(np.abs(dx))) if dx.size else 0.0
         trial = retract(qs, dx)
-        merit_new, cost_new, viol_new, worst, kin_new = _merit(problem, trial, robot, pts, mu, jacobians=True)
+        # A step below the step tolerance most likely ends the window: its trial needs no Jacobians
+        # (computed afterwards if it does not; 0.56x the cost of an evaluation with them).
+        final = step < config.step_tolerance
+        merit_new, cost_new, viol_new, worst, kin_new = _merit(problem, trial, robot, pts, mu, jacobians=not final)
         predicted = qp.model_decrease(x) + mu * viol / problem.num_frames
         actual = merit - merit_new
         log.debug(
@@ -136,7 +139,9 @@ def solve_window_sqp(
             if decreased and small and worst <= config.feasibility_tolerance:
                 converged = True
                 break
-            kin = kin_new
+            kin = kin_new if kin_new.point_jac is not None else evaluate(
+                robot, pts, qs, jacobians=True, hull=problem.hull, coll_active=np.isfinite(problem.coll_min)
+            )
             x_warm = None
             # A new linearisation: its QP starts from the rows this one found active.
             hint = new_hint.active() if new_hint is not None else None
