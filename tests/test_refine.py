@@ -559,3 +559,32 @@ def test_fall_back_replaces_unresolved_frames_within_the_velocity_limits(g1: Rob
 def _feet(robot: RobotModel, pts, qs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     kin = evaluate(robot, pts, qs)
     return kin.foot_pos, kin.foot_rot
+
+
+def test_lift_off_steps_are_smoothed_less(talos: RobotModel) -> None:
+    """The differences spanning a lift-off step (a foot down at t - 1, none at t) weigh
+    ``liftoff_smoothing``: there the per-frame solution, whose base stalled over the stance foot,
+    jumps to the targets, and the fully smoothed refinement lagged 14-16 cm behind (G1 dashes)."""
+    from wbr.refine.problem import D3, difference_weights, smoothing_matrix
+
+    traj, targets, contacts = synthetic_clip(talos, seconds=1.0, fps=30.0, noise_rad=0.0, seed=4)
+    labels = contacts.as_array().copy()
+    labels[12:18] = False  # a flight phase: lift-off on the step 11 -> 12
+    cfg = RefineConfig()
+    pts = refine_points(talos, self_collision=False)
+    data = clip_data(talos, pts, trajectory_configurations(talos, traj), targets.positions, targets.weights,
+                     labels, traj.fps, cfg)
+    expected = np.ones(traj.num_frames)
+    expected[12] = cfg.liftoff_smoothing
+    np.testing.assert_array_equal(data.step_weight, expected)
+    w = difference_weights(data.step_weight, traj.num_frames, 4)
+    assert np.flatnonzero(w < 1.0).tolist() == [9, 10, 11]  # the jerk rows spanning frames 11 and 12
+    # The matrix is Σ_s w_s d_s d_sᵀ over the jerk rows.
+    t_count = traj.num_frames
+    lmat = smoothing_matrix(t_count, 30.0, 0.0, 1.0, data.step_weight).toarray()
+    manual = np.zeros((t_count, t_count))
+    for s, ws in enumerate(w):
+        d = np.zeros(t_count)
+        d[s : s + 4] = D3
+        manual += ws * 30.0**6 * np.outer(d, d)
+    np.testing.assert_allclose(lmat, manual, rtol=1e-12, atol=1e-6)

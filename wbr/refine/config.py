@@ -45,12 +45,16 @@ class RefineConfig:
         w_acc: acceleration penalty (per (rad/s²)² at ``smoothing_fps``).
         w_jerk: jerk penalty (per (rad/s³)² at ``smoothing_fps``).
         base_smoothing: factor on ``w_acc`` and ``w_jerk`` for the floating base's coordinates
-            (position and rotation; the jerk metric reads the joints only). On G1 dashes and runs
-            the per-frame base stalls over the stance foot (static balance) while the targets run
-            on, up to 25 cm behind, then jumps 35-40 cm at the first flight frame; fully smoothed,
-            the refined base lagged there by 10-14 cm (tracking 1.10-1.15x per-frame, jerk
-            0.14-0.16x). At 0.1: tracking 1.05-1.10x, joint jerk unchanged, base jerk 0.5x
-            per-frame instead of 0.4x (G1 dash_childish); TALOS tracking 0-3 % better.
+            (position and rotation; the jerk metric reads the joints only). 0.1 was tried for the
+            G1 dashes below (tracking 1.06-1.10x, joint jerk unchanged); ``liftoff_smoothing``
+            does better with the base fully smoothed.
+        liftoff_smoothing: factor on ``w_acc`` and ``w_jerk`` for the differences spanning a
+            lift-off step (a foot on the ground at t − 1, none at t). On G1 dashes and runs the
+            per-frame base stalls over the stance foot (static balance) while the targets run on,
+            up to 25-37 cm behind, then jumps to them at the first flight frame; fully smoothed,
+            the refined body lagged there by 14-16 cm (tracking 1.10-1.15x per-frame, joint jerk
+            0.14-0.16x). At 0.1 (Bandai dashes/runs, 30 fps): tracking 1.00-1.04x, jerk
+            0.23-0.28x; at 0.01 jerk reached 0.50x.
         smoothing_fps: the frame rate at which ``w_acc`` and ``w_jerk`` are physical weights (see
             above); None: the clip's own rate (a physical weight at every rate).
         limit_margin: fraction of the velocity and acceleration limits the refinement may use
@@ -164,7 +168,8 @@ class RefineConfig:
     w_prox: float = 1.0
     w_acc: float = 0.0
     w_jerk: float = 2e-9
-    base_smoothing: float = 0.1
+    base_smoothing: float = 1.0
+    liftoff_smoothing: float = 0.1
     smoothing_fps: float | None = 30.0
     limit_margin: float = 0.995
     position_margin_rad: float = 1e-5

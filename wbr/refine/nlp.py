@@ -19,7 +19,7 @@ from wbr.refine.casadi_fk import build_casadi_fk
 from wbr.refine.config import RefineConfig
 from wbr.refine.kinematics import RefinePoints, base_rotations, evaluate
 from wbr.refine.objective import cost_terms, slacks
-from wbr.refine.problem import D2, D3, WindowProblem
+from wbr.refine.problem import D2, D3, WindowProblem, difference_weights
 from wbr.refine.sqp import WindowResult
 from wbr.robot.model import RobotModel
 
@@ -96,10 +96,15 @@ def solve_window_nlp(
     sb = np.sqrt(float(problem.base_smoothing))
     scale = np.concatenate([np.full(3, sb), np.ones(n), np.full(9, sb)])
     g_smooth = g_all * ca.DM(np.repeat(scale[:, None], t_count, axis=1))
+    def weighted(coef: NDArray[np.float64]) -> object:
+        # Each difference scaled by the square root of its weight (``difference_weights``).
+        dw = np.sqrt(difference_weights(problem.step_weight, t_count, len(coef)))
+        return _difference(ca, g_smooth, coef) * ca.DM(np.repeat(dw[None, :], g_smooth.size1(), axis=0))
+
     if problem.w_acc > 0.0 and t_count >= 3:
-        cost = cost + problem.w_acc * rate**4 * inv_t * ca.sumsqr(_difference(ca, g_smooth, D2))
+        cost = cost + problem.w_acc * rate**4 * inv_t * ca.sumsqr(weighted(D2))
     if problem.w_jerk > 0.0 and t_count >= 4:
-        cost = cost + problem.w_jerk * rate**6 * inv_t * ca.sumsqr(_difference(ca, g_smooth, D3))
+        cost = cost + problem.w_jerk * rate**6 * inv_t * ca.sumsqr(weighted(D3))
 
     cons, lbg, ubg = [], [], []
     free = ~problem.fixed

@@ -109,7 +109,7 @@ def cost_terms(problem: WindowProblem, qs: NDArray[np.float64], kin: Kinematics)
     )
     sb = np.sqrt(float(problem.base_smoothing))
     g = np.concatenate([sb * qs[:, 0:3], qs[:, 7:], sb * rot.reshape(t_count, 9) / np.sqrt(2.0)], axis=1)
-    lmat = smoothing_matrix(t_count, problem.smoothing_rate, problem.w_acc, problem.w_jerk)
+    lmat = smoothing_matrix(t_count, problem.smoothing_rate, problem.w_acc, problem.w_jerk, problem.step_weight)
     smooth = inv_t * float(np.sum(g * (lmat @ g)))
     return CostTerms(tracking, prox, smooth)
 

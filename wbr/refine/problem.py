@@ -63,6 +63,9 @@ class WindowProblem:
             stated at (``RefineConfig.smoothing_fps``); 0: ``fps``.
         base_smoothing: factor on the smoothness weights of the floating base's coordinates
             (``RefineConfig.base_smoothing``).
+        step_weight: (T,) factor on the smoothness of the step from frame t − 1 to t (each
+            difference takes the least over its steps; ``RefineConfig.liftoff_smoothing``); empty:
+            ones.
         ground_margin_m: lowest allowed height of the sole corners and keypoints (m).
         ground_check_height_m: points higher than this get no ground constraint in a QP (m).
         ground_min: (T, P) lowest allowed height of each point at each frame (m): at least
@@ -102,6 +105,7 @@ class WindowProblem:
     hull_min: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
     smoothing_fps: float = 0.0
     base_smoothing: float = 1.0
+    step_weight: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
 
     @property
     def smoothing_rate(self) -> float:
@@ -412,21 +416,37 @@ class RefineQP:
             )
 
 
-def smoothing_matrix(t_count: int, fps: float, w_acc: float, w_jerk: float) -> sp.csr_matrix:
-    """(T, T) banded ``L = w_acc fps⁴ D2ᵀD2 + w_jerk fps⁶ D3ᵀD3``.
+def difference_weights(step_weight: NDArray[np.float64], t_count: int, k: int) -> NDArray[np.float64]:
+    """(T − k + 1,) weight of each k-point difference: the least ``step_weight`` of the steps it spans.
+
+    ``step_weight[t]`` weighs the step from frame t − 1 to t (``step_weight[0]`` unused); empty: ones.
+    """
+    rows = max(t_count - k + 1, 0)
+    if len(step_weight) != t_count or rows == 0:
+        return np.ones(rows)
+    steps = np.stack([step_weight[j + 1 : j + 1 + rows] for j in range(k - 1)])
+    return steps.min(axis=0)
+
+
+def smoothing_matrix(
+    t_count: int, fps: float, w_acc: float, w_jerk: float, step_weight: NDArray[np.float64] | None = None
+) -> sp.csr_matrix:
+    """(T, T) banded ``L = w_acc fps⁴ D2ᵀ W D2 + w_jerk fps⁶ D3ᵀ W D3``.
 
     ``fps`` is the smoothing rate (``WindowProblem.smoothing_rate``), not necessarily the clip's.
+    ``W``: each difference weighted by ``difference_weights(step_weight)`` (None: ones).
 
     The smoothness cost of coordinates g (T, c) is ``Σ L[t, t'] g_t·g_t'``.
     """
     out = sp.csr_matrix((t_count, t_count))
+    sw = np.zeros(0) if step_weight is None else np.asarray(step_weight, dtype=np.float64)
     for coef, w in ((D2, w_acc * fps**4), (D3, w_jerk * fps**6)):
         k = len(coef)
         if w == 0.0 or t_count < k:
             continue
         rows = t_count - k + 1
         d = sp.diags([np.full(rows, c) for c in coef], list(range(k)), shape=(rows, t_count))
-        out = out + w * (d.T @ d)
+        out = out + w * (d.T @ sp.diags(difference_weights(sw, t_count, k)) @ d)
     return sp.csr_matrix(out)
 
 
@@ -639,7 +659,8 @@ def build_qp(
     blocks[:, 3:6, 3:6] += 0.5 * wp * np.einsum("tai,taj->tij", brot, brot) - wp * np.eye(3)
 
     # Smoothness: band over frames, per linear coordinate (base position, joints) and base rotation.
-    lmat = smoothing_matrix(t_count, problem.smoothing_rate, problem.w_acc, problem.w_jerk).tocoo()
+    lmat = smoothing_matrix(t_count, problem.smoothing_rate, problem.w_acc, problem.w_jerk,
+                            problem.step_weight).tocoo()
     lin_idx = np.concatenate([np.arange(3), np.arange(6, nv)])
     g_lin = np.concatenate([base_p, theta], axis=1)  # (T, 3 + n)
     lmat_csr = lmat.tocsr()

@@ -65,6 +65,8 @@ class ClipData:
             contacts (touching frames of the per-frame solution and their neighbours).
         balance_contact: (T, 2) bool, the labelled contacts (released frames included): the
             feet whose soles make the support polygon, as in the balance metric.
+        step_weight: (T,) factor on the smoothness of the step from frame t − 1 to t
+            (``RefineConfig.liftoff_smoothing``).
     """
 
     q_ref: NDArray[np.float64]
@@ -81,6 +83,7 @@ class ClipData:
     acc_max: NDArray[np.float64]
     held: NDArray[np.bool_]
     balance_contact: NDArray[np.bool_]
+    step_weight: NDArray[np.float64]
 
 
 def point_feet(robot: RobotModel, pts: RefinePoints) -> NDArray[np.int64]:
@@ -196,8 +199,15 @@ def clip_data(
     if config.acc_no_worse and len(q) >= 3:
         acc_ref = np.abs(q[2:, 7:] - 2.0 * q[1:-1, 7:] + q[:-2, 7:]) * fps**2
         acc_max[1:-1] = np.maximum(acc_max[1:-1], acc_ref * 1.001 + 1e-6)
+    # Lift-off steps (a foot down at t - 1, none at t): the per-frame solution, whose base stalled
+    # over the stance foot, catches up with the targets there in one frame.
+    step_weight = np.ones(len(q))
+    down = full_contact.any(axis=1)
+    liftoff = np.zeros(len(q), dtype=bool)
+    liftoff[1:] = down[:-1] & ~down[1:]
+    step_weight[liftoff] = config.liftoff_smoothing
     return ClipData(q, targets, w, (contact | held).astype(bool), pos, rot, poly_a, poly_b, coll_min, fps,
-                    ground_min, acc_max, held, full_contact)
+                    ground_min, acc_max, held, full_contact, step_weight)
 
 
 def window_problem(
@@ -255,6 +265,7 @@ def window_problem(
         hull_min=h_min,
         smoothing_fps=config.smoothing_fps or 0.0,
         base_smoothing=config.base_smoothing,
+        step_weight=data.step_weight[sl],
     )
 
 
