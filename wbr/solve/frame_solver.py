@@ -43,7 +43,7 @@ from wbr.solve.components import (
 )
 from wbr.solve.config import SolverConfig
 from wbr.solve.geometry import frame_from_points
-from wbr.solve.placo_robot import keypoint_frame, make_placo_robot
+from wbr.solve.placo_robot import VELOCITY_SAFETY, keypoint_frame, make_placo_robot
 from wbr.skeleton import JOINT_INDEX
 from wbr.types import Contacts, Relaxation, RobotTrajectory, Targets
 
@@ -114,6 +114,8 @@ class FrameSolver:
         self.bodies = collision_bodies(self.placo_robot, robot)
         self._floors = {self.bodies.swing_floor} | {b for _, b in self.bodies.ground_pairs}
         self._exact = ExactDistances(self.placo_robot, self.bodies)
+        # The solver's joint speed limits (rad/s): the correction passes' share of a frame.
+        self._step_limit = np.maximum(VELOCITY_SAFETY * np.asarray(robot.velocity_limit, dtype=float), 1e-9)
         self._collision: CollisionConstraint | None = None
         self._feet: FootContacts | None = None
         self._qp_count, self._qp_time = 0, 0.0
@@ -201,8 +203,9 @@ class FrameSolver:
                 self._converge_first(solver, comps, frame)
             for c in comps:
                 c.update(frame, robot)
+            q_start = np.array(robot.state.q)  # type: ignore[attr-defined]
             relaxed = self._main_pass(solver, comps, frame, relaxations)
-            self._correct(solver, feet, targets.fps)
+            self._correct(solver, feet, targets.fps, q_start)
             for c in relaxed:
                 c.tighten()
             if relaxed:
@@ -242,11 +245,13 @@ class FrameSolver:
             relaxations=tuple(relaxations),
         )
 
-    def _correct(self, solver: object, feet: FootContacts, fps: float) -> None:
+    def _correct(self, solver: object, feet: FootContacts, fps: float, q_start: NDArray[np.float64]) -> None:
         """Remove the second-order residual a linearised step leaves on the hard contacts.
 
         ~1 cm after 0.2 rad joint steps: up to two correction passes, each within half of the
-        frame's remaining velocity budget and with the same constraints relaxed. A correction
+        share of the frame's velocity budget kept for them, or, where that is infeasible, of the
+        budget the frame has left since ``q_start`` (nq,) (at 120 fps 7.5% of a frame's budget
+        could not take back 3 mm), with the same constraints relaxed. A correction
         that makes two bodies cross (a flat palm along the torso: the avoidance constraint holds
         one witness point per pair, and a small turn swung the hand's far edge 9 mm into it) is
         undone: the residual is under ``_REDO_RESIDUAL_M`` (or the frame was redone finer).
@@ -256,13 +261,19 @@ class FrameSolver:
         robot = self.placo_robot
         q_before = np.array(robot.state.q)  # type: ignore[attr-defined]
         clear_before = self._penetration() is None
+        used = float(np.max(np.abs(q_before[7:] - q_start[7:]) / self._step_limit, initial=0.0)) * fps
+        left = max(1.0 - _FIRST_PASS, 1.0 - used)
         moved = False
         for _ in range(2):
             if feet.residual_m(robot) <= 5e-4:
                 break
             solver.dt = 0.5 * (1.0 - _FIRST_PASS) / fps  # type: ignore[attr-defined]
             if not self._try(solver):
-                break
+                # Too little budget to take the residual back (the pass is a whole QP step:
+                # more budget would also move the soft tasks further, so only when needed).
+                solver.dt = 0.5 * left / fps  # type: ignore[attr-defined]
+                if left <= 1.0 - _FIRST_PASS or not self._try(solver):
+                    break
             moved = True
         if moved and clear_before and self._penetration() is not None:
             robot.state.q = q_before  # type: ignore[attr-defined]
