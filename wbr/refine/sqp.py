@@ -151,7 +151,7 @@ def solve_window_sqp(
             if step < config.step_tolerance and worst_now <= config.feasibility_tolerance:
                 converged = True
                 break
-            if any(abs(step - r) <= 1e-3 * step for r in rejected):
+            if any(abs(step - r) <= 0.05 * step for r in rejected):
                 # The same linearisation's QP gave the same step again (the box shrank, its QP
                 # failed, the box grew back): it would go on alternating until the iterations
                 # run out (G1 walks: ~30000 OSQP iterations per failed QP).
