@@ -588,3 +588,15 @@ def test_lift_off_steps_are_smoothed_less(talos: RobotModel) -> None:
         d[s : s + 4] = D3
         manual += ws * 30.0**6 * np.outer(d, d)
     np.testing.assert_allclose(lmat, manual, rtol=1e-12, atol=1e-6)
+
+
+def test_capsule_closest_points_with_a_point_segment() -> None:
+    """A capsule of zero length (a sphere) as either segment: the distance is the point's to the
+    other segment (the refinement's own clamping had returned the distance to an end point)."""
+    from wbr.refine.collision import closest_points
+
+    a, b = np.array([[-1.0, 0.0, 0.0]]), np.array([[1.0, 0.0, 0.0]])
+    point = np.array([[0.2, 0.5, 0.0]])
+    for first, second in (((a, b), (point, point)), ((point, point), (a, b))):
+        p, q = closest_points(first[0], first[1], second[0], second[1])
+        assert np.linalg.norm(p - q, axis=-1) == pytest.approx([0.5])

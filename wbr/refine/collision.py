@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from wbr.robot.model import RobotModel
+from wbr.solve.geometry import segment_closest_points
 
 #: Pairs closer than this at an iterate get a linearised row in the QP (m).
 TRIGGER_M = 0.1
@@ -45,24 +46,9 @@ class CapsuleSet:
 def closest_points(
     p1: NDArray[np.float64], q1: NDArray[np.float64], p2: NDArray[np.float64], q2: NDArray[np.float64]
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Closest points of segments [p1, q1] and [p2, q2] (arrays (..., 3)); Ericson's clamping."""
-    eps = 1e-12
-    d1, d2, r = q1 - p1, q2 - p2, p1 - p2
-    a = np.einsum("...i,...i->...", d1, d1)
-    e = np.einsum("...i,...i->...", d2, d2)
-    f = np.einsum("...i,...i->...", d2, r)
-    c = np.einsum("...i,...i->...", d1, r)
-    b = np.einsum("...i,...i->...", d1, d2)
-    denom = a * e - b * b
-    s = np.where(denom > eps, np.clip((b * f - c * e) / np.maximum(denom, eps), 0.0, 1.0), 0.0)
-    t = (b * s + f) / np.maximum(e, eps)
-    s_low = np.clip(-c / np.maximum(a, eps), 0.0, 1.0)
-    s_high = np.clip((b - c) / np.maximum(a, eps), 0.0, 1.0)
-    s = np.where(t < 0.0, s_low, np.where(t > 1.0, s_high, s))
-    t = np.clip(t, 0.0, 1.0)
-    s = np.where(a <= eps, 0.0, s)
-    t = np.where(e <= eps, 0.0, t)
-    return p1 + d1 * s[..., None], p2 + d2 * t[..., None]
+    """Closest points of segments [p1, q1] and [p2, q2] (arrays (..., 3)); see
+    ``wbr.solve.geometry.segment_closest_points`` (a segment may be a point)."""
+    return segment_closest_points(p1, q1, p2, q2)
 
 
 #: Pairs whose bounding estimate is further apart than this get that lower bound as their
