@@ -260,7 +260,6 @@ class FrameSolver:
             return
         robot = self.placo_robot
         q_before = np.array(robot.state.q)  # type: ignore[attr-defined]
-        clear_before = self._penetration() is None
         used = float(np.max(np.abs(q_before[7:] - q_start[7:]) / self._step_limit, initial=0.0)) * fps
         left = max(1.0 - _FIRST_PASS, 1.0 - used)
         moved = False
@@ -275,8 +274,14 @@ class FrameSolver:
                 if left <= 1.0 - _FIRST_PASS or not self._try(solver):
                     break
             moved = True
-        if moved and clear_before and self._penetration() is not None:
-            robot.state.q = q_before  # type: ignore[attr-defined]
+        if not moved or self._penetration() is None:
+            return
+        # Crossing now: undo, unless the frame's main step already crossed (nothing lost then).
+        q_after = np.array(robot.state.q)  # type: ignore[attr-defined]
+        robot.state.q = q_before  # type: ignore[attr-defined]
+        robot.update_kinematics()  # type: ignore[attr-defined]
+        if self._penetration() is not None:
+            robot.state.q = q_after  # type: ignore[attr-defined]
             robot.update_kinematics()  # type: ignore[attr-defined]
 
     def _main_pass(
