@@ -569,6 +569,43 @@ class FootContacts:
             lock.target_world = np.array([xy[0], xy[1], 0.0])  # type: ignore[attr-defined]
             lock.configure(f"lock_{frame_name}", "soft", self._lock_weight * w)  # type: ignore[attr-defined]
 
+    def save_state(self) -> tuple[object, ...]:
+        """The per-frame contact state (planted, pending, held, released), for ``restore_state``."""
+        return (
+            list(self.pending),
+            list(self._approach),
+            list(self._approach_frame),
+            list(self._pivots),
+            list(self._low_xy),
+            list(self._low_rot),
+            list(self._band_frame),
+            list(self._band_low),
+            list(self._active),
+            list(self.poses),
+            list(self._last),
+            list(self.swing_clear),
+        )
+
+    def restore_state(self, state: tuple[object, ...]) -> None:
+        """Return to a state from ``save_state``: a frame redone from its start must not inherit a
+        contact that a discarded attempt planted (a foot snapped down 4 cm up by a first sub-step,
+        then held there, hard, from the frame's start: infeasible) or released."""
+        (
+            self.pending,
+            self._approach,
+            self._approach_frame,
+            self._pivots,
+            self._low_xy,
+            self._low_rot,
+            self._band_frame,
+            self._band_low,
+            self._active,
+            self.poses,
+            self._last,
+            self.swing_clear,
+        ) = (list(x) for x in state)  # type: ignore[call-overload]
+        self.version += 1
+
     def _configure(self, task: object, name: str, hard: bool) -> None:
         if hard:
             task.configure(name, "hard", 1.0, 1.0)  # type: ignore[attr-defined]

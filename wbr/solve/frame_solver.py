@@ -118,6 +118,7 @@ class FrameSolver:
         self._step_limit = np.maximum(VELOCITY_SAFETY * np.asarray(robot.velocity_limit, dtype=float), 1e-9)
         self._collision: CollisionConstraint | None = None
         self._feet: FootContacts | None = None
+        self._feet_state: tuple[object, ...] | None = None  # the contacts at the frame's start (``_undo``)
         self._qp_count, self._qp_time = 0, 0.0
         self.last_stats: SolveStats | None = None
 
@@ -300,6 +301,7 @@ class FrameSolver:
         budget = _FIRST_PASS / frame.fps
         q0 = np.array(robot.state.q)  # type: ignore[attr-defined]
         mark = len(relaxations)
+        self._feet_state = self._feet.save_state() if self._feet is not None else None
         k = self._k_next
         if self._feet is not None and self._feet.holding_low() and self.config.max_substeps > 1:
             # A foot leaving or reaching the ground is held horizontally, hard and linearised:
@@ -359,11 +361,14 @@ class FrameSolver:
         q0: NDArray[np.float64],
         frame: FrameInput,
     ) -> None:
-        """Return to the frame's start: configuration ``q0``, constraints tight, reports dropped."""
+        """Return to the frame's start: configuration ``q0``, contact state, constraints tight,
+        reports dropped."""
         robot = self.placo_robot
         for c in relaxed:
             c.tighten()
         del relaxations[mark:]
+        if self._feet is not None and self._feet_state is not None:
+            self._feet.restore_state(self._feet_state)
         robot.state.q = q0  # type: ignore[attr-defined]
         robot.update_kinematics()  # type: ignore[attr-defined]
         for c in comps:
