@@ -91,17 +91,30 @@ def capsule_distances_at(
     joint_pos: NDArray[np.float64],
     frames: NDArray[np.int64],
     pairs: NDArray[np.int64],
+    reach: float | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    """``capsule_distances`` of the (frame, pair) entries ``(frames[n], pairs[n])`` only: (N,), (N, 3) x2."""
+    """``capsule_distances`` of the (frame, pair) entries ``(frames[n], pairs[n])`` only: (N,), (N, 3) x2.
+
+    ``reach``: entries whose bounding estimate (midpoint distance less the half lengths and radii)
+    is at least this get that lower bound as their distance and the segment midpoints as witness
+    points, as beyond ``BROAD_PHASE_M`` in ``capsule_distances``; None: every distance exact.
+    """
     i, j = caps.pairs[pairs, 0], caps.pairs[pairs, 1]
-
-    def ends(c: NDArray[np.int64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        rot, pos = joint_rot[frames, c], joint_pos[frames, c]
-        return pos + np.einsum("nij,nj->ni", rot, caps.a[c]), pos + np.einsum("nij,nj->ni", rot, caps.b[c])
-
-    (a1, b1), (a2, b2) = ends(i), ends(j)
-    c1, c2 = closest_points(a1, b1, a2, b2)
-    dist = np.linalg.norm(c1 - c2, axis=-1) - caps.radius[i] - caps.radius[j]
+    # Segment ends of every capsule at every frame, then those of the entries.
+    wa = joint_pos + np.einsum("tcij,cj->tci", joint_rot, caps.a)
+    wb = joint_pos + np.einsum("tcij,cj->tci", joint_rot, caps.b)
+    a1, b1, a2, b2 = wa[frames, i], wb[frames, i], wa[frames, j], wb[frames, j]
+    if reach is None:
+        c1, c2 = closest_points(a1, b1, a2, b2)
+        return np.linalg.norm(c1 - c2, axis=-1) - caps.radius[i] - caps.radius[j], c1, c2
+    half = 0.5 * np.linalg.norm(caps.b - caps.a, axis=-1) + caps.radius
+    c1, c2 = 0.5 * (a1 + b1), 0.5 * (a2 + b2)
+    dist = np.linalg.norm(c1 - c2, axis=-1) - half[i] - half[j]
+    n = np.flatnonzero(dist < reach)
+    if len(n):
+        p1, p2 = closest_points(a1[n], b1[n], a2[n], b2[n])
+        c1[n], c2[n] = p1, p2
+        dist[n] = np.linalg.norm(p1 - p2, axis=-1) - caps.radius[i[n]] - caps.radius[j[n]]
     return dist, c1, c2
 
 

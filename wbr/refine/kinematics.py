@@ -254,18 +254,6 @@ def _skew(v: NDArray[np.float64]) -> NDArray[np.float64]:
     return s
 
 
-def _velocity_at(
-    lin: NDArray[np.float64], ang: NDArray[np.float64], x: NDArray[np.float64]
-) -> NDArray[np.float64]:
-    """(..., 3, nv) ``lin + ang × x`` column by column: lin, ang (..., 3, nv), x (..., 3)."""
-    out = np.empty(np.broadcast_shapes(lin.shape, ang.shape, x.shape[:-1] + (1, 1)))
-    xs = [x[..., i, None] for i in range(3)]
-    out[..., 0, :] = lin[..., 0, :] + ang[..., 1, :] * xs[2] - ang[..., 2, :] * xs[1]
-    out[..., 1, :] = lin[..., 1, :] + ang[..., 2, :] * xs[0] - ang[..., 0, :] * xs[2]
-    out[..., 2, :] = lin[..., 2, :] + ang[..., 0, :] * xs[1] - ang[..., 1, :] * xs[0]
-    return out
-
-
 def _joint_masks(robot: RobotModel) -> NDArray[np.bool_]:
     """(njoints, nv) support mask of every pinocchio joint (velocity columns that move it)."""
     model = robot.model
@@ -276,6 +264,91 @@ def _joint_masks(robot: RobotModel) -> NDArray[np.bool_]:
             if jm.nv > 0:
                 out[joint, jm.idx_v : jm.idx_v + jm.nv] = True
     return out
+
+
+def _rows_times(rows: NDArray[np.float64], frames: NDArray[np.int64], jw: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(N, nv) ``rows[n] @ jw[frames[n]]``: rows (N, 6) times the (T, 6, nv) Jacobians of their frames,
+    one product per frame (no (N, 6, nv) gather)."""
+    out = np.empty((len(frames), jw.shape[-1]))
+    if not len(frames):
+        return out
+    order = np.argsort(frames, kind="stable")
+    bounds = np.searchsorted(frames[order], np.arange(jw.shape[0] + 1))
+    for t in np.flatnonzero(np.diff(bounds)):
+        sel = order[bounds[t] : bounds[t + 1]]
+        out[sel] = rows[sel] @ jw[t]
+    return out
+
+
+@dataclass(frozen=True)
+class _RobotStatics:
+    """What ``evaluate`` reads from a robot's models on every call, computed once per robot.
+
+    Attributes:
+        joint_masks: (njoints, nv) ``_joint_masks``.
+        pair_joints: (H, 2) parent joints of the two geometries of each collision pair.
+        frame_joint: (nframes,) parent joint of each frame.
+        frame_rot: (nframes, 3, 3) frame placements in their parent joint's frame (rotation).
+        frame_pos: (nframes, 3) the same (translation, m).
+    """
+
+    joint_masks: NDArray[np.bool_]
+    pair_joints: NDArray[np.int64]
+    frame_joint: NDArray[np.int64]
+    frame_rot: NDArray[np.float64]
+    frame_pos: NDArray[np.float64]
+
+
+#: ``_RobotStatics`` by robot: (the robot, its statics); the robot is kept so that its id stays its own.
+_STATICS: dict[int, tuple[RobotModel, _RobotStatics]] = {}
+
+
+def _statics(robot: RobotModel) -> _RobotStatics:
+    """``_RobotStatics`` of ``robot`` (cached)."""
+    hit = _STATICS.get(id(robot))
+    if hit is not None and hit[0] is robot:
+        return hit[1]
+    model, coll = robot.model, robot.collision_model
+    geoms = coll.geometryObjects  # type: ignore[attr-defined]
+    pair_joints = np.array(
+        [[int(geoms[int(cp.first)].parentJoint), int(geoms[int(cp.second)].parentJoint)]
+         for cp in coll.collisionPairs],  # type: ignore[attr-defined]
+        dtype=np.int64,
+    ).reshape(-1, 2)
+    frames = list(model.frames)  # type: ignore[attr-defined]
+    out = _RobotStatics(
+        joint_masks=_joint_masks(robot),
+        pair_joints=pair_joints,
+        frame_joint=np.array([int(f.parentJoint) for f in frames], dtype=np.int64),
+        frame_rot=np.array([np.asarray(f.placement.rotation) for f in frames]).reshape(-1, 3, 3),
+        frame_pos=np.array([np.asarray(f.placement.translation) for f in frames]).reshape(-1, 3),
+    )
+    if len(_STATICS) >= 16:
+        _STATICS.pop(next(iter(_STATICS)))
+    _STATICS[id(robot)] = (robot, out)
+    return out
+
+
+#: pinocchio ``Data`` that ``evaluate`` reuses, by (robot, thread): (robot, data).
+_SCRATCH: dict[tuple[int, int], tuple[RobotModel, object]] = {}
+
+
+def _scratch(robot: RobotModel) -> object:
+    """pinocchio Data of ``robot`` for this thread, created once: each call of ``evaluate``
+    overwrites what it reads (creating one cost a twentieth of a window's evaluation). The
+    collision data is not reused: coal starts each distance from the last one's witness guess,
+    so that results would depend (by ~1e-17 m) on earlier calls."""
+    import threading
+
+    key = (id(robot), threading.get_ident())
+    hit = _SCRATCH.get(key)
+    if hit is not None and hit[0] is robot:
+        return hit[1]
+    data = robot.model.createData()  # type: ignore[attr-defined]
+    if len(_SCRATCH) >= 16:
+        _SCRATCH.pop(next(iter(_SCRATCH)))
+    _SCRATCH[key] = (robot, data)
+    return data
 
 
 def evaluate(
@@ -291,91 +364,108 @@ def evaluate(
     ``hull``: (frames, pair indices into ``robot.collision_model.collisionPairs``) whose convex-hull
     signed distances (coal, as the metrics measure them) are computed too, with their Jacobians
     when ``jacobians``. ``coll_active``: (T, M) capsule pairs that may get a row (default all);
-    the others get no Jacobian.
+    the others get no Jacobian, and those whose bounding estimate is ``TRIGGER_M`` or more apart
+    get that lower bound as their distance (they get no row and violate nothing either way).
+
+    Per frame, pinocchio computes the joint placements (and the joint Jacobians and the CoM's);
+    the frames, points and capsules are placed from their joints' placements in numpy.
     """
     import pinocchio as pin
 
     model = robot.model
-    data = model.createData()  # type: ignore[attr-defined]
+    data = _scratch(robot)
+    st = _statics(robot)
     t_count = qs.shape[0]
-    frames = np.unique(np.concatenate([pts.frame_ids, pts.foot_frame_ids]))
-    col = {int(f): i for i, f in enumerate(frames)}
-    frame_list = [int(f) for f in frames]
-    f_rot = np.empty((t_count, len(frames), 3, 3))
-    f_pos = np.empty((t_count, len(frames), 3))
+    caps = pts.capsules
+    # Joints whose placements are read: the points' and feet's frames' parents, the capsules'.
+    p_joint = st.frame_joint[pts.frame_ids]
+    f_joint = st.frame_joint[pts.foot_frame_ids]
+    cj = np.zeros(0, dtype=np.int64) if caps is None else np.asarray(caps.joint_ids, dtype=np.int64)
+    joints, inverse = np.unique(np.concatenate([p_joint, f_joint, cj]), return_inverse=True)
+    p_col = inverse[: len(p_joint)]
+    f_col = inverse[len(p_joint) : len(p_joint) + len(f_joint)]
+    c_col = inverse[len(p_joint) + len(f_joint) :]
+    joint_list = [int(j) for j in joints]
+    placements = np.empty((t_count, len(joint_list), 4, 4))
     jw = np.empty((t_count, 6, pts.nv)) if jacobians else None
     jc = np.empty((t_count, 3, pts.nv)) if jacobians else None
     com = np.empty((t_count, 3))
-    caps = pts.capsules
-    cj = [] if caps is None else [int(j) for j in caps.joint_ids]
-    j_rot = np.empty((t_count, len(cj), 3, 3))
-    j_pos = np.empty((t_count, len(cj), 3))
     h_frames = np.zeros(0, dtype=np.int64) if hull is None else np.asarray(hull[0], dtype=np.int64)
     h_pairs = np.zeros(0, dtype=np.int64) if hull is None else np.asarray(hull[1], dtype=np.int64)
     h_dist = np.empty(len(h_frames))
     h_w = np.empty((len(h_frames), 2, 3))
     h_n = np.empty((len(h_frames), 3))
-    h_joint = np.empty((len(h_frames), 2), dtype=np.int64)
-    h_rows: dict[int, list[int]] = {}
-    for r, t in enumerate(h_frames):
-        h_rows.setdefault(int(t), []).append(r)
+    h_rows: dict[int, list[tuple[int, int]]] = {}
+    for r, (t, p) in enumerate(zip(h_frames.tolist(), h_pairs.tolist())):
+        h_rows.setdefault(t, []).append((r, p))
     coll_model = robot.collision_model
     gdata = pin.GeometryData(coll_model) if len(h_frames) else None
+    o_mi = data.oMi  # type: ignore[attr-defined]
+    # Hull results in the order computed (rows by frame), then put in row order.
+    h_order: list[int] = []
+    h_out: list[float] = []
+    h_near: list[tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]] = []
     for t in range(t_count):
         if jacobians:
             pin.computeJointJacobians(model, data, qs[t])
-            pin.updateFramePlacements(model, data)
             jw[t] = data.J  # type: ignore[index]
             jc[t] = pin.jacobianCenterOfMass(model, data, True)  # type: ignore[index]
         else:
-            pin.framesForwardKinematics(model, data, qs[t])
-            pin.centerOfMass(model, data, qs[t], False)
+            pin.centerOfMass(model, data, qs[t], False)  # runs the forward kinematics too
         com[t] = data.com[0]
-        if cj:
-            jh = np.array([data.oMi[j].homogeneous for j in cj])
-            j_rot[t], j_pos[t] = jh[:, :3, :3], jh[:, :3, 3]
-        fh = np.array([data.oMf[f].homogeneous for f in frame_list])
-        f_rot[t], f_pos[t] = fh[:, :3, :3], fh[:, :3, 3]
-        if t in h_rows:
+        placements[t] = [o_mi[j].homogeneous for j in joint_list]
+        rows_t = h_rows.get(t)
+        if rows_t is not None:
             pin.updateGeometryPlacements(model, data, coll_model, gdata)
-            for r in h_rows[t]:
-                cp = coll_model.collisionPairs[int(h_pairs[r])]  # type: ignore[attr-defined]
-                res = pin.computeDistance(coll_model, gdata, int(h_pairs[r]))
-                h_dist[r] = res.min_distance
-                h_w[r, 0], h_w[r, 1] = res.getNearestPoint1(), res.getNearestPoint2()
-                h_n[r] = res.normal
-                h_joint[r] = [coll_model.geometryObjects[cp.first].parentJoint,  # type: ignore[attr-defined]
-                              coll_model.geometryObjects[cp.second].parentJoint]  # type: ignore[attr-defined]
-    pidx = np.array([col[int(f)] for f in pts.frame_ids])
-    fidx = np.array([col[int(f)] for f in pts.foot_frame_ids])
-    points = f_pos[:, pidx] + np.einsum("tpij,pj->tpi", f_rot[:, pidx], pts.offsets)
-    foot_pos = f_pos[:, fidx]
-    foot_rot = f_rot[:, fidx]
+            for r, p in rows_t:
+                res = pin.computeDistance(coll_model, gdata, p)
+                h_order.append(r)
+                h_out.append(res.min_distance)
+                if jacobians:
+                    # Copies: the result is the pair's own, overwritten at the pair's next frame.
+                    h_near.append((np.array(res.getNearestPoint1()), np.array(res.getNearestPoint2()),
+                                   np.array(res.normal)))
+    if h_order:
+        h_dist[h_order] = h_out
+        if jacobians:
+            h_w[h_order, 0] = [w[0] for w in h_near]
+            h_w[h_order, 1] = [w[1] for w in h_near]
+            h_n[h_order] = [w[2] for w in h_near]
+    j_rot, j_pos = placements[..., :3, :3], placements[..., :3, 3]
+    # Points: their offsets brought into the parent joint's frame, then placed with the joint.
+    p_off = np.einsum("pij,pj->pi", st.frame_rot[pts.frame_ids], pts.offsets) + st.frame_pos[pts.frame_ids]
+    points = j_pos[:, p_col] + np.einsum("tpij,pj->tpi", j_rot[:, p_col], p_off)
+    foot_pos = j_pos[:, f_col] + np.einsum("tpij,pj->tpi", j_rot[:, f_col], st.frame_pos[pts.foot_frame_ids])
+    foot_rot = np.matmul(j_rot[:, f_col], st.frame_rot[pts.foot_frame_ids][None])
     coll = None
     if caps is not None:
+        c_rot, c_pos = j_rot[:, c_col], j_pos[:, c_col]
         if coll_active is None:
-            coll = capsule_distances(caps, j_rot, j_pos)
+            coll = capsule_distances(caps, c_rot, c_pos)
         else:
-            # Only the (frame, pair) entries that may carry a row; +inf elsewhere.
+            # Only the (frame, pair) entries that may carry a row; +inf elsewhere. The witness
+            # points are kept for the entries closer than TRIGGER_M (those that get a Jacobian).
             at, am = np.nonzero(coll_active)
-            d_at, c1_at, c2_at = capsule_distances_at(caps, j_rot, j_pos, at, am)
+            d_at, c1_at, c2_at = capsule_distances_at(caps, c_rot, c_pos, at, am, reach=TRIGGER_M)
             dense = np.full(coll_active.shape, np.inf)
             dense[at, am] = d_at
-            w1 = np.zeros(coll_active.shape + (3,))
-            w2 = np.zeros(coll_active.shape + (3,))
-            w1[at, am], w2[at, am] = c1_at, c2_at
-            coll = (dense, w1, w2)
+            close_at = d_at < TRIGGER_M
+            coll = (dense, (at[close_at], am[close_at], c1_at[close_at], c2_at[close_at]))
     hull_dist = h_dist if hull is not None else None
     if not jacobians:
         return Kinematics(points, foot_pos, foot_rot, com, coll_dist=None if coll is None else coll[0],
                           hull_dist=hull_dist)
     assert jw is not None and jc is not None
-    lin, ang = jw[:, :3], jw[:, 3:]
+    ang = jw[:, 3:]
     base = qs[:, None, 0:3]
 
     def point_jacobian(x: NDArray[np.float64], masks: NDArray[np.bool_]) -> NDArray[np.float64]:
-        # Joint columns: spatial velocity at the world origin, v + ω × x at the point x.
-        jac = _velocity_at(lin[:, None], ang[:, None], x) * masks[None, :, None, :]
+        # Joint columns: spatial velocity at the world origin, v + ω × x = [I, −[x]×] (v, ω) at x.
+        at_x = np.zeros(x.shape + (6,))
+        at_x[..., 0:3] = np.eye(3)
+        at_x[..., 3:6] = -_skew(x)
+        jac = np.matmul(at_x, jw[:, None])
+        jac *= masks[None, :, None, :]
         jac[..., 0:3] = np.eye(3)
         jac[..., 3:6] = -_skew(x - base)
         return jac
@@ -391,41 +481,41 @@ def evaluate(
     jc[..., 3:6] = -_skew(com - qs[:, 0:3])
     near = jac_near = None
     if coll is not None and caps is not None and pts.capsule_masks is not None:
-        dist, w1, w2 = coll
-        close = dist < TRIGGER_M
-        if coll_active is not None:
-            close &= coll_active
-        tn, mn = np.nonzero(close)
+        if coll_active is None:
+            dist, w1, w2 = coll
+            tn, mn = np.nonzero(dist < TRIGGER_M)
+            x1, x2 = w1[tn, mn], w2[tn, mn]
+        else:
+            tn, mn, x1, x2 = coll[1]
         near = np.stack([tn, mn], axis=1)
         i, k = caps.pairs[mn, 0], caps.pairs[mn, 1]
-        x1, x2 = w1[tn, mn], w2[tn, mn]
         normal = x1 - x2
         normal /= np.maximum(np.linalg.norm(normal, axis=-1, keepdims=True), 1e-12)
         # d distance = n · (v(x1) − v(x2)), v(x) = lin + ang × x per joint column, so
         # n · v(x) = n · lin + (x × n) · ang. The base columns cancel (both points move with the
         # base, and (x1 − x2) × n = 0).
-        n_lin = np.einsum("ni,nic->nc", normal, lin[tn])
-        ang_n = ang[tn]
-        jac_near = (n_lin + np.einsum("ni,nic->nc", np.cross(x1, normal), ang_n)) * pts.capsule_masks[i]
-        jac_near -= (n_lin + np.einsum("ni,nic->nc", np.cross(x2, normal), ang_n)) * pts.capsule_masks[k]
+        jac_near = _rows_times(np.concatenate([normal, np.cross(x1, normal)], axis=1), tn, jw)
+        jac_near *= pts.capsule_masks[i]
+        jac_near -= _rows_times(np.concatenate([normal, np.cross(x2, normal)], axis=1), tn, jw) * pts.capsule_masks[k]
         jac_near[:, 0:6] = 0.0
     hull_jac = None
     if hull is not None:
-        masks = _joint_masks(robot)
+        masks = st.joint_masks
         hull_jac = np.zeros((len(h_frames), pts.nv))
         if len(h_frames):
             tf = h_frames
+            h_joint = st.pair_joints[h_pairs]
 
-            def body_jacobian(x: NDArray[np.float64], joint: NDArray[np.int64]) -> NDArray[np.float64]:
-                jac = _velocity_at(lin[tf], ang[tf], x) * masks[joint][:, None, :]
-                jac[..., 0:3] = np.eye(3)
-                jac[..., 3:6] = -_skew(x - qs[tf, 0:3])
-                return jac
-
-            # coal's normal points from the first shape to the second: d grows as they part along it.
-            j1 = body_jacobian(h_w[:, 0], h_joint[:, 0])
-            j2 = body_jacobian(h_w[:, 1], h_joint[:, 1])
-            hull_jac = np.einsum("ni,niv->nv", h_n, j2 - j1)
+            # coal's normal points from the first shape to the second: d grows as they part along
+            # it, d distance = n · (v(x2) − v(x1)); per joint column n · v(x) = n · lin + (x × n) · ang
+            # (times the body's support mask); the base translation cancels, and a base rotation
+            # δφ moves x by δφ × (x − p): n · (δφ × (x2 − x1)) = δφ · ((x2 − x1) × n).
+            x1, x2 = h_w[:, 0], h_w[:, 1]
+            hull_jac = _rows_times(np.concatenate([h_n, np.cross(x2, h_n)], axis=1), tf, jw)
+            hull_jac *= masks[h_joint[:, 1]]
+            hull_jac -= _rows_times(np.concatenate([h_n, np.cross(x1, h_n)], axis=1), tf, jw) * masks[h_joint[:, 0]]
+            hull_jac[:, 0:3] = 0.0
+            hull_jac[:, 3:6] = np.cross(x2 - x1, h_n)
     return Kinematics(
         points, foot_pos, foot_rot, com, point_jac, foot_jac, jc,
         coll_dist=None if coll is None else coll[0], coll_near=near, coll_jac=jac_near,

@@ -169,6 +169,48 @@ class WindowProblem:
         return WindowProblem(**values)
 
 
+def osqp_setup(
+    solver: object,
+    p_mat: sp.csc_matrix,
+    q: NDArray[np.float64],
+    a_mat: sp.csc_matrix,
+    lower: NDArray[np.float64],
+    upper: NDArray[np.float64],
+    **settings: object,
+) -> None:
+    """``solver.setup(p_mat, q, a_mat, lower, upper, **settings)`` with one KKT factorisation.
+
+    osqp 1.x's ``OSQP.setup`` builds the solver with ``settings["rho"]`` already in its settings
+    and then calls ``update_rho`` with that same value, which factorises the KKT matrix a second
+    time for nothing (a fifth of the refinement's OSQP time, each SQP iteration's QP being
+    warm-started with the previous one's step size). Here the solver is built the way that
+    ``setup`` builds it, without the second call; the solver is the same. Interfaces without
+    those hooks (osqp 0.x, whose ``setup`` factorises once) go through ``setup``.
+
+    Args:
+        solver: a fresh ``osqp.OSQP()``.
+        p_mat: (N, N) upper-triangular CSC cost matrix; q: (N,) cost vector.
+        a_mat: (m, N) CSC constraint matrix; lower, upper: (m,) its bounds.
+        settings: OSQP settings (``rho`` included or not).
+    """
+    hooks = ("_infer_mnpqalu", "_derivative_cache", "ext", "_dtype", "update_settings", "raises_error")
+    if "rho" not in settings or not all(hasattr(solver, h) for h in hooks):
+        solver.setup(p_mat, q, a_mat, lower, upper, **settings)  # type: ignore[attr-defined]
+        return
+    s = solver  # type: ignore[assignment]
+    m, n, p_mat, q, a_mat, lower, upper = s._infer_mnpqalu(P=p_mat, q=q, A=a_mat, l=lower, u=upper)  # type: ignore[attr-defined]
+    s._derivative_cache.update({"P": p_mat, "q": q, "A": a_mat, "l": lower, "u": upper})  # type: ignore[attr-defined]
+    s.m, s.n = m, n  # type: ignore[attr-defined]
+    ext, dtype = s.ext, s._dtype  # type: ignore[attr-defined]
+    s.settings = ext.OSQPSettings()  # type: ignore[attr-defined]
+    ext.osqp_set_default_settings(s.settings)  # type: ignore[attr-defined]
+    s.update_settings(**settings)  # type: ignore[attr-defined]  # no solver yet: rho goes into the settings
+    s._solver = s.raises_error(  # type: ignore[attr-defined]
+        ext.OSQPSolver, ext.CSC(p_mat.astype(dtype)), q.astype(dtype), ext.CSC(a_mat.astype(dtype)),
+        lower.astype(dtype), upper.astype(dtype), m, n, s.settings,  # type: ignore[attr-defined]
+    )
+
+
 @dataclass(frozen=True)
 class QPHint:
     """What one QP of a window tells the next (``RefineQP.solve_hinted``): which velocity and
@@ -333,8 +375,8 @@ class RefineQP:
             upper = np.concatenate([b_v, h_v[r], np.where(high[box], ub_v[box], np.inf)])
             solver = osqp.OSQP()
             extra = {} if rho is None else {"rho": rho}
-            solver.setup(
-                p_vv, q_v, cons, lower, upper, eps_abs=eps, eps_rel=eps if eps_rel is None else eps_rel,
+            osqp_setup(
+                solver, p_vv, q_v, cons, lower, upper, eps_abs=eps, eps_rel=eps if eps_rel is None else eps_rel,
                 check_termination=5,
                 max_iter=20000, verbose=False, **{polish_key: polish}, **extra,
             )
@@ -438,8 +480,13 @@ def smoothing_matrix(
 
     The smoothness cost of coordinates g (T, c) is ``Σ L[t, t'] g_t·g_t'``.
     """
-    out = sp.csr_matrix((t_count, t_count))
     sw = np.zeros(0) if step_weight is None else np.asarray(step_weight, dtype=np.float64)
+    key = (t_count, float(fps), float(w_acc), float(w_jerk), sw.tobytes())
+    cached = _SMOOTHING_CACHE.get(key)
+    if cached is not None:
+        # Every SQP iteration (QP and merit) of a window uses the same matrix: a copy of the first.
+        return cached.copy()
+    out = sp.csr_matrix((t_count, t_count))
     for coef, w in ((D2, w_acc * fps**4), (D3, w_jerk * fps**6)):
         k = len(coef)
         if w == 0.0 or t_count < k:
@@ -447,7 +494,16 @@ def smoothing_matrix(
         rows = t_count - k + 1
         d = sp.diags([np.full(rows, c) for c in coef], list(range(k)), shape=(rows, t_count))
         out = out + w * (d.T @ sp.diags(difference_weights(sw, t_count, k)) @ d)
-    return sp.csr_matrix(out)
+    out = sp.csr_matrix(out)
+    if len(_SMOOTHING_CACHE) >= _SMOOTHING_CACHE_SIZE:
+        _SMOOTHING_CACHE.pop(next(iter(_SMOOTHING_CACHE)))
+    _SMOOTHING_CACHE[key] = out
+    return out.copy()
+
+
+#: ``smoothing_matrix`` results by arguments (the windows of a clip share a few), oldest first.
+_SMOOTHING_CACHE: dict[tuple[int, float, float, float, bytes], sp.csr_matrix] = {}
+_SMOOTHING_CACHE_SIZE = 16
 
 
 def contact_references(
@@ -647,8 +703,11 @@ def build_qp(
     jk = kin.point_jac[:, :k_count]  # (T, K, 3, nv)
     err = kin.points[:, :k_count] - problem.targets
     wk = 2.0 * problem.w_track * inv_t * problem.kp_weights
-    blocks = np.einsum("tkai,k,tkaj->tij", jk, wk, jk, optimize=True)
-    grad = np.einsum("tkai,k,tka->ti", jk, wk, err, optimize=True)
+    # Σ_k w_k J_kᵀ J_k and Σ_k w_k J_kᵀ e_k as batched products over frames (einsum: 8x slower).
+    jw = (jk * wk[None, :, None, None]).reshape(t_count, 3 * k_count, nv)
+    jflat = jk.reshape(t_count, 3 * k_count, nv)
+    blocks = np.matmul(jw.transpose(0, 2, 1), jflat)
+    grad = np.matmul(jw.transpose(0, 2, 1), err.reshape(t_count, 3 * k_count, 1))[..., 0]
     wp = 2.0 * problem.w_prox * inv_t
     ref_rot = base_rotations(problem.q_ref)
     grad[:, 0:3] += wp * (base_p - problem.q_ref[:, 0:3])
@@ -700,7 +759,8 @@ def build_qp(
     lb[problem.fixed] = 0.0
     ub[problem.fixed] = 0.0
 
-    g_rows: list[sp.coo_matrix] = []
+    # Inequality rows as COO triplets (row within its family, column, value), one CSC at the end.
+    g_parts: list[tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64], int]] = []
     h_parts: list[NDArray[np.float64]] = []
     act_parts: list[NDArray[np.float64]] = []
     free = ~problem.fixed
@@ -728,11 +788,18 @@ def build_qp(
         frames = s_idx[:, None, None] + np.arange(k)[None, None, :]
         c_idx = (frames * nv + joint_cols[None, :, None]).reshape(-1)
         v = (coef[None, :] * inv[:, None]).ravel()
-        d = sp.coo_matrix((v, (r, c_idx)), shape=(m, size))
-        g_rows.extend([d, -d])
+        g_parts.extend([(r, c_idx, v, m), (r, c_idx, -v, m)])
         rel = cur.ravel() * inv
         h_parts.extend([1.0 - rel, 1.0 + rel])
         act_parts.extend([np.full(m, np.inf)] * 2)
+
+    def frame_rows(frames: NDArray[np.int64], values: NDArray[np.float64], h_part: NDArray[np.float64]) -> None:
+        # One geometric row per entry: ``values`` (M, nv) on the columns of frame ``frames`` (M,).
+        r = np.repeat(np.arange(len(frames)), nv)
+        c_idx = (frames[:, None] * nv + np.arange(nv)).ravel()
+        g_parts.append((r, c_idx, values.ravel(), len(frames)))
+        h_parts.append(h_part)
+        act_parts.append(np.full(len(frames), -np.inf))
 
     difference_rows(np.array([-1.0, 1.0]), problem.vel_max / problem.fps)
     difference_rows(D2, problem.acc_limits()[1:] / problem.fps**2)
@@ -748,12 +815,7 @@ def build_qp(
     near &= ~on_contact_foot
     tg, pg = np.nonzero(near)
     if len(tg):
-        jz = kin.point_jac[tg, pg, 2, :]  # (M, nv)
-        r = np.repeat(np.arange(len(tg)), nv)
-        c_idx = (tg[:, None] * nv + np.arange(nv)).ravel()
-        g_rows.append(sp.coo_matrix((-jz.ravel(), (r, c_idx)), shape=(len(tg), size)))
-        h_parts.append(z[tg, pg] - floor[tg, pg])
-        act_parts.append(np.full(len(tg), -np.inf))
+        frame_rows(tg, -kin.point_jac[tg, pg, 2, :], z[tg, pg] - floor[tg, pg])
     # Balance: a·(c + J_c[:2] δ) ≤ b on every used support-polygon edge of a free frame.
     if kin.com_jac is not None and kin.com is not None:
         used = np.isfinite(problem.poly_b) & free[:, None]
@@ -761,33 +823,20 @@ def build_qp(
         if len(tb):
             a = problem.poly_a[tb, eb]  # (M, 2)
             rows_b = np.einsum("mi,miv->mv", a, kin.com_jac[tb, :2, :])
-            r = np.repeat(np.arange(len(tb)), nv)
-            c_idx = (tb[:, None] * nv + np.arange(nv)).ravel()
-            g_rows.append(sp.coo_matrix((rows_b.ravel(), (r, c_idx)), shape=(len(tb), size)))
-            h_parts.append(problem.poly_b[tb, eb] - np.einsum("mi,mi->m", a, kin.com[tb, :2]))
-            act_parts.append(np.full(len(tb), -np.inf))
+            frame_rows(tb, rows_b, problem.poly_b[tb, eb] - np.einsum("mi,mi->m", a, kin.com[tb, :2]))
     # Self-collision: −J_d δ ≤ d − d_min for the capsule pairs near each other at this iterate.
     have = kin.coll_near is not None and kin.coll_jac is not None and kin.coll_dist is not None
     if have and len(kin.coll_near):  # type: ignore[arg-type]
         tn, mn = kin.coll_near[:, 0], kin.coll_near[:, 1]
         keep = free[tn] & np.isfinite(problem.coll_min[tn, mn])
         tn, mn, jd = tn[keep], mn[keep], kin.coll_jac[keep]
-        r = np.repeat(np.arange(len(tn)), nv)
-        c_idx = (tn[:, None] * nv + np.arange(nv)).ravel()
-        g_rows.append(sp.coo_matrix((-jd.ravel(), (r, c_idx)), shape=(len(tn), size)))
-        h_parts.append(kin.coll_dist[tn, mn] - problem.coll_min[tn, mn])
-        act_parts.append(np.full(len(tn), -np.inf))
+        frame_rows(tn, -jd, kin.coll_dist[tn, mn] - problem.coll_min[tn, mn])
     # Repair rows: −J_h δ ≤ d − d_min on the convex hulls of the pairs the metrics found too close.
     if kin.hull_dist is not None and kin.hull_jac is not None and len(problem.hull_frames):
         th = problem.hull_frames
         keep = free[th]
-        th, jh = th[keep], kin.hull_jac[keep]
-        r = np.repeat(np.arange(len(th)), nv)
-        c_idx = (th[:, None] * nv + np.arange(nv)).ravel()
-        g_rows.append(sp.coo_matrix((-jh.ravel(), (r, c_idx)), shape=(len(th), size)))
-        h_parts.append(kin.hull_dist[keep] - problem.hull_min[keep])
-        act_parts.append(np.full(len(th), -np.inf))
-    gmat = sp.vstack(g_rows, format="csc") if g_rows else sp.csc_matrix((0, size))
+        frame_rows(th[keep], -kin.hull_jac[keep], kin.hull_dist[keep] - problem.hull_min[keep])
+    gmat = _csc_from_parts(g_parts, size)
     h = np.concatenate(h_parts) if h_parts else np.zeros(0)
 
     # Contact feet: J_foot δ = residual (6 rows per foot and frame).
@@ -797,7 +846,7 @@ def build_qp(
         jf = kin.foot_jac[tc, fc]  # (M, 6, nv)
         r = np.repeat(np.arange(6 * len(tc)), nv)
         c_idx = np.repeat(tc[:, None] * nv + np.arange(nv)[None, :], 6, axis=0).ravel()
-        amat = sp.csc_matrix((jf.ravel(), (r, c_idx)), shape=(6 * len(tc), size))
+        amat = _csc_from_parts([(r, c_idx, jf.ravel(), 6 * len(tc))], size)
         b = np.concatenate([dp[tc, fc], dr[tc, fc]], axis=1).ravel()
     else:
         amat, b = sp.csc_matrix((0, size)), np.zeros(0)
@@ -807,11 +856,28 @@ def build_qp(
     if bands is not None:
         row_act = np.where(np.isposinf(kinds), bands[0], bands[1]) if kinds.size else np.zeros(0)
     # Explicit zeros (support masks, base columns of relative distances) would only enlarge
-    # OSQP's KKT factorisation: a third of the stored entries.
+    # OSQP's KKT factorisation: a third of the stored entries (G and A are pruned as built).
     return RefineQP(
-        _pruned(pmat), grad.ravel(), _pruned(gmat), h, _pruned(amat), b, lb.ravel(), ub.ravel(), nv,
+        _pruned(pmat), grad.ravel(), gmat, h, amat, b, lb.ravel(), ub.ravel(), nv,
         problem.start, radius, row_act, linear_rows,
     )
+
+
+def _csc_from_parts(
+    parts: list[tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64], int]],
+    n_cols: int,
+    tol: float = 1e-13,
+) -> sp.csc_matrix:
+    """Rows stacked from COO parts ``(row within the part, column, value, rows of the part)``, as
+    CSC without entries below ``tol`` in magnitude (no (row, column) may repeat)."""
+    if not parts:
+        return sp.csc_matrix((0, n_cols))
+    offsets = np.cumsum([0] + [p[3] for p in parts])
+    rows = np.concatenate([p[0] + o for p, o in zip(parts, offsets[:-1])])
+    cols = np.concatenate([p[1] for p in parts])
+    vals = np.concatenate([p[2] for p in parts])
+    keep = np.abs(vals) >= tol
+    return sp.csc_matrix((vals[keep], (rows[keep], cols[keep])), shape=(int(offsets[-1]), n_cols))
 
 
 def _pruned(m: sp.spmatrix, tol: float = 1e-13) -> sp.csc_matrix:
