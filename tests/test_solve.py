@@ -313,3 +313,38 @@ def test_solve_stats_account_for_the_qps(robot, walk) -> None:
     assert st is not None and st.frames == walk.num_frames
     assert st.qp_solves >= st.frames
     assert 0.0 < st.qp_s < st.wall_s
+
+
+def test_an_undone_frame_returns_to_its_contacts(robot, walk) -> None:
+    """A frame redone from its start (finer sub-steps) starts from the contacts it had: a foot
+    that the discarded attempt planted is not held there (TALOS: a foot snapped down 4 cm up by
+    a first sub-step was then held, hard, from the frame's start, the frame was infeasible and
+    the other foot slid)."""
+    from wbr.pipeline import prepare
+    from wbr.solve.components import FrameInput
+    from wbr.solve.frame_solver import FrameSolver
+
+    _, contacts, targets = prepare(walk, robot)
+    fs = FrameSolver(robot)
+    _, comps, feet, _ = fs._build(targets.weights, targets.fps)
+    feet.plan(targets.positions, contacts.as_array())
+    fs._initial_state(targets.positions[0])
+    pr = fs.placo_robot
+    q_down = np.array(pr.state.q)
+    q_up = q_down.copy()
+    q_up[2] += 0.08  # both feet 8 cm up: their contacts are pending, not planted
+    frame = FrameInput(0, targets.positions[0], np.ones(2, dtype=bool), targets.fps)
+    pr.state.q = q_up
+    pr.update_kinematics()
+    for c in comps:
+        c.update(frame, pr)
+    assert feet.poses == [None, None] and all(feet.pending)
+    fs._feet_state = feet.save_state()
+    pr.state.q = q_down  # the attempt brings the feet down and plants them ...
+    pr.update_kinematics()
+    feet.update(frame, pr)
+    assert all(p is not None for p in feet.poses)
+    version = feet.version
+    fs._undo(comps, [], [], 0, q_up, frame)  # ... and is undone
+    assert feet.poses == [None, None] and all(feet.pending)
+    assert feet.version > version  # the support polygon is rebuilt
