@@ -25,7 +25,7 @@ import numpy as np
 
 from wbr.errors import SolverError
 from wbr.refine.config import METHODS, RefineConfig
-from wbr.refine.kinematics import RefinePoints, evaluate_chunked, foot_heights, refine_points
+from wbr.refine.kinematics import Kinematics, RefinePoints, evaluate_chunked, foot_heights, refine_points
 from wbr.refine.repair import HullRows, com_outside, hull_repairs, hull_rows_near
 from wbr.refine.sqp import solve_window_sqp
 from wbr.refine.windows import ClipData, WindowSolver, clip_data, refine_clip
@@ -84,22 +84,29 @@ def _repair(
     relaxations: tuple[Relaxation, ...],
     hulls: bool = True,
     hull: HullRows | None = None,
-) -> tuple[np.ndarray, ClipData, tuple[Relaxation, ...], np.ndarray]:
+) -> tuple[np.ndarray, ClipData, tuple[Relaxation, ...], np.ndarray, Kinematics | None]:
     """Check ``qs`` with the metrics' geometry and re-solve what it finds (``wbr.refine.repair``).
 
     Up to ``cfg.repair_rounds`` times: frames whose convex hulls penetrate deeper than
     ``cfg.repair_depth_m`` and than the per-frame solution get hull-distance rows on the offending
     pairs; frames whose CoM left a support polygon the per-frame solution's CoM was inside get
     their support edges moved in by ``cfg.repair_balance_m`` more (never past the per-frame CoM).
-    What is still found after the last round is returned (the last value: those frames), for
+    What is still found after the last round is returned (the fourth value: those frames), for
     ``_fall_back``; with ``cfg.fallback`` False it is reported instead (``self_collision`` /
     ``balance`` relaxations). ``hulls`` False (the nlp method, which has no self-collision rows):
-    balance repairs only. ``hull``: rows to start from (``hull_rows_near``).
+    balance repairs only. ``hull``: rows to start from (``hull_rows_near``). The last value: the
+    kinematics (``evaluate_chunked`` of ``pts`` without capsules) of the returned configurations
+    at every frame when the balance check computed them for those, else None.
     """
     hull = hull or HullRows.empty()
     plain = dataclasses.replace(pts, capsules=None, capsule_masks=None)
-    kin_ref = evaluate_chunked(robot, plain, data.q_ref)
-    out_ref = com_outside(robot, kin_ref.com, kin_ref.foot_pos, kin_ref.foot_rot, data.balance_contact)
+    if len(data.com_ref) == len(data.q_ref):
+        com_ref, foot_pos_ref, foot_rot_ref = data.com_ref, data.foot_pos_ref, data.foot_rot_ref
+    else:
+        kin_ref = evaluate_chunked(robot, plain, data.q_ref)
+        assert kin_ref.com is not None
+        com_ref, foot_pos_ref, foot_rot_ref = kin_ref.com, kin_ref.foot_pos, kin_ref.foot_rot
+    out_ref = com_outside(robot, com_ref, foot_pos_ref, foot_rot_ref, data.balance_contact)
     rounds = cfg.repair_rounds if cfg.self_collision or cfg.balance else 0
     # Repair passes start from a converged solution: a few SQP iterations are enough.
     cfg_repair = dataclasses.replace(cfg, max_iterations=min(cfg.max_iterations, 4))
@@ -108,6 +115,7 @@ def _repair(
     # for (the others were found clean and have not moved).
     check: np.ndarray | None = None
     unresolved = np.zeros(0, dtype=np.int64)
+    kin_all: tuple[np.ndarray, Kinematics] | None = None  # (configurations, their kinematics)
     for k in range(rounds + 1):
         bad_hull = np.zeros(0, dtype=np.int64)
         if cfg.self_collision and hulls:
@@ -117,6 +125,8 @@ def _repair(
         if cfg.balance:
             sel = np.arange(len(qs)) if check is None else check
             kin = evaluate_chunked(robot, plain, qs[sel])
+            if check is None:
+                kin_all = (qs, kin)
             out = com_outside(robot, kin.com, kin.foot_pos, kin.foot_rot, data.balance_contact[sel])
             bad_bal = sel[out & ~out_ref[sel]]
         count = len(bad_hull) + len(bad_bal)
@@ -140,7 +150,7 @@ def _repair(
             log.info("refine: %d frames left the support polygon; re-solving with tighter edges",
                      len(bad_bal))
             poly_b = data.poly_b.copy()
-            inner = np.einsum("tei,ti->te", data.poly_a[bad_bal], kin_ref.com[bad_bal, :2]) - 1e-5
+            inner = np.einsum("tei,ti->te", data.poly_a[bad_bal], com_ref[bad_bal, :2]) - 1e-5
             poly_b[bad_bal] = np.where(
                 np.isfinite(poly_b[bad_bal]),
                 np.maximum(poly_b[bad_bal] - cfg.repair_balance_m, inner),
@@ -153,7 +163,8 @@ def _repair(
         check = np.union1d(np.flatnonzero(np.any(qs != q_before, axis=1)), frames).astype(np.int64)
         known = {(r.frame, r.constraint) for r in relaxations}
         relaxations += tuple(r for r in more if (r.frame, r.constraint) not in known)
-    return qs, data, relaxations, unresolved
+    kin_out = kin_all[1] if kin_all is not None and kin_all[0] is qs else None
+    return qs, data, relaxations, unresolved, kin_out
 
 
 #: Frames either side of a group of unresolved frames that also fall back to per-frame (at least).
@@ -344,10 +355,10 @@ def refine(
         hull = hull_rows_near(robot, data.q_ref, cfg.hull_reach_m, covered)
         log.debug("refine: %d hull rows from the per-frame solution", len(hull.frames))
     qs, relaxations = refine_clip(robot, pts, data, cfg, solver, hull=hull)
-    qs, data, relaxations, unresolved = _repair(robot, pts, data, cfg, solver, qs, relaxations,
-                                                hulls=method == "sqp", hull=hull)
+    qs, data, relaxations, unresolved, kin_checked = _repair(robot, pts, data, cfg, solver, qs, relaxations,
+                                                             hulls=method == "sqp", hull=hull)
     plain = dataclasses.replace(pts, capsules=None, capsule_masks=None)
-    kin = evaluate_chunked(robot, plain, qs)
+    kin = kin_checked if kin_checked is not None else evaluate_chunked(robot, plain, qs)
     if cfg.fallback:
         unresolved = np.union1d(unresolved, _broken_contacts(data, kin.foot_pos, kin.foot_rot))
         if len(unresolved):

@@ -57,17 +57,21 @@ BROAD_PHASE_M = 0.5
 
 
 def capsule_distances(
-    caps: CapsuleSet, joint_rot: NDArray[np.float64], joint_pos: NDArray[np.float64]
+    caps: CapsuleSet,
+    joint_rot: NDArray[np.float64],
+    joint_pos: NDArray[np.float64],
+    reach: float = BROAD_PHASE_M,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """Surface distances (T, M) and witness points (T, M, 3) x2 of every pair.
 
-    Distances above ``BROAD_PHASE_M`` are lower bounds (midpoint distance less the half lengths
-    and radii), with the segment midpoints as witness points.
+    Distances above ``reach`` are lower bounds (midpoint distance less the half lengths and
+    radii), with the segment midpoints as witness points.
 
     Args:
         caps: the capsules.
         joint_rot: (T, C, 3, 3) world rotation of each capsule's joint.
         joint_pos: (T, C, 3) world position of each capsule's joint.
+        reach: distance up to which distances are exact (m; default ``BROAD_PHASE_M``).
     """
     wa = joint_pos + np.einsum("tcij,cj->tci", joint_rot, caps.a)
     wb = joint_pos + np.einsum("tcij,cj->tci", joint_rot, caps.b)
@@ -76,7 +80,7 @@ def capsule_distances(
     half = 0.5 * np.linalg.norm(caps.b - caps.a, axis=-1)
     c1, c2 = mid[:, i], mid[:, j]
     dist = np.linalg.norm(c1 - c2, axis=-1) - (half + caps.radius)[i] - (half + caps.radius)[j]
-    tn, mn = np.nonzero(dist <= BROAD_PHASE_M)
+    tn, mn = np.nonzero(dist <= reach)
     if len(tn):
         ii, jj = i[mn], j[mn]
         p1, p2 = closest_points(wa[tn, ii], wb[tn, ii], wa[tn, jj], wb[tn, jj])

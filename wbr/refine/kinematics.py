@@ -15,7 +15,14 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
-from wbr.refine.collision import TRIGGER_M, CapsuleSet, build_capsules, capsule_distances, capsule_distances_at
+from wbr.refine.collision import (
+    BROAD_PHASE_M,
+    TRIGGER_M,
+    CapsuleSet,
+    build_capsules,
+    capsule_distances,
+    capsule_distances_at,
+)
 from wbr.robot.model import RobotModel
 from wbr.skeleton import CANONICAL_JOINTS
 
@@ -228,13 +235,18 @@ def retract(qs: NDArray[np.float64], dx: NDArray[np.float64]) -> NDArray[np.floa
 
 
 def evaluate_chunked(
-    robot: RobotModel, pts: RefinePoints, qs: NDArray[np.float64], chunk: int = 500
+    robot: RobotModel,
+    pts: RefinePoints,
+    qs: NDArray[np.float64],
+    chunk: int = 500,
+    coll_reach: float = BROAD_PHASE_M,
 ) -> Kinematics:
     """``evaluate`` without Jacobians, ``chunk`` frames at a time: bounded temporaries on long clips.
 
-    The capsule-pair distances of a whole clip are kept; the witness points are not.
+    The capsule-pair distances of a whole clip are kept (exact up to ``coll_reach``, m, lower
+    bounds beyond); the witness points are not.
     """
-    parts = [evaluate(robot, pts, qs[s : s + chunk]) for s in range(0, len(qs), chunk)]
+    parts = [evaluate(robot, pts, qs[s : s + chunk], coll_reach=coll_reach) for s in range(0, len(qs), chunk)]
 
     def cat(name: str) -> NDArray[np.float64] | None:
         values = [getattr(p, name) for p in parts]
@@ -358,6 +370,7 @@ def evaluate(
     jacobians: bool = False,
     hull: tuple[NDArray[np.int64], NDArray[np.int64]] | None = None,
     coll_active: NDArray[np.bool_] | None = None,
+    coll_reach: float = BROAD_PHASE_M,
 ) -> Kinematics:
     """Forward kinematics (and Jacobians with respect to the increments) of (T, nq) configurations.
 
@@ -366,6 +379,8 @@ def evaluate(
     when ``jacobians``. ``coll_active``: (T, M) capsule pairs that may get a row (default all);
     the others get no Jacobian, and those whose bounding estimate is ``TRIGGER_M`` or more apart
     get that lower bound as their distance (they get no row and violate nothing either way).
+    Without ``coll_active``, every pair's distance is exact up to ``coll_reach`` (m), a lower
+    bound beyond (``capsule_distances``).
 
     Per frame, pinocchio computes the joint placements (and the joint Jacobians and the CoM's);
     the frames, points and capsules are placed from their joints' placements in numpy.
@@ -441,7 +456,7 @@ def evaluate(
     if caps is not None:
         c_rot, c_pos = j_rot[:, c_col], j_pos[:, c_col]
         if coll_active is None:
-            coll = capsule_distances(caps, c_rot, c_pos)
+            coll = capsule_distances(caps, c_rot, c_pos, coll_reach)
         else:
             # Only the (frame, pair) entries that may carry a row; +inf elsewhere. The witness
             # points are kept for the entries closer than TRIGGER_M (those that get a Jacobian).

@@ -64,12 +64,17 @@ class HullRows:
 
 
 def _pair_distances(
-    robot: RobotModel, qs: NDArray[np.float64], frames: NDArray[np.int64], pairs: NDArray[np.int64] | None
+    robot: RobotModel,
+    qs: NDArray[np.float64],
+    frames: NDArray[np.int64],
+    pairs: NDArray[np.int64] | None,
+    skip: NDArray[np.bool_] | None = None,
 ) -> dict[tuple[int, int], float]:
     """Signed hull distances {(frame, collision pair): m} of the metrics' checked pairs at ``frames``.
 
     ``pairs`` None: every checked pair whose bounding spheres overlap (the metrics' broad phase);
-    else exactly those collision pairs.
+    else exactly those collision pairs. ``skip``: (T, len(geom.pairs)) (frame, checked pair) not
+    wanted (with ``pairs`` None only).
     """
     import pinocchio as pin
 
@@ -93,7 +98,10 @@ def _pair_distances(
             placements = np.array([data.oMi[int(j)].homogeneous for j in unique])  # (J, 4, 4)
             centres = np.einsum("gij,gj->gi", placements[which, :3], local)
             gap = np.linalg.norm(centres[a] - centres[b], axis=-1) - reach
-            todo = geom.pair_index[gap < 0.0]
+            wanted = gap < 0.0
+            if skip is not None:
+                wanted &= ~skip[int(t)]
+            todo = geom.pair_index[wanted]
         else:
             todo = pairs
         pin.updateGeometryPlacements(model, data, coll, gdata)
@@ -169,17 +177,21 @@ def hull_rows_near(
 
     geom = robot_geometry(robot)
     coll = robot.collision_model
-    dist = _pair_distances(robot, q_ref, np.arange(len(q_ref)), None)
+    skip = None
+    if covered:
+        # Covered (frame, pair) are not measured at all.
+        skip = np.zeros((len(q_ref), len(geom.pair_index)), dtype=bool)
+        for c, p in enumerate(geom.pair_index):
+            cp = coll.collisionPairs[int(p)]  # type: ignore[attr-defined]
+            rows = covered.get((geom.shapes[int(cp.first)].link, geom.shapes[int(cp.second)].link))
+            if rows is not None:
+                skip[:, c] = rows
+    dist = _pair_distances(robot, q_ref, np.arange(len(q_ref)), None, skip)
     keys: list[tuple[int, int]] = []
     d_min: list[float] = []
     for (t, p), d in sorted(dist.items()):
         if d >= reach_m:
             continue
-        if covered:
-            cp = coll.collisionPairs[p]  # type: ignore[attr-defined]
-            rows = covered.get((geom.shapes[int(cp.first)].link, geom.shapes[int(cp.second)].link))
-            if rows is not None and rows[t]:
-                continue
         keys.append((t, p))
         d_min.append(min(d, clearance_m))
     if not keys:

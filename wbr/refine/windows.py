@@ -12,7 +12,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -67,6 +67,9 @@ class ClipData:
             feet whose soles make the support polygon, as in the balance metric.
         step_weight: (T,) factor on the smoothness of the step from frame t − 1 to t
             (``RefineConfig.liftoff_smoothing``).
+        com_ref: (T, 3) centre of mass of ``q_ref`` (m); empty when not computed.
+        foot_pos_ref: (T, 2, 3) foot frame positions of ``q_ref`` (m); empty when not computed.
+        foot_rot_ref: (T, 2, 3, 3) foot frame orientations of ``q_ref``; empty when not computed.
     """
 
     q_ref: NDArray[np.float64]
@@ -84,6 +87,9 @@ class ClipData:
     held: NDArray[np.bool_]
     balance_contact: NDArray[np.bool_]
     step_weight: NDArray[np.float64]
+    com_ref: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 3)))
+    foot_pos_ref: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2, 3)))
+    foot_rot_ref: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2, 3, 3)))
 
 
 def point_feet(robot: RobotModel, pts: RefinePoints) -> NDArray[np.int64]:
@@ -134,7 +140,8 @@ def clip_data(
     if moved > 1e-6:
         log.info("refine: per-frame solution clamped into the joint limits by up to %.2e rad", moved)
     q[:, 7:] = np.clip(q[:, 7:], lo, hi)
-    kin = evaluate_chunked(robot, pts, q)
+    # Capsule pairs further apart than CAPSULE_REACH_M get no rows: their distances need not be exact.
+    kin = evaluate_chunked(robot, pts, q, coll_reach=CAPSULE_REACH_M)
     pos, rot = contact_references(pts, kin, contact, config.flat_contacts)
     if config.contact_pose == "per_frame":
         pos[contact] = kin.foot_pos[contact]
@@ -206,8 +213,9 @@ def clip_data(
     liftoff = np.zeros(len(q), dtype=bool)
     liftoff[1:] = down[:-1] & ~down[1:]
     step_weight[liftoff] = config.liftoff_smoothing
+    assert kin.com is not None
     return ClipData(q, targets, w, (contact | held).astype(bool), pos, rot, poly_a, poly_b, coll_min, fps,
-                    ground_min, acc_max, held, full_contact, step_weight)
+                    ground_min, acc_max, held, full_contact, step_weight, kin.com, kin.foot_pos, kin.foot_rot)
 
 
 def window_problem(
