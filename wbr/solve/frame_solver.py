@@ -62,6 +62,9 @@ RELAX_ALONE = ("self_collision", "com_polygon")
 #: Share of a frame's velocity budget given to the main QP step; the rest is for the correction pass.
 _FIRST_PASS = 0.85
 
+#: Shares of a frame's velocity budget tried, in turn, when the finest sub-steps still cross.
+_CROSSING_SCALES = (0.5, 0.25)
+
 #: A held foot further than this (m) from its pose after a frame's step redoes the frame finer.
 _REDO_RESIDUAL_M = 3e-3
 
@@ -337,9 +340,20 @@ class FrameSolver:
             k = k_new
             kept = self._substeps(solver, comps, frame, relaxations, k, budget)
         if k >= self.config.max_substeps_crossing:
-            # Redone as finely as allowed and still crossing: reported, not hidden.
             kind = self._penetration()
+            if kind is not None and not self._penetrates_at(q0):
+                # Redone as finely as allowed and still crossing (a hand pulled along the torso
+                # by its target: each sub-step's linearised distance holds at one witness point
+                # and the hand's turn sinks another): shorter steps from the frame's start, which
+                # did not cross. The frame then lags its targets instead.
+                for scale in _CROSSING_SCALES:
+                    self._undo(comps, kept, relaxations, mark, q0, frame)
+                    kept = self._substeps(solver, comps, frame, relaxations, k, budget * scale)
+                    kind = self._penetration()
+                    if kind is None:
+                        break
             if kind is not None:
+                # Still crossing: reported, not hidden.
                 relaxations.append(Relaxation(frame.index, kind))
         step = self._joint_step(q0)
         self._k_next = min(int(np.ceil(step / self.config.max_step_rad)), self.config.max_substeps)
@@ -405,6 +419,17 @@ class FrameSolver:
         back (their velocity budget is a few percent of the frame's): a fast swing leg moves the
         planted one's linearised contact off by a centimetre in one step."""
         return self._feet is not None and self._feet.residual_m(self.placo_robot) > _REDO_RESIDUAL_M
+
+    def _penetrates_at(self, q: NDArray[np.float64]) -> bool:
+        """``_penetrates`` at configuration ``q`` (nq,); the current configuration is kept."""
+        robot = self.placo_robot
+        q_now = np.array(robot.state.q)  # type: ignore[attr-defined]
+        robot.state.q = q  # type: ignore[attr-defined]
+        robot.update_kinematics()  # type: ignore[attr-defined]
+        crossing = self._penetrates()
+        robot.state.q = q_now  # type: ignore[attr-defined]
+        robot.update_kinematics()  # type: ignore[attr-defined]
+        return crossing
 
     def _penetrates(self) -> bool:
         """Whether two solver bodies interpenetrate, or a body is more than 2 mm below the ground."""
