@@ -600,3 +600,84 @@ def test_capsule_closest_points_with_a_point_segment() -> None:
     for first, second in (((a, b), (point, point)), ((point, point), (a, b))):
         p, q = closest_points(first[0], first[1], second[0], second[1])
         assert np.linalg.norm(p - q, axis=-1) == pytest.approx([0.5])
+
+
+def test_osqp_setup_factorises_once_and_solves_the_same() -> None:
+    """``osqp_setup`` (rho given: no second factorisation) gives OSQP's own setup's solution."""
+    import osqp
+    import scipy.sparse as sp
+
+    from wbr.refine.problem import osqp_setup
+
+    rng = np.random.default_rng(0)
+    n, m = 40, 25
+    half = sp.random(n, n, 0.1, random_state=1)
+    p_mat = sp.triu(half @ half.T + sp.eye(n), format="csc")
+    a_mat = sp.random(m, n, 0.2, random_state=2, format="csc")
+    q, lower, upper = rng.normal(size=n), -np.ones(m), np.ones(m)
+    settings = dict(eps_abs=1e-8, eps_rel=1e-8, verbose=False, rho=0.37, polishing=False)
+    plain, once = osqp.OSQP(), osqp.OSQP()
+    plain.setup(p_mat, q, a_mat, lower, upper, **settings)
+    osqp_setup(once, p_mat, q, a_mat, lower, upper, **settings)
+    assert once.settings.rho == pytest.approx(0.37)
+    np.testing.assert_array_equal(plain.solve(raise_error=False).x, once.solve(raise_error=False).x)
+
+
+def test_chord_qp_at_its_linearisation_is_the_same_qp(talos: RobotModel) -> None:
+    """At the iterate it was built at, a chord QP has the QP's vectors, and solving it with the
+    QP's factorisation gives the QP's solution (to OSQP's tolerance); farther away its residuals
+    are those of the new iterate."""
+    from wbr.refine.problem import chord_qp
+
+    traj, targets, contacts = synthetic_clip(talos, seconds=1.0, fps=30.0, noise_rad=0.01, seed=5)
+    cfg = RefineConfig()
+    pts = refine_points(talos)
+    data = clip_data(talos, pts, trajectory_configurations(talos, traj), targets.positions, targets.weights,
+                     contacts.as_array(), traj.fps, cfg)
+    problem = window_problem(talos, pts, data, data.q_ref, 0, traj.num_frames, 0, cfg)
+    active = np.isfinite(problem.coll_min)
+    q0 = problem.q_init
+    kin = evaluate(talos, pts, q0, jacobians=True, coll_active=active)
+    qp = build_qp(problem, pts, q0, kin, 0.3, None, (0.5, 0.01))
+    chord = chord_qp(problem, q0, evaluate(talos, pts, q0, coll_active=active), qp, kin)
+    for name in ("q", "h", "b", "lb", "ub"):
+        np.testing.assert_allclose(getattr(chord, name), getattr(qp, name), atol=1e-12)
+    x, hint = qp.solve_hinted(1e-6, activation=0.03, polish=False, eps_rel=1e-6)
+    assert x is not None and hint is not None
+    again, _ = chord.solve_chord(hint, 1e-6, 1e-6)
+    assert again is not None
+    np.testing.assert_allclose(again, x, atol=1e-5)
+    # At the step's end: the same matrices, the residuals there (the contact equalities' right-hand
+    # side is the new contact error: the linearisation's, second order in the step).
+    q1 = retract(q0, x.reshape(problem.num_frames, problem.nv))
+    later = chord_qp(problem, q1, evaluate(talos, pts, q1, coll_active=active), qp, kin)
+    assert later.P is qp.P and later.G is qp.G and later.A is qp.A
+    assert 0.0 < np.max(np.abs(later.b)) < np.max(np.abs(x)) ** 2
+    step, _ = later.solve_chord(hint, 1e-6, 1e-6)
+    assert step is not None and np.max(np.abs(step)) < 0.1 * np.max(np.abs(x))
+
+
+def test_capsule_distances_beyond_the_reach_are_lower_bounds(talos: RobotModel) -> None:
+    """``capsule_distances_at(..., reach=r)``: exact below r, a lower bound (at least r) beyond."""
+    from wbr.refine.collision import capsule_distances_at
+
+    import pinocchio as pin
+
+    caps = refine_points(talos).capsules
+    assert caps is not None
+
+    qs = _random_configurations(talos, 6, seed=3)
+    data = talos.model.createData()
+    rot = np.empty((len(qs), len(caps.joint_ids), 3, 3))
+    pos = np.empty((len(qs), len(caps.joint_ids), 3))
+    for t, q in enumerate(qs):
+        pin.forwardKinematics(talos.model, data, q)
+        for c, j in enumerate(caps.joint_ids):
+            rot[t, c], pos[t, c] = data.oMi[int(j)].rotation, data.oMi[int(j)].translation
+    frames, pairs = np.nonzero(np.ones((len(qs), len(caps.pairs)), dtype=bool))
+    exact, _, _ = capsule_distances_at(caps, rot, pos, frames, pairs)
+    bounded, _, _ = capsule_distances_at(caps, rot, pos, frames, pairs, reach=0.1)
+    near = exact < 0.05
+    assert near.any() and (~near).any()
+    np.testing.assert_allclose(bounded[bounded < 0.1], exact[bounded < 0.1], atol=1e-12)
+    assert np.all(bounded <= exact + 1e-12) and np.all(bounded[exact >= 0.1] >= 0.0)

@@ -120,6 +120,12 @@ class RefineConfig:
             are thousands of rows sitting exactly at their bound, which slow OSQP several times.
         trust_radius: initial trust-region half-width on each increment (rad or m).
         max_trust_radius: upper bound of the trust-region half-width (rad or m).
+        chord_step: after an accepted step no longer than this (rad or m) from a fresh
+            linearisation, the next QP keeps that linearisation's matrices with the values at the
+            new iterate (a simplified-Newton step, ``wbr.refine.problem.chord_qp``): OSQP solves it
+            with the factorisation it already has (a setup is most of a QP's cost), and the new
+            iterate needs no Jacobians. The step after a chord step is a fresh linearisation
+            again. 0: never.
         max_iterations: SQP iterations per window.
         tolerance: stop when the merit decreases by less than this fraction of itself.
         step_tolerance: stop when the largest increment is below this (rad or m) and the
@@ -151,7 +157,10 @@ class RefineConfig:
             than at 30 fps.)
         qp_activation_geometric: the same band for the ground, balance and self-collision rows
             (m): most capsule pairs sit exactly 1 mm inside their bound (``coll_min``), and OSQP
-            converges several times slower with them all in the first QP.
+            converges several times slower with them all in the first QP. At 2 mm, the first QP
+            of every window of the 10 s TALOS bench clip left 2-3 rows out that its solution then
+            violated (a second OSQP setup each, a third of the setups); at 1 cm none, and the
+            sweep's metrics moved by under 1e-4 (CPU -10 %).
         window_frames: frames per window; longer clips are solved in overlapping windows. Short
             windows are faster: OSQP's factorisation and iteration count grow faster than the
             window, and the rows a step violates (added one round at a time) are found per
@@ -193,6 +202,7 @@ class RefineConfig:
     repair_balance_m: float = 2e-3
     trust_radius: float = 0.3
     max_trust_radius: float = 1.0
+    chord_step: float = 0.05
     max_iterations: int = 8
     tolerance: float = 1e-3
     step_tolerance: float = 5e-3
@@ -204,7 +214,7 @@ class RefineConfig:
     osqp_polish: bool = False
     qp_activation: float = 0.03
     qp_activation_limits: float = 0.5
-    qp_activation_geometric: float = 0.002
+    qp_activation_geometric: float = 0.01
     window_frames: int = 60
     overlap_frames: int = 12
     ipopt_tol: float = 1e-8

@@ -198,8 +198,12 @@ def osqp_setup(
         solver.setup(p_mat, q, a_mat, lower, upper, **settings)  # type: ignore[attr-defined]
         return
     s = solver  # type: ignore[assignment]
-    m, n, p_mat, q, a_mat, lower, upper = s._infer_mnpqalu(P=p_mat, q=q, A=a_mat, l=lower, u=upper)  # type: ignore[attr-defined]
-    s._derivative_cache.update({"P": p_mat, "q": q, "A": a_mat, "l": lower, "u": upper})  # type: ignore[attr-defined]
+    m, n, p_mat, q, a_mat, lower, upper = s._infer_mnpqalu(  # type: ignore[attr-defined]
+        P=p_mat, q=q, A=a_mat, l=lower, u=upper
+    )
+    s._derivative_cache.update(  # type: ignore[attr-defined]
+        {"P": p_mat, "q": q, "A": a_mat, "l": lower, "u": upper}
+    )
     s.m, s.n = m, n  # type: ignore[attr-defined]
     ext, dtype = s.ext, s._dtype  # type: ignore[attr-defined]
     s.settings = ext.OSQPSettings()  # type: ignore[attr-defined]
@@ -209,6 +213,51 @@ def osqp_setup(
         ext.OSQPSolver, ext.CSC(p_mat.astype(dtype)), q.astype(dtype), ext.CSC(a_mat.astype(dtype)),
         lower.astype(dtype), upper.astype(dtype), m, n, s.settings,  # type: ignore[attr-defined]
     )
+
+
+@dataclass(frozen=True)
+class Factorised:
+    """An OSQP solver set up (its KKT matrix factorised) for one QP, and which rows it holds.
+
+    Attributes:
+        solver: the ``osqp.OSQP`` object after its last solve.
+        fixed: (N,) bool, the variables eliminated (equal bounds).
+        rows: (r,) indices of the ``G`` rows in its constraints (after the equalities).
+        box: (k,) indices (among the free variables) of its bound rows (after ``rows``).
+        low, high: (k,) bool, which of them bound from below, from above.
+        y: (e + r + k,) its last multipliers.
+        P, G, A: the matrices it was set up with (``solve_chord`` checks they are the same).
+    """
+
+    solver: object
+    fixed: NDArray[np.bool_]
+    rows: NDArray[np.int64]
+    box: NDArray[np.int64]
+    low: NDArray[np.bool_]
+    high: NDArray[np.bool_]
+    y: NDArray[np.float64]
+    P: sp.csc_matrix
+    G: sp.csc_matrix
+    A: sp.csc_matrix
+
+
+@dataclass(frozen=True)
+class QPRows:
+    """Which geometric and contact rows a QP built by ``build_qp`` holds, in order (``chord_qp``).
+
+    Attributes:
+        ground: (2, M) frames and points of the ground rows.
+        balance: (2, M) frames and support-polygon edges of the balance rows.
+        collision: (2, M) frames and capsule pairs of the self-collision rows.
+        hull: (H,) bool, which of the problem's hull rows (``WindowProblem.hull_frames``) it holds.
+        contact: (2, M) frames and feet of the contact equalities (6 rows each).
+    """
+
+    ground: NDArray[np.int64]
+    balance: NDArray[np.int64]
+    collision: NDArray[np.int64]
+    hull: NDArray[np.bool_]
+    contact: NDArray[np.int64]
 
 
 @dataclass(frozen=True)
@@ -224,6 +273,8 @@ class QPHint:
         y_box: (N,) the bounds' multipliers.
         y_eq: (e,) the contact equalities' multipliers.
         rho: OSQP's last step size (``rho_estimate``).
+        factor: the OSQP solver of the last solve with its row selection, for
+            ``RefineQP.solve_chord`` (None: none kept).
     """
 
     rows: NDArray[np.bool_]
@@ -233,11 +284,12 @@ class QPHint:
     y_box: NDArray[np.float64]
     y_eq: NDArray[np.float64]
     rho: float
+    factor: Factorised | None = None
 
     def active(self) -> QPHint:
         """The hint with only the rows and bounds that were active (nonzero multiplier)."""
         return QPHint(self.rows & (self.y_rows != 0.0), self.y_rows, self.low & (self.y_box != 0.0),
-                      self.high & (self.y_box != 0.0), self.y_box, self.y_eq, self.rho)
+                      self.high & (self.y_box != 0.0), self.y_box, self.y_eq, self.rho, self.factor)
 
     def fits(self, linear_rows: int, size: int, equalities: int) -> bool:
         """Whether the hint's shapes match a QP with these counts."""
@@ -265,6 +317,8 @@ class RefineQP:
             solve (units of the row); empty: ``solve``'s scalar ``activation`` for every row.
         linear_rows: the first rows of ``G`` that are velocity and acceleration rows (their
             number and order depend only on the window, not on the iterate: see ``QPHint``).
+        rows: which geometric and contact rows ``G`` and ``A`` hold (``chord_qp``); None when
+            not known (a loaded QP).
     """
 
     P: sp.csc_matrix
@@ -280,6 +334,7 @@ class RefineQP:
     radius: float
     row_activation: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
     linear_rows: int = 0
+    rows: QPRows | None = None
 
     def model_decrease(self, x: NDArray[np.float64]) -> float:
         """Decrease of the quadratic model from 0 to ``x``: −(½ xᵀPx + qᵀx)."""
@@ -376,8 +431,8 @@ class RefineQP:
             solver = osqp.OSQP()
             extra = {} if rho is None else {"rho": rho}
             osqp_setup(
-                solver, p_vv, q_v, cons, lower, upper, eps_abs=eps, eps_rel=eps if eps_rel is None else eps_rel,
-                check_termination=5,
+                solver, p_vv, q_v, cons, lower, upper, eps_abs=eps,
+                eps_rel=eps if eps_rel is None else eps_rel, check_termination=5,
                 max_iter=20000, verbose=False, **{polish_key: polish}, **extra,
             )
             if x0 is not None or rnd or usable:
@@ -413,8 +468,10 @@ class RefineQP:
                 full_low[var], full_high[var] = low, high
                 full_y = np.zeros(len(fixed))
                 full_y[var] = y_box
+                factor = Factorised(solver, fixed, r, box, low[box], high[box], y.copy(),
+                                    self.P, self.G, self.A)
                 nxt = QPHint(rows[:nl].copy(), y_rows[:nl].copy(), full_low, full_high, full_y, y_eq.copy(),
-                             rho or 0.1)
+                             rho or 0.1, factor)
                 return x, nxt
             # Add the violated rows and those within a quarter of the activation band of it:
             # a new OSQP setup costs far more than a few more rows.
@@ -424,6 +481,72 @@ class RefineQP:
             high |= xv - ub_v > -near
             x0 = xv
         return None, None
+
+    def solve_chord(
+        self, hint: QPHint, eps: float = 1e-5, eps_rel: float | None = None
+    ) -> tuple[NDArray[np.float64] | None, QPHint | None]:
+        """Solve with the OSQP solver of an earlier QP with the same matrices (``chord_qp``).
+
+        Only the vectors change (cost vector, bounds), so OSQP re-uses its factorisation: no
+        setup. The rows and bounds are those the earlier QP ended with; if the solution violates
+        any other row or bound (by more than ``eps``), or OSQP fails, (None, None) is returned and
+        the caller linearises afresh.
+
+        Returns:
+            (N,) solution or None, and the hint for the next QP of the window.
+        """
+        f = hint.factor
+        same = f is not None and f.P is self.P and f.G is self.G and f.A is self.A
+        if not same or not np.array_equal(f.fixed, self.lb >= self.ub):  # type: ignore[union-attr]
+            return None, None
+        assert f is not None
+        fixed = f.fixed
+        var = np.flatnonzero(~fixed)
+        x_fix = np.where(fixed, 0.5 * (self.lb + self.ub), 0.0)
+        q_v = self.q[var] + (self.P @ x_fix)[var]
+        h_v = self.h - self.G @ x_fix
+        b_v = self.b - self.A @ x_fix
+        lb_v, ub_v = self.lb[var], self.ub[var]
+        box = f.box
+        lower = np.concatenate([b_v, np.full(len(f.rows), -np.inf), np.where(f.low, lb_v[box], -np.inf)])
+        upper = np.concatenate([b_v, h_v[f.rows], np.where(f.high, ub_v[box], np.inf)])
+        solver = f.solver
+        solver.update(q=q_v, l=lower, u=upper)  # type: ignore[attr-defined]
+        solver.warm_start(x=np.zeros(len(var)), y=f.y)  # type: ignore[attr-defined]
+        try:
+            res = solver.solve(raise_error=False)  # type: ignore[attr-defined]
+        except TypeError:  # osqp < 1.0
+            res = solver.solve()  # type: ignore[attr-defined]
+        status = str(res.info.status)
+        log.debug("chord QP: %d rows, %d bounds: %s after %d iterations", len(f.rows), len(box), status,
+                  res.info.iter)
+        if status not in ("solved", "solved inaccurate") or res.x is None or not np.all(np.isfinite(res.x)):
+            return None, None
+        xv, y = np.asarray(res.x), np.asarray(res.y)
+        rows = np.zeros(len(h_v), dtype=bool)
+        rows[f.rows] = True
+        low = np.zeros(len(var), dtype=bool)
+        high = np.zeros(len(var), dtype=bool)
+        low[box[f.low]] = True
+        high[box[f.high]] = True
+        if (np.any(~rows & (self.G[:, var] @ xv - h_v > eps)) or np.any(~low & (lb_v - xv > eps))
+                or np.any(~high & (xv - ub_v > eps))):
+            log.debug("chord QP: its solution violates rows it does not hold")
+            return None, None
+        x = x_fix.copy()
+        x[var] = np.clip(xv, lb_v, ub_v)
+        ne, nl = len(b_v), self.linear_rows
+        y_rows = np.zeros(len(h_v))
+        y_rows[f.rows] = y[ne : ne + len(f.rows)]
+        full_low, full_high = np.zeros(len(fixed), dtype=bool), np.zeros(len(fixed), dtype=bool)
+        full_low[var], full_high[var] = low, high
+        y_box = np.zeros(len(var))
+        y_box[box] = y[ne + len(f.rows) :]
+        full_y = np.zeros(len(fixed))
+        full_y[var] = y_box
+        rho = float(getattr(res.info, "rho_estimate", 0.0)) or hint.rho
+        factor = Factorised(solver, fixed, f.rows, box, f.low, f.high, y.copy(), self.P, self.G, self.A)
+        return x, QPHint(rows[:nl], y_rows[:nl], full_low, full_high, full_y, y[:ne].copy(), rho, factor)
 
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Write the QP as ``.npz`` (atomically), sparse matrices as COO triplets."""
@@ -695,7 +818,6 @@ def build_qp(
     if pattern is None:
         pattern = hessian_pattern(pts)
     theta = qs[:, 7:]
-    base_p = qs[:, 0:3]
     rot = base_rotations(qs)
     brot = rotation_jacobians(rot)  # (T, 9, 3)
 
@@ -703,16 +825,11 @@ def build_qp(
     jk = kin.point_jac[:, :k_count]  # (T, K, 3, nv)
     err = kin.points[:, :k_count] - problem.targets
     wk = 2.0 * problem.w_track * inv_t * problem.kp_weights
-    # Σ_k w_k J_kᵀ J_k and Σ_k w_k J_kᵀ e_k as batched products over frames (einsum: 8x slower).
+    # Σ_k w_k J_kᵀ J_k as a batched product over frames (einsum: 8x slower).
     jw = (jk * wk[None, :, None, None]).reshape(t_count, 3 * k_count, nv)
     jflat = jk.reshape(t_count, 3 * k_count, nv)
     blocks = np.matmul(jw.transpose(0, 2, 1), jflat)
-    grad = np.matmul(jw.transpose(0, 2, 1), err.reshape(t_count, 3 * k_count, 1))[..., 0]
     wp = 2.0 * problem.w_prox * inv_t
-    ref_rot = base_rotations(problem.q_ref)
-    grad[:, 0:3] += wp * (base_p - problem.q_ref[:, 0:3])
-    grad[:, 6:] += wp * (theta - problem.q_ref[:, 7:])
-    grad[:, 3:6] += 0.5 * wp * np.einsum("tai,ta->ti", brot, (rot - ref_rot).reshape(t_count, 9))
     diag = np.full(nv, wp)
     blocks[:, np.arange(nv), np.arange(nv)] += diag
     blocks[:, 3:6, 3:6] += 0.5 * wp * np.einsum("tai,taj->tij", brot, brot) - wp * np.eye(3)
@@ -721,14 +838,10 @@ def build_qp(
     lmat = smoothing_matrix(t_count, problem.smoothing_rate, problem.w_acc, problem.w_jerk,
                             problem.step_weight).tocoo()
     lin_idx = np.concatenate([np.arange(3), np.arange(6, nv)])
-    g_lin = np.concatenate([base_p, theta], axis=1)  # (T, 3 + n)
-    lmat_csr = lmat.tocsr()
     sb = float(problem.base_smoothing)
     col_scale = np.ones(len(lin_idx))
     col_scale[:3] = sb
-    grad[:, lin_idx] += 2.0 * inv_t * (lmat_csr @ g_lin) * col_scale
-    vec_r = rot.reshape(t_count, 9)
-    grad[:, 3:6] += sb * inv_t * np.einsum("tai,ta->ti", brot, lmat_csr @ vec_r)
+    grad = _gradient(problem, qs, rot, brot, jk, err, lmat.tocsr())
 
     rows, cols, vals = [], [], []
     bi, bj = np.nonzero(pattern)
@@ -750,14 +863,7 @@ def build_qp(
         (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(size, size)
     )
 
-    # Bounds: trust region, joint limits, fixed frames.
-    lb = np.full((t_count, nv), -radius)
-    ub = np.full((t_count, nv), radius)
-    lb[:, 6:] = np.maximum(lb[:, 6:], problem.lower - theta)
-    ub[:, 6:] = np.minimum(ub[:, 6:], problem.upper - theta)
-    lb = np.minimum(lb, ub)
-    lb[problem.fixed] = 0.0
-    ub[problem.fixed] = 0.0
+    lb, ub = _box(problem, theta, radius)
 
     # Inequality rows as COO triplets (row within its family, column, value), one CSC at the end.
     g_parts: list[tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64], int]] = []
@@ -771,29 +877,21 @@ def build_qp(
         # by its bound (a fraction of the limit): the rows, OSQP's tolerance on them and their
         # activation band read the same at every frame rate.
         k = len(coef)
-        if t_count < k:
-            return
-        s_all = np.arange(t_count - k + 1)
-        touch = np.zeros(len(s_all), dtype=bool)
-        for j in range(k):
-            touch |= free[s_all + j]
-        s_idx = s_all[touch]
+        s_idx, inv, h_pos, h_neg = _difference_rhs(problem, theta, coef, bound)
         if len(s_idx) == 0:
             return
-        cur = sum(c * theta[s_idx + j] for j, c in enumerate(coef))  # (S, n)
         m = len(s_idx) * n
-        bnd = bound[s_idx] if bound.ndim == 2 else np.broadcast_to(bound, (len(s_idx), n))
-        inv = 1.0 / bnd.ravel()
         r = np.repeat(np.arange(m), k)
         frames = s_idx[:, None, None] + np.arange(k)[None, None, :]
         c_idx = (frames * nv + joint_cols[None, :, None]).reshape(-1)
         v = (coef[None, :] * inv[:, None]).ravel()
         g_parts.extend([(r, c_idx, v, m), (r, c_idx, -v, m)])
-        rel = cur.ravel() * inv
-        h_parts.extend([1.0 - rel, 1.0 + rel])
+        h_parts.extend([h_pos, h_neg])
         act_parts.extend([np.full(m, np.inf)] * 2)
 
-    def frame_rows(frames: NDArray[np.int64], values: NDArray[np.float64], h_part: NDArray[np.float64]) -> None:
+    def frame_rows(
+        frames: NDArray[np.int64], values: NDArray[np.float64], h_part: NDArray[np.float64]
+    ) -> None:
         # One geometric row per entry: ``values`` (M, nv) on the columns of frame ``frames`` (M,).
         r = np.repeat(np.arange(len(frames)), nv)
         c_idx = (frames[:, None] * nv + np.arange(nv)).ravel()
@@ -801,8 +899,8 @@ def build_qp(
         h_parts.append(h_part)
         act_parts.append(np.full(len(frames), -np.inf))
 
-    difference_rows(np.array([-1.0, 1.0]), problem.vel_max / problem.fps)
-    difference_rows(D2, problem.acc_limits()[1:] / problem.fps**2)
+    for coef, bound in _difference_bounds(problem):
+        difference_rows(coef, bound)
     linear_rows = int(sum(len(part) for part in h_parts))
 
     # Ground: −J_z δ ≤ z − margin for low points not rigidly on a foot in contact.
@@ -817,6 +915,7 @@ def build_qp(
     if len(tg):
         frame_rows(tg, -kin.point_jac[tg, pg, 2, :], z[tg, pg] - floor[tg, pg])
     # Balance: a·(c + J_c[:2] δ) ≤ b on every used support-polygon edge of a free frame.
+    tb = eb = np.zeros(0, dtype=np.int64)
     if kin.com_jac is not None and kin.com is not None:
         used = np.isfinite(problem.poly_b) & free[:, None]
         tb, eb = np.nonzero(used)
@@ -826,16 +925,19 @@ def build_qp(
             frame_rows(tb, rows_b, problem.poly_b[tb, eb] - np.einsum("mi,mi->m", a, kin.com[tb, :2]))
     # Self-collision: −J_d δ ≤ d − d_min for the capsule pairs near each other at this iterate.
     have = kin.coll_near is not None and kin.coll_jac is not None and kin.coll_dist is not None
+    tn = mn = np.zeros(0, dtype=np.int64)
     if have and len(kin.coll_near):  # type: ignore[arg-type]
         tn, mn = kin.coll_near[:, 0], kin.coll_near[:, 1]
         keep = free[tn] & np.isfinite(problem.coll_min[tn, mn])
         tn, mn, jd = tn[keep], mn[keep], kin.coll_jac[keep]
         frame_rows(tn, -jd, kin.coll_dist[tn, mn] - problem.coll_min[tn, mn])
     # Repair rows: −J_h δ ≤ d − d_min on the convex hulls of the pairs the metrics found too close.
+    hull_keep = np.zeros(len(problem.hull_frames), dtype=bool)
     if kin.hull_dist is not None and kin.hull_jac is not None and len(problem.hull_frames):
         th = problem.hull_frames
-        keep = free[th]
-        frame_rows(th[keep], -kin.hull_jac[keep], kin.hull_dist[keep] - problem.hull_min[keep])
+        hull_keep = free[th]
+        frame_rows(th[hull_keep], -kin.hull_jac[hull_keep],
+                   kin.hull_dist[hull_keep] - problem.hull_min[hull_keep])
     gmat = _csc_from_parts(g_parts, size)
     h = np.concatenate(h_parts) if h_parts else np.zeros(0)
 
@@ -857,10 +959,151 @@ def build_qp(
         row_act = np.where(np.isposinf(kinds), bands[0], bands[1]) if kinds.size else np.zeros(0)
     # Explicit zeros (support masks, base columns of relative distances) would only enlarge
     # OSQP's KKT factorisation: a third of the stored entries (G and A are pruned as built).
+    ids = QPRows(np.stack([tg, pg]), np.stack([tb, eb]), np.stack([tn, mn]), hull_keep, np.stack([tc, fc]))
     return RefineQP(
         _pruned(pmat), grad.ravel(), gmat, h, amat, b, lb.ravel(), ub.ravel(), nv,
-        problem.start, radius, row_act, linear_rows,
+        problem.start, radius, row_act, linear_rows, ids,
     )
+
+
+def chord_qp(
+    problem: WindowProblem, qs: NDArray[np.float64], kin: Kinematics, old: RefineQP, jac: Kinematics
+) -> RefineQP:
+    """The QP of a simplified-Newton (chord) step at ``qs``: ``old``'s matrices, vectors at ``qs``.
+
+    ``old`` was built by ``build_qp`` at an earlier iterate with kinematics ``jac`` (with
+    Jacobians); ``kin`` is ``evaluate`` at ``qs`` (no Jacobians needed, ``coll_active`` and the
+    hull rows as for ``old``). The rows are ``old``'s (same points, edges, pairs and feet) with
+    their values at ``qs``: the constraint residuals are exact, their Jacobians and the cost's
+    curvature those of the earlier iterate; the tracking gradient uses the earlier Jacobians
+    with the current errors. ``RefineQP.solve_chord`` then solves it without a new
+    factorisation. A small step's linearisation hardly changes (the second-order terms that a
+    Gauss-Newton step after it removes are those of a step ~50x shorter), so this step does what
+    the fresh linearisation's would, to the merit's tolerance, at a fraction of the cost.
+    """
+    if old.rows is None or jac.point_jac is None:
+        raise SolverError("chord_qp: the earlier QP must come from build_qp, with its Jacobians")
+    t_count = problem.num_frames
+    k_count = problem.targets.shape[1]
+    ids = old.rows
+    theta = qs[:, 7:]
+    rot = base_rotations(qs)
+    brot = rotation_jacobians(rot)
+    lmat = smoothing_matrix(t_count, problem.smoothing_rate, problem.w_acc, problem.w_jerk,
+                            problem.step_weight)
+    err = kin.points[:, :k_count] - problem.targets
+    grad = _gradient(problem, qs, rot, brot, jac.point_jac[:, :k_count], err, lmat)
+    h_parts = []
+    for coef, bound in _difference_bounds(problem):
+        s_idx, _, h_pos, h_neg = _difference_rhs(problem, theta, coef, bound)
+        if len(s_idx):
+            h_parts.extend([h_pos, h_neg])
+    tg, pg = ids.ground
+    h_parts.append(kin.points[tg, pg, 2] - problem.ground_floor()[tg, pg])
+    tb, eb = ids.balance
+    if len(tb):
+        assert kin.com is not None
+        a = problem.poly_a[tb, eb]
+        h_parts.append(problem.poly_b[tb, eb] - np.einsum("mi,mi->m", a, kin.com[tb, :2]))
+    tn, mn = ids.collision
+    if len(tn):
+        assert kin.coll_dist is not None
+        h_parts.append(kin.coll_dist[tn, mn] - problem.coll_min[tn, mn])
+    if ids.hull.any():
+        assert kin.hull_dist is not None
+        h_parts.append(kin.hull_dist[ids.hull] - problem.hull_min[ids.hull])
+    h = np.concatenate(h_parts) if h_parts else np.zeros(0)
+    if len(h) != old.G.shape[0]:
+        raise SolverError(f"chord_qp: {len(h)} rows at the new iterate, the earlier QP has {old.G.shape[0]}")
+    dp, dr = foot_residuals(problem, kin)
+    tc, fc = ids.contact
+    b = np.concatenate([dp[tc, fc], dr[tc, fc]], axis=1).ravel() if len(tc) else np.zeros(0)
+    lb, ub = _box(problem, theta, old.radius)
+    return RefineQP(old.P, grad.ravel(), old.G, h, old.A, b, lb.ravel(), ub.ravel(), old.nv, problem.start,
+                    old.radius, old.row_activation, old.linear_rows, old.rows)
+
+
+def _gradient(
+    problem: WindowProblem,
+    qs: NDArray[np.float64],
+    rot: NDArray[np.float64],
+    brot: NDArray[np.float64],
+    jk: NDArray[np.float64],
+    err: NDArray[np.float64],
+    lmat: sp.csr_matrix,
+) -> NDArray[np.float64]:
+    """(T, nv) gradient of the cost at ``qs`` in the increments: tracking with keypoint Jacobians
+    ``jk`` (T, K, 3, nv) and errors ``err`` (T, K, 3) (m), proximity, smoothness (``lmat``);
+    ``rot`` (T, 3, 3) base rotations, ``brot`` their ``rotation_jacobians``."""
+    t_count, nv = problem.num_frames, problem.nv
+    k_count = jk.shape[1]
+    inv_t = 1.0 / t_count
+    theta, base_p = qs[:, 7:], qs[:, 0:3]
+    wk = 2.0 * problem.w_track * inv_t * problem.kp_weights
+    jw = (jk * wk[None, :, None, None]).reshape(t_count, 3 * k_count, nv)
+    grad = np.matmul(jw.transpose(0, 2, 1), err.reshape(t_count, 3 * k_count, 1))[..., 0]
+    wp = 2.0 * problem.w_prox * inv_t
+    ref_rot = base_rotations(problem.q_ref)
+    grad[:, 0:3] += wp * (base_p - problem.q_ref[:, 0:3])
+    grad[:, 6:] += wp * (theta - problem.q_ref[:, 7:])
+    grad[:, 3:6] += 0.5 * wp * np.einsum("tai,ta->ti", brot, (rot - ref_rot).reshape(t_count, 9))
+    lin_idx = np.concatenate([np.arange(3), np.arange(6, nv)])
+    g_lin = np.concatenate([base_p, theta], axis=1)  # (T, 3 + n)
+    sb = float(problem.base_smoothing)
+    col_scale = np.ones(len(lin_idx))
+    col_scale[:3] = sb
+    grad[:, lin_idx] += 2.0 * inv_t * (lmat @ g_lin) * col_scale
+    grad[:, 3:6] += sb * inv_t * np.einsum("tai,ta->ti", brot, lmat @ rot.reshape(t_count, 9))
+    return grad
+
+
+def _box(
+    problem: WindowProblem, theta: NDArray[np.float64], radius: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(T, nv) lower and upper bounds of the increments: trust region, joint limits, fixed frames."""
+    t_count, nv = problem.num_frames, problem.nv
+    lb = np.full((t_count, nv), -radius)
+    ub = np.full((t_count, nv), radius)
+    lb[:, 6:] = np.maximum(lb[:, 6:], problem.lower - theta)
+    ub[:, 6:] = np.minimum(ub[:, 6:], problem.upper - theta)
+    lb = np.minimum(lb, ub)
+    lb[problem.fixed] = 0.0
+    ub[problem.fixed] = 0.0
+    return lb, ub
+
+
+def _difference_bounds(problem: WindowProblem) -> list[tuple[NDArray[np.float64], NDArray[np.float64]]]:
+    """(coefficients, bound per frame step) of the velocity and acceleration rows, in ``G``'s order."""
+    return [
+        (np.array([-1.0, 1.0]), problem.vel_max / problem.fps),
+        (D2, problem.acc_limits()[1:] / problem.fps**2),
+    ]
+
+
+def _difference_rhs(
+    problem: WindowProblem, theta: NDArray[np.float64], coef: NDArray[np.float64], bound: NDArray[np.float64]
+) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Rows ``|Σ_j c_j (θ + δ)_{s+j}| ≤ bound`` for the windows s touching a free frame: (s indices,
+    (S n,) inverse bounds, right-hand sides of the + and − rows (fractions of the limit))."""
+    t_count = problem.num_frames
+    k = len(coef)
+    empty = np.zeros(0)
+    if t_count < k:
+        return np.zeros(0, dtype=np.int64), empty, empty, empty
+    free = ~problem.fixed
+    s_all = np.arange(t_count - k + 1)
+    touch = np.zeros(len(s_all), dtype=bool)
+    for j in range(k):
+        touch |= free[s_all + j]
+    s_idx = s_all[touch]
+    if len(s_idx) == 0:
+        return s_idx, empty, empty, empty
+    n = theta.shape[1]
+    cur = sum(c * theta[s_idx + j] for j, c in enumerate(coef))  # (S, n)
+    bnd = bound[s_idx] if bound.ndim == 2 else np.broadcast_to(bound, (len(s_idx), n))
+    inv = 1.0 / bnd.ravel()
+    rel = cur.ravel() * inv
+    return s_idx, inv, 1.0 - rel, 1.0 + rel
 
 
 def _csc_from_parts(

@@ -22,10 +22,13 @@ from numpy.typing import NDArray
 from wbr.refine.config import RefineConfig
 from wbr.refine.kinematics import Kinematics, RefinePoints, evaluate, retract
 from wbr.refine.objective import cost_terms, slacks
-from wbr.refine.problem import QPHint, WindowProblem, build_qp, hessian_pattern
+from wbr.refine.problem import QPHint, RefineQP, WindowProblem, build_qp, chord_qp, hessian_pattern
 from wbr.robot.model import RobotModel
 
 log = logging.getLogger(__name__)
+
+#: Chord steps at most on one linearisation (``RefineConfig.chord_step``); then a fresh one.
+MAX_CHORDS = 3
 
 
 @dataclass(frozen=True)
@@ -88,14 +91,31 @@ def solve_window_sqp(
     hint: QPHint | None = None
     best = (merit, qs, cost, viol)
     rejected: list[float] = []  # lengths of the steps rejected at the current linearisation
+    # The last fresh linearisation (its QP, the kinematics with Jacobians it was built with):
+    # chord steps (``chord_qp``) re-use it after short accepted steps, up to MAX_CHORDS in a row.
+    lin: tuple[RefineQP, Kinematics] | None = None
+    chords = 0  # chord steps since ``lin``
+    use_chord = False
+    bands = (config.qp_activation_limits, config.qp_activation_geometric)
     it = 0
     for it in range(1, config.max_iterations + 1):
-        bands = (config.qp_activation_limits, config.qp_activation_geometric)
-        qp = build_qp(problem, pts, qs, kin, radius, pattern, bands)
-        x, new_hint = qp.solve_hinted(
-            config.osqp_eps, initvals=x_warm, activation=config.qp_activation, polish=config.osqp_polish,
-            hint=hint, eps_rel=config.osqp_eps_rel,
-        )
+        x = new_hint = None
+        chorded = False
+        if use_chord and lin is not None and hint is not None:
+            qp = chord_qp(problem, qs, kin, lin[0], lin[1])
+            x, new_hint = qp.solve_chord(hint, config.osqp_eps, config.osqp_eps_rel)
+            chorded = x is not None
+        use_chord = False
+        if not chorded:
+            if kin.point_jac is None:
+                kin = evaluate(robot, pts, qs, jacobians=True, hull=problem.hull,
+                               coll_active=np.isfinite(problem.coll_min))
+            qp = build_qp(problem, pts, qs, kin, radius, pattern, bands)
+            lin, chords = (qp, kin), 0
+            x, new_hint = qp.solve_hinted(
+                config.osqp_eps, initvals=x_warm, activation=config.qp_activation, polish=config.osqp_polish,
+                hint=hint, eps_rel=config.osqp_eps_rel,
+            )
         if x is None:
             if radius >= config.max_trust_radius:
                 log.debug("window at %d: QP infeasible at the largest trust region", problem.start)
@@ -107,9 +127,14 @@ def solve_window_sqp(
         step = float(np.max(np.abs(dx))) if dx.size else 0.0
         trial = retract(qs, dx)
         # A step below the step tolerance most likely ends the window: its trial needs no Jacobians
-        # (computed afterwards if it does not; 0.56x the cost of an evaluation with them).
+        # (computed afterwards if it does not; 0.56x the cost of an evaluation with them). Nor does
+        # the trial of a short step from a fresh linearisation: the next QP re-uses it (chord).
         final = step < config.step_tolerance
-        merit_new, cost_new, viol_new, worst, kin_new = _merit(problem, trial, robot, pts, mu, jacobians=not final)
+        chords += int(chorded)
+        chord_next = step <= config.chord_step and chords < MAX_CHORDS
+        merit_new, cost_new, viol_new, worst, kin_new = _merit(
+            problem, trial, robot, pts, mu, jacobians=not (final or chord_next)
+        )
         predicted = qp.model_decrease(x) + mu * viol / problem.num_frames
         actual = merit - merit_new
         log.debug(
@@ -139,12 +164,13 @@ def solve_window_sqp(
             if decreased and small and worst <= config.feasibility_tolerance:
                 converged = True
                 break
-            kin = kin_new if kin_new.point_jac is not None else evaluate(
-                robot, pts, qs, jacobians=True, hull=problem.hull, coll_active=np.isfinite(problem.coll_min)
-            )
+            # The next QP: the last linearisation's matrices with the values at the new iterate.
+            use_chord = chord_next
+            kin = kin_new  # without Jacobians after a short step: evaluated with them if a QP is built
             x_warm = None
-            # A new linearisation: its QP starts from the rows this one found active.
-            hint = new_hint.active() if new_hint is not None else None
+            # A new linearisation: its QP starts from the rows this one found active; a chord
+            # step from every row this one had.
+            hint = (new_hint if use_chord else new_hint.active()) if new_hint is not None else None
         else:
             # A rejected small step from a feasible iterate: nothing left to gain (the merit's
             # rise is the linearisation's error, e.g. a hull witness point switching faces).
