@@ -656,6 +656,7 @@ class FootContacts:
         planted feet's poses (each re-planted where it is now, as it is, hard), then the planted
         contacts (soft). Each call relaxes one more stage; False when nothing is left.
 
+        A planted foot still settling from higher up is instead held where it is for the frame.
         The second stage is for a pose the leg cannot reach: G1's ankle roll stops at 15°, so in
         a stance wider than its legs' the frozen flat pose stays out of reach, the hard contacts
         were infeasible on every frame, and soft contacts let the feet slide (Bandai "giant"
@@ -670,10 +671,18 @@ class FootContacts:
             self._replanted = True
             moved = False
             for i, name in enumerate(SOLE_FRAMES):
+                if not self._active[i]:
+                    continue
                 current = np.array(self._robot.get_T_world_frame(name))  # type: ignore[attr-defined]
-                if self._active[i] and self.lowest_m(current, i) <= _REPLANT_HEIGHT_M:  # down, not settling in the air
+                if self.lowest_m(current, i) <= _REPLANT_HEIGHT_M:  # down: planted as it is
                     self.poses[i] = current
                     self._approach[i] = None
+                    moved = True
+                elif self._approach[i] is not None:
+                    # Still settling, in the air: held where it is for this frame, and settles on
+                    # from there (knees pressed together in a pirouette: the legs could not bring
+                    # the foot down, the soft contacts let it slide).
+                    self._approach[i] = current
                     moved = True
             if moved:
                 self.version += 1
@@ -686,6 +695,12 @@ class FootContacts:
         return True
 
     def tighten(self) -> None:
+        if not self._band_hard:
+            # A foot whose low-band hold was relaxed moved off its held position: held where it
+            # is from the next frame on (pulled back to the old one, the hold would be out of
+            # reach again and the foot slide on, frame after frame).
+            self._low_xy = [None, None]
+            self._low_rot = [None, None]
         self._hard = True
         self._band_hard = True
         self._replanted = False
