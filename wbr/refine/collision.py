@@ -51,6 +51,11 @@ def closest_points(
     return segment_closest_points(p1, q1, p2, q2)
 
 
+def _norm(v: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Euclidean norms over the last axis of (..., 3) ``v`` (3x faster than ``np.linalg.norm`` here)."""
+    return np.sqrt(np.einsum("...i,...i->...", v, v))
+
+
 #: Pairs whose bounding estimate is further apart than this get that lower bound as their
 #: distance (and their segment midpoints as witnesses) instead of an exact distance (m).
 BROAD_PHASE_M = 0.5
@@ -79,13 +84,13 @@ def capsule_distances(
     mid = 0.5 * (wa + wb)
     half = 0.5 * np.linalg.norm(caps.b - caps.a, axis=-1)
     c1, c2 = mid[:, i], mid[:, j]
-    dist = np.linalg.norm(c1 - c2, axis=-1) - (half + caps.radius)[i] - (half + caps.radius)[j]
+    dist = _norm(c1 - c2) - (half + caps.radius)[i] - (half + caps.radius)[j]
     tn, mn = np.nonzero(dist <= reach)
     if len(tn):
         ii, jj = i[mn], j[mn]
         p1, p2 = closest_points(wa[tn, ii], wb[tn, ii], wa[tn, jj], wb[tn, jj])
         c1[tn, mn], c2[tn, mn] = p1, p2
-        dist[tn, mn] = np.linalg.norm(p1 - p2, axis=-1) - caps.radius[ii] - caps.radius[jj]
+        dist[tn, mn] = _norm(p1 - p2) - caps.radius[ii] - caps.radius[jj]
     return dist, c1, c2
 
 
@@ -110,15 +115,15 @@ def capsule_distances_at(
     a1, b1, a2, b2 = wa[frames, i], wb[frames, i], wa[frames, j], wb[frames, j]
     if reach is None:
         c1, c2 = closest_points(a1, b1, a2, b2)
-        return np.linalg.norm(c1 - c2, axis=-1) - caps.radius[i] - caps.radius[j], c1, c2
+        return _norm(c1 - c2) - caps.radius[i] - caps.radius[j], c1, c2
     half = 0.5 * np.linalg.norm(caps.b - caps.a, axis=-1) + caps.radius
     c1, c2 = 0.5 * (a1 + b1), 0.5 * (a2 + b2)
-    dist = np.linalg.norm(c1 - c2, axis=-1) - half[i] - half[j]
+    dist = _norm(c1 - c2) - half[i] - half[j]
     n = np.flatnonzero(dist < reach)
     if len(n):
         p1, p2 = closest_points(a1[n], b1[n], a2[n], b2[n])
         c1[n], c2[n] = p1, p2
-        dist[n] = np.linalg.norm(p1 - p2, axis=-1) - caps.radius[i[n]] - caps.radius[j[n]]
+        dist[n] = _norm(p1 - p2) - caps.radius[i[n]] - caps.radius[j[n]]
     return dist, c1, c2
 
 

@@ -278,7 +278,9 @@ def _joint_masks(robot: RobotModel) -> NDArray[np.bool_]:
     return out
 
 
-def _rows_times(rows: NDArray[np.float64], frames: NDArray[np.int64], jw: NDArray[np.float64]) -> NDArray[np.float64]:
+def _rows_times(
+    rows: NDArray[np.float64], frames: NDArray[np.int64], jw: NDArray[np.float64]
+) -> NDArray[np.float64]:
     """(N, nv) ``rows[n] @ jw[frames[n]]``: rows (N, 6) times the (T, 6, nv) Jacobians of their frames,
     one product per frame (no (N, 6, nv) gather)."""
     out = np.empty((len(frames), jw.shape[-1]))
@@ -511,7 +513,8 @@ def evaluate(
         # base, and (x1 − x2) × n = 0).
         jac_near = _rows_times(np.concatenate([normal, np.cross(x1, normal)], axis=1), tn, jw)
         jac_near *= pts.capsule_masks[i]
-        jac_near -= _rows_times(np.concatenate([normal, np.cross(x2, normal)], axis=1), tn, jw) * pts.capsule_masks[k]
+        jac_near -= (_rows_times(np.concatenate([normal, np.cross(x2, normal)], axis=1), tn, jw)
+                     * pts.capsule_masks[k])
         jac_near[:, 0:6] = 0.0
     hull_jac = None
     if hull is not None:
@@ -528,7 +531,8 @@ def evaluate(
             x1, x2 = h_w[:, 0], h_w[:, 1]
             hull_jac = _rows_times(np.concatenate([h_n, np.cross(x2, h_n)], axis=1), tf, jw)
             hull_jac *= masks[h_joint[:, 1]]
-            hull_jac -= _rows_times(np.concatenate([h_n, np.cross(x1, h_n)], axis=1), tf, jw) * masks[h_joint[:, 0]]
+            hull_jac -= (_rows_times(np.concatenate([h_n, np.cross(x1, h_n)], axis=1), tf, jw)
+                         * masks[h_joint[:, 0]])
             hull_jac[:, 0:3] = 0.0
             hull_jac[:, 3:6] = np.cross(x2 - x1, h_n)
     return Kinematics(
