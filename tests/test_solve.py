@@ -348,3 +348,24 @@ def test_an_undone_frame_returns_to_its_contacts(robot, walk) -> None:
     fs._undo(comps, [], [], 0, q_up, frame)  # ... and is undone
     assert feet.poses == [None, None] and all(feet.pending)
     assert feet.version > version  # the support polygon is rebuilt
+
+
+def test_a_settling_foot_is_kept_above_the_ground(robot) -> None:
+    """A foot standing on a corner of its sole rectangle, 40° pitched, reaches 5-7 mm further
+    down with its mesh: its settling pose is raised until no hull vertex is below the ground."""
+    from wbr.solve.frame_solver import FrameSolver
+
+    info = FrameSolver(robot).collision_info
+    feet = FootContacts(robot, info.foot_clearance_m, foot_points=info.foot_points)
+    pts = info.foot_points[0]
+    a = np.radians(-40.0)  # toes down
+    pose = np.eye(4)
+    pose[:3, :3] = [[np.cos(a), 0.0, np.sin(a)], [0.0, 1.0, 0.0], [-np.sin(a), 0.0, np.cos(a)]]
+    pose[2, 3] = -feet.lowest_m(pose, 0)  # the rectangle's lowest corner on the ground
+    assert float(np.min(pts @ pose[2, :3]) + pose[2, 3]) < -0.004  # the mesh is below it
+    up = feet._above_ground(pose, 0)
+    assert float(np.min(pts @ up[2, :3]) + up[2, 3]) == pytest.approx(0.0, abs=1e-9)
+    assert np.array_equal(up[:3, :3], pose[:3, :3]) and np.array_equal(up[:2, 3], pose[:2, 3])  # only raised
+    flat = np.eye(4)
+    flat[2, 3] = info.foot_clearance_m[0] + 1e-4  # a planted flat foot: unchanged
+    assert np.array_equal(feet._above_ground(flat, 0), flat)

@@ -89,6 +89,8 @@ class SolverCollisionInfo:
     num_ground_pairs: int
     foot_clearance_m: tuple[float, float]
     num_hulls: int = 0
+    #: Per foot, (N, 3) the hull vertices of every shape on the foot's joint, in the sole frame (m).
+    foot_points: tuple[NDArray[np.float64], ...] = ()
 
 
 def build_solver_collision_model(robot: RobotModel, placo_robot: object, margin_m: float) -> SolverCollisionInfo:
@@ -145,19 +147,23 @@ def build_solver_collision_model(robot: RobotModel, placo_robot: object, margin_
     # How far the foot's hull reaches below its sole plane, in the sole frame (so the nominal
     # pose's foot tilt does not matter): the contact target lifts the sole by that much.
     clearance = []
+    foot_points = []
     for foot in problem.feet:
         fid = robot.model.getFrameId(foot.frame)  # type: ignore[attr-defined]
         frame = robot.model.frames[fid]  # type: ignore[attr-defined]
         sole_in_joint = frame.placement * pin.SE3(np.eye(3), np.asarray(foot.sole_offset))
         lowest = 0.0
+        points = [np.zeros((0, 3))]
         for go in src.geometryObjects:
             if go.parentJoint == frame.parentJoint:
                 pts = geometry_points(go.geometry) @ np.asarray(go.placement.rotation).T + np.asarray(go.placement.translation)
                 local = (pts - np.asarray(sole_in_joint.translation)) @ np.asarray(sole_in_joint.rotation)
                 lowest = min(lowest, float(local[:, 2].min()))
+                points.append(local)
         clearance.append(-lowest)
+        foot_points.append(np.concatenate(points))
     _add_sole_corners(robot, dst, pmodel, clearance, ground_id)
-    info = SolverCollisionInfo(n_caps, len(kept), len(ground_ids), (clearance[0], clearance[1]), len(use_hull))
+    info = SolverCollisionInfo(n_caps, len(kept), len(ground_ids), (clearance[0], clearance[1]), len(use_hull), tuple(foot_points))
     log.info("solver collision model: %s", info)
     return info
 

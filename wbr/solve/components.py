@@ -238,8 +238,12 @@ class FootContacts:
         settle_m_s: float = 0.3,
         settle_rad_s: float = 3.0,
         settle_xy_m_s: float = 0.08,
+        foot_points: tuple[NDArray[np.float64], ...] = (),
     ) -> None:
         self._model = model
+        # Per foot, (N, 3) its shapes' hull vertices in the sole frame: a settling foot's pose is
+        # kept with all of them above the ground (``_above_ground``).
+        self._foot_points = tuple(np.asarray(p, dtype=float) for p in foot_points)
         # Touch-down: pending until the foot is down, then settling onto the frozen pose.
         self._freeze_height = freeze_height_m
         self._descent = descent_m_s
@@ -407,6 +411,20 @@ class FootContacts:
         r = pose[2, :3]
         return np.array([-np.sign(r[0]) * hl, -np.sign(r[1]) * hw, -self._clearance[foot]])
 
+    def _above_ground(self, pose: NDArray[np.float64], foot: int) -> NDArray[np.float64]:
+        """``pose`` (4, 4) of foot ``foot``'s sole, raised (if needed) so that no vertex of the
+        foot's hulls is below the ground. The pivot of a tilted foot rolling flat is a corner of
+        the sole rectangle; a foot landing on its toe at 40° reaches further down with its mesh
+        (CMU 61_10 at 30 fps, TALOS: 7 mm into the ground while settling)."""
+        if foot >= len(self._foot_points) or not len(self._foot_points[foot]):
+            return pose
+        low = float(np.min(self._foot_points[foot] @ pose[2, :3])) + float(pose[2, 3])
+        if low >= 0.0:
+            return pose
+        out = pose.copy()
+        out[2, 3] -= low
+        return out
+
     def lowest_m(self, pose: NDArray[np.float64], foot: int) -> float:
         """Height (m) of the lowest point of foot ``foot``, its sole frame at ``pose`` (4, 4).
 
@@ -474,6 +492,8 @@ class FootContacts:
                     )
                     if self._approach[i] is None:
                         self.version += 1
+                    else:
+                        self._approach[i] = self._above_ground(self._approach[i], i)
                 target = self.poses[i] if self._approach[i] is None else self._approach[i]
                 task.T_world_frame = target  # type: ignore[attr-defined]
                 self._configure(task, frame_name, hard=self._hard)

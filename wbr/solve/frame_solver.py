@@ -133,7 +133,7 @@ class FrameSolver:
             # Directions no task sees (a wrist roll under a position-only hand task) would
             # otherwise jump between solutions from one QP to the next.
             solver.add_regularization_task(self.config.damping)  # type: ignore[attr-defined]
-        feet = FootContacts(self.robot, self.collision_info.foot_clearance_m)
+        feet = FootContacts(self.robot, self.collision_info.foot_clearance_m, foot_points=self.collision_info.foot_points)
         self._feet = feet
         comps: list[Component] = [KeypointTracking(self.robot, weights), BodyOrientation(self.robot), Posture(self.robot), feet]
         comps.append(VelocityLimits(self.config.velocity_limits))
