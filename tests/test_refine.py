@@ -681,3 +681,38 @@ def test_capsule_distances_beyond_the_reach_are_lower_bounds(talos: RobotModel) 
     assert near.any() and (~near).any()
     np.testing.assert_allclose(bounded[bounded < 0.1], exact[bounded < 0.1], atol=1e-12)
     assert np.all(bounded <= exact + 1e-12) and np.all(bounded[exact >= 0.1] >= 0.0)
+
+
+@pytest.mark.parametrize("name", ["talos", "g1"])
+def test_ground_repair_heights_and_jacobians(name: str) -> None:
+    """The ground repair rows' heights are the metrics' lowest points (exact where they may be low,
+    lower bounds elsewhere), and their Jacobians match finite differences."""
+    from wbr.metrics.geometry import lowest_points, robot_geometry
+    from wbr.metrics.kinematics import compute_kinematics
+    from wbr.refine.repair import shape_heights
+
+    robot = load_robot(name)
+    traj, _, _ = synthetic_clip(robot, seconds=0.2, fps=30.0, noise_rad=0.3, seed=2)
+    qs = trajectory_configurations(robot, traj)
+    metric = lowest_points(robot_geometry(robot), compute_kinematics(robot, traj)).z
+    np.testing.assert_allclose(shape_heights(robot, qs), metric, atol=1e-12)
+    bounded = shape_heights(robot, qs, below=0.05)
+    low = metric < 0.05
+    np.testing.assert_allclose(bounded[low], metric[low], atol=1e-12)
+    assert np.all(bounded <= metric + 1e-12) and np.all(bounded[~low] >= 0.05)
+    # Random base orientations: no shape face parallel to the ground (a tie between support points
+    # makes the height's derivative one-sided).
+    qs = _random_configurations(robot, 3, seed=4)
+    frames = np.repeat(np.arange(len(qs)), metric.shape[1])
+    shapes = np.tile(np.arange(metric.shape[1]), len(qs))
+    pts = refine_points(robot)
+    kin = evaluate(robot, pts, qs, jacobians=True, low=(frames, shapes))
+    assert kin.low_z is not None and kin.low_jac is not None
+    np.testing.assert_allclose(kin.low_z, shape_heights(robot, qs).ravel(), atol=1e-12)
+    for k in range(pts.nv):
+        dx = np.zeros((len(qs), pts.nv))
+        dx[:, k] = 1e-6
+        hi = evaluate(robot, pts, retract(qs, dx), low=(frames, shapes)).low_z
+        lo = evaluate(robot, pts, retract(qs, -dx), low=(frames, shapes)).low_z
+        assert hi is not None and lo is not None
+        np.testing.assert_allclose((hi - lo) / 2e-6, kin.low_jac[:, k], atol=1e-6)

@@ -7,7 +7,8 @@ already does), feet held where the per-frame solution had them on contact frames
 frame a foot touches the ground by the metrics' rule, swing soles no lower than per-frame (up to
 2 cm), the ground, the CoM over the support where the per-frame solution had it there, and
 self-collision (capsule rows for pairs the per-frame solution kept apart). The result is then
-checked with the metrics' own geometry (convex hulls, true CoM; ``wbr.refine.repair``) and
+checked with the metrics' own geometry (convex hulls, true CoM, every shape's lowest point;
+``wbr.refine.repair``) and
 re-solved locally where it is worse than the per-frame solution; frames still worse after that
 (or with a contact foot off its pose) fall back to the per-frame solution over a span around
 them (``RefineConfig.fallback``, reported as ``refinement`` relaxations).
@@ -26,7 +27,14 @@ import numpy as np
 from wbr.errors import SolverError
 from wbr.refine.config import METHODS, RefineConfig
 from wbr.refine.kinematics import Kinematics, RefinePoints, evaluate_chunked, foot_heights, refine_points
-from wbr.refine.repair import HullRows, com_outside, hull_repairs, hull_rows_near
+from wbr.refine.repair import (
+    GroundRows,
+    HullRows,
+    com_outside,
+    ground_repairs,
+    hull_repairs,
+    hull_rows_near,
+)
 from wbr.refine.sqp import solve_window_sqp
 from wbr.refine.windows import ClipData, WindowSolver, clip_data, refine_clip
 from wbr.robot.kinematics import trajectory_configurations
@@ -90,13 +98,19 @@ def _repair(
     Up to ``cfg.repair_rounds`` times: frames whose convex hulls penetrate deeper than
     ``cfg.repair_depth_m`` and than the per-frame solution get hull-distance rows on the offending
     pairs; frames whose CoM left a support polygon the per-frame solution's CoM was inside get
-    their support edges moved in by ``cfg.repair_balance_m`` more (never past the per-frame CoM).
-    What is still found after the last round is returned (the fourth value: those frames), for
+    their support edges moved in by ``cfg.repair_balance_m`` more (never past the per-frame CoM);
+    with ``cfg.repair_ground``, frames where a collision shape's lowest point (the metrics'
+    ground penetration) is deeper than ``cfg.repair_depth_m`` under the ground and lower than in
+    the per-frame solution get ground rows on those shapes (``ground_repairs``; the refinement's
+    own ground rows cover only the keypoints, sole corners and hand boxes).
+    What is still found after the last round (for the ground: only frames past the metrics' 5 mm
+    penetration tolerance and per-frame's depth) is returned (the fourth value: those frames), for
     ``_fall_back``; with ``cfg.fallback`` False it is reported instead (``self_collision`` /
-    ``balance`` relaxations). ``hulls`` False (the nlp method, which has no self-collision rows):
-    balance repairs only. ``hull``: rows to start from (``hull_rows_near``). The last value: the
-    kinematics (``evaluate_chunked`` of ``pts`` without capsules) of the returned configurations
-    at every frame when the balance check computed them for those, else None.
+    ``balance`` / ``ground`` relaxations). ``hulls`` False (the nlp method, which has neither
+    self-collision nor ground repair rows): balance repairs only. ``hull``: rows to start from
+    (``hull_rows_near``). The last value: the kinematics (``evaluate_chunked`` of ``pts`` without
+    capsules) of the returned configurations at every frame when the balance check computed them
+    for those, else None.
     """
     hull = hull or HullRows.empty()
     plain = dataclasses.replace(pts, capsules=None, capsule_masks=None)
@@ -107,7 +121,9 @@ def _repair(
         assert kin_ref.com is not None
         com_ref, foot_pos_ref, foot_rot_ref = kin_ref.com, kin_ref.foot_pos, kin_ref.foot_rot
     out_ref = com_outside(robot, com_ref, foot_pos_ref, foot_rot_ref, data.balance_contact)
-    rounds = cfg.repair_rounds if cfg.self_collision or cfg.balance else 0
+    check_ground = cfg.repair_ground and hulls
+    ground = GroundRows.empty()
+    rounds = cfg.repair_rounds if cfg.self_collision or cfg.balance or check_ground else 0
     # Repair passes start from a converged solution: a few SQP iterations are enough.
     cfg_repair = dataclasses.replace(cfg, max_iterations=min(cfg.max_iterations, 4))
     previous: tuple[np.ndarray, ClipData, tuple[Relaxation, ...], int] | None = None
@@ -129,23 +145,42 @@ def _repair(
                 kin_all = (qs, kin)
             out = com_outside(robot, kin.com, kin.foot_pos, kin.foot_rot, data.balance_contact[sel])
             bad_bal = sel[out & ~out_ref[sel]]
-        count = len(bad_hull) + len(bad_bal)
+        bad_ground = np.zeros(0, dtype=np.int64)
+        if check_ground:
+            # Rows on the offending frames and ±1/15 s around them (a lower body pushed up at one
+            # frame sinks at the next ones otherwise: 52, 19, then 3 frames on CMU 49_06 at 120 fps
+            # with ±2 frames).
+            spread = max(2, int(round(data.fps / 15.0)))
+            rows_g, bad_ground = ground_repairs(robot, data.q_ref, qs, cfg.repair_depth_m,
+                                                cfg.ground_margin_m, spread=spread, frames=check)
+            ground = ground.merged(rows_g)
+        count = len(bad_hull) + len(bad_bal) + len(bad_ground)
         if previous is not None and count >= previous[3]:
             # The last re-solve did not help: keep what it started from.
             qs, data, relaxations, count = previous
-            bad_hull, bad_bal = previous_bad
+            bad_hull, bad_bal, bad_ground = previous_bad
             k = rounds
         if count == 0:
             break
         if k == rounds:
-            log.warning("refine: after %d repair rounds, %d frames still penetrate and %d leave the support",
-                        rounds, len(bad_hull), len(bad_bal))
+            if len(bad_ground):
+                from wbr.metrics.spec import PENETRATION_TOLERANCE_M
+
+                # Frames a little deeper than per-frame are kept: only those past the metrics'
+                # penetration tolerance (and per-frame's depth) fall back or are reported.
+                _, bad_ground = ground_repairs(robot, data.q_ref, qs, PENETRATION_TOLERANCE_M,
+                                               frames=bad_ground, worse_m=1e-4)
+            if len(bad_hull) or len(bad_bal) or len(bad_ground):
+                log.warning("refine: after %d repair rounds, %d frames still penetrate, %d leave the support "
+                            "and %d are under the ground", rounds, len(bad_hull), len(bad_bal),
+                            len(bad_ground))
             if not cfg.fallback:
                 relaxations += tuple(Relaxation(int(f), "self_collision") for f in bad_hull)
                 relaxations += tuple(Relaxation(int(f), "balance") for f in bad_bal)
-            unresolved = np.union1d(bad_hull, bad_bal).astype(np.int64)
+                relaxations += tuple(Relaxation(int(f), "ground") for f in bad_ground)
+            unresolved = np.union1d(np.union1d(bad_hull, bad_bal), bad_ground).astype(np.int64)
             break
-        previous, previous_bad = (qs, data, relaxations, count), (bad_hull, bad_bal)
+        previous, previous_bad = (qs, data, relaxations, count), (bad_hull, bad_bal, bad_ground)
         if len(bad_bal):
             log.info("refine: %d frames left the support polygon; re-solving with tighter edges",
                      len(bad_bal))
@@ -157,9 +192,10 @@ def _repair(
                 np.inf,
             )
             data = dataclasses.replace(data, poly_b=poly_b)
-        frames = np.union1d(bad_hull, bad_bal)
+        frames = np.union1d(np.union1d(bad_hull, bad_bal), bad_ground)
         q_before = qs
-        qs, more = refine_clip(robot, pts, data, cfg_repair, solver, q_start=qs, hull=hull, only=frames)
+        qs, more = refine_clip(robot, pts, data, cfg_repair, solver, q_start=qs, hull=hull, only=frames,
+                               ground=ground)
         check = np.union1d(np.flatnonzero(np.any(qs != q_before, axis=1)), frames).astype(np.int64)
         known = {(r.frame, r.constraint) for r in relaxations}
         relaxations += tuple(r for r in more if (r.frame, r.constraint) not in known)

@@ -111,7 +111,14 @@ class RefineConfig:
             fall back to the per-frame solution over a span around them whose seams stay within
             the velocity limits (reported as ``refinement`` relaxations); False: they are kept
             and reported (``self_collision`` / ``balance``).
-        repair_depth_m: hull penetrations deeper than this (and than per-frame's) are repaired (m).
+        repair_ground: the repair pass also checks the ground as the metrics do (the lowest point
+            of every collision shape) and re-solves frames where a shape is deeper than
+            ``repair_depth_m`` under the ground and lower than in the per-frame solution, with
+            rows on those shapes (sqp only). The refinement's own ground rows cover the keypoints,
+            the sole corners and a box around each hand: on CMU floor work at 120 fps (05_06,
+            49_06, 49_08) forearms, knees and the torso went 6-42 mm under the ground without.
+        repair_depth_m: hull penetrations deeper than this (and than per-frame's) are repaired (m);
+            also the ground depth of ``repair_ground``.
         repair_balance_m: support edges move in by this much more at each balance repair (m).
         capsule_rows: with ``self_collision``, which capsule rows the SQP carries: "all" pairs,
             the pairs the per-frame solution kept at least the margin apart ("separated"), or
@@ -197,6 +204,7 @@ class RefineConfig:
     capsule_rows: Literal["all", "separated", "none"] = "separated"
     hull_reach_m: float = 0.05
     repair_rounds: int = 2
+    repair_ground: bool = True
     fallback: bool = True
     repair_depth_m: float = 1e-3
     repair_balance_m: float = 2e-3

@@ -81,6 +81,9 @@ class Kinematics:
         hull_dist: (H,) signed distance of each requested (frame, collision pair) of the
             collision model's convex hulls (m; ``evaluate(..., hull=...)``), or None.
         hull_jac: (H, nv) d distance / d dx of those, or None.
+        low_z: (R,) height of the lowest point of each requested (frame, collision shape) (m;
+            ``evaluate(..., low=...)``, the metrics' support point straight down), or None.
+        low_jac: (R, nv) d height / d dx of those (the support point held on its body), or None.
     """
 
     points: NDArray[np.float64]
@@ -95,6 +98,8 @@ class Kinematics:
     coll_jac: NDArray[np.float64] | None = None
     hull_dist: NDArray[np.float64] | None = None
     hull_jac: NDArray[np.float64] | None = None
+    low_z: NDArray[np.float64] | None = None
+    low_jac: NDArray[np.float64] | None = None
 
 
 def sole_plane_z(robot: RobotModel, foot: int) -> float:
@@ -373,6 +378,7 @@ def evaluate(
     hull: tuple[NDArray[np.int64], NDArray[np.int64]] | None = None,
     coll_active: NDArray[np.bool_] | None = None,
     coll_reach: float = BROAD_PHASE_M,
+    low: tuple[NDArray[np.int64], NDArray[np.int64]] | None = None,
 ) -> Kinematics:
     """Forward kinematics (and Jacobians with respect to the increments) of (T, nq) configurations.
 
@@ -382,7 +388,9 @@ def evaluate(
     the others get no Jacobian, and those whose bounding estimate is ``TRIGGER_M`` or more apart
     get that lower bound as their distance (they get no row and violate nothing either way).
     Without ``coll_active``, every pair's distance is exact up to ``coll_reach`` (m), a lower
-    bound beyond (``capsule_distances``).
+    bound beyond (``capsule_distances``). ``low``: (frames, indices into the metrics'
+    ``robot_geometry(robot).shapes``) whose lowest points' heights are computed too (with their
+    Jacobians when ``jacobians``).
 
     Per frame, pinocchio computes the joint placements (and the joint Jacobians and the CoM's);
     the frames, points and capsules are placed from their joints' placements in numpy.
@@ -398,10 +406,19 @@ def evaluate(
     p_joint = st.frame_joint[pts.frame_ids]
     f_joint = st.frame_joint[pts.foot_frame_ids]
     cj = np.zeros(0, dtype=np.int64) if caps is None else np.asarray(caps.joint_ids, dtype=np.int64)
-    joints, inverse = np.unique(np.concatenate([p_joint, f_joint, cj]), return_inverse=True)
+    low_frames = np.zeros(0, dtype=np.int64) if low is None else np.asarray(low[0], dtype=np.int64)
+    low_shapes = np.zeros(0, dtype=np.int64) if low is None else np.asarray(low[1], dtype=np.int64)
+    shapes = None
+    if len(low_frames):
+        from wbr.metrics.geometry import robot_geometry
+
+        shapes = robot_geometry(robot).shapes
+    low_joint = np.array([shapes[int(i)].joint for i in low_shapes] if shapes else [], dtype=np.int64)
+    joints, inverse = np.unique(np.concatenate([p_joint, f_joint, cj, low_joint]), return_inverse=True)
     p_col = inverse[: len(p_joint)]
     f_col = inverse[len(p_joint) : len(p_joint) + len(f_joint)]
-    c_col = inverse[len(p_joint) + len(f_joint) :]
+    c_col = inverse[len(p_joint) + len(f_joint) : len(p_joint) + len(f_joint) + len(cj)]
+    l_col = inverse[len(p_joint) + len(f_joint) + len(cj) :]
     joint_list = [int(j) for j in joints]
     placements = np.empty((t_count, len(joint_list), 4, 4))
     jw = np.empty((t_count, 6, pts.nv)) if jacobians else None
@@ -469,9 +486,19 @@ def evaluate(
             close_at = d_at < TRIGGER_M
             coll = (dense, (at[close_at], am[close_at], c1_at[close_at], c2_at[close_at]))
     hull_dist = h_dist if hull is not None else None
+    # Lowest points: each shape's support point straight down, placed with its joint.
+    low_x = np.zeros((len(low_frames), 3))
+    if shapes is not None:
+        for i in np.unique(low_shapes):
+            sel = np.flatnonzero(low_shapes == i)
+            s = shapes[int(i)]
+            rot_j = j_rot[low_frames[sel], l_col[sel]]  # (n, 3, 3)
+            p_joint = s.support(-(rot_j[:, 2, :] @ s.rot)) @ s.rot.T + s.pos
+            low_x[sel] = j_pos[low_frames[sel], l_col[sel]] + np.einsum("nij,nj->ni", rot_j, p_joint)
+    low_z = low_x[:, 2].copy() if low is not None else None
     if not jacobians:
         return Kinematics(points, foot_pos, foot_rot, com, coll_dist=None if coll is None else coll[0],
-                          hull_dist=hull_dist)
+                          hull_dist=hull_dist, low_z=low_z)
     assert jw is not None and jc is not None
     ang = jw[:, 3:]
     base = qs[:, None, 0:3]
@@ -535,10 +562,23 @@ def evaluate(
                          * masks[h_joint[:, 0]])
             hull_jac[:, 0:3] = 0.0
             hull_jac[:, 3:6] = np.cross(x2 - x1, h_n)
+    low_jac = None
+    if low is not None:
+        # d z = e_z · v(x): per joint column e_z · lin + (x × e_z) · ang, (x × e_z) = (x_y, −x_x, 0),
+        # times the body's support mask; the base: δp_z, and δφ × (x − p), whose z is
+        # (x − p)_y δφ_x − (x − p)_x δφ_y.
+        rows6 = np.zeros((len(low_frames), 6))
+        rows6[:, 2] = 1.0
+        rows6[:, 3], rows6[:, 4] = low_x[:, 1], -low_x[:, 0]
+        low_jac = _rows_times(rows6, low_frames, jw) * st.joint_masks[low_joint]
+        rel = low_x - qs[low_frames, 0:3]
+        low_jac[:, 0:6] = 0.0
+        low_jac[:, 2] = 1.0
+        low_jac[:, 3], low_jac[:, 4] = rel[:, 1], -rel[:, 0]
     return Kinematics(
         points, foot_pos, foot_rot, com, point_jac, foot_jac, jc,
         coll_dist=None if coll is None else coll[0], coll_near=near, coll_jac=jac_near,
-        hull_dist=hull_dist, hull_jac=hull_jac,
+        hull_dist=hull_dist, hull_jac=hull_jac, low_z=low_z, low_jac=low_jac,
     )
 
 

@@ -39,7 +39,8 @@ class Slacks:
         velocity: (T-1, n) v_max − |Δθ|·fps (rad/s).
         acceleration: (T-2, n) a_max − |Δ²θ|·fps² at the middle frame (rad/s²).
         ground: (T, P) height above the ground margin of each constrained point (m); +inf where
-            the point is not constrained (rigidly on a foot in contact).
+            the point is not constrained (rigidly on a foot in contact); then one column per
+            ground repair row (its lowest point's height above its bound, +inf on other frames).
         balance: (T, E) b − a·c of each support-polygon edge (m): the CoM's ground projection's
             distance inside each edge (loosened to the per-frame solution); +inf where unused.
         self_collision: (T, M) capsule-pair distance above its allowed minimum (m).
@@ -127,6 +128,11 @@ def slacks(problem: WindowProblem, qs: NDArray[np.float64], kin: Kinematics) -> 
     for i in range(2):
         cols = problem.point_foot == i
         ground[:, cols] = np.where(problem.contact[:, i : i + 1], np.inf, ground[:, cols])
+    if kin.low_z is not None and len(problem.low_frames):
+        # Ground repair rows count as ground columns (one per row, +inf on the other frames).
+        extra = np.full((problem.num_frames, len(problem.low_frames)), np.inf)
+        extra[problem.low_frames, np.arange(len(problem.low_frames))] = kin.low_z - problem.low_min
+        ground = np.concatenate([ground, extra], axis=1)
     dp, dr = foot_residuals(problem, kin)
     if kin.com is None:
         balance = np.full(problem.poly_b.shape, np.inf)

@@ -73,6 +73,11 @@ class WindowProblem:
             are kept as high as the per-frame solution had them, up to a clearance, so that no
             new frame counts as touching the ground); the hand box corners may sit lower where
             the per-frame solution had them lower; empty: ``ground_margin_m`` everywhere.
+        hull_frames, hull_pairs, hull_min: repair rows on convex-hull distances (frame in the
+            window, collision pair, least distance, m; ``wbr.refine.repair.HullRows``).
+        low_frames, low_shapes, low_min: ground repair rows: the lowest point of collision shape
+            ``low_shapes`` (index into the metrics' ``robot_geometry(robot).shapes``) at frame
+            ``low_frames`` no lower than ``low_min`` (m; ``wbr.refine.repair.GroundRows``).
     """
 
     start: int
@@ -106,6 +111,9 @@ class WindowProblem:
     smoothing_fps: float = 0.0
     base_smoothing: float = 1.0
     step_weight: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    low_frames: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    low_shapes: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    low_min: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
 
     @property
     def smoothing_rate(self) -> float:
@@ -131,6 +139,11 @@ class WindowProblem:
     def hull(self) -> tuple[NDArray[np.int64], NDArray[np.int64]] | None:
         """``evaluate``'s ``hull`` argument for the repair rows, None when there are none."""
         return (self.hull_frames, self.hull_pairs) if len(self.hull_frames) else None
+
+    @property
+    def low(self) -> tuple[NDArray[np.int64], NDArray[np.int64]] | None:
+        """``evaluate``'s ``low`` argument for the ground repair rows, None when there are none."""
+        return (self.low_frames, self.low_shapes) if len(self.low_frames) else None
 
     def ground_floor(self) -> NDArray[np.float64]:
         """(T, P) lowest allowed height of each refinement point (m), see ``ground_min``."""
@@ -251,6 +264,8 @@ class QPRows:
         collision: (2, M) frames and capsule pairs of the self-collision rows.
         hull: (H,) bool, which of the problem's hull rows (``WindowProblem.hull_frames``) it holds.
         contact: (2, M) frames and feet of the contact equalities (6 rows each).
+        low: (R,) bool, which of the problem's ground repair rows (``WindowProblem.low_frames``)
+            it holds.
     """
 
     ground: NDArray[np.int64]
@@ -258,6 +273,7 @@ class QPRows:
     collision: NDArray[np.int64]
     hull: NDArray[np.bool_]
     contact: NDArray[np.int64]
+    low: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, dtype=bool))
 
 
 @dataclass(frozen=True)
@@ -938,6 +954,13 @@ def build_qp(
         hull_keep = free[th]
         frame_rows(th[hull_keep], -kin.hull_jac[hull_keep],
                    kin.hull_dist[hull_keep] - problem.hull_min[hull_keep])
+    # Ground repair rows: −J_z δ ≤ z − z_min on the lowest points of the shapes the metrics found
+    # deeper under the ground than per-frame.
+    low_keep = np.zeros(len(problem.low_frames), dtype=bool)
+    if kin.low_z is not None and kin.low_jac is not None and len(problem.low_frames):
+        tl = problem.low_frames
+        low_keep = free[tl]
+        frame_rows(tl[low_keep], -kin.low_jac[low_keep], kin.low_z[low_keep] - problem.low_min[low_keep])
     gmat = _csc_from_parts(g_parts, size)
     h = np.concatenate(h_parts) if h_parts else np.zeros(0)
 
@@ -959,7 +982,8 @@ def build_qp(
         row_act = np.where(np.isposinf(kinds), bands[0], bands[1]) if kinds.size else np.zeros(0)
     # Explicit zeros (support masks, base columns of relative distances) would only enlarge
     # OSQP's KKT factorisation: a third of the stored entries (G and A are pruned as built).
-    ids = QPRows(np.stack([tg, pg]), np.stack([tb, eb]), np.stack([tn, mn]), hull_keep, np.stack([tc, fc]))
+    ids = QPRows(np.stack([tg, pg]), np.stack([tb, eb]), np.stack([tn, mn]), hull_keep, np.stack([tc, fc]),
+                 low_keep)
     return RefineQP(
         _pruned(pmat), grad.ravel(), gmat, h, amat, b, lb.ravel(), ub.ravel(), nv,
         problem.start, radius, row_act, linear_rows, ids,
@@ -1012,6 +1036,9 @@ def chord_qp(
     if ids.hull.any():
         assert kin.hull_dist is not None
         h_parts.append(kin.hull_dist[ids.hull] - problem.hull_min[ids.hull])
+    if ids.low.any():
+        assert kin.low_z is not None
+        h_parts.append(kin.low_z[ids.low] - problem.low_min[ids.low])
     h = np.concatenate(h_parts) if h_parts else np.zeros(0)
     if len(h) != old.G.shape[0]:
         raise SolverError(f"chord_qp: {len(h)} rows at the new iterate, the earlier QP has {old.G.shape[0]}")

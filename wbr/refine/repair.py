@@ -63,6 +63,128 @@ class HullRows:
         return self.frames[sel] - start, self.pairs[sel], self.d_min[sel]
 
 
+@dataclass(frozen=True)
+class GroundRows:
+    """Ground rows over a whole clip: the lowest point of a collision shape kept above a height.
+
+    Attributes:
+        frames: (G,) clip frame of each row.
+        shapes: (G,) index into ``wbr.metrics.geometry.robot_geometry(robot).shapes``.
+        z_min: (G,) least height allowed for the shape's lowest point (m).
+    """
+
+    frames: NDArray[np.int64]
+    shapes: NDArray[np.int64]
+    z_min: NDArray[np.float64]
+
+    @staticmethod
+    def empty() -> GroundRows:
+        """No rows."""
+        return GroundRows(np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0))
+
+    def merged(self, other: GroundRows) -> GroundRows:
+        """Both sets of rows; a (frame, shape) in both keeps ``other``'s ``z_min``."""
+        keys = {(int(f), int(p)): float(z) for f, p, z in zip(self.frames, self.shapes, self.z_min)}
+        for f, p, z in zip(other.frames, other.shapes, other.z_min):
+            keys[(int(f), int(p))] = float(z)
+        if not keys:
+            return GroundRows.empty()
+        items = sorted(keys.items())
+        return GroundRows(
+            np.array([k[0] for k, _ in items], dtype=np.int64),
+            np.array([k[1] for k, _ in items], dtype=np.int64),
+            np.array([v for _, v in items]),
+        )
+
+    def window(
+        self, start: int, end: int
+    ) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64]]:
+        """The rows of frames ``[start, end)``, frames relative to ``start``."""
+        sel = (self.frames >= start) & (self.frames < end)
+        return self.frames[sel] - start, self.shapes[sel], self.z_min[sel]
+
+
+def shape_heights(
+    robot: RobotModel, qs: NDArray[np.float64], below: float | None = None
+) -> NDArray[np.float64]:
+    """(T, S) height of the lowest point of every collision shape (m), as the metrics measure it
+    (``wbr.metrics.geometry.lowest_points``: each shape's support point straight down).
+
+    ``below``: only heights that may be below this are exact; a shape whose bounding sphere is
+    higher gets the sphere's lowest height (a lower bound, at least ``below``).
+    """
+    import pinocchio as pin
+
+    from wbr.metrics.geometry import robot_geometry
+
+    geom = robot_geometry(robot)
+    model = robot.model
+    data = model.createData()  # type: ignore[attr-defined]
+    joints = sorted({s.joint for s in geom.shapes})
+    col = {j: c for c, j in enumerate(joints)}
+    placements = np.empty((len(qs), len(joints), 4, 4))
+    for t in range(len(qs)):
+        pin.forwardKinematics(model, data, qs[t])
+        placements[t] = [data.oMi[j].homogeneous for j in joints]
+    which = np.array([col[s.joint] for s in geom.shapes], dtype=np.int64)
+    rot_z = placements[:, which, 2, :3]  # (T, S, 3): world z row of each shape's joint rotation
+    centre_z = np.einsum("tsj,sj->ts", rot_z, np.stack([s.sphere_center for s in geom.shapes]))
+    z = centre_z + placements[:, which, 2, 3] - np.array([s.sphere_radius for s in geom.shapes])
+    for i, s in enumerate(geom.shapes):
+        rows = np.arange(len(qs)) if below is None else np.flatnonzero(z[:, i] < below)
+        if not len(rows):
+            continue
+        row = rot_z[rows, i] @ s.rot
+        p_joint = s.support(-row) @ s.rot.T + s.pos
+        z[rows, i] = np.einsum("tj,tj->t", rot_z[rows, i], p_joint) + placements[rows, which[i], 2, 3]
+    return z
+
+
+def ground_repairs(
+    robot: RobotModel,
+    q_ref: NDArray[np.float64],
+    qs: NDArray[np.float64],
+    depth_m: float,
+    margin_m: float = 0.0,
+    spread: int = 2,
+    frames: NDArray[np.int64] | None = None,
+    worse_m: float = 5e-4,
+) -> tuple[GroundRows, NDArray[np.int64]]:
+    """Ground rows for the shapes ``qs`` puts deeper than ``depth_m`` under the ground and lower
+    than ``q_ref`` does (by more than ``worse_m``); ``frames``: only these are checked (default all).
+
+    Each offending (frame, shape) gets a row on its frame and the ``spread`` frames either side:
+    the shape's lowest point at least ``margin_m`` high, or no lower than in ``q_ref`` where that
+    was lower.
+
+    Returns:
+        (rows, offending frames).
+    """
+    t_count = len(qs)
+    sel = np.arange(t_count) if frames is None else np.asarray(frames, dtype=np.int64)
+    z_now = shape_heights(robot, qs[sel], below=-depth_m)
+    fn, sn = np.nonzero(z_now < -depth_m)
+    if not len(fn):
+        return GroundRows.empty(), np.zeros(0, dtype=np.int64)
+    deep_frames = np.unique(sel[fn])
+    z_ref_deep = shape_heights(robot, q_ref[deep_frames])
+    ref_at = z_ref_deep[np.searchsorted(deep_frames, sel[fn]), sn]
+    worse = z_now[fn, sn] < ref_at - worse_m
+    fn, sn = fn[worse], sn[worse]
+    if not len(fn):
+        return GroundRows.empty(), np.zeros(0, dtype=np.int64)
+    bad = np.unique(sel[fn]).astype(np.int64)
+    keys = sorted({(s, int(p)) for t, p in zip(sel[fn], sn)
+                   for s in range(max(0, int(t) - spread), min(t_count, int(t) + spread + 1))})
+    kf = np.array([k[0] for k in keys], dtype=np.int64)
+    ks = np.array([k[1] for k in keys], dtype=np.int64)
+    spread_frames = np.unique(kf)
+    z_ref = shape_heights(robot, q_ref[spread_frames])[np.searchsorted(spread_frames, kf), ks]
+    log.info("refine: %d frames put a body deeper under the ground than the per-frame solution; re-solving",
+             len(bad))
+    return GroundRows(kf, ks, np.minimum(margin_m, z_ref)), bad
+
+
 def _pair_distances(
     robot: RobotModel,
     qs: NDArray[np.float64],

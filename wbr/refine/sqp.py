@@ -52,6 +52,14 @@ class WindowResult:
     feasible: bool
 
 
+def _evaluate(
+    robot: RobotModel, pts: RefinePoints, problem: WindowProblem, qs: NDArray[np.float64], jacobians: bool
+) -> Kinematics:
+    """``evaluate`` of ``qs`` (T, nq) with the window's capsule pairs, hull and ground repair rows."""
+    return evaluate(robot, pts, qs, jacobians=jacobians, hull=problem.hull,
+                    coll_active=np.isfinite(problem.coll_min), low=problem.low)
+
+
 def _merit(
     problem: WindowProblem,
     qs: NDArray[np.float64],
@@ -65,9 +73,7 @@ def _merit(
     ``jacobians``: the kinematics carry the Jacobians too (for the next linearisation, if the
     step is accepted: one forward-kinematics pass instead of two).
     """
-    kin = evaluate(
-        robot, pts, qs, jacobians=jacobians, hull=problem.hull, coll_active=np.isfinite(problem.coll_min)
-    )
+    kin = _evaluate(robot, pts, problem, qs, jacobians)
     cost = cost_terms(problem, qs, kin).total
     sl = slacks(problem, qs, kin)
     worst = sl.max_violation()
@@ -108,8 +114,7 @@ def solve_window_sqp(
         use_chord = False
         if not chorded:
             if kin.point_jac is None:
-                kin = evaluate(robot, pts, qs, jacobians=True, hull=problem.hull,
-                               coll_active=np.isfinite(problem.coll_min))
+                kin = _evaluate(robot, pts, problem, qs, True)
             qp = build_qp(problem, pts, qs, kin, radius, pattern, bands)
             lin, chords = (qp, kin), 0
             x, new_hint = qp.solve_hinted(

@@ -21,7 +21,7 @@ from wbr.refine.config import RefineConfig
 from wbr.refine.kinematics import RefinePoints, evaluate, evaluate_chunked
 from wbr.refine.objective import slacks
 from wbr.refine.problem import WindowProblem, contact_references, support_halfplanes
-from wbr.refine.repair import HullRows
+from wbr.refine.repair import GroundRows, HullRows
 from wbr.refine.sqp import WindowResult
 from wbr.robot.model import RobotModel
 from wbr.types import Relaxation
@@ -229,14 +229,17 @@ def window_problem(
     config: RefineConfig,
     hull: HullRows | None = None,
     tail: int = 0,
+    ground: GroundRows | None = None,
 ) -> WindowProblem:
     """The problem of frames ``[start, end)`` with the first ``history`` frames fixed at ``q_work``.
 
-    ``hull``: repair rows of the clip (``wbr.refine.repair``); those of the window's frames are added.
+    ``hull``, ``ground``: repair rows of the clip (``wbr.refine.repair``); those of the window's
+    frames are added.
     ``tail``: the last frames are fixed too (a local re-solve inside an already refined clip).
     """
     sl = slice(start, end)
     h_frames, h_pairs, h_min = (hull or HullRows.empty()).window(start, end)
+    g_frames, g_shapes, g_min = (ground or GroundRows.empty()).window(start, end)
     fixed = np.zeros(end - start, dtype=bool)
     fixed[:history] = True
     if tail:
@@ -274,6 +277,9 @@ def window_problem(
         smoothing_fps=config.smoothing_fps or 0.0,
         base_smoothing=config.base_smoothing,
         step_weight=data.step_weight[sl],
+        low_frames=g_frames,
+        low_shapes=g_shapes,
+        low_min=g_min,
     )
 
 
@@ -323,13 +329,14 @@ def refine_clip(
     q_start: NDArray[np.float64] | None = None,
     hull: HullRows | None = None,
     only: NDArray[np.int64] | None = None,
+    ground: GroundRows | None = None,
 ) -> tuple[NDArray[np.float64], tuple[Relaxation, ...]]:
     """Refine every window of the clip with ``solver``; returns (T, nq) configurations and relaxations.
 
     Args:
         robot, pts, data, config, solver: the clip's problem and the window solver.
         q_start: (T, nq) starting iterate (default: the per-frame solution ``data.q_ref``).
-        hull: repair rows (``wbr.refine.repair``).
+        hull, ground: repair rows (``wbr.refine.repair``).
         only: frames to re-solve: only windows around them are solved again, each from
             ``LOCAL_PAD`` frames before to ``LOCAL_PAD`` after a group of them (groups span at most
             ``max(window_frames, LOCAL_WINDOW) − 2 LOCAL_PAD`` frames), with ``HISTORY`` frames
@@ -348,7 +355,7 @@ def refine_clip(
     else:
         bounds = [(s, e, h, c, 0) for s, e, h, c in window_bounds(t_count, config)]
     for start, end, history, commit, tail in bounds:
-        problem = window_problem(robot, pts, data, q_work, start, end, history, config, hull, tail)
+        problem = window_problem(robot, pts, data, q_work, start, end, history, config, hull, tail, ground)
         result = solver(robot, pts, problem, config)
         # Relaxation order when the window has no feasible QP, the per-frame solver's: the
         # constraints taken over from the per-frame solution first (self-collision, then balance),
@@ -377,7 +384,7 @@ def refine_clip(
                 log.warning("refine: frames %d-%d kept as they were (no feasible QP)", start, end - 1)
         q_work[start:end] = result.qs
         if log.isEnabledFor(logging.DEBUG):
-            kin = evaluate(robot, pts, result.qs, hull=problem.hull)
+            kin = evaluate(robot, pts, result.qs, hull=problem.hull, low=problem.low)
             log.debug("window %d-%d: %d iterations, %s", start, end, result.iterations,
                       slacks(problem, result.qs, kin).max_violation())
     return q_work, tuple(relaxations)
