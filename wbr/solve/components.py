@@ -772,6 +772,7 @@ class CollisionConstraint:
         self._hard = True
         self._attached = False
         self._selected: tuple[tuple[int, int], ...] | None = None
+        self._selected_arr: tuple[object, NDArray[np.int64]] = (None, np.zeros((0, 2), dtype=np.int64))
         self._selected_swing: tuple[tuple[int, int], ...] = ()
         self._last_q: NDArray[np.float64] | None = None
         self._last_key: tuple[object, ...] | None = None
@@ -847,7 +848,14 @@ class CollisionConstraint:
         sel = self._selected or ()
         if not sel:
             return sel, np.zeros(0)
-        return sel, self._gaps(np.asarray(sel, dtype=np.int64).reshape(-1, 2))
+        return sel, self._gaps(self.selected_array())
+
+    def selected_array(self) -> NDArray[np.int64]:
+        """(P, 2) the pairs handed to placo (geometry indices), as an array (kept per selection)."""
+        sel = self._selected or ()
+        if self._selected_arr[0] is not sel:
+            self._selected_arr = (sel, np.asarray(sel, dtype=np.int64).reshape(-1, 2))
+        return self._selected_arr[1]
 
     def refresh(self, frame_index: int = -1) -> None:
         """Select this frame's candidate pairs (bounding spheres) and hand them to placo.

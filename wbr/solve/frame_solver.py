@@ -116,6 +116,10 @@ class FrameSolver:
         self.collision_info = build_solver_collision_model(robot, self.placo_robot, robot.problem.margin_m)
         self.bodies = collision_bodies(self.placo_robot, robot)
         self._floors = {self.bodies.swing_floor} | {b for _, b in self.bodies.ground_pairs}
+        n_geoms = len(self.placo_robot.collision_model.geometryObjects)  # type: ignore[attr-defined]
+        self._floor_mask = np.zeros(n_geoms, dtype=bool)  # per geometry: a ground or swing-floor plane
+        self._floor_mask[[g for g in self._floors if g >= 0]] = True
+        self._no_planted = np.zeros(n_geoms, dtype=bool)
         self._exact = ExactDistances(self.placo_robot, self.bodies)
         # The solver's joint speed limits (rad/s): the correction passes' share of a frame.
         self._step_limit = np.maximum(VELOCITY_SAFETY * np.asarray(robot.velocity_limit, dtype=float), 1e-9)
@@ -450,33 +454,32 @@ class FrameSolver:
         self._collision.refresh_moved()
         pr = self.placo_robot
         feet = self._feet
-        planted: set[int] = set()
-        if feet is not None:
-            planted = {g for pose, geoms in zip(feet.poses, self.bodies.foot_geometries) if pose is not None for g in geoms}
-        # The ground half-space sits margin + 1 mm below z = 0 (the swing floor likewise below its
-        # height): a body more than 2 mm below it is past the metric's tolerance and is redone.
-        ground_limit = self.robot.problem.margin_m - 1e-3
-        floors = self._floors
+        planted = self._no_planted
+        if feet is not None and any(pose is not None for pose in feet.poses):
+            planted = np.zeros_like(self._floor_mask)
+            for pose, geoms in zip(feet.poses, self.bodies.foot_geometries):
+                if pose is not None:
+                    planted[list(geoms)] = True
         # Each capsule contains its body: only pairs whose capsules overlap (or reach below their
         # limit) can, and only those get an exact distance.
-        pairs, bounds = self._collision.lower_bounds()
-        check: list[tuple[int, int]] = []
-        limits: list[float] = []
-        for (a, b), bound in zip(pairs, bounds.tolist()):
-            plane = a in floors or b in floors
-            if plane and (a in planted or b in planted):
-                continue
-            limit = ground_limit if plane else 0.0
-            if bound < limit:
-                check.append((a, b))
-                limits.append(limit)
-        if not check:
+        _, bounds = self._collision.lower_bounds()
+        if not len(bounds):
             return None
-        exact = self._exact(np.asarray(pr.state.q), check)  # type: ignore[attr-defined]
-        hit = [limit for d, limit in zip(exact.tolist(), limits) if d < limit]
-        if not hit:
+        pairs = self._collision.selected_array()
+        a, b = pairs[:, 0], pairs[:, 1]
+        plane = self._floor_mask[a] | self._floor_mask[b]
+        # The ground half-space sits margin + 1 mm below z = 0 (the swing floor likewise below its
+        # height): a body more than 2 mm below it is past the metric's tolerance and is redone.
+        limits = np.where(plane, self.robot.problem.margin_m - 1e-3, 0.0)
+        check = (bounds < limits) & ~(plane & (planted[a] | planted[b]))
+        if not check.any():
             return None
-        return "self_collision" if any(limit == 0.0 for limit in hit) else "ground"
+        idx = np.flatnonzero(check)
+        exact = self._exact(np.asarray(pr.state.q), [(int(pairs[i, 0]), int(pairs[i, 1])) for i in idx])  # type: ignore[attr-defined]
+        hit = exact < limits[idx]
+        if not hit.any():
+            return None
+        return "self_collision" if bool(np.any(~plane[idx][hit])) else "ground"
 
     def _converge_first(self, solver: object, comps: list[Component], frame: FrameInput) -> None:
         """Converge onto the first frame without velocity limits (the clip starts at rest).

@@ -12,17 +12,24 @@ def frame_from_points(left: NDArray, right: NDArray, low: NDArray, high: NDArray
     Used for the pelvis (hips + spine) and torso (shoulders + neck) orientation targets; the robot's
     base and torso frames follow the same convention (x forward, y left, z up).
     """
+    # Called for every frame: plain dot products and the cross product written out (np.cross and
+    # np.linalg.norm cost more in argument handling than in arithmetic on 3-vectors).
     z = np.asarray(high, dtype=float) - np.asarray(low, dtype=float)
-    z /= max(np.linalg.norm(z), 1e-9)
+    z /= max(float(np.sqrt(z @ z)), 1e-9)
     y = np.asarray(left, dtype=float) - np.asarray(right, dtype=float)
     y -= (y @ z) * z
-    ny = np.linalg.norm(y)
+    ny = float(np.sqrt(y @ y))
     if ny < 1e-9:
         y = np.array([0.0, 1.0, 0.0]) - z[1] * z
-        ny = np.linalg.norm(y)
+        ny = float(np.sqrt(y @ y))
     y /= ny
-    x = np.cross(y, z)
-    return np.column_stack([x, y, z])
+    out = np.empty((3, 3))
+    out[0, 0] = y[1] * z[2] - y[2] * z[1]
+    out[1, 0] = y[2] * z[0] - y[0] * z[2]
+    out[2, 0] = y[0] * z[1] - y[1] * z[0]
+    out[:, 1] = y
+    out[:, 2] = z
+    return out
 
 
 def yaw_rotation(rot: NDArray) -> NDArray[np.float64]:
