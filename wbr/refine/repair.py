@@ -206,29 +206,36 @@ def _pair_distances(
     model, coll = robot.model, robot.collision_model
     data = model.createData()  # type: ignore[attr-defined]
     gdata = pin.GeometryData(coll)
-    joints = np.array([s.joint for s in geom.shapes])
-    unique, which = np.unique(joints, return_inverse=True)
-    centres = np.stack([s.sphere_center for s in geom.shapes])
-    local = np.concatenate([centres, np.ones((len(joints), 1))], axis=1)
-    radii = np.array([s.sphere_radius for s in geom.shapes])
-    a, b = geom.pairs[:, 0], geom.pairs[:, 1]
-    reach = radii[a] + radii[b]
+    frames = np.asarray(frames, dtype=np.int64)
     out: dict[tuple[int, int], float] = {}
-    for t in frames:
-        pin.forwardKinematics(model, data, qs[int(t)])
-        if pairs is None:
-            placements = np.array([data.oMi[int(j)].homogeneous for j in unique])  # (J, 4, 4)
-            centres = np.einsum("gij,gj->gi", placements[which, :3], local)
-            gap = np.linalg.norm(centres[a] - centres[b], axis=-1) - reach
-            wanted = gap < 0.0
-            if skip is not None:
-                wanted &= ~skip[int(t)]
-            todo = geom.pair_index[wanted]
-        else:
-            todo = pairs
+    if pairs is None:
+        # The broad phase of every frame at once, then the distances of the frames with candidates.
+        joints = np.array([s.joint for s in geom.shapes])
+        unique, which = np.unique(joints, return_inverse=True)
+        joint_list = [int(j) for j in unique]
+        placements = np.empty((len(frames), len(joint_list), 4, 4))
+        for n, t in enumerate(frames):
+            pin.forwardKinematics(model, data, qs[int(t)])
+            placements[n] = [data.oMi[j].homogeneous for j in joint_list]
+        sphere = np.stack([s.sphere_center for s in geom.shapes])
+        local = np.concatenate([sphere, np.ones((len(joints), 1))], axis=1)
+        centres = np.einsum("fgij,gj->fgi", placements[:, which, :3], local)  # (F, G, 3)
+        radii = np.array([s.sphere_radius for s in geom.shapes])
+        a, b = geom.pairs[:, 0], geom.pairs[:, 1]
+        gap = np.linalg.norm(centres[:, a] - centres[:, b], axis=-1) - (radii[a] + radii[b])
+        wanted = gap < 0.0
+        if skip is not None:
+            wanted &= ~skip[frames]
+        todo_of = [geom.pair_index[w].tolist() for w in wanted]
+    else:
+        todo_of = [[int(p) for p in pairs]] * len(frames)
+    for t, todo in zip(frames.tolist(), todo_of):
+        if not todo:
+            continue
+        pin.forwardKinematics(model, data, qs[t])
         pin.updateGeometryPlacements(model, data, coll, gdata)
         for p in todo:
-            out[(int(t), int(p))] = float(pin.computeDistance(coll, gdata, int(p)).min_distance)
+            out[(t, p)] = pin.computeDistance(coll, gdata, p).min_distance
     return out
 
 
