@@ -89,7 +89,13 @@ def solve_clip(
         raise ValueError(f"max_rate_hz must be >= 0, found {max_rate_hz!r}")
     k = decimation(clip.fps, max_rate_hz)
     if k > 1:
-        log.info("solving every %d-th frame (%.4g fps) and interpolating to %.4g fps", k, clip.fps / k, clip.fps)
+        log.warning(
+            "solving every %d-th frame (%.4g fps) and interpolating to %.4g fps: the interpolated frames keep "
+            "the joint limits, not the contacts, ground or self-collision constraints (a preview; 0 solves every frame)",
+            k,
+            clip.fps / k,
+            clip.fps,
+        )
     work = decimate_clip(clip, k)
     # Progress counts the clip's own frames.
     step = None if progress is None else (lambda n: progress(n * k))

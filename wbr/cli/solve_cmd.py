@@ -41,8 +41,9 @@ from wbr.cli.common import clip_options, load_clip_from_options, progress_bar
     type=click.FloatRange(min=0.0),
     default=0.0,
     show_default=True,
-    help="Solve at most this many frames per second and interpolate to the clip's rate (faster on "
-    "120 fps mocap; planted feet are re-pinned, but touch-downs are less exact). 0: every frame.",
+    help="Preview: solve at most this many frames per second and interpolate to the clip's rate "
+    "(about 4x faster on 120 fps mocap). The interpolated frames keep the joint limits, not the "
+    "other constraints (feet slip, bodies dip into the ground). 0: every frame (feasible).",
 )
 @click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path), default=None, help="Output file (default: <clip>_<robot>.npz next to the clip).")
 @click.option("--format", "fmt", type=click.Choice(["npz", "csv"]), default="npz", show_default=True, help="Output format.")
