@@ -21,6 +21,9 @@ from wbr.robot.model import RobotModel
 
 log = logging.getLogger(__name__)
 
+#: Frames whose placements the clip-level checks hold at once (``_pair_distances``, ``shape_heights``).
+CHUNK = 500
+
 
 @dataclass(frozen=True)
 class HullRows:
@@ -118,6 +121,9 @@ def shape_heights(
     from wbr.metrics.geometry import robot_geometry
 
     geom = robot_geometry(robot)
+    if len(qs) > CHUNK:
+        parts = [shape_heights(robot, qs[c : c + CHUNK], below) for c in range(0, len(qs), CHUNK)]
+        return np.concatenate(parts)
     model = robot.model
     data = model.createData()  # type: ignore[attr-defined]
     joints = sorted({s.joint for s in geom.shapes})
@@ -209,24 +215,28 @@ def _pair_distances(
     frames = np.asarray(frames, dtype=np.int64)
     out: dict[tuple[int, int], float] = {}
     if pairs is None:
-        # The broad phase of every frame at once, then the distances of the frames with candidates.
+        # The broad phase of CHUNK frames at once (bounded temporaries on long clips), then the
+        # distances of the frames with candidates.
         joints = np.array([s.joint for s in geom.shapes])
         unique, which = np.unique(joints, return_inverse=True)
         joint_list = [int(j) for j in unique]
-        placements = np.empty((len(frames), len(joint_list), 4, 4))
-        for n, t in enumerate(frames):
-            pin.forwardKinematics(model, data, qs[int(t)])
-            placements[n] = [data.oMi[j].homogeneous for j in joint_list]
         sphere = np.stack([s.sphere_center for s in geom.shapes])
         local = np.concatenate([sphere, np.ones((len(joints), 1))], axis=1)
-        centres = np.einsum("fgij,gj->fgi", placements[:, which, :3], local)  # (F, G, 3)
         radii = np.array([s.sphere_radius for s in geom.shapes])
         a, b = geom.pairs[:, 0], geom.pairs[:, 1]
-        gap = np.linalg.norm(centres[:, a] - centres[:, b], axis=-1) - (radii[a] + radii[b])
-        wanted = gap < 0.0
-        if skip is not None:
-            wanted &= ~skip[frames]
-        todo_of = [geom.pair_index[w].tolist() for w in wanted]
+        todo_of: list[list[int]] = []
+        for c0 in range(0, len(frames), CHUNK):
+            chunk = frames[c0 : c0 + CHUNK]
+            placements = np.empty((len(chunk), len(joint_list), 4, 4))
+            for n, t in enumerate(chunk):
+                pin.forwardKinematics(model, data, qs[int(t)])
+                placements[n] = [data.oMi[j].homogeneous for j in joint_list]
+            centres = np.einsum("fgij,gj->fgi", placements[:, which, :3], local)  # (F, G, 3)
+            gap = np.linalg.norm(centres[:, a] - centres[:, b], axis=-1) - (radii[a] + radii[b])
+            wanted = gap < 0.0
+            if skip is not None:
+                wanted &= ~skip[chunk]
+            todo_of += [geom.pair_index[w].tolist() for w in wanted]
     else:
         todo_of = [[int(p) for p in pairs]] * len(frames)
     for t, todo in zip(frames.tolist(), todo_of):
