@@ -4,11 +4,13 @@ Each iteration linearises the keypoints and the contact feet (pinocchio Jacobian
 sparse QP of ``build_qp`` with OSQP (called directly, see ``RefineQP.solve``) inside a box trust
 region, and accepts the step when the merit (true cost + penalty × constraint violation,
 recomputed with forward kinematics) decreases, or when the true cost decreases and the violation
-stays inside a small envelope (``RefineConfig.filter_violation``); otherwise the box shrinks. A
-window that stops before converging returns its lowest-merit iterate. Joint, velocity and
-acceleration limits are linear in the joint angles, so an accepted step keeps them exactly (to
-OSQP's tolerance, inside the margins of ``RefineConfig``); the contact and ground constraints
-converge with the iterations.
+stays inside a small envelope (``RefineConfig.filter_violation``); otherwise the box shrinks.
+After a short accepted step the next iteration is a chord step (``RefineConfig.chord_step``):
+the same matrices with the residuals at the new iterate, solved on OSQP's existing
+factorisation. A window that stops before converging returns its lowest-merit iterate. Joint,
+velocity and acceleration limits are linear in the joint angles, so an accepted step keeps them
+exactly (to OSQP's tolerance, inside the margins of ``RefineConfig``); the contact and ground
+constraints converge with the iterations.
 """
 
 from __future__ import annotations
