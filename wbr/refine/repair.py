@@ -25,6 +25,30 @@ log = logging.getLogger(__name__)
 CHUNK = 500
 
 
+_Rows = tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64]]
+
+
+def _merge_rows(a: _Rows, b: _Rows) -> _Rows:
+    """(frames, index, bound) rows of ``a`` and ``b`` sorted by (frame, index); a key in both keeps
+    ``b``'s bound."""
+    keys = {(int(f), int(i)): float(v) for f, i, v in zip(*a)}
+    for f, i, v in zip(*b):
+        keys[(int(f), int(i))] = float(v)
+    items = sorted(keys.items())
+    return (
+        np.array([k[0] for k, _ in items], dtype=np.int64),
+        np.array([k[1] for k, _ in items], dtype=np.int64),
+        np.array([v for _, v in items], dtype=float),
+    )
+
+
+def _window_rows(rows: _Rows, start: int, end: int) -> _Rows:
+    """The rows of frames ``[start, end)``, frames relative to ``start``."""
+    frames, index, bound = rows
+    sel = (frames >= start) & (frames < end)
+    return frames[sel] - start, index[sel], bound[sel]
+
+
 @dataclass(frozen=True)
 class HullRows:
     """Hull-distance rows over a whole clip.
@@ -45,25 +69,14 @@ class HullRows:
         return HullRows(np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0))
 
     def merged(self, other: HullRows) -> HullRows:
-        """Both sets of rows; a (frame, pair) in both keeps the smaller ``d_min`` of ``other``'s."""
-        keys = {(int(f), int(p)): float(d) for f, p, d in zip(self.frames, self.pairs, self.d_min)}
-        for f, p, d in zip(other.frames, other.pairs, other.d_min):
-            keys[(int(f), int(p))] = float(d)
-        if not keys:
-            return HullRows.empty()
-        items = sorted(keys.items())
-        return HullRows(
-            np.array([k[0] for k, _ in items], dtype=np.int64),
-            np.array([k[1] for k, _ in items], dtype=np.int64),
-            np.array([v for _, v in items]),
-        )
+        """Both sets of rows; a (frame, pair) in both keeps ``other``'s ``d_min``."""
+        return HullRows(*_merge_rows((self.frames, self.pairs, self.d_min), (other.frames, other.pairs, other.d_min)))
 
     def window(
         self, start: int, end: int
     ) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64]]:
         """The rows of frames ``[start, end)``, frames relative to ``start``."""
-        sel = (self.frames >= start) & (self.frames < end)
-        return self.frames[sel] - start, self.pairs[sel], self.d_min[sel]
+        return _window_rows((self.frames, self.pairs, self.d_min), start, end)
 
 
 @dataclass(frozen=True)
@@ -87,24 +100,13 @@ class GroundRows:
 
     def merged(self, other: GroundRows) -> GroundRows:
         """Both sets of rows; a (frame, shape) in both keeps ``other``'s ``z_min``."""
-        keys = {(int(f), int(p)): float(z) for f, p, z in zip(self.frames, self.shapes, self.z_min)}
-        for f, p, z in zip(other.frames, other.shapes, other.z_min):
-            keys[(int(f), int(p))] = float(z)
-        if not keys:
-            return GroundRows.empty()
-        items = sorted(keys.items())
-        return GroundRows(
-            np.array([k[0] for k, _ in items], dtype=np.int64),
-            np.array([k[1] for k, _ in items], dtype=np.int64),
-            np.array([v for _, v in items]),
-        )
+        return GroundRows(*_merge_rows((self.frames, self.shapes, self.z_min), (other.frames, other.shapes, other.z_min)))
 
     def window(
         self, start: int, end: int
     ) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64]]:
         """The rows of frames ``[start, end)``, frames relative to ``start``."""
-        sel = (self.frames >= start) & (self.frames < end)
-        return self.frames[sel] - start, self.shapes[sel], self.z_min[sel]
+        return _window_rows((self.frames, self.shapes, self.z_min), start, end)
 
 
 def shape_heights(
