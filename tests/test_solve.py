@@ -276,7 +276,7 @@ def test_solver_shapes_contain_the_hulls(robot) -> None:
             continue
         # A solver body stands for the hulls of one group on one joint; it is named after the first.
         first = source[str(g.name).removesuffix("_body")]
-        group = group_of[robot.model.frames[first.parentFrame].name]
+        group = group_of.get(robot.model.frames[first.parentFrame].name)  # None: a ground-only body
         for sg in robot.collision_model.geometryObjects:
             if sg.parentJoint != g.parentJoint or not (g.name.startswith(sg.name) or isinstance(g.geometry, coal.Capsule)):
                 continue
@@ -369,3 +369,16 @@ def test_a_settling_foot_is_kept_above_the_ground(robot) -> None:
     flat = np.eye(4)
     flat[2, 3] = info.foot_clearance_m[0] + 1e-4  # a planted flat foot: unchanged
     assert np.array_equal(feet._above_ground(flat, 0), flat)
+
+
+def test_every_body_is_kept_above_the_ground(robot) -> None:
+    """Each joint carrying collision geometry (the trunk, the head, links in no self-collision
+    group such as TALOS's shoulders) has a solver body paired with the ground: floor work put an
+    unpaired shoulder 3 cm into the floor, unseen by the solver."""
+    from wbr.solve.frame_solver import FrameSolver
+
+    fs = FrameSolver(robot)
+    cm = fs.placo_robot.collision_model
+    grounded = {int(cm.geometryObjects[body].parentJoint) for body, _ in fs.bodies.ground_pairs}
+    carrying = {int(go.parentJoint) for go in robot.collision_model.geometryObjects}
+    assert carrying <= grounded

@@ -9,7 +9,7 @@ half-space attached to the universe, so the same constraint keeps every listed b
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -90,7 +90,7 @@ class SolverCollisionInfo:
     foot_clearance_m: tuple[float, float]
     num_hulls: int = 0
     #: Per foot, (N, 3) the hull vertices of every shape on the foot's joint, in the sole frame (m).
-    foot_points: tuple[NDArray[np.float64], ...] = ()
+    foot_points: tuple[NDArray[np.float64], ...] = field(default=(), repr=False)
 
 
 def build_solver_collision_model(robot: RobotModel, placo_robot: object, margin_m: float) -> SolverCollisionInfo:
@@ -168,6 +168,9 @@ def build_solver_collision_model(robot: RobotModel, placo_robot: object, margin_
     return info
 
 
+#: Pseudo-group of the links in no self-collision group: bodies paired with the ground only.
+_GROUND_ONLY = "(ground only)"
+
 #: Radius (m) of the spheres at each sole corner (see ``_add_sole_corners``).
 CORNER_RADIUS_M = 0.005
 
@@ -204,7 +207,8 @@ def _populate(
     use_hull: set[tuple[int, ...]],
     margin_m: float,
 ) -> tuple[list[tuple[int, int]], list[tuple[tuple[int, ...], tuple[int, ...]]], list[int], int]:
-    """Fill ``dst`` with the group links' shapes, a ground plane last, and the group pairs.
+    """Fill ``dst`` with the links' shapes (those in no group for the ground only), a ground plane last,
+    and the group pairs.
 
     The hulls of one group carried by one joint (a hand: wrist, sensor, gripper links) become one
     capsule containing them all, unless that body is in ``use_hull`` (then each hull is kept).
@@ -223,9 +227,11 @@ def _populate(
     bodies: dict[tuple[int, str], list[int]] = {}
     for i, go in enumerate(src.geometryObjects):  # type: ignore[attr-defined]
         link = robot.model.frames[go.parentFrame].name  # type: ignore[attr-defined]
-        if link in group_of:
-            bodies.setdefault((int(go.parentJoint), group_of[link]), []).append(i)
+        # A link in no self-collision group (TALOS's shoulder links, G1's logo) still has to stay
+        # above the ground: it becomes a body paired with the ground only.
+        bodies.setdefault((int(go.parentJoint), group_of.get(link, _GROUND_ONLY)), []).append(i)
     ids: dict[str, list[tuple[tuple[int, ...], list[int]]]] = {g: [] for g in problem.collision_groups}
+    ids[_GROUND_ONLY] = []
     ground_ids: list[int] = []
     n_caps = 0
     for (joint, group), members in bodies.items():
@@ -249,8 +255,8 @@ def _populate(
                 n_caps += 1
         gids.append(dst.addGeometryObject(pin.GeometryObject(f"{first.name}_body", joint, pmodel.getFrameId(link), placement, geom)))  # type: ignore[attr-defined]
         ids[group].append((key, gids))
-        if group not in ("torso", "head", "pelvis"):
-            ground_ids.extend(gids)
+        # Every body, the trunk's and the head's too (floor work: lying, rolling, cartwheels).
+        ground_ids.extend(gids)
     body_pairs: set[tuple[tuple[int, ...], tuple[int, ...]]] = set()
     gid_of: dict[tuple[int, ...], list[int]] = {}
     joint_of: dict[tuple[int, ...], int] = {}
