@@ -1,7 +1,7 @@
 """Retarget every BVH of a mocap directory to TALOS and G1 and print the feasibility metrics.
 
     python examples/check_mocap_feasibility.py ../shared/data/mocap/cmu [--seconds 10] [--robots talos,g1]
-        [--fps 30] [--jobs 2] [--max-rate 30]
+        [--fps 30] [--jobs 2] [--max-rate 30] [--noise 0.01]
 
 Each clip is resampled to about ``--fps`` frames per second (0: its own rate) and cut to its first
 ``--seconds``; the table lists, per clip and robot, the metrics of the main job's targets (limits,
@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import sys
+import zlib
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -21,9 +22,11 @@ KEYS = ("joint_limit_max_rad", "velocity_max_ratio", "penetration_max_m", "slip_
 LIMITS = {"joint_limit_max_rad": 1e-3, "velocity_max_ratio": 1.0, "penetration_max_m": 0.005, "slip_mean_m_s": 0.02, "slip_frac": 0.02, "self_collision_max_m": 0.002}
 
 
-def run_one(job: tuple[str, Path, float, float, float]) -> tuple[str, str, dict[str, float] | str, int, int, float]:
+def run_one(job: tuple[str, Path, float, float, float, float]) -> tuple[str, str, dict[str, float] | str, int, int, float]:
     """(robot, clip name, metrics or error, relaxed frames, frames, solve frames/s) of one run."""
-    robot, path, seconds, fps, max_rate = job
+    robot, path, seconds, fps, max_rate, noise = job
+    import numpy as np
+
     from wbr.errors import WbrError
     from wbr.io.load import load_clip
     from wbr.metrics import evaluate
@@ -37,6 +40,9 @@ def run_one(job: tuple[str, Path, float, float, float]) -> tuple[str, str, dict[
     step = max(1, int(round(clip.fps / fps))) if fps > 0 else 1
     n = int(seconds * clip.fps / step)
     clip = dataclasses.replace(clip, positions=clip.positions[::step][:n], fps=clip.fps / step)
+    if noise > 0:  # pose-estimation-like jitter, the same for both robots
+        rng = np.random.default_rng(zlib.crc32(path.name.encode()))
+        clip = dataclasses.replace(clip, positions=clip.positions + rng.normal(scale=noise, size=clip.positions.shape))
     traj = solve_clip(clip, robot, "rotation-copy", max_rate_hz=max_rate)
     m = evaluate(traj, load_robot(robot), clip)
     relaxed = len({r.frame for r in traj.relaxations})
@@ -51,10 +57,11 @@ def main() -> int:
     parser.add_argument("--fps", type=float, default=30.0, help="resample to about this rate (0: the clip's own)")
     parser.add_argument("--jobs", type=int, default=1, help="clips solved in parallel")
     parser.add_argument("--glob", default="*.bvh")
+    parser.add_argument("--noise", type=float, default=0.0, help="add white noise of this standard deviation (m) to every joint position")
     parser.add_argument("--max-rate", type=float, default=0.0, help="solve at most this many frames/s, interpolate the rest (wbr solve --max-rate)")
     args = parser.parse_args()
     files = sorted(args.directory.rglob(args.glob))
-    jobs = [(robot, f, args.seconds, args.fps, args.max_rate) for robot in args.robots.split(",") for f in files]
+    jobs = [(robot, f, args.seconds, args.fps, args.max_rate, args.noise) for robot in args.robots.split(",") for f in files]
     print("robot | clip | " + " | ".join(KEYS) + " | relaxed frames | solve fps | meets targets")
     met = dict.fromkeys(LIMITS, 0)
     passed = total = 0
