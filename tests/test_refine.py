@@ -716,3 +716,68 @@ def test_ground_repair_heights_and_jacobians(name: str) -> None:
         lo = evaluate(robot, pts, retract(qs, -dx), low=(frames, shapes)).low_z
         assert hi is not None and lo is not None
         np.testing.assert_allclose((hi - lo) / 2e-6, kin.low_jac[:, k], atol=1e-6)
+
+
+def test_window_returning_its_start_across_a_seam_jump_is_re_seamed(talos: RobotModel) -> None:
+    """A window whose starting iterate jumps at the previous window's last frame (the previous
+    window moved a swing hip far from per-frame there, the per-frame solution follows) and whose
+    solver accepts no step (returns that iterate as feasible: CMU 07_05 on TALOS at 120 fps, 4.5x
+    the velocity limit at frames 149-150) must not keep the jump: the jump is spread over the free
+    overlap frames and the window solved again."""
+    from wbr.refine.sqp import WindowResult
+    from wbr.refine.windows import refine_clip
+
+    def ratio(qs: np.ndarray) -> float:
+        return float(np.max(np.abs(np.diff(qs[:, 7:], axis=0)) * fps / talos.velocity_limit))
+
+    fps = 120.0
+    traj, targets, contacts = synthetic_clip(talos, seconds=100 / fps, fps=fps, noise_rad=0.0, seed=2)
+    cfg = RefineConfig()
+    pts = refine_points(talos, False)
+    q_ref = trajectory_configurations(talos, traj)
+    data = clip_data(talos, pts, q_ref, targets.positions, targets.weights, contacts.as_array(), fps, cfg)
+    j = 7 + talos.joint_names.index("leg_right_3_joint")
+    calls: list[int] = []
+
+    def solver(robot, pts, problem, config) -> WindowResult:
+        calls.append(problem.start)
+        qs = problem.q_init.copy()
+        if problem.start == 0:
+            # The first window drifts 0.2 rad from per-frame, within the limits, towards its end.
+            qs[:, j] += 0.2 * np.clip(np.arange(len(qs)) / 30.0, 0.0, 1.0)
+        # The next one accepts no step: it returns its start as it is.
+        return WindowResult(qs, 0.0, 0.0, 1, False, True)
+
+    assert ratio(data.q_ref) < 1.0
+    qs, relaxations = refine_clip(talos, pts, data, cfg, solver)
+    assert calls[:2] == [0, 45]
+    assert ratio(qs) <= 1.0 + 1e-6
+    # The committed frames of the first window are kept; the re-seamed frames reach per-frame.
+    np.testing.assert_array_equal(qs[:48, j], data.q_ref[:48, j] + 0.2 * np.clip(np.arange(48) / 30.0, 0.0, 1.0))
+    np.testing.assert_allclose(qs[60:, j], data.q_ref[60:, j])
+    assert not relaxations
+
+
+def test_steps_over_the_velocity_limits_fall_back_whatever_the_fallback_setting(
+    talos: RobotModel, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The last resort: a refined clip that still steps faster than the velocity limits (here a
+    window stub leaving a 0.3 rad jump) gets per-frame frames around the jump, reported."""
+    import wbr.refine as refine_module
+
+    fps = 60.0
+    traj, targets, contacts = synthetic_clip(talos, seconds=1.0, fps=fps, noise_rad=0.0, seed=5)
+    j = 7 + talos.joint_names.index("arm_left_4_joint")
+
+    def jumping(robot, pts, data, config, solver, q_start=None, hull=None, only=None, ground=None):
+        qs = (data.q_ref if q_start is None else q_start).copy()
+        if only is None:
+            qs[30:, j] += 0.3
+        return qs, ()
+
+    monkeypatch.setattr(refine_module, "refine_clip", jumping)
+    cfg = RefineConfig(fallback=False, repair_rounds=0)
+    out = refine(traj, talos, targets, contacts, "sqp", cfg)
+    assert np.max(np.abs(np.diff(out.dof_pos, axis=0)) * fps / talos.velocity_limit) <= 1.0 + 1e-6
+    fell = sorted(r.frame for r in out.relaxations if r.constraint == "refinement")
+    assert fell and fell[0] <= 30 < fell[-1] + 1

@@ -11,7 +11,8 @@ checked with the metrics' own geometry (convex hulls, true CoM, every shape's lo
 ``wbr.refine.repair``) and
 re-solved locally where it is worse than the per-frame solution; frames still worse after that
 (or with a contact foot off its pose) fall back to the per-frame solution over a span around
-them (``RefineConfig.fallback``, reported as ``refinement`` relaxations).
+them (``RefineConfig.fallback``, reported as ``refinement`` relaxations); so do, whatever
+``fallback``, steps still faster than the velocity limits (and than the per-frame solution's).
 ``method="sqp"`` linearises and solves sparse QPs with OSQP (fast path); ``"nlp"`` solves the same
 problem exactly with casadi + IPOPT (no self-collision rows); ``"none"`` returns the input.
 """
@@ -36,7 +37,7 @@ from wbr.refine.repair import (
     hull_rows_near,
 )
 from wbr.refine.sqp import solve_window_sqp
-from wbr.refine.windows import ClipData, WindowSolver, clip_data, refine_clip
+from wbr.refine.windows import ClipData, WindowSolver, clip_data, over_velocity, refine_clip
 from wbr.robot.kinematics import trajectory_configurations
 from wbr.robot.model import RobotModel
 from wbr.skeleton import CANONICAL_JOINTS
@@ -401,6 +402,14 @@ def refine(
             qs, more = _fall_back(robot, data, qs, unresolved, cfg.limit_margin)
             relaxations += more
             kin = evaluate_chunked(robot, plain, qs)
+    over = over_velocity(robot, qs, traj.fps, data.q_ref)
+    if len(over):
+        # Last resort (whatever ``cfg.fallback``): the velocity limits are hard, steps still
+        # faster than them (and than per-frame's) fall back to per-frame around them.
+        log.warning("refine: %d steps over the velocity limits, first at frame %d", len(over), int(over[0]))
+        qs, more = _fall_back(robot, data, qs, np.union1d(over, over + 1), cfg.limit_margin)
+        relaxations += more
+        kin = evaluate_chunked(robot, plain, qs)
     relaxations += _acceleration_exceeded(robot, qs, traj.fps, relaxations)
     index = {name: k for k, name in enumerate(robot.joint_names)}
     dof = np.array(traj.dof_pos, dtype=np.float64, copy=True)

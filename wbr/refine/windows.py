@@ -320,6 +320,46 @@ def _groups(frames: NDArray[np.int64], gap: int, longest: int) -> list[tuple[int
     return out
 
 
+def over_velocity(
+    robot: RobotModel, qs: NDArray[np.float64], fps: float, q_ref: NDArray[np.float64] | None = None
+) -> NDArray[np.int64]:
+    """Steps ``t`` (frame t → t + 1) of ``qs`` (T, nq) faster than the URDF velocity limits.
+
+    With ``q_ref`` (T, nq), a step only counts where ``q_ref``'s own step is within the limits.
+    1e-6 relative tolerance: the refinement's rows use ``RefineConfig.limit_margin`` (0.995) of
+    the limits, which covers OSQP's tolerance.
+    """
+    if len(qs) < 2:
+        return np.zeros(0, dtype=np.int64)
+    limit = robot.velocity_limit * (1.0 + 1e-6) / fps
+    over = np.abs(np.diff(qs[:, 7:], axis=0)) > limit
+    if q_ref is not None:
+        over &= np.abs(np.diff(q_ref[:, 7:], axis=0)) <= limit
+    return np.flatnonzero(over.any(axis=1)).astype(np.int64)
+
+
+def reseamed(q: NDArray[np.float64], target: NDArray[np.float64], lo: int, hi: int) -> NDArray[np.float64]:
+    """``q`` with frames ``[lo, hi)`` blended from ``q`` (at ``lo − 1``) into ``target`` (at ``hi``).
+
+    Frame ``lo + k`` becomes ``q + s (target − q)`` with ``s`` rising smoothly (half a cosine) from
+    0 before ``lo`` to 1 at ``hi``; base quaternions are blended the same way and normalised.
+    Used when a window's starting iterate jumps at ``hi`` (the previous window's last frame
+    against the per-frame solution after it): the blend spreads that jump over the free overlap
+    frames instead of leaving the first QP to remove it in one step.
+    """
+    out = q.copy()
+    n = hi - lo
+    if n <= 0:
+        return out
+    s = 0.5 * (1.0 - np.cos(np.pi * np.arange(1, n + 1) / (n + 1)))[:, None]
+    tq = target[lo:hi].copy()
+    flip = np.sum(tq[:, 3:7] * q[lo:hi, 3:7], axis=1) < 0.0
+    tq[flip, 3:7] *= -1.0
+    out[lo:hi] = q[lo:hi] + s * (tq - q[lo:hi])
+    out[lo:hi, 3:7] /= np.linalg.norm(out[lo:hi, 3:7], axis=1, keepdims=True)
+    return out
+
+
 def refine_clip(
     robot: RobotModel,
     pts: RefinePoints,
@@ -354,9 +394,33 @@ def refine_clip(
             bounds.append((start, end, HISTORY if start > 0 else 0, end - tail, tail))
     else:
         bounds = [(s, e, h, c, 0) for s, e, h, c in window_bounds(t_count, config)]
+    def violates(res: WindowResult, prob: WindowProblem) -> bool:
+        # The velocity limits are hard: a window returning an iterate that breaks them (its
+        # starting iterate, when no step was accepted) has not solved its problem.
+        return bool(len(over_velocity(robot, res.qs, data.fps, prob.q_ref)))
+
+    q_from = q_work.copy()
+    solved_to = 0  # end of the last window solved (frames from it on still hold ``q_from``)
     for start, end, history, commit, tail in bounds:
         problem = window_problem(robot, pts, data, q_work, start, end, history, config, hull, tail, ground)
         result = solver(robot, pts, problem, config)
+        if not result.feasible or violates(result, problem):
+            seam = solved_to - 1
+            if start + history < solved_to < end and len(over_velocity(robot, q_work[seam:seam + 2], data.fps)):
+                # The starting iterate jumps from the previous window's last frame to the frames
+                # after it (CMU 07_05 on TALOS at 120 fps: a swing hip 0.22 rad from per-frame
+                # at that frame, the foot down at the next, 4.5x the velocity limit; no QP step
+                # from it was accepted and the window returned it): the jump is spread over the
+                # free overlap frames and the window solved again.
+                q_blend = reseamed(q_work, q_from, start + history, solved_to)
+                retry = dataclasses.replace(problem, q_init=q_blend[start:end].copy())
+                log.info("refine: frames %d-%d: starting iterate re-seamed at frame %d", start, end - 1, solved_to)
+                result_b = solver(robot, pts, retry, config)
+                problem = retry
+                if result_b.feasible or not result.feasible:
+                    result = result_b
+        if result.feasible and violates(result, problem):
+            result = dataclasses.replace(result, feasible=False)
         # Relaxation order when the window has no feasible QP, the per-frame solver's: the
         # constraints taken over from the per-frame solution first (self-collision, then balance),
         # then the acceleration limits; as a last resort the window keeps its starting iterate.
@@ -371,6 +435,8 @@ def refine_clip(
             for name, candidate, frames in attempts:
                 done.append(name)
                 result = solver(robot, pts, candidate, config)
+                if result.feasible and violates(result, candidate):
+                    result = dataclasses.replace(result, feasible=False, qs=problem.q_init)
                 if result.feasible:
                     break
             free_frames = list(range(start + history, commit))
@@ -383,6 +449,7 @@ def refine_clip(
                 relaxations += [Relaxation(f, "refinement") for f in free_frames]
                 log.warning("refine: frames %d-%d kept as they were (no feasible QP)", start, end - 1)
         q_work[start:end] = result.qs
+        solved_to = max(solved_to, end)
         if log.isEnabledFor(logging.DEBUG):
             kin = evaluate(robot, pts, result.qs, hull=problem.hull, low=problem.low)
             log.debug("window %d-%d: %d iterations, %s", start, end, result.iterations,
