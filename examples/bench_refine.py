@@ -5,6 +5,7 @@
     python examples/bench_refine.py --clip examples/clips/walk.npz --robot g1 --no-memory
     python examples/bench_refine.py --memory-only --minutes 10
     python examples/bench_refine.py --no-memory --methods sqp --config '{"capsule_rows": "none"}'
+    python examples/bench_refine.py --no-memory --methods sqp --repeat 5   # also min/median of 5 runs
 
 The synthetic per-frame solution is ``wbr.refine.synthetic.synthetic_clip`` (smooth upper-body
 motion and a foot lift, plus 0.01 rad white jitter); ``--clip`` runs the real per-frame solver on a
@@ -65,12 +66,20 @@ def bench_speed(args: argparse.Namespace) -> dict[str, object]:
     track0 = float(np.mean(np.linalg.norm(traj.keypoints - targets.positions, axis=-1)) * 1000)
     out["none"] = {"jerk_rad_s3": _jerk(traj.dof_pos, traj.fps), "tracking_mm": track0}
     for method in args.methods:
-        t0, c0 = time.perf_counter(), time.process_time()
-        res = refine(traj, robot, targets, contacts, method, config)
-        seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
+        walls, cpus = [], []
+        for _ in range(max(args.repeat, 1)):
+            t0, c0 = time.perf_counter(), time.process_time()
+            res = refine(traj, robot, targets, contacts, method, config)
+            walls.append(time.perf_counter() - t0)
+            cpus.append(time.process_time() - c0)
+        # The first run (imports, caches) is what a one-off refinement costs; with --repeat the
+        # least and the median of all runs too (a shared machine's noise only adds time).
+        seconds, cpu = walls[0], cpus[0]
         out[method] = {
             "seconds": round(seconds, 3),
             "cpu_seconds": round(cpu, 3),
+            **({"min_seconds": round(min(walls), 3), "median_seconds": round(float(np.median(walls)), 3)}
+               if len(walls) > 1 else {}),
             "jerk_rad_s3": _jerk(res.dof_pos, res.fps),
             "tracking_mm": float(np.mean(np.linalg.norm(res.keypoints - targets.positions, axis=-1)) * 1000),
         }
@@ -110,6 +119,7 @@ def main() -> None:
     parser.add_argument("--methods", nargs="+", default=["sqp", "nlp"])
     parser.add_argument("--minutes", type=float, default=10.0, help="clip length of the memory test")
     parser.add_argument("--config", default=None, help="RefineConfig overrides as JSON (speed runs)")
+    parser.add_argument("--repeat", type=int, default=1, help="speed runs of each method (min and median)")
     parser.add_argument("--no-memory", action="store_true")
     parser.add_argument("--memory-only", action="store_true")
     parser.add_argument("--memory-child", action="store_true", help=argparse.SUPPRESS)

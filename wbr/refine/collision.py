@@ -83,14 +83,19 @@ def capsule_distances(
     i, j = caps.pairs[:, 0], caps.pairs[:, 1]
     mid = 0.5 * (wa + wb)
     half = 0.5 * np.linalg.norm(caps.b - caps.a, axis=-1)
-    c1, c2 = mid[:, i], mid[:, j]
-    dist = _norm(c1 - c2) - (half + caps.radius)[i] - (half + caps.radius)[j]
+    # Contiguous: written through flat views below.
+    c1, c2 = np.ascontiguousarray(mid[:, i]), np.ascontiguousarray(mid[:, j])
+    dist = np.ascontiguousarray(_norm(c1 - c2) - (half + caps.radius)[i] - (half + caps.radius)[j])
     tn, mn = np.nonzero(dist <= reach)
     if len(tn):
         ii, jj = i[mn], j[mn]
-        p1, p2 = closest_points(wa[tn, ii], wb[tn, ii], wa[tn, jj], wb[tn, jj])
-        c1[tn, mn], c2[tn, mn] = p1, p2
-        dist[tn, mn] = _norm(p1 - p2) - caps.radius[ii] - caps.radius[jj]
+        # Flat indices (one gather or scatter each: 2x faster than [tn, ii]).
+        c_count, m_count = wa.shape[1], len(i)
+        fi, fj, fm = tn * c_count + ii, tn * c_count + jj, tn * m_count + mn
+        wa_f, wb_f = wa.reshape(-1, 3), wb.reshape(-1, 3)
+        p1, p2 = closest_points(wa_f[fi], wb_f[fi], wa_f[fj], wb_f[fj])
+        c1.reshape(-1, 3)[fm], c2.reshape(-1, 3)[fm] = p1, p2
+        dist.reshape(-1)[fm] = _norm(p1 - p2) - caps.radius[ii] - caps.radius[jj]
     return dist, c1, c2
 
 
@@ -112,7 +117,11 @@ def capsule_distances_at(
     # Segment ends of every capsule at every frame, then those of the entries.
     wa = joint_pos + np.einsum("tcij,cj->tci", joint_rot, caps.a)
     wb = joint_pos + np.einsum("tcij,cj->tci", joint_rot, caps.b)
-    a1, b1, a2, b2 = wa[frames, i], wb[frames, i], wa[frames, j], wb[frames, j]
+    # Gathers from the flattened (T C, 3) arrays with one index each (2x faster than [frames, i]).
+    c_count = wa.shape[1]
+    fi, fj = frames * c_count + i, frames * c_count + j
+    wa, wb = wa.reshape(-1, 3), wb.reshape(-1, 3)
+    a1, b1, a2, b2 = wa[fi], wb[fi], wa[fj], wb[fj]
     if reach is None:
         c1, c2 = closest_points(a1, b1, a2, b2)
         return _norm(c1 - c2) - caps.radius[i] - caps.radius[j], c1, c2

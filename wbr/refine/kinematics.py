@@ -447,7 +447,9 @@ def evaluate(
         else:
             pin.centerOfMass(model, data, qs[t], False)  # runs the forward kinematics too
         com[t] = data.com[0]
-        placements[t] = [o_mi[j].homogeneous for j in joint_list]
+        # ``tolist`` first: one call for the whole vector (indexing it costs a call per joint).
+        o_list = o_mi.tolist()
+        placements[t] = [o_list[j].homogeneous for j in joint_list]
         rows_t = h_rows.get(t)
         if rows_t is not None:
             pin.updateGeometryPlacements(model, data, coll_model, gdata)

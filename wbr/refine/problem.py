@@ -182,6 +182,24 @@ class WindowProblem:
         return WindowProblem(**values)
 
 
+#: The algebra ``osqp.OSQP()`` picks (osqp >= 1.0), found once: ``OSQP()`` looks for it on every call
+#: by trying to import the CUDA and MKL modules first, a failed import (a search of ``sys.path``)
+#: each, 2 ms per QP. None: not looked up yet; "": osqp < 1.0 (no algebras).
+_OSQP_ALGEBRA: str | None = None
+
+
+def new_osqp() -> object:
+    """A fresh ``osqp.OSQP()`` with the default algebra (looked up once per process)."""
+    import osqp
+
+    global _OSQP_ALGEBRA
+    if _OSQP_ALGEBRA is None:
+        finder = getattr(osqp, "default_algebra", None) or getattr(getattr(osqp, "interface", None),
+                                                                  "default_algebra", None)
+        _OSQP_ALGEBRA = str(finder()) if callable(finder) else ""
+    return osqp.OSQP(algebra=_OSQP_ALGEBRA) if _OSQP_ALGEBRA else osqp.OSQP()
+
+
 def osqp_setup(
     solver: object,
     p_mat: sp.csc_matrix,
@@ -444,7 +462,7 @@ class RefineQP:
             cons = sp.vstack([a_v, g_v[r], eye], format="csc")
             lower = np.concatenate([b_v, np.full(len(r), -np.inf), np.where(low[box], lb_v[box], -np.inf)])
             upper = np.concatenate([b_v, h_v[r], np.where(high[box], ub_v[box], np.inf)])
-            solver = osqp.OSQP()
+            solver = new_osqp()
             extra = {} if rho is None else {"rho": rho}
             osqp_setup(
                 solver, p_vv, q_v, cons, lower, upper, eps_abs=eps,
@@ -741,19 +759,28 @@ def support_halfplanes(
     corners = [pts.offsets[k : k + 4], pts.offsets[k + 4 : k + 8]]
     poly_a = np.zeros((t_count, MAX_EDGES, 2))
     poly_b = np.full((t_count, MAX_EDGES), np.inf)
+    # Polygons by their corners: the contact poses repeat over each contact run.
+    polygons: dict[bytes, tuple[NDArray[np.float64], NDArray[np.float64]] | None] = {}
     for t in range(t_count):
         feet = [i for i in range(2) if contact[t, i]]
         if not feet:
             continue
         world = np.concatenate([foot_pos_des[t, i] + corners[i] @ foot_rot_des[t, i].T for i in feet])[:, :2]
-        hull = _hull_ccw(world)
-        if len(hull) < 3:
+        key = world.tobytes()
+        if key not in polygons:
+            hull = _hull_ccw(world)
+            if len(hull) < 3:
+                polygons[key] = None
+            else:
+                edges = np.roll(hull, -1, axis=0) - hull
+                normals = np.stack([edges[:, 1], -edges[:, 0]], axis=1)
+                normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+                polygons[key] = (normals, np.einsum("ei,ei->e", normals, hull))
+        polygon = polygons[key]
+        if polygon is None:
             continue
-        edges = np.roll(hull, -1, axis=0) - hull
-        normals = np.stack([edges[:, 1], -edges[:, 0]], axis=1)
-        normals /= np.linalg.norm(normals, axis=1, keepdims=True)
-        offsets = np.einsum("ei,ei->e", normals, hull)
-        e = len(hull)
+        normals, offsets = polygon
+        e = len(normals)
         poly_a[t, :e] = normals
         if free_outside and np.any(normals @ com_ref[t, :2] > offsets + 1e-9):
             continue

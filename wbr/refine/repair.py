@@ -133,7 +133,8 @@ def shape_heights(
     placements = np.empty((len(qs), len(joints), 4, 4))
     for t in range(len(qs)):
         pin.forwardKinematics(model, data, qs[t])
-        placements[t] = [data.oMi[j].homogeneous for j in joints]
+        o_list = data.oMi.tolist()  # one call (indexing data.oMi costs one per joint)
+        placements[t] = [o_list[j].homogeneous for j in joints]
     which = np.array([col[s.joint] for s in geom.shapes], dtype=np.int64)
     rot_z = placements[:, which, 2, :3]  # (T, S, 3): world z row of each shape's joint rotation
     centre_z = np.einsum("tsj,sj->ts", rot_z, np.stack([s.sphere_center for s in geom.shapes]))
@@ -232,7 +233,8 @@ def _pair_distances(
             placements = np.empty((len(chunk), len(joint_list), 4, 4))
             for n, t in enumerate(chunk):
                 pin.forwardKinematics(model, data, qs[int(t)])
-                placements[n] = [data.oMi[j].homogeneous for j in joint_list]
+                o_list = data.oMi.tolist()  # one call (indexing data.oMi costs one per joint)
+                placements[n] = [o_list[j].homogeneous for j in joint_list]
             centres = np.einsum("fgij,gj->fgi", placements[:, which, :3], local)  # (F, G, 3)
             gap = np.linalg.norm(centres[:, a] - centres[:, b], axis=-1) - (radii[a] + radii[b])
             wanted = gap < 0.0
@@ -377,6 +379,42 @@ def com_outside(
 
     corners = support_corners(robot, foot_pos, foot_rot)
     out = np.zeros(len(com), dtype=bool)
-    for t in np.flatnonzero(contact.any(axis=1)):
-        out[t] = not inside_convex(com[t, :2], corners[t, contact[t]].reshape(-1, 2))
+    for feet in ((True, False), (False, True), (True, True)):
+        frames = np.flatnonzero(np.all(contact == np.array(feet), axis=1))
+        if not len(frames):
+            continue
+        points = corners[frames][:, np.array(feet)].reshape(len(frames), -1, 2)
+        margin = _support_margin(points, com[frames, :2])
+        out[frames] = margin < 0.0
+        # Within 10 µm of an edge (or a degenerate polygon): the metrics' own test decides.
+        for n in np.flatnonzero(~(np.abs(margin) > MARGIN_SURE_M)):
+            t = int(frames[n])
+            out[t] = not inside_convex(com[t, :2], corners[t, contact[t]].reshape(-1, 2))
     return out
+
+
+#: ``com_outside`` decides by ``_support_margin`` beyond this distance from the polygon's edges (m).
+MARGIN_SURE_M = 1e-5
+
+
+def _support_margin(points: NDArray[np.float64], c: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(F,) signed distance (m, positive inside) of ``c`` (F, 2) to the convex hulls of ``points``
+    (F, n, 2), by their edge lines; NaN where it is not sure (an edge under 1 mm).
+
+    Every line through two of the points with all of them on its left (to 1e-12 m) is an edge
+    line of the hull or lies along one (within 1e-12 m), and every edge of the hull is such a
+    line: ``c`` is inside (outside) the hull by at least the margin when it is positive (negative)
+    and larger than the rounding of these tests. Near zero the caller uses the metrics' test.
+    """
+    d = points[:, None, :, :] - points[:, :, None, :]  # (F, a, b, 2): b - a
+    length = np.hypot(d[..., 0], d[..., 1])
+    rel = points[:, None, None, :, :] - points[:, :, None, None, :]  # (F, a, 1, k, 2): k - a
+    cross = d[..., None, 0] * rel[..., 1] - d[..., None, 1] * rel[..., 0]  # (F, a, b, k)
+    ok = length > 1e-12
+    safe = np.where(ok, length, 1.0)
+    support = ok & np.all(cross / safe[..., None] >= -1e-12, axis=-1)
+    rc = c[:, None, :] - points  # (F, a, 2)
+    side = (d[..., 0] * rc[:, :, None, 1] - d[..., 1] * rc[:, :, None, 0]) / safe
+    margin = np.min(np.where(support, side, np.inf), axis=(1, 2))
+    short = np.any(support & (length < 1e-3), axis=(1, 2))
+    return np.where(np.isfinite(margin) & ~short, margin, np.nan)
