@@ -370,6 +370,44 @@ def _scratch(robot: RobotModel) -> object:
     return data
 
 
+#: Per (robot, thread): (robot, a GeometryModel with the robot's collision geometries and only the
+#: collision pairs asked for so far, {index in ``robot.collision_model.collisionPairs``: index in it}).
+_HULL_MODELS: dict[tuple[int, int], tuple[RobotModel, object, dict[int, int]]] = {}
+
+
+def _hull_model(robot: RobotModel, pairs: list[int]) -> tuple[object, list[int]]:
+    """A collision model for the hull rows' ``pairs`` (indices into the robot's collision pairs)
+    and their indices in it.
+
+    ``evaluate`` creates a fresh ``GeometryData`` per call (its results then do not depend on
+    earlier calls); for the robot's full model (883 pairs on TALOS) that is 0.6 ms, a twentieth of
+    a window's evaluation, for the ~10 pairs the rows use. This model holds the same geometry
+    objects (shared) and only the pairs asked for so far, so its data is built in microseconds; a
+    pair's distance is computed exactly as in the full model.
+    """
+    import threading
+
+    import pinocchio as pin
+
+    key = (id(robot), threading.get_ident())
+    hit = _HULL_MODELS.get(key)
+    if hit is None or hit[0] is not robot:
+        model = pin.GeometryModel()
+        for go in robot.collision_model.geometryObjects:  # type: ignore[attr-defined]
+            model.addGeometryObject(go)
+        hit = (robot, model, {})
+        if len(_HULL_MODELS) >= 16:
+            _HULL_MODELS.pop(next(iter(_HULL_MODELS)))
+        _HULL_MODELS[key] = hit
+    _, model, index = hit
+    for p in pairs:
+        if p not in index:
+            cp = robot.collision_model.collisionPairs[p]  # type: ignore[attr-defined]
+            model.addCollisionPair(pin.CollisionPair(int(cp.first), int(cp.second)))  # type: ignore[attr-defined]
+            index[p] = len(index)
+    return model, [index[p] for p in pairs]
+
+
 def evaluate(
     robot: RobotModel,
     pts: RefinePoints,
@@ -429,16 +467,17 @@ def evaluate(
     h_dist = np.empty(len(h_frames))
     h_w = np.empty((len(h_frames), 2, 3))
     h_n = np.empty((len(h_frames), 3))
-    h_rows: dict[int, list[tuple[int, int]]] = {}
-    for r, (t, p) in enumerate(zip(h_frames.tolist(), h_pairs.tolist())):
-        h_rows.setdefault(t, []).append((r, p))
-    coll_model = robot.collision_model
+    # Hull rows frame by frame (stable: in row order within a frame): rows h_sort[lo[t]:lo[t + 1]].
+    h_sort = np.argsort(h_frames, kind="stable")
+    h_lo = np.searchsorted(h_frames[h_sort], np.arange(t_count + 1)).tolist()
+    coll_model, h_pair_list = _hull_model(robot, h_pairs[h_sort].tolist())
     gdata = pin.GeometryData(coll_model) if len(h_frames) else None
     o_mi = data.oMi  # type: ignore[attr-defined]
     # Hull results in the order computed (rows by frame), then put in row order.
-    h_order: list[int] = []
     h_out: list[float] = []
-    h_near: list[tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]] = []
+    h_p1: list[NDArray[np.float64]] = []
+    h_p2: list[NDArray[np.float64]] = []
+    h_nn: list[NDArray[np.float64]] = []
     for t in range(t_count):
         if jacobians:
             pin.computeJointJacobians(model, data, qs[t])
@@ -450,23 +489,23 @@ def evaluate(
         # ``tolist`` first: one call for the whole vector (indexing it costs a call per joint).
         o_list = o_mi.tolist()
         placements[t] = [o_list[j].homogeneous for j in joint_list]
-        rows_t = h_rows.get(t)
-        if rows_t is not None:
+        if h_lo[t] < h_lo[t + 1]:
             pin.updateGeometryPlacements(model, data, coll_model, gdata)
-            for r, p in rows_t:
+            for p in h_pair_list[h_lo[t] : h_lo[t + 1]]:
                 res = pin.computeDistance(coll_model, gdata, p)
-                h_order.append(r)
                 h_out.append(res.min_distance)
                 if jacobians:
                     # Copies: the result is the pair's own, overwritten at the pair's next frame.
-                    h_near.append((np.array(res.getNearestPoint1()), np.array(res.getNearestPoint2()),
-                                   np.array(res.normal)))
-    if h_order:
-        h_dist[h_order] = h_out
+                    h_p1.append(np.array(res.getNearestPoint1()))
+                    h_p2.append(np.array(res.getNearestPoint2()))
+                    h_nn.append(np.array(res.normal))
+    if h_out:
+        h_done = h_sort[h_lo[0] : h_lo[t_count]]
+        h_dist[h_done] = h_out
         if jacobians:
-            h_w[h_order, 0] = [w[0] for w in h_near]
-            h_w[h_order, 1] = [w[1] for w in h_near]
-            h_n[h_order] = [w[2] for w in h_near]
+            h_w[h_done, 0] = h_p1
+            h_w[h_done, 1] = h_p2
+            h_n[h_done] = h_nn
     j_rot, j_pos = placements[..., :3, :3], placements[..., :3, 3]
     # Points: their offsets brought into the parent joint's frame, then placed with the joint.
     p_off = np.einsum("pij,pj->pi", st.frame_rot[pts.frame_ids], pts.offsets) + st.frame_pos[pts.frame_ids]
