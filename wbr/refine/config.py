@@ -133,6 +133,13 @@ class RefineConfig:
             with the factorisation it already has (a setup is most of a QP's cost), and the new
             iterate needs no Jacobians. The step after a chord step is a fresh linearisation
             again. 0: never.
+        chord_check_termination: OSQP checks its termination every this many iterations on a
+            chord QP (the other QPs: every 5). A chord QP starts from the last solution's
+            multipliers with a zero step, close to its solution: checked every 5 iterations it met
+            the tolerances after 5 with its contact rows still ~1e-4 off (``osqp_eps``, the
+            feasibility tolerance itself), and windows of the 10 s TALOS bench clip went on for
+            up to 3 more chord steps; at 10, 14-15 SQP iterations instead of 20 (G1: 17 instead
+            of 21), the 20-run sweep unchanged to 1e-4 (its OSQP iterations +0.5 %). 0: every 5.
         max_iterations: SQP iterations per window.
         tolerance: stop when the merit decreases by less than this fraction of itself.
         step_tolerance: stop when the largest increment is below this (rad or m) and the
@@ -211,6 +218,7 @@ class RefineConfig:
     trust_radius: float = 0.3
     max_trust_radius: float = 1.0
     chord_step: float = 0.05
+    chord_check_termination: int = 10
     max_iterations: int = 8
     tolerance: float = 1e-3
     step_tolerance: float = 5e-3

@@ -517,14 +517,15 @@ class RefineQP:
         return None, None
 
     def solve_chord(
-        self, hint: QPHint, eps: float = 1e-5, eps_rel: float | None = None
+        self, hint: QPHint, eps: float = 1e-5, eps_rel: float | None = None, check_termination: int = 0
     ) -> tuple[NDArray[np.float64] | None, QPHint | None]:
         """Solve with the OSQP solver of an earlier QP with the same matrices (``chord_qp``).
 
         Only the vectors change (cost vector, bounds), so OSQP re-uses its factorisation: no
         setup. The rows and bounds are those the earlier QP ended with; if the solution violates
         any other row or bound (by more than ``eps``), or OSQP fails, (None, None) is returned and
-        the caller linearises afresh.
+        the caller linearises afresh. ``check_termination``: OSQP checks its termination every
+        this many iterations (``RefineConfig.chord_check_termination``); 0: as the earlier QP.
 
         Returns:
             (N,) solution or None, and the hint for the next QP of the window.
@@ -546,6 +547,8 @@ class RefineQP:
         upper = np.concatenate([b_v, h_v[f.rows], np.where(f.high, ub_v[box], np.inf)])
         solver = f.solver
         solver.update(q=q_v, l=lower, u=upper)  # type: ignore[attr-defined]
+        if check_termination > 0:
+            solver.update_settings(check_termination=check_termination)  # type: ignore[attr-defined]
         solver.warm_start(x=np.zeros(len(var)), y=f.y)  # type: ignore[attr-defined]
         try:
             res = solver.solve(raise_error=False)  # type: ignore[attr-defined]

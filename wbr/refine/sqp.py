@@ -111,7 +111,8 @@ def solve_window_sqp(
         chorded = False
         if use_chord and lin is not None and hint is not None:
             qp = chord_qp(problem, qs, kin, lin[0], lin[1])
-            x, new_hint = qp.solve_chord(hint, config.osqp_eps, config.osqp_eps_rel)
+            x, new_hint = qp.solve_chord(hint, config.osqp_eps, config.osqp_eps_rel,
+                                         config.chord_check_termination)
             chorded = x is not None
         use_chord = False
         if not chorded:
