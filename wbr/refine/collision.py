@@ -83,9 +83,9 @@ def capsule_distances(
     i, j = caps.pairs[:, 0], caps.pairs[:, 1]
     mid = 0.5 * (wa + wb)
     half = 0.5 * np.linalg.norm(caps.b - caps.a, axis=-1)
-    # Contiguous: written through flat views below.
-    c1, c2 = np.ascontiguousarray(mid[:, i]), np.ascontiguousarray(mid[:, j])
-    dist = np.ascontiguousarray(_norm(c1 - c2) - (half + caps.radius)[i] - (half + caps.radius)[j])
+    # ``take``: contiguous copies (written through flat views below), 2.5x faster than mid[:, i].
+    c1, c2 = np.take(mid, i, axis=1), np.take(mid, j, axis=1)
+    dist = _norm(c1 - c2) - (half + caps.radius)[i] - (half + caps.radius)[j]
     tn, mn = np.nonzero(dist <= reach)
     if len(tn):
         ii, jj = i[mn], j[mn]
@@ -94,6 +94,7 @@ def capsule_distances(
         fi, fj, fm = tn * c_count + ii, tn * c_count + jj, tn * m_count + mn
         wa_f, wb_f = wa.reshape(-1, 3), wb.reshape(-1, 3)
         p1, p2 = closest_points(wa_f[fi], wb_f[fi], wa_f[fj], wb_f[fj])
+        assert c1.flags.c_contiguous and c2.flags.c_contiguous and dist.flags.c_contiguous
         c1.reshape(-1, 3)[fm], c2.reshape(-1, 3)[fm] = p1, p2
         dist.reshape(-1)[fm] = _norm(p1 - p2) - caps.radius[ii] - caps.radius[jj]
     return dist, c1, c2
