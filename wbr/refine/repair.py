@@ -236,7 +236,11 @@ def _pair_distances(
                 o_list = data.oMi.tolist()  # one call (indexing data.oMi costs one per joint)
                 placements[n] = [o_list[j].homogeneous for j in joint_list]
             centres = np.einsum("fgij,gj->fgi", placements[:, which, :3], local)  # (F, G, 3)
-            gap = np.linalg.norm(centres[:, a] - centres[:, b], axis=-1) - (radii[a] + radii[b])
+            # np.linalg.norm's own arithmetic (sqrt of the squares summed in order) on np.take's
+            # contiguous gathers: 3x faster than norm(centres[:, a] - centres[:, b]), same values.
+            diff = np.take(centres, a, axis=1) - np.take(centres, b, axis=1)
+            dx, dy, dz = diff[..., 0], diff[..., 1], diff[..., 2]
+            gap = np.sqrt(dx * dx + dy * dy + dz * dz) - (radii[a] + radii[b])
             wanted = gap < 0.0
             if skip is not None:
                 wanted &= ~skip[chunk]
