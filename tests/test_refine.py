@@ -781,3 +781,51 @@ def test_steps_over_the_velocity_limits_fall_back_whatever_the_fallback_setting(
     assert np.max(np.abs(np.diff(out.dof_pos, axis=0)) * fps / talos.velocity_limit) <= 1.0 + 1e-6
     fell = sorted(r.frame for r in out.relaxations if r.constraint == "refinement")
     assert fell and fell[0] <= 30 < fell[-1] + 1
+
+
+def test_com_outside_matches_the_metrics_test(talos: RobotModel) -> None:
+    """``com_outside`` (edge-line margins, the metrics' test only near an edge) decides as
+    ``wbr.metrics.feasibility.inside_convex`` does, CoMs on corners, edges and coinciding feet included."""
+    from wbr.metrics.feasibility import inside_convex
+    from wbr.refine.repair import com_outside, support_corners
+
+    rng = np.random.default_rng(3)
+    count = 3000
+    foot_pos = np.zeros((count, 2, 3))
+    foot_pos[:, 0, 1], foot_pos[:, 1, 1] = 0.1, -0.1
+    foot_pos[:, :, :2] += rng.normal(size=(count, 2, 2)) * 0.1
+    foot_rot = Rotation.from_euler("z", rng.normal(size=(2 * count, 1)) * 0.5).as_matrix().reshape(count, 2, 3, 3)
+    foot_pos[::37, 1], foot_rot[::37, 1] = foot_pos[::37, 0], foot_rot[::37, 0]
+    contact = rng.random((count, 2)) < 0.7
+    com = rng.normal(size=(count, 3)) * 0.15
+    corners = support_corners(talos, foot_pos, foot_rot)
+    for t in range(0, count, 20):
+        f = 0 if contact[t, 0] else 1
+        com[t, :2] = corners[t, f, 0] if t % 40 else 0.5 * (corners[t, f, 0] + corners[t, f, 1])
+    expected = np.zeros(count, dtype=bool)
+    for t in np.flatnonzero(contact.any(axis=1)):
+        expected[t] = not inside_convex(com[t, :2], corners[t, contact[t]].reshape(-1, 2))
+    np.testing.assert_array_equal(com_outside(talos, com, foot_pos, foot_rot, contact), expected)
+
+
+def test_hull_model_distances_are_the_full_models(talos: RobotModel) -> None:
+    """The reduced collision model of ``evaluate``'s hull rows gives the full model's distances and
+    witness points bit for bit."""
+    import pinocchio as pin
+
+    from wbr.refine.kinematics import _hull_model
+
+    coll = talos.collision_model
+    pairs = [3, 40, 17, 3, 500, len(coll.collisionPairs) - 1]
+    reduced, index = _hull_model(talos, pairs)
+    data = talos.model.createData()
+    for q in _random_configurations(talos, 5, seed=4):
+        pin.forwardKinematics(talos.model, data, q)
+        full, small = pin.GeometryData(coll), pin.GeometryData(reduced)
+        pin.updateGeometryPlacements(talos.model, data, coll, full)
+        pin.updateGeometryPlacements(talos.model, data, reduced, small)
+        for p, k in zip(pairs, index):
+            a, b = pin.computeDistance(coll, full, p), pin.computeDistance(reduced, small, k)
+            assert a.min_distance == b.min_distance
+            np.testing.assert_array_equal(np.array(a.getNearestPoint1()), np.array(b.getNearestPoint1()))
+            np.testing.assert_array_equal(np.array(a.normal), np.array(b.normal))
