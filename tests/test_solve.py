@@ -103,6 +103,25 @@ def test_broad_phase_bounds_never_exceed_exact_distances(robot, walk) -> None:
     assert np.allclose(solver._exact(np.asarray(placo_robot.state.q), pairs), exact, atol=1e-5)
 
 
+def test_placo_gets_every_pair_within_the_trigger_and_few_others(robot, walk) -> None:
+    """Before a QP placo is handed the active pairs whose capsules are within the trigger: every
+    pair whose exact distance is (and so would get a row) among them, and far fewer than all."""
+    from wbr.pipeline import get_solver, prepare
+    from wbr.solve.config import SolverConfig
+
+    solver = get_solver(robot.name, SolverConfig())
+    _, contacts, targets = prepare(walk, robot, "rotation-copy")
+    solver.solve(targets, contacts)
+    shared = solver._collision
+    shared.sync()
+    active, _ = shared.lower_bounds()
+    exact = solver._exact(np.asarray(solver.placo_robot.state.q), list(active))
+    near = {p for p, d in zip(active, exact) if d < shared.trigger}
+    handed = {(int(p.first), int(p.second)) for p in solver.placo_robot.collision_model.collisionPairs}
+    assert near and near <= handed
+    assert len(handed) < 0.5 * len(active)
+
+
 def test_a_tilted_foot_rolls_flat_about_its_lowest_corner() -> None:
     """A foot that comes down on a corner turns flat about it: that corner does not slide."""
     roll, pitch = np.radians(20.0), np.radians(-25.0)

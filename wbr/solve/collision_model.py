@@ -389,15 +389,31 @@ class ExactDistances:
         self._geom = geom
         self._gdata = geom.createData()
         self._q: NDArray[np.float64] | None = None
+        planes = {b for _, b in bodies.ground_pairs} | ({bodies.swing_floor} if bodies.swing_floor >= 0 else set())
+        self._limb = {p: p[1] not in planes for p in self._index}
+        # Limb distances depend on the joints only (not on where the whole robot stands): kept
+        # per joint configuration, a step that only moves the floating base reuses them.
+        self._joints: NDArray[np.float64] | None = None
+        self._limb_cache: dict[tuple[int, int], float] = {}
 
     def __call__(self, q: NDArray[np.float64], pairs: list[tuple[int, int]]) -> NDArray[np.float64]:
         """(P,) signed distances (m; negative: penetration depth) of ``pairs`` at configuration ``q``."""
         import pinocchio as pin
 
-        if self._q is None or not np.array_equal(q, self._q):
-            pin.updateGeometryPlacements(self._model, self._data, self._geom, self._gdata, q)
-            self._q = np.array(q, copy=True)
+        q = np.asarray(q)
+        if self._joints is None or not np.array_equal(q[7:], self._joints):
+            self._joints = np.array(q[7:], copy=True)
+            self._limb_cache = {}
+        cache = self._limb_cache
         out = np.empty(len(pairs))
         for k, p in enumerate(pairs):
-            out[k] = pin.computeDistance(self._geom, self._gdata, self._index[p]).min_distance
+            d = cache.get(p)
+            if d is None:
+                if self._q is None or not np.array_equal(q, self._q):
+                    pin.updateGeometryPlacements(self._model, self._data, self._geom, self._gdata, q)
+                    self._q = np.array(q, copy=True)
+                d = pin.computeDistance(self._geom, self._gdata, self._index[p]).min_distance
+                if self._limb[p]:
+                    cache[p] = d
+            out[k] = d
         return out

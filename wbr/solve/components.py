@@ -756,33 +756,39 @@ class CollisionConstraint:
 
     Shared by ``SelfCollision`` and ``Ground``, which relax their own pairs independently: a frame
     whose limbs cannot avoid each other still keeps every body above the ground, and vice versa.
-    Each frame a bounding-sphere broad phase keeps only the pairs that can come within the
-    trigger distance plus ``reach_m`` (the most a body moves in a frame), so placo computes far
-    fewer exact distances.
+    placo computes the exact distance of every pair it holds (≈3.6 µs each, the largest cost of
+    its QP) but adds a row only for those closer than the trigger distance. Before each QP
+    (``sync``) it is handed only the pairs whose bounding capsules are within the trigger at the
+    current pose: the capsules contain the bodies, so every pair left out is beyond the trigger
+    and would get no row; the QP is the same, with a third of the distances.
     """
 
-    def __init__(self, model: RobotModel, bodies: CollisionBodies, reach_m: float = 0.08) -> None:
+    def __init__(self, model: RobotModel, bodies: CollisionBodies) -> None:
         self.margin = model.problem.margin_m
         self.trigger = model.problem.trigger_distance_m
         self.active = {"self": True, "ground": True}
         self._bodies = bodies
-        self._reach = reach_m
         self._robot: object | None = None
         self._constraint: object | None = None
         self._hard = True
         self._attached = False
-        self._selected: tuple[tuple[int, int], ...] | None = None
-        self._selected_arr: tuple[object, NDArray[np.int64]] = (None, np.zeros((0, 2), dtype=np.int64))
-        self._selected_swing: tuple[tuple[int, int], ...] = ()
-        self._last_q: NDArray[np.float64] | None = None
-        self._last_key: tuple[object, ...] | None = None
+        self._handed: set[tuple[int, int]] | None = None  # the pairs placo holds (``sync``)
+        self._swing: tuple[bool, ...] = ()
+        # Every pair the solver can use: limb pairs, body-ground pairs, and each foot geometry
+        # against the swing floor. Which of them are active depends on the switches and on which
+        # feet keep above the swing floor (``_active_pairs``).
         sp = np.asarray(bodies.self_pairs, dtype=np.int64).reshape(-1, 2)
         gp = np.asarray(bodies.ground_pairs, dtype=np.int64).reshape(-1, 2)
-        self._sp, self._gp = sp, gp
-        self._all = np.concatenate([sp, gp], axis=0)
-        self._mask = np.zeros(len(self._all), dtype=bool)
-        self._swing: tuple[bool, ...] = ()
-        self._last_frame = -1
+        fp = [(g, bodies.swing_floor) for geoms in bodies.foot_geometries for g in geoms] if bodies.swing_floor >= 0 else []
+        wp = np.asarray(fp, dtype=np.int64).reshape(-1, 2)
+        self._all = np.concatenate([sp, gp, wp], axis=0)
+        self._kind = np.repeat(np.arange(3), [len(sp), len(gp), len(wp)])  # 0 limb, 1 ground, 2 swing floor
+        self._foot_of = np.full(len(self._all), -1, dtype=np.int64)  # the foot a pair's first body belongs to
+        for i, geoms in enumerate(bodies.foot_geometries):
+            self._foot_of[np.isin(self._all[:, 0], np.asarray(geoms, dtype=np.int64))] = i
+        self._active_key: tuple[object, ...] | None = None
+        self._active: tuple[tuple[tuple[int, int], ...], NDArray[np.int64], NDArray[np.int64]] = ((), np.zeros((0, 2), dtype=np.int64), np.zeros(0, dtype=np.int64))
+        self._gap_cache: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
         # Capsule transforms: one placo frame lookup per distinct link, not per geometry.
         self._frame_names = tuple(sorted({f for f in bodies.frames if f}))
         lookup = {f: k for k, f in enumerate(self._frame_names)}
@@ -790,8 +796,16 @@ class CollisionConstraint:
         self._live = np.array([bool(f) for f in bodies.frames], dtype=bool)
         self._caps: tuple[NDArray[np.float64], NDArray[np.float64]] = (bodies.ends_a, bodies.ends_b)
         self._caps_q: NDArray[np.float64] | None = None
-        self._sphere_radii = bodies.radii + 0.5 * np.linalg.norm(bodies.ends_b - bodies.ends_a, axis=1)
         self._ends = np.stack([bodies.ends_a[self._live], bodies.ends_b[self._live]], axis=2)  # (L, 3, 2)
+        plane = ~self._live[self._all[:, 1]]
+        self._limb_idx = np.flatnonzero(~plane)
+        self._plane_idx = np.flatnonzero(plane)
+        self._limb_first, self._limb_second = self._all[self._limb_idx, 0], self._all[self._limb_idx, 1]
+        spheres = bodies.radii + 0.5 * np.linalg.norm(bodies.ends_b - bodies.ends_a, axis=1)  # each contains its capsule
+        self._sphere_sum = spheres[self._limb_first] + spheres[self._limb_second]
+        self._radius_sum = bodies.radii[self._limb_first] + bodies.radii[self._limb_second]
+        self._plane_first = self._all[self._plane_idx, 0]
+        self._plane_offset = bodies.radii[self._plane_first] + bodies.plane_z[self._all[self._plane_idx, 1]]
 
     def attach(self, solver: object, robot: object) -> None:
         """Create the constraint once (both components call this)."""
@@ -804,7 +818,6 @@ class CollisionConstraint:
         self._constraint = c
         self._robot = robot
         self._attached = True
-        self.refresh()
 
     def _world_capsules(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """(G, 3) world segment ends of every geometry's capsule at the robot's current pose
@@ -822,122 +835,93 @@ class CollisionConstraint:
         self._caps, self._caps_q = (wa, wb), q.copy()
         return self._caps
 
-    def _gaps(self, pairs: NDArray[np.int64]) -> NDArray[np.float64]:
-        """(P,) lower bounds of the distances of ``pairs`` (P, 2) at the current pose (m).
+    def _all_gaps(self) -> NDArray[np.float64]:
+        """(N,) lower bounds of the distances of every pair at the current pose (m), once per pose.
 
-        Limb pairs: the capsules' gap; a body and a plane: the capsule's lowest point above the
-        plane. Each capsule contains its geometry, so neither exceeds the exact distance.
+        Limb pairs: the capsules' gap (the bounding spheres' beyond the trigger); a body and a
+        plane: the capsule's lowest point above the plane. Each capsule contains its geometry and
+        each sphere its capsule, so none exceeds the exact distance.
         """
+        q = np.asarray(self._robot.state.q)  # type: ignore[union-attr]
+        if self._gap_cache is not None and np.array_equal(self._gap_cache[0], q):
+            return self._gap_cache[1]
         wa, wb = self._world_capsules()
         b = self._bodies
-        first, second = pairs[:, 0], pairs[:, 1]
-        plane = ~self._live[second]
-        out = np.empty(len(pairs))
-        lim = ~plane
-        if lim.any():
-            f, g = first[lim], second[lim]
-            out[lim] = segment_segment_distance(wa[f], wb[f], wa[g], wb[g]) - b.radii[f] - b.radii[g]
-        if plane.any():
-            f = first[plane]
-            out[plane] = np.minimum(wa[f, 2], wb[f, 2]) - b.radii[f] - b.plane_z[second[plane]]
+        out = np.empty(len(self._all))
+        f, g = self._limb_first, self._limb_second
+        # Limb pairs: the bounding spheres' gap first (a looser bound, a few operations), the
+        # capsules' only where that is within the trigger (a third of the pairs).
+        centres = 0.5 * (wa + wb)
+        d = centres[f] - centres[g]
+        gaps = np.sqrt(np.einsum("ij,ij->i", d, d)) - self._sphere_sum
+        near = np.flatnonzero(gaps < self.trigger)
+        fn, gn = f[near], g[near]
+        gaps[near] = segment_segment_distance(wa[fn], wb[fn], wa[gn], wb[gn]) - self._radius_sum[near]
+        out[self._limb_idx] = gaps
+        f = self._plane_first
+        out[self._plane_idx] = np.minimum(wa[f, 2], wb[f, 2]) - self._plane_offset
+        self._gap_cache = (q.copy(), out)
         return out
 
+    def _active_pairs(self) -> tuple[tuple[tuple[int, int], ...], NDArray[np.int64], NDArray[np.int64]]:
+        """The active pairs: as tuples, as a (P, 2) array, and their indices among all pairs.
+
+        Limb pairs while self-collision is on; with the ground on, every body against the ground,
+        except a foot kept above the swing floor, which is paired with the floor instead (placo
+        keeps one of two half-space pairs of the same body; the floor is the stricter).
+        """
+        key = (self.active["self"], self.active["ground"], self._swing)
+        if key == self._active_key:
+            return self._active
+        kind, foot = self._kind, self._foot_of
+        lifted = np.array([bool(self._swing[i]) if 0 <= i < len(self._swing) else False for i in foot.tolist()], dtype=bool)
+        mask = np.zeros(len(self._all), dtype=bool)
+        if self.active["self"]:
+            mask |= kind == 0
+        if self.active["ground"]:
+            mask |= ((kind == 1) & ~lifted) | ((kind == 2) & lifted)
+        idx = np.flatnonzero(mask)
+        arr = self._all[idx]
+        self._active = (tuple((int(a), int(c)) for a, c in arr.tolist()), arr, idx)
+        self._active_key = key
+        return self._active
+
     def lower_bounds(self) -> tuple[tuple[tuple[int, int], ...], NDArray[np.float64]]:
-        """The pairs handed to placo and (P,) lower bounds of their distances at the current pose
-        (see ``_gaps``; metres)."""
-        sel = self._selected or ()
-        if not sel:
-            return sel, np.zeros(0)
-        return sel, self._gaps(self.selected_array())
+        """The active pairs and (P,) lower bounds of their distances at the current pose (see
+        ``_all_gaps``; metres)."""
+        pairs, _, idx = self._active_pairs()
+        return pairs, self._all_gaps()[idx]
 
     def selected_array(self) -> NDArray[np.int64]:
-        """(P, 2) the pairs handed to placo (geometry indices), as an array (kept per selection)."""
-        sel = self._selected or ()
-        if self._selected_arr[0] is not sel:
-            self._selected_arr = (sel, np.asarray(sel, dtype=np.int64).reshape(-1, 2))
-        return self._selected_arr[1]
+        """(P, 2) the active pairs (geometry indices), in ``lower_bounds`` order."""
+        return self._active_pairs()[1]
 
-    def refresh(self, frame_index: int = -1) -> None:
-        """Select this frame's candidate pairs (bounding spheres) and hand them to placo.
-
-        Within one frame (``frame_index`` >= 0 and unchanged) the selection is kept while no
-        coordinate has moved more than 0.05 (rad or m) since it was made: the broad phase's
-        reach already covers a frame's motion.
-        """
-        robot = self._robot
-        q = np.asarray(robot.state.q)  # type: ignore[union-attr]
-        key = (self.active["self"], self.active["ground"], self._swing)
-        if self._last_q is not None and key == self._last_key:
-            if np.array_equal(q, self._last_q):
-                return
-            if frame_index >= 0 and frame_index == self._last_frame and float(np.max(np.abs(q - self._last_q))) < 0.05:
-                return
-        self._last_frame = frame_index
-        self._last_q, self._last_key = q.copy(), key
-        # Hysteresis: a selected pair stays selected until its gap exceeds the reach by 5 cm,
-        # so the pair list handed to placo (rebuilt in Python) changes rarely.
-        reach = self.trigger + self._reach
-        n_self = len(self._sp)
-        # Bounding spheres of the capsules: a looser bound than ``_gaps`` but a few numpy
-        # operations over every pair (the exact check of a step uses the capsules).
-        wa, wb = self._world_capsules()
-        centres = 0.5 * (wa + wb)
-        radii = self._sphere_radii
-        gaps = np.full(len(self._all), np.inf)
-        if self.active["self"] and n_self:
-            sa, sb = self._sp[:, 0], self._sp[:, 1]
-            gaps[:n_self] = np.linalg.norm(centres[sa] - centres[sb], axis=1) - radii[sa] - radii[sb]
-        if self.active["ground"] and len(self._gp):
-            body = self._gp[:, 0]
-            gaps[n_self:] = centres[body, 2] - radii[body] - self._bodies.plane_z[self._gp[:, 1]]
-        mask = (gaps < reach) | (self._mask & (gaps < reach + 0.05))
-        swing = self._swing_pairs()
-        if self._selected is not None and np.array_equal(mask, self._mask) and swing == self._selected_swing:
-            return
-        self._mask = mask
-        self._selected_swing = swing
-        # A foot above the swing floor is paired with it instead of with the ground (placo keeps
-        # one of two half-space pairs of the same body; the floor is the stricter of the two).
-        lifted = {a for a, _ in swing}
-        ground = {b for _, b in self._bodies.ground_pairs}
-        sel = tuple(tuple(p) for p in self._all[mask].tolist() if not (p[0] in lifted and p[1] in ground)) + swing  # type: ignore[misc]
-        if sel == self._selected:
+    def sync(self) -> None:
+        """Hand placo, for the coming QP, the active pairs that can be within the trigger distance."""
+        pairs, bounds = self.lower_bounds()
+        cm = self._robot.collision_model  # type: ignore[union-attr]
+        if self._handed is None:
+            cm.removeAllCollisionPairs()
+            self._handed = set()
+        new = {pairs[i] for i in np.flatnonzero(bounds < self.trigger).tolist()}
+        old = self._handed
+        if new == old:
             return
         import pinocchio as pin
 
-        cm = robot.collision_model  # type: ignore[union-attr]
-        old = set(self._selected or ())
-        if self._selected is None:
-            cm.removeAllCollisionPairs()
-        new = set(sel)
         for a, c in old - new:  # only the pairs that changed (the list changes a little at a time)
             cm.removeCollisionPair(pin.CollisionPair(a, c))
         for a, c in new - old:
             cm.addCollisionPair(pin.CollisionPair(a, c))
-        self._selected = sel
-
-    def refresh_moved(self) -> None:
-        """``refresh`` within the frame of the last selection (re-selects once a coordinate has
-        moved more than 0.05 since it)."""
-        self.refresh(self._last_frame)
+        self._handed = new
 
     def reset(self) -> None:
-        """Forget the selection: the next refresh rebuilds the pair list from scratch (a new clip
-        starts from its own pose, so its solution does not depend on the previous clip)."""
-        self._selected = None
-        self._selected_swing = ()
-        self._last_q = None
-        self._last_frame = -1
-        self._mask[:] = False
-
-    def _swing_pairs(self) -> tuple[tuple[int, int], ...]:
-        b = self._bodies
-        if not self.active["ground"] or b.swing_floor < 0:
-            return ()
-        return tuple((g, b.swing_floor) for on, geoms in zip(self._swing, b.foot_geometries) if on for g in geoms)
+        """Forget the pairs placo holds: the next ``sync`` rebuilds its list from scratch (a new
+        clip's solution does not depend on the previous clip's pair order)."""
+        self._handed = None
 
     def set_swing(self, feet: tuple[bool, ...]) -> None:
-        """Which feet keep above the swing floor (pairs handed to placo at the next refresh)."""
+        """Which feet keep above the swing floor (paired with it from the next QP on)."""
         self._swing = tuple(bool(f) for f in feet)
 
     def set_hard(self, hard: bool) -> bool:
@@ -956,8 +940,6 @@ class CollisionConstraint:
         if self.active[key] == on:
             return False
         self.active[key] = on
-        if self._attached:
-            self.refresh()
         return True
 
 
@@ -973,7 +955,7 @@ class _SharedCollisionComponent:
         self._shared.attach(solver, robot)
 
     def update(self, frame: FrameInput, robot: object) -> None:
-        self._shared.refresh(frame.index)
+        pass  # the pairs are chosen before each QP (``CollisionConstraint.sync``)
 
 
 class SelfCollision(_SharedCollisionComponent):
@@ -1005,7 +987,6 @@ class Ground(_SharedCollisionComponent):
     def update(self, frame: FrameInput, robot: object) -> None:
         if self._feet is not None:
             self._shared.set_swing(tuple(self._feet.swing_clear))
-        self._shared.refresh(frame.index)
 
     def relax(self) -> bool:
         return self._shared.set_active("ground", False)

@@ -406,7 +406,7 @@ class FrameSolver:
         solver.dt = budget / k  # type: ignore[attr-defined]
         kept: list[Component] = []
         for i in range(k):
-            if i:  # re-select the candidate collision pairs from the sub-step's pose
+            if i:  # every component from the sub-step's pose
                 for c in comps:
                     c.update(frame, robot)
             for c in self._solve_with_relaxation(solver, comps, frame, relaxations):
@@ -443,15 +443,12 @@ class FrameSolver:
         """"self_collision" if two solver bodies interpenetrate, "ground" if a body is more than
         2 mm below the ground (or a lifted foot below the swing floor), else None.
 
-        The pairs the broad phase selects at the pose reached (added to the constraint's list, so
-        a redo constrains them), exact distances where their bounding capsules overlap. A planted
-        foot is held at ground level by its hard contact: its ground pairs need no check.
+        Every active pair at the pose reached, an exact distance where its bounding capsules
+        overlap (or reach below the plane's limit). A planted foot is held at ground level by its
+        hard contact: its ground pairs need no check.
         """
         if self._collision is None:
             return None
-        # Pairs that were beyond the broad phase's reach at the step's start (two hands swinging
-        # past each other close at twice a hand's speed) are selected from the pose reached.
-        self._collision.refresh_moved()
         pr = self.placo_robot
         feet = self._feet
         planted = self._no_planted
@@ -569,6 +566,8 @@ class FrameSolver:
         """One QP step; on success the state is updated (joints clamped into their limits)."""
         robot = self.placo_robot
         start = time.perf_counter()
+        if self._collision is not None:
+            self._collision.sync()
         try:
             solver.solve(True)  # type: ignore[attr-defined]
         except RuntimeError:
