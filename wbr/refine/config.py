@@ -161,6 +161,13 @@ class RefineConfig:
             collision rows (of size ~1e-2 m) still close to ~1e-5 m.
         osqp_polish: let OSQP polish its solution (an extra KKT solve on the guessed active set;
             on these QPs it mostly fails and costs a factorisation).
+        osqp_max_iter: OSQP's iteration limit per QP; a QP that reaches it counts as having no
+            solution (the trust region grows, then the window stops). Solved QPs needed at
+            most 265 iterations on the 20-run sweep and 2210 on 26 CMU runs at 120 fps; the QPs
+            that reach the limit are the infeasible ones (ADMM's step size at its 1e6 cap), and
+            at the former 20000 two of them (one TALOS window of CMU 05_02, the QP and its retry
+            at the largest trust region) were 73 % of the sweep's OSQP iterations, 12 of that
+            clip's 16 s.
         qp_activation: joint-limit and trust-region bounds closer than this to the current
             iterate (rad or m) enter the first QP of an iteration; the others are added only if
             violated.
@@ -228,6 +235,7 @@ class RefineConfig:
     osqp_eps: float = 1e-4
     osqp_eps_rel: float | None = 1e-3
     osqp_polish: bool = False
+    osqp_max_iter: int = 6000
     qp_activation: float = 0.03
     qp_activation_limits: float = 0.5
     qp_activation_geometric: float = 0.01

@@ -394,6 +394,7 @@ class RefineQP:
         polish: bool = True,
         hint: QPHint | None = None,
         eps_rel: float | None = None,
+        max_iter: int = 20000,
     ) -> tuple[NDArray[np.float64] | None, QPHint | None]:
         """Solve with OSQP; (None, None) when OSQP finds no solution.
 
@@ -406,7 +407,8 @@ class RefineQP:
         The result is the solution of the full QP: relaxing constraints that end up satisfied
         does not change the optimum of a convex QP.
 
-        ``eps`` is OSQP's absolute tolerance, ``eps_rel`` its relative one (default ``eps``).
+        ``eps`` is OSQP's absolute tolerance, ``eps_rel`` its relative one (default ``eps``);
+        ``max_iter`` its iteration limit per solve (reaching it: no solution).
         ``hint``, the ``QPHint`` of the previous QP of the same window (an earlier SQP
         iteration): its velocity/acceleration rows and bounds enter the first QP too, with its
         multipliers and OSQP step size as a warm start, so that the rows an earlier iteration
@@ -467,7 +469,7 @@ class RefineQP:
             osqp_setup(
                 solver, p_vv, q_v, cons, lower, upper, eps_abs=eps,
                 eps_rel=eps if eps_rel is None else eps_rel, check_termination=5,
-                max_iter=20000, verbose=False, **{polish_key: polish}, **extra,
+                max_iter=max_iter, verbose=False, **{polish_key: polish}, **extra,
             )
             if x0 is not None or rnd or usable:
                 # The previous round's (or QP's) duals on the rows it had, zero on the new ones.

@@ -122,7 +122,7 @@ def solve_window_sqp(
             lin, chords = (qp, kin), 0
             x, new_hint = qp.solve_hinted(
                 config.osqp_eps, initvals=x_warm, activation=config.qp_activation, polish=config.osqp_polish,
-                hint=hint, eps_rel=config.osqp_eps_rel,
+                hint=hint, eps_rel=config.osqp_eps_rel, max_iter=config.osqp_max_iter,
             )
         if x is None:
             if radius >= config.max_trust_radius:
