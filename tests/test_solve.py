@@ -401,3 +401,109 @@ def test_every_body_is_kept_above_the_ground(robot) -> None:
     grounded = {int(cm.geometryObjects[body].parentJoint) for body, _ in fs.bodies.ground_pairs}
     carrying = {int(go.parentJoint) for go in robot.collision_model.geometryObjects}
     assert carrying <= grounded
+
+
+def test_a_single_held_foot_is_corrected_by_moving_the_robot(robot, walk) -> None:
+    """With one foot held and nothing else, the correction pass translates the whole robot onto
+    that foot's position: no QP, the joints untouched, the foot exactly where it is held."""
+    from wbr.pipeline import prepare
+    from wbr.solve.frame_solver import FrameSolver
+
+    _, contacts, targets = prepare(walk, robot)
+    fs = FrameSolver(robot)
+    original = fs._correct
+    seen = []
+
+    def correct(solver, feet, fps, q_start):
+        hold = feet.single_hold()
+        residual = feet.residual_m(fs.placo_robot)
+        joints = np.array(fs.placo_robot.state.q)[7:]
+        qps = fs._qp_count
+        original(solver, feet, fps, q_start)
+        if hold is not None and 5e-4 < residual <= 3e-3:
+            seen.append((feet.residual_m(fs.placo_robot), fs._qp_count - qps, np.abs(np.array(fs.placo_robot.state.q)[7:] - joints).max()))
+
+    fs._correct = correct
+    fs.solve(targets, contacts)
+    assert len(seen) > 10  # single support with a linearisation residual: common in a walk
+    done = [s for s in seen if s[0] < 1e-9]
+    assert len(done) >= 0.9 * len(seen)  # kept unless it would take a body through the ground
+    assert all(qps == 0 and moved == 0.0 for _, qps, moved in done)
+
+
+def test_the_first_frame_converges_in_short_steps(robot, walk) -> None:
+    """Converging from the nominal pose onto the first frame, no iteration moves a joint further
+    than ``max_step_rad`` (a full step swung a hand through the torso: the avoidance rows are
+    linearised)."""
+    from wbr.pipeline import prepare
+    from wbr.solve.frame_solver import FrameSolver
+
+    _, contacts, targets = prepare(walk, robot)
+    fs = FrameSolver(robot)
+    original_try, original_converge = fs._try, fs._converge_first
+    steps: list[float] = []
+    converging = [False]
+
+    def attempt(solver):
+        q0 = np.array(fs.placo_robot.state.q)
+        ok = original_try(solver)
+        if converging[0] and ok:
+            steps.append(float(np.abs(np.array(fs.placo_robot.state.q)[7:] - q0[7:]).max()))
+        return ok
+
+    def converge(*args):
+        converging[0] = True
+        original_converge(*args)
+        converging[0] = False
+
+    fs._try, fs._converge_first = attempt, converge
+    fs.solve(targets, contacts)
+    assert len(steps) > 3
+    assert max(steps) <= fs.config.max_step_rad + 1e-6
+
+
+def test_a_settling_foot_pauses_before_the_other_foot_slides(robot, walk) -> None:
+    """Relaxing the feet first pauses a foot still settling in the air where it is (nothing
+    slides); the low-band hold of the other foot is relaxed only after that."""
+    from wbr.solve.components import SOLE_FRAMES
+    from wbr.solve.frame_solver import FrameSolver
+
+    fs = FrameSolver(robot)
+    info = fs.collision_info
+    feet = FootContacts(robot, info.foot_clearance_m, foot_points=info.foot_points)
+    pr = fs.placo_robot
+    q = robot.q_nominal.copy()
+    q[2] += 0.05  # the feet 5 cm up
+    pr.state.q = q
+    pr.update_kinematics()
+    feet._robot = pr
+    current = np.array(pr.get_T_world_frame(SOLE_FRAMES[0]))
+    below = current.copy()
+    below[2, 3] -= 0.01
+    feet._active[0], feet.poses[0], feet._approach[0] = True, below, below  # settling, its target 1 cm lower
+    feet._low_xy[1], feet._low_rot[1] = current[:2, 3], current[:3, :3]  # the other foot held in the band
+    assert feet.relax()
+    assert np.allclose(feet._approach[0], current) and feet._band_hard  # paused where it is
+    assert feet.relax() and not feet._band_hard  # then the band
+    feet.tighten()
+    assert feet._band_hard and not feet._paused
+
+
+@pytest.mark.parametrize("name", ["talos", "g1"])
+def test_a_heel_is_kept_off_its_own_thigh(name: str) -> None:
+    """A kick's chamber brings a heel against its own thigh: the solver pairs each foot with the
+    other bodies of its own leg (a TALOS kick put them 2.9 mm into each other, unseen)."""
+    from wbr.solve.frame_solver import FrameSolver
+
+    robot = load_robot(name)
+    fs = FrameSolver(robot)
+    cm, frames = fs.placo_robot.collision_model, fs.placo_robot.model.frames
+    group_of = {link: g for g, links in robot.problem.collision_groups.items() for link in links}
+    link = lambda geom: frames[cm.geometryObjects[geom].parentFrame].name  # noqa: E731
+    feet = {robot.model.frames[robot.model.getFrameId(f.frame)].parentJoint for f in robot.problem.feet}
+    own_leg = [
+        (link(a), link(b))
+        for a, b in fs.bodies.self_pairs
+        if group_of.get(link(a)) == group_of.get(link(b)) and {int(cm.geometryObjects[a].parentJoint), int(cm.geometryObjects[b].parentJoint)} & feet
+    ]
+    assert len({group_of[a] for a, _ in own_leg}) == 2, own_leg  # both legs

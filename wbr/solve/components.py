@@ -274,7 +274,8 @@ class FootContacts:
         self._active = [False, False]
         self._hard = True
         self._band_hard = True  # the low-band holds (a lifting or landing foot), relaxed first
-        self._replanted = False  # this frame's planted feet were re-planted where they are (relax stage 2)
+        self._replanted = False  # this frame's planted feet were re-planted where they are (relax stage 3)
+        self._paused = False  # this frame's settling feet were paused where they are (relax stage 1)
         self._robot: object | None = None
         self.poses: list[NDArray[np.float64] | None] = [None, None]
         self._last: list[tuple[int, NDArray[np.float64]] | None] = [None, None]
@@ -641,6 +642,19 @@ class FootContacts:
         """Whether a foot is held in the low band (horizontally fixed near the ground) now."""
         return any(xy is not None for xy in self._low_xy)
 
+    def single_hold(self) -> tuple[str, NDArray[np.float64]] | None:
+        """The sole frame and (4, 4) target pose of the one foot held hard (planted, or settling
+        onto its contact) when nothing else holds a foot (no other contact, no low-band hold);
+        else None. Such a foot's residual is removed exactly by moving the whole robot."""
+        if not self._hard or self.holding_low():
+            return None
+        held = [
+            (name, final if approach is None else approach)
+            for final, approach, name in zip(self.poses, self._approach, SOLE_FRAMES)
+            if final is not None
+        ]
+        return held[0] if len(held) == 1 else None
+
     def residual_m(self, robot: object) -> float:
         """Largest distance (metres) of a planted sole from its frozen pose, or of a sole held in the
         low band from its held horizontal position."""
@@ -672,16 +686,32 @@ class FootContacts:
         return self._polygon
 
     def relax(self) -> bool:
-        """Relax in three stages: first the low-band holds of a lifting or landing foot, then the
-        planted feet's poses (each re-planted where it is now, as it is, hard), then the planted
-        contacts (soft). Each call relaxes one more stage; False when nothing is left.
+        """Relax in four stages: first a planted foot still settling in the air pauses where it
+        is for the frame, then the low-band holds of a lifting or landing foot, then the planted
+        feet's poses (each re-planted where it is now, as it is, hard), then the planted contacts
+        (soft). Each call relaxes one more stage; False when nothing is left.
 
-        A planted foot still settling from higher up is instead held where it is for the frame.
-        The second stage is for a pose the leg cannot reach: G1's ankle roll stops at 15°, so in
+        In the third stage too a foot still settling from higher up is held where it is. That
+        stage is for a pose the leg cannot reach: G1's ankle roll stops at 15°, so in
         a stance wider than its legs' the frozen flat pose stays out of reach, the hard contacts
         were infeasible on every frame, and soft contacts let the feet slide (Bandai "giant"
         clips: 54% of touching frames slipping). Re-planted as they are, they stay put.
         """
+        if self._hard and not self._paused and self._robot is not None and not self.settling:
+            # A foot still settling in the air first pauses where it is (it settles on over the
+            # next frames; nothing slides): its way down, with the other foot held in the low band
+            # and a leg at its limits, was what made the frame infeasible.
+            self._paused = True
+            paused = False
+            for i, name in enumerate(SOLE_FRAMES):
+                if self._active[i] and self._approach[i] is not None:
+                    current = np.array(self._robot.get_T_world_frame(name))  # type: ignore[attr-defined]
+                    if self.lowest_m(current, i) > _REPLANT_HEIGHT_M:
+                        self._approach[i] = current
+                        paused = True
+            if paused:
+                self.version += 1
+                return True
         if self._band_hard and self.holding_low():
             self._band_hard = False
             return True
@@ -694,8 +724,8 @@ class FootContacts:
                 if not self._active[i]:
                     continue
                 current = np.array(self._robot.get_T_world_frame(name))  # type: ignore[attr-defined]
-                if self.lowest_m(current, i) <= _REPLANT_HEIGHT_M:  # down: planted as it is
-                    self.poses[i] = current
+                if self.lowest_m(current, i) <= _REPLANT_HEIGHT_M:  # down: planted as it is (none of it under the ground)
+                    self.poses[i] = self._above_ground(current, i)
                     self._approach[i] = None
                     moved = True
                 elif self._approach[i] is not None:
@@ -724,6 +754,7 @@ class FootContacts:
         self._hard = True
         self._band_hard = True
         self._replanted = False
+        self._paused = False
 
 
 @dataclass(frozen=True)

@@ -268,6 +268,26 @@ class FrameSolver:
             return
         robot = self.placo_robot
         q_before = np.array(robot.state.q)  # type: ignore[attr-defined]
+        hold = feet.single_hold()
+        if hold is not None and feet.residual_m(robot) <= _REDO_RESIDUAL_M:
+            # One foot holds the robot: translating the whole robot (the floating base only, by
+            # the residual, millimetres) puts that foot exactly on its position, with no QP and
+            # no joint velocity spent; the joints, and so every self-collision distance, are
+            # unchanged. Kept unless it takes a body through the ground.
+            name, pose = hold
+            q = np.array(q_before)
+            q[0:3] += pose[:3, 3] - np.asarray(robot.get_T_world_frame(name))[:3, 3]  # type: ignore[attr-defined]
+            robot.state.q = q  # type: ignore[attr-defined]
+            robot.update_kinematics()  # type: ignore[attr-defined]
+            if self._penetration() is None:
+                return
+            q_rigid = np.array(robot.state.q)  # type: ignore[attr-defined]
+            robot.state.q = q_before  # type: ignore[attr-defined]
+            robot.update_kinematics()  # type: ignore[attr-defined]
+            if self._penetration() is not None:  # crossing already: nothing lost
+                robot.state.q = q_rigid  # type: ignore[attr-defined]
+                robot.update_kinematics()  # type: ignore[attr-defined]
+                return
         used = float(np.max(np.abs(q_before[7:] - q_start[7:]) / self._step_limit, initial=0.0)) * fps
         left = max(1.0 - _FIRST_PASS, 1.0 - used)
         moved = False
@@ -479,12 +499,17 @@ class FrameSolver:
         return "self_collision" if bool(np.any(~plane[idx][hit])) else "ground"
 
     def _converge_first(self, solver: object, comps: list[Component], frame: FrameInput) -> None:
-        """Converge onto the first frame without velocity limits (the clip starts at rest).
+        """Converge onto the first frame, the velocity limits a trust region (the clip starts at rest).
 
         An iteration that is infeasible is retried with the relaxation machinery (not reported:
         frame 0 is solved, and reported, afterwards), so the start never stalls half-way.
         """
-        solver.enable_velocity_limits(False)  # type: ignore[attr-defined]
+        # The velocity limits become a trust region: each iteration moves the fastest joint at most
+        # ``max_step_rad`` (a full Newton step from the nominal pose swung a hand 5 cm into the
+        # torso: the avoidance rows are linearised and only hold for short steps).
+        solver.enable_velocity_limits(True)  # type: ignore[attr-defined]
+        frame_dt = solver.dt  # type: ignore[attr-defined]
+        solver.dt = self.config.max_step_rad / float(np.max(self._step_limit))  # type: ignore[attr-defined]
         velocity = [c for c in comps if c.name == "velocity_limits"]
         feet = [c for c in comps if isinstance(c, FootContacts)]
         for f in feet:
@@ -511,6 +536,7 @@ class FrameSolver:
             c.update(frame, self.placo_robot)
         for c in velocity:  # the component owns the solver's velocity-limit switch
             c.tighten()
+        solver.dt = frame_dt  # type: ignore[attr-defined]
         solver.enable_velocity_limits(self.config.velocity_limits)  # type: ignore[attr-defined]
 
     def _solve_with_relaxation(
