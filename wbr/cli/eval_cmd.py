@@ -78,7 +78,9 @@ def _finish(
 @click.option("--priors", default="ik-only,rotation-copy", show_default=True,
               help="Comma-separated priors to compare.")
 @click.option("--balance", default=None, help="Balance mode passed to the solver (static, zmp, off).")
-@click.option("--refine", default="none", show_default=True, help="Whole-clip refinement (none, sqp, nlp).")
+@click.option("--refine", default="none", show_default=True,
+              help="Whole-clip refinement (none, sqp, nlp); none compares the priors on the per-frame solver "
+              "alone (wbr solve refines with sqp by default).")
 @click.option("--model", "model_path", default=None, help="Learned-prior checkpoint directory.")
 @click.option("--skeleton", default=None, help="Skeleton preset of the clips (detected if omitted).")
 @click.option("--units", default=None, help="BVH length unit (auto, cm, m, ...).")

@@ -31,9 +31,11 @@ from wbr.cli.common import clip_options, load_clip_from_options, progress_bar
 @click.option(
     "--refine",
     type=click.Choice(["none", "sqp", "nlp"]),
-    default="none",
+    default="sqp",
     show_default=True,
-    help="Whole-clip refinement after the per-frame QP.",
+    help="Whole-clip refinement after the per-frame QP: sqp smooths the motion under the same hard "
+    "limits plus acceleration limits (jerk 0.02-0.5x per-frame); none is the per-frame solution, "
+    "fastest; nlp is exact and slow (casadi/IPOPT).",
 )
 @click.option(
     "--max-rate",
