@@ -264,12 +264,13 @@ class FrameSolver:
         one witness point per pair, and a small turn swung the hand's far edge 9 mm into it) is
         undone: the residual is under ``_REDO_RESIDUAL_M`` (or the frame was redone finer).
         """
-        if feet.residual_m(self.placo_robot) <= 5e-4:
+        residual = feet.residual_m(self.placo_robot)
+        if residual <= 5e-4:
             return
         robot = self.placo_robot
         q_before = np.array(robot.state.q)  # type: ignore[attr-defined]
         hold = feet.single_hold()
-        if hold is not None and feet.residual_m(robot) <= _REDO_RESIDUAL_M:
+        if hold is not None and residual <= _REDO_RESIDUAL_M:
             # One foot holds the robot: translating the whole robot (the floating base only, by
             # the residual, millimetres) puts that foot exactly on its position, with no QP and
             # no joint velocity spent; the joints, and so every self-collision distance, are
