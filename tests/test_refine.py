@@ -556,6 +556,41 @@ def test_fall_back_replaces_unresolved_frames_within_the_velocity_limits(g1: Rob
     assert list(_broken_contacts(data, *_feet(g1, pts, moved))) == [10]
 
 
+def test_fall_back_blends_back_when_no_seam_is_within_the_velocity_limits(g1: RobotModel) -> None:
+    """Where the refined and per-frame motions stay further apart than one frame's velocity budget
+    after the frames that fell back, the span no longer runs to the clip's end: the motions are
+    joined by a blend within the velocity limits, if ``accept`` passes its frames; else it does."""
+    from wbr.refine import BLEND_FRAMES, _fall_back
+
+    traj, targets, contacts = synthetic_clip(g1, seconds=2.0, fps=30.0, noise_rad=0.0, seed=3)
+    cfg = RefineConfig()
+    pts = refine_points(g1)
+    q_ref = trajectory_configurations(g1, traj)
+    data = clip_data(g1, pts, q_ref, targets.positions, targets.weights, contacts.as_array(), traj.fps, cfg)
+    j = 7 + g1.joint_names.index("right_wrist_yaw_joint")
+    vmax = g1.velocity_limit[j - 7] * cfg.limit_margin / traj.fps
+    qs = data.q_ref.copy()
+    qs[20:, j] += 1.5 * vmax  # from frame 20 on, further from per-frame than a frame's step
+    seen: list[np.ndarray] = []
+
+    def accept(q: np.ndarray, frames: np.ndarray) -> bool:
+        seen.append(frames)
+        return True
+
+    out, rel = _fall_back(g1, data, qs, np.array([29, 31]), cfg.limit_margin, accept)
+    frames = sorted(r.frame for r in rel)
+    assert frames[-1] < len(qs) - 1  # not to the clip's end
+    assert frames[-1] <= 31 + 3 + max(BLEND_FRAMES) and seen
+    np.testing.assert_array_equal(out[frames[-1] + 1 :], qs[frames[-1] + 1 :])  # refined after the blend
+    step = np.abs(np.diff(out[:, 7:], axis=0)) * traj.fps
+    assert np.all(step <= g1.velocity_limit * cfg.limit_margin * (1 + 1e-9))
+    # A blend its check refuses is not used: per-frame to the clip's end, as without a check.
+    out, rel = _fall_back(g1, data, qs, np.array([29, 31]), cfg.limit_margin, lambda q, f: False)
+    assert max(r.frame for r in rel) == len(qs) - 1
+    same, rel0 = _fall_back(g1, data, qs, np.array([29, 31]), cfg.limit_margin)
+    np.testing.assert_array_equal(out, same)
+
+
 def _feet(robot: RobotModel, pts, qs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     kin = evaluate(robot, pts, qs)
     return kin.foot_pos, kin.foot_rot

@@ -22,6 +22,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import time
+from collections.abc import Callable
 
 import numpy as np
 
@@ -221,8 +222,28 @@ def _broken_contacts(data: ClipData, kin_foot_pos: np.ndarray, kin_foot_rot: np.
     return np.flatnonzero(bad.any(axis=1)).astype(np.int64)
 
 
+#: ``accept(trajectory, frames)``: whether those frames of a candidate (T, nq) trajectory are no
+#: worse than per-frame on what the repair pass checks.
+SeamCheck = Callable[[np.ndarray, np.ndarray], bool]
+
+#: Lengths (frames) tried for a blended seam, shortest first (``_fall_back``).
+BLEND_FRAMES = (4, 8, 15, 30)
+
+
+def _blend(q_from: np.ndarray, q_to: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """(K, nq) configurations ``w`` (K,) of the way from ``q_from`` to ``q_to`` (K, nq): base
+    position and joints linearly, the base quaternion (x y z w) normalised-linearly."""
+    out = q_from + w[:, None] * (q_to - q_from)
+    qa, qb = q_from[:, 3:7], q_to[:, 3:7]
+    qb = np.where(np.sum(qa * qb, axis=1, keepdims=True) < 0.0, -qb, qb)
+    quat = qa + w[:, None] * (qb - qa)
+    out[:, 3:7] = quat / np.linalg.norm(quat, axis=1, keepdims=True)
+    return out
+
+
 def _fall_back(
-    robot: RobotModel, data: ClipData, qs: np.ndarray, frames: np.ndarray, limit_margin: float
+    robot: RobotModel, data: ClipData, qs: np.ndarray, frames: np.ndarray, limit_margin: float,
+    accept: "SeamCheck | None" = None,
 ) -> tuple[np.ndarray, tuple[Relaxation, ...]]:
     """Per-frame frames (``data.q_ref``) around each group of ``frames``; reported as ``refinement``.
 
@@ -231,8 +252,12 @@ def _fall_back(
     a span around them is replaced by the per-frame solution. Each seam is the frame within
     ``FALLBACK_SEARCH`` frames beyond ``FALLBACK_PAD`` where the jump between the refined and the
     per-frame configurations is smallest among those within the velocity limits (feet in contact
-    are at the per-frame poses in both, so a seam does not make them slip); with none, the span
-    runs to the clip's end.
+    are at the per-frame poses in both, so a seam does not make them slip). With none, and an
+    ``accept`` check (the repair's tests on given frames of a candidate trajectory), the two
+    motions are joined by a half-cosine blend over a few frames (``BLEND_FRAMES``) instead,
+    kept if its steps stay within the velocity limits and ``accept`` passes its frames; failing
+    that, the span runs to the clip's end (CMU 49_06 and 61_10 at 30 fps on TALOS kept per-frame
+    frames over 70 and 128 frames to the end, and their jerk was not halved).
     """
     t_count = len(qs)
     out = qs.copy()
@@ -242,7 +267,28 @@ def _fall_back(
         # Largest joint step between out[a] and q_ref[b] in fractions of the per-frame velocity bound.
         return float(np.max(np.abs(out[a, 7:] - data.q_ref[b, 7:]) / vmax))
 
+    def blended(anchor: int, to_ref: bool, a: int, b: int) -> tuple[int, np.ndarray] | None:
+        # A blend between the refined and the per-frame motion: from refined to per-frame ending at
+        # ``anchor`` (``to_ref``), or back from per-frame starting at it; the shortest of
+        # ``BLEND_FRAMES`` whose steps stay within the velocity limits and whose frames
+        # ``accept`` finds no worse than per-frame, frames [a, b) being per-frame.
+        for n in BLEND_FRAMES:
+            first = anchor - n if to_ref else anchor
+            if first < 1 or first + n >= t_count:
+                break
+            t = np.arange(first, first + n)
+            w = 0.5 - 0.5 * np.cos(np.pi * (t - first + 1) / (n + 1))
+            rows = _blend(out[t], data.q_ref[t], w) if to_ref else _blend(data.q_ref[t], out[t], w)
+            trial = out.copy()
+            trial[a:b] = data.q_ref[a:b]
+            trial[t] = rows
+            steps = np.abs(np.diff(trial[first - 1 : first + n + 1, 7:], axis=0))
+            if np.all(steps <= vmax) and accept is not None and accept(trial, t):
+                return first, rows
+        return None
+
     spans: list[tuple[int, int]] = []
+    blends: list[tuple[int, np.ndarray]] = []
     for lo, hi in _fallback_groups(np.unique(frames), 2 * (FALLBACK_PAD + FALLBACK_SEARCH)):
         # Start a: frames [a, ...) per-frame, the step a-1 -> a crosses the seam.
         best_a, cost_a = 0, np.inf
@@ -256,13 +302,62 @@ def _fall_back(
             c = float(np.max(np.abs(data.q_ref[b - 1, 7:] - out[b, 7:]) / vmax))
             if c <= 1.0 and c < cost_b:
                 best_b, cost_b = b, c
+        if accept is not None and best_b == t_count:
+            # No seam within the velocity limits after the group: back to the refined motion
+            # through a blend rather than per-frame to the clip's end.
+            end = hi + FALLBACK_PAD + 1
+            found = blended(end, False, best_a, end)
+            if found is not None:
+                blends.append(found)
+                best_b = end
+        if accept is not None and best_a == 0 and lo - FALLBACK_PAD > 1:
+            start = lo - FALLBACK_PAD  # likewise before it: refined, a blend, per-frame from here
+            found = blended(start, True, start, best_b)
+            if found is not None:
+                blends.append(found)
+                best_a = start
         spans.append((best_a, best_b))
     relaxations: list[Relaxation] = []
     for a, b in spans:
         out[a:b] = data.q_ref[a:b]
         relaxations += [Relaxation(f, "refinement") for f in range(a, b)]
         log.warning("refine: frames %d-%d fall back to the per-frame solution", a, b - 1)
+    for first, rows in blends:
+        out[first : first + len(rows)] = rows
+        relaxations += [Relaxation(f, "refinement") for f in range(first, first + len(rows))]
+        log.info("refine: frames %d-%d blend the refined and per-frame motions", first, first + len(rows) - 1)
     return out, tuple(relaxations)
+
+
+def _seam_check(robot: RobotModel, plain: RefinePoints, data: ClipData, cfg: RefineConfig, hulls: bool) -> SeamCheck:
+    """The repair pass's tests as an ``accept`` for ``_fall_back``: on the given frames, no hull
+    pair deeper than per-frame, no CoM outside the support where per-frame's is inside, no body
+    under the ground past the metrics' tolerance and per-frame, every held foot on its pose."""
+    from wbr.metrics.spec import PENETRATION_TOLERANCE_M
+
+    def accept(qs: np.ndarray, frames: np.ndarray) -> bool:
+        frames = np.asarray(frames, dtype=np.int64)
+        if cfg.self_collision and hulls and len(hull_repairs(robot, data.q_ref, qs, cfg.repair_depth_m, frames=frames)[1]):
+            return False
+        if cfg.repair_ground and hulls and len(
+            ground_repairs(robot, data.q_ref, qs, PENETRATION_TOLERANCE_M, frames=frames, worse_m=1e-4)[1]
+        ):
+            return False
+        kin = evaluate_chunked(robot, plain, qs[frames])
+        sub = dataclasses.replace(data, contact=data.contact[frames], foot_pos_des=data.foot_pos_des[frames],
+                                  foot_rot_des=data.foot_rot_des[frames])
+        if len(_broken_contacts(sub, kin.foot_pos, kin.foot_rot)):
+            return False
+        if cfg.balance:
+            ref = evaluate_chunked(robot, plain, data.q_ref[frames])
+            contact = data.balance_contact[frames]
+            out = com_outside(robot, kin.com, kin.foot_pos, kin.foot_rot, contact)
+            out_ref = com_outside(robot, ref.com, ref.foot_pos, ref.foot_rot, contact)
+            if np.any(out & ~out_ref):
+                return False
+        return True
+
+    return accept
 
 
 def _fallback_groups(frames: np.ndarray, gap: int) -> list[tuple[int, int]]:
@@ -399,7 +494,8 @@ def refine(
     if cfg.fallback:
         unresolved = np.union1d(unresolved, _broken_contacts(data, kin.foot_pos, kin.foot_rot))
         if len(unresolved):
-            qs, more = _fall_back(robot, data, qs, unresolved, cfg.limit_margin)
+            accept = _seam_check(robot, plain, data, cfg, hulls=method == "sqp")
+            qs, more = _fall_back(robot, data, qs, unresolved, cfg.limit_margin, accept)
             relaxations += more
             kin = evaluate_chunked(robot, plain, qs)
     over = over_velocity(robot, qs, traj.fps, data.q_ref)
