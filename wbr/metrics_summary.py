@@ -20,7 +20,7 @@ def summarize(traj: RobotTrajectory, robot: RobotModel, total_s: float, out: Pat
         f"wrote {out}",
         f"  {traj.num_frames} frames at {traj.fps:g} fps, prior {traj.prior}, robot {traj.robot}",
         f"  solve {traj.wall_time_s:.2f} s ({traj.num_frames / max(traj.wall_time_s, 1e-9):.0f} frames/s), total {total_s:.2f} s",
-        f"  joint limits: worst {beyond:.2e} rad beyond; velocity: worst {float(vel.max(initial=0.0)):.2f} x limit",
+        f"  joint limits: worst {beyond:.2e} rad beyond; velocity: worst {float(vel.max(initial=0.0)):.3f} x limit",
     ]
     try:
         from wbr.metrics import evaluate
