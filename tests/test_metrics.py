@@ -291,3 +291,30 @@ def test_primitive_support_points_match_brute_force(kind: str) -> None:
     brute = (dirs @ pts.T).max(axis=1)
     assert np.all(analytic >= brute - 1e-9)  # never below the true support
     assert analytic == pytest.approx(brute, abs=3e-3 * np.linalg.norm(dirs, axis=1).max())
+
+
+def test_zmp_outside_support_by_hand(talos: RobotModel) -> None:
+    """Standing still the ZMP is the CoM: inside both soles, outside the left sole alone. Swaying
+    the whole robot along x keeps the CoM over the feet but throws the ZMP c - (c_z/g) c'' past
+    the toes and heels: c'' = -A w^2 sin(w t), so |ZMP - CoM| peaks at (c_z/g) A w^2."""
+    from wbr.metrics import analyse
+    from wbr.metrics.feasibility import zero_moment_points
+
+    traj = standing(talos, frames=40)
+    both = np.ones((40, 2), bool)
+    m = evaluate(with_(traj, contacts=both), talos)
+    assert m["zmp_frac"] == 0.0 and m["balance_frac"] == 0.0
+    left = np.zeros((40, 2), bool)
+    left[:, 0] = True
+    assert evaluate(with_(traj, contacts=left), talos)["zmp_frac"] == 1.0
+    t = np.arange(40) / traj.fps
+    amp, w = 0.01, 2.0 * np.pi * 3.0  # 1 cm at 3 Hz: (0.9 / 9.81) * 0.01 * 355 = 0.33 m
+    root = traj.root_pos + np.stack([amp * np.sin(w * t), 0 * t, 0 * t], axis=1)
+    swayed = with_(traj, root_pos=root, contacts=both)
+    m = evaluate(swayed, talos)
+    assert m["balance_frac"] == 0.0 and m["zmp_frac"] > 0.3
+    kin = analyse(swayed, talos).kin
+    zmp = zero_moment_points(kin)
+    acc = (kin.com[2:, 0] - 2 * kin.com[1:-1, 0] + kin.com[:-2, 0]) * traj.fps**2
+    np.testing.assert_allclose(zmp[1:-1, 0], kin.com[1:-1, 0] - kin.com[1:-1, 2] / 9.81 * acc)
+    assert np.isnan(zmp[0]).all() and np.isnan(zmp[-1]).all()

@@ -170,34 +170,58 @@ def inside_convex(point: NDArray[np.float64], polygon_points: NDArray[np.float64
     return bool(np.all(cross >= -tol))
 
 
+GRAVITY = 9.81
+
+
 def com_outside_support(
-    robot: RobotModel, kin: TrajectoryKinematics, contacts: NDArray[np.bool_]
+    robot: RobotModel, kin: TrajectoryKinematics, contacts: NDArray[np.bool_], points: NDArray[np.float64] | None = None
 ) -> NDArray[np.bool_]:
     """(T,) bool: a foot is in contact and the CoM's ground projection is outside the support polygon.
 
     The support polygon is the convex hull of the ground projections of the sole rectangles of the
-    feet in contact.
+    feet in contact. ``points`` (T, 2): test these ground points instead of the CoM's (the ZMP).
     """
     corners = sole_corners(robot, kin)[..., :2]
+    pts_xy = kin.com[:, :2] if points is None else points
     out = np.zeros(kin.num_frames, dtype=bool)
     for k in np.flatnonzero(contacts.any(axis=1)):
         pts = corners[k, contacts[k]].reshape(-1, 2)
-        out[k] = not inside_convex(kin.com[k, :2], pts)
+        out[k] = not inside_convex(pts_xy[k], pts)
+    return out
+
+
+def zero_moment_points(kin: TrajectoryKinematics) -> NDArray[np.float64]:
+    """(T, 2) cart-table ZMP c_xy − (c_z / g)·c̈_xy (m), c̈ by central differences (NaN at both ends)."""
+    com = kin.com
+    out = np.full((kin.num_frames, 2), np.nan)
+    if kin.num_frames >= 3:
+        acc = (com[2:, :2] - 2.0 * com[1:-1, :2] + com[:-2, :2]) * kin.fps**2
+        out[1:-1] = com[1:-1, :2] - com[1:-1, 2:3] / GRAVITY * acc
     return out
 
 
 def balance_metrics(
     robot: RobotModel, kin: TrajectoryKinematics, contacts: NDArray[np.bool_]
 ) -> dict[str, float]:
-    """``balance_frac``: among frames with a foot in contact, the fraction with the CoM outside the support.
+    """``balance_frac``: among frames with a foot in contact, the fraction with the CoM outside the
+    support; ``zmp_frac``: the same for the zero-moment point (frames 1..T-2).
 
     NaN when no frame has a foot in contact.
     """
     in_contact = contacts.any(axis=1)
     if not in_contact.any():
-        return {"balance_frac": float("nan")}
+        return {"balance_frac": float("nan"), "zmp_frac": float("nan")}
     outside = com_outside_support(robot, kin, contacts)
-    return {"balance_frac": float(outside[in_contact].mean())}
+    out = {"balance_frac": float(outside[in_contact].mean())}
+    zmp = zero_moment_points(kin)
+    inner = in_contact.copy()
+    inner[[0, -1]] = False  # no central difference at the ends
+    if inner.any():
+        z_out = com_outside_support(robot, kin, inner[:, None] & contacts, np.nan_to_num(zmp))
+        out["zmp_frac"] = float(z_out[inner].mean())
+    else:
+        out["zmp_frac"] = float("nan")
+    return out
 
 
 def jerk_metrics(dof: NDArray[np.float64], fps: float) -> dict[str, float]:

@@ -71,6 +71,9 @@ METRIC_SPECS: tuple[MetricSpec, ...] = (
     MetricSpec("balance_frac", "CoM outside support, frames", "-", "feasibility", "lower",
                "fraction of frames with a foot in contact whose CoM projection is outside the support "
                "polygon"),
+    MetricSpec("zmp_frac", "ZMP outside support, frames", "-", "feasibility", "lower",
+               "fraction of frames with a foot in contact whose zero-moment point (cart-table: "
+               "c - c_z/g * c'' with central differences) is outside the support polygon"),
     MetricSpec("jerk_mean_rad_s3", "joint jerk, mean |.|", "rad/s^3", "feasibility", "lower",
                "mean absolute third finite difference of the joint angles times fps^3"),
     MetricSpec("tracking_mm", "keypoint tracking error", "mm", "fidelity", "lower",
