@@ -6,6 +6,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from conftest import standing
 from scipy.spatial.transform import Rotation
 
 from wbr.errors import SolverError
@@ -864,3 +865,23 @@ def test_hull_model_distances_are_the_full_models(talos: RobotModel) -> None:
             assert a.min_distance == b.min_distance
             np.testing.assert_array_equal(np.array(a.getNearestPoint1()), np.array(b.getNearestPoint1()))
             np.testing.assert_array_equal(np.array(a.normal), np.array(b.normal))
+
+
+def test_touch_repairs_find_swing_feet_brought_down_to_touching(talos: RobotModel) -> None:
+    """A swing foot the refinement brings down to touching slips by the metrics' rule: the per-frame
+    solution 5 cm up, the refined one standing, every frame needs rows on both feet's shapes."""
+    from wbr.metrics.geometry import robot_geometry
+    from wbr.refine.repair import shape_heights, touch_repairs
+
+    q = trajectory_configurations(talos, standing(talos, frames=6))
+    lifted = q.copy()
+    lifted[:, 2] += 0.05
+    rows, frames = touch_repairs(talos, lifted, q, 0.01, spread=1)
+    np.testing.assert_array_equal(frames, np.arange(6))
+    feet = sorted(s for members in robot_geometry(talos).feet for s in members)
+    assert sorted(set(rows.shapes.tolist())) == feet
+    z_ref = shape_heights(talos, lifted)[rows.frames, rows.shapes]
+    np.testing.assert_allclose(rows.z_min, np.minimum(0.011, z_ref))
+    # Nothing to repair where the per-frame solution touched too, or where the refined one is clear.
+    assert len(touch_repairs(talos, q, q, 0.01)[1]) == 0
+    assert len(touch_repairs(talos, lifted, lifted, 0.01)[1]) == 0

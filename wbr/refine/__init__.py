@@ -36,6 +36,7 @@ from wbr.refine.repair import (
     ground_repairs,
     hull_repairs,
     hull_rows_near,
+    touch_repairs,
 )
 from wbr.refine.sqp import solve_window_sqp
 from wbr.refine.windows import ClipData, WindowSolver, clip_data, over_velocity, refine_clip
@@ -156,6 +157,11 @@ def _repair(
             rows_g, bad_ground = ground_repairs(robot, data.q_ref, qs, cfg.repair_depth_m,
                                                 cfg.ground_margin_m, spread=spread, frames=check)
             ground = ground.merged(rows_g)
+            if cfg.hold_touching:
+                rows_t, bad_touch = touch_repairs(robot, data.q_ref, qs, cfg.touch_height_m,
+                                                  spread=spread, frames=check)
+                ground = ground.merged(rows_t)
+                bad_ground = np.union1d(bad_ground, bad_touch).astype(np.int64)
         count = len(bad_hull) + len(bad_bal) + len(bad_ground)
         if previous is not None and count >= previous[3]:
             # The last re-solve did not help: keep what it started from.
@@ -170,8 +176,12 @@ def _repair(
 
                 # Frames a little deeper than per-frame are kept: only those past the metrics'
                 # penetration tolerance (and per-frame's depth) fall back or are reported.
-                _, bad_ground = ground_repairs(robot, data.q_ref, qs, PENETRATION_TOLERANCE_M,
-                                               frames=bad_ground, worse_m=1e-4)
+                _, deep = ground_repairs(robot, data.q_ref, qs, PENETRATION_TOLERANCE_M,
+                                         frames=bad_ground, worse_m=1e-4)
+                touched = np.zeros(0, dtype=np.int64)
+                if cfg.hold_touching:  # a swing foot still brought down to touching
+                    _, touched = touch_repairs(robot, data.q_ref, qs, cfg.touch_height_m, frames=bad_ground)
+                bad_ground = np.union1d(deep, touched).astype(np.int64)
             if len(bad_hull) or len(bad_bal) or len(bad_ground):
                 log.warning("refine: after %d repair rounds, %d frames still penetrate, %d leave the support "
                             "and %d are under the ground", rounds, len(bad_hull), len(bad_bal),

@@ -194,6 +194,51 @@ def ground_repairs(
     return GroundRows(kf, ks, np.minimum(margin_m, z_ref)), bad
 
 
+def touch_repairs(
+    robot: RobotModel,
+    q_ref: NDArray[np.float64],
+    qs: NDArray[np.float64],
+    touch_m: float,
+    spread: int = 2,
+    frames: NDArray[np.int64] | None = None,
+) -> tuple[GroundRows, NDArray[np.int64]]:
+    """Ground rows for the feet that ``qs`` brings down to touching (lowest point below
+    ``touch_m``, the metrics' rule) on frames where ``q_ref`` keeps them clear.
+
+    A swing foot that touches while it moves counts as slipping. The refinement's swing rows hold
+    the sole corners, and a pitched foot's hull reaches lower than its corners (TALOS in a leap:
+    corners 2 cm up, the hull 7 mm). Each offending (frame, foot) gets rows on the foot's shapes
+    at its frame and the ``spread`` frames either side: each shape's lowest point at least 1 mm
+    above ``touch_m``, or no lower than in ``q_ref`` where that was lower.
+
+    Returns:
+        (rows, offending frames).
+    """
+    from wbr.metrics.geometry import robot_geometry
+    from wbr.refine.kinematics import foot_heights
+
+    t_count = len(qs)
+    sel = np.arange(t_count) if frames is None else np.asarray(frames, dtype=np.int64)
+    if not len(sel):
+        return GroundRows.empty(), np.zeros(0, dtype=np.int64)
+    now = foot_heights(robot, qs[sel])
+    ref = foot_heights(robot, q_ref[sel])
+    fn, feet = np.nonzero((now < touch_m) & (ref >= touch_m))
+    if not len(fn):
+        return GroundRows.empty(), np.zeros(0, dtype=np.int64)
+    geom = robot_geometry(robot)
+    bad = np.unique(sel[fn]).astype(np.int64)
+    keys = sorted({(f, int(shape)) for t, foot in zip(sel[fn], feet)
+                   for f in range(max(0, int(t) - spread), min(t_count, int(t) + spread + 1))
+                   for shape in geom.feet[int(foot)]})
+    kf = np.array([k[0] for k in keys], dtype=np.int64)
+    ks = np.array([k[1] for k in keys], dtype=np.int64)
+    spread_frames = np.unique(kf)
+    z_ref = shape_heights(robot, q_ref[spread_frames])[np.searchsorted(spread_frames, kf), ks]
+    log.info("refine: %d frames bring a swing foot down to touching; re-solving", len(bad))
+    return GroundRows(kf, ks, np.minimum(touch_m + 1e-3, z_ref)), bad
+
+
 def _pair_distances(
     robot: RobotModel,
     qs: NDArray[np.float64],
