@@ -283,6 +283,7 @@ def test_solver_shapes_contain_the_hulls(robot) -> None:
     import coal
 
     from wbr.pipeline import get_solver
+    from wbr.solve.config import SolverConfig
     from wbr.solve.collision_model import GROUND_NAME, SWING_FLOOR_NAME, geometry_points
     from wbr.solve.config import SolverConfig
 
@@ -507,3 +508,23 @@ def test_a_heel_is_kept_off_its_own_thigh(name: str) -> None:
         if group_of.get(link(a)) == group_of.get(link(b)) and {int(cm.geometryObjects[a].parentJoint), int(cm.geometryObjects[b].parentJoint)} & feet
     ]
     assert len({group_of[a] for a, _ in own_leg}) == 2, own_leg  # both legs
+
+
+def test_the_step_size_counts_the_floating_base_rotation(robot) -> None:
+    """A step that turns the floating base is split like one that turns a joint (its linearisation
+    is no better): a flight QP that turned TALOS's base by 1 rad, joints nearly still, threw the
+    robot 50 cm up for one frame."""
+    from wbr.pipeline import get_solver
+    from wbr.solve.config import SolverConfig
+
+    solver = get_solver(robot.name, SolverConfig())
+    q0 = robot.q_nominal.copy()
+    q = q0.copy()
+    q[7:] += 0.01
+    angle = 0.4
+    q[3:7] = [0.0, np.sin(angle / 2.0), 0.0, np.cos(angle / 2.0)]  # pitched by 0.4 rad
+    solver.placo_robot.state.q = q
+    assert solver._joint_step(q0) == pytest.approx(angle, abs=1e-9)
+    q[3:7] = q0[3:7]
+    solver.placo_robot.state.q = q
+    assert solver._joint_step(q0) == pytest.approx(0.01, abs=1e-12)

@@ -436,8 +436,14 @@ class FrameSolver:
         return kept
 
     def _joint_step(self, q0: NDArray[np.float64]) -> float:
-        """Largest joint move (rad) from configuration ``q0`` to the current one."""
-        return float(np.max(np.abs(np.asarray(self.placo_robot.state.q)[7:] - q0[7:]), initial=0.0))  # type: ignore[attr-defined]
+        """Largest joint move (rad) from configuration ``q0`` to the current one, the floating
+        base's rotation included (its linearisation is as good as a joint's: a flight QP that
+        turned the base by 1 rad with the joints nearly still threw TALOS 50 cm up for a frame)."""
+        q = np.asarray(self.placo_robot.state.q)  # type: ignore[attr-defined]
+        joints = float(np.max(np.abs(q[7:] - q0[7:]), initial=0.0))
+        # Angle between the two base orientations: 2 acos |<quat0, quat>|.
+        dot = min(1.0, abs(float(np.dot(q[3:7], q0[3:7]))))
+        return max(joints, 2.0 * float(np.arccos(dot)))
 
     def _drifted(self) -> bool:
         """Whether a held foot drifted further from its pose than the correction passes can take
