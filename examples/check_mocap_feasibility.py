@@ -1,7 +1,7 @@
 """Retarget every BVH of a mocap directory to TALOS and G1 and print the feasibility metrics.
 
     python examples/check_mocap_feasibility.py ../shared/data/mocap/cmu [--seconds 10] [--robots talos,g1]
-        [--fps 30] [--jobs 2] [--max-rate 30] [--noise 0.01]
+        [--fps 30] [--jobs 2] [--max-rate 30] [--noise 0.01] [--balance zmp]
 
 Each clip is resampled to about ``--fps`` frames per second (0: its own rate) and cut to its first
 ``--seconds``; the table lists, per clip and robot, the metrics of the main job's targets (limits,
@@ -18,13 +18,13 @@ import zlib
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-KEYS = ("joint_limit_max_rad", "velocity_max_ratio", "penetration_max_m", "slip_mean_m_s", "slip_frac", "self_collision_max_m", "balance_frac", "tracking_mm")
+KEYS = ("joint_limit_max_rad", "velocity_max_ratio", "penetration_max_m", "slip_mean_m_s", "slip_frac", "self_collision_max_m", "balance_frac", "tracking_mm", "zmp_frac", "root_speed_max_m_s")
 LIMITS = {"joint_limit_max_rad": 1e-3, "velocity_max_ratio": 1.0, "penetration_max_m": 0.005, "slip_mean_m_s": 0.02, "slip_frac": 0.02, "self_collision_max_m": 0.002}
 
 
-def run_one(job: tuple[str, Path, float, float, float, float]) -> tuple[str, str, dict[str, float] | str, int, int, float]:
+def run_one(job: tuple[str, Path, float, float, float, float, str]) -> tuple[str, str, dict[str, float] | str, int, int, float]:
     """(robot, clip name, metrics or error, relaxed frames, frames, solve frames/s) of one run."""
-    robot, path, seconds, fps, max_rate, noise = job
+    robot, path, seconds, fps, max_rate, noise, balance = job
     import numpy as np
 
     from wbr.errors import WbrError
@@ -43,10 +43,13 @@ def run_one(job: tuple[str, Path, float, float, float, float]) -> tuple[str, str
     if noise > 0:  # pose-estimation-like jitter, the same for both robots
         rng = np.random.default_rng(zlib.crc32(path.name.encode()))
         clip = dataclasses.replace(clip, positions=clip.positions + rng.normal(scale=noise, size=clip.positions.shape))
-    traj = solve_clip(clip, robot, "rotation-copy", max_rate_hz=max_rate)
+    traj = solve_clip(clip, robot, "rotation-copy", balance=balance, max_rate_hz=max_rate)
     m = evaluate(traj, load_robot(robot), clip)
     relaxed = len({r.frame for r in traj.relaxations})
-    return robot, path.name, {k: m[k] for k in KEYS}, relaxed, traj.num_frames, traj.num_frames / max(traj.wall_time_s, 1e-9)
+    values = dict(m.values)
+    # The floating base's fastest horizontal move (a lurch or a jump to the targets shows here).
+    values["root_speed_max_m_s"] = float(np.max(np.linalg.norm(np.diff(traj.root_pos[:, :2], axis=0), axis=1), initial=0.0)) * traj.fps
+    return robot, path.name, {k: values[k] for k in KEYS}, relaxed, traj.num_frames, traj.num_frames / max(traj.wall_time_s, 1e-9)
 
 
 def main() -> int:
@@ -58,10 +61,11 @@ def main() -> int:
     parser.add_argument("--jobs", type=int, default=1, help="clips solved in parallel")
     parser.add_argument("--glob", default="*.bvh")
     parser.add_argument("--noise", type=float, default=0.0, help="add white noise of this standard deviation (m) to every joint position")
+    parser.add_argument("--balance", default="static", help="balance mode (static, zmp, off)")
     parser.add_argument("--max-rate", type=float, default=0.0, help="solve at most this many frames/s, interpolate the rest (wbr solve --max-rate)")
     args = parser.parse_args()
     files = sorted(args.directory.rglob(args.glob))
-    jobs = [(robot, f, args.seconds, args.fps, args.max_rate, args.noise) for robot in args.robots.split(",") for f in files]
+    jobs = [(robot, f, args.seconds, args.fps, args.max_rate, args.noise, args.balance) for robot in args.robots.split(",") for f in files]
     print("robot | clip | " + " | ".join(KEYS) + " | relaxed frames | solve fps | meets targets")
     met = dict.fromkeys(LIMITS, 0)
     passed = total = 0

@@ -366,6 +366,8 @@ class FootContacts:
         n = contacts.shape[0]
         self._next_start = np.full((n, 2), -1, dtype=np.int64)
         self._landing = np.zeros((n, 2, 2))
+        self._landing_yaw = np.zeros((n, 2))
+        self._plan_contacts = np.asarray(contacts, dtype=bool).copy()
         feet = ((JOINT_INDEX["left_ankle"], JOINT_INDEX["left_toe"]), (JOINT_INDEX["right_ankle"], JOINT_INDEX["right_toe"]))
         for i, (ankle, toe) in enumerate(feet):
             nxt = -1
@@ -386,6 +388,23 @@ class FootContacts:
                     c, s_ = np.cos(yaw), np.sin(yaw)
                     o = self._sole_from_ankle[i]
                     self._landing[t, i] = a + np.array([c * o[0] - s_ * o[1], s_ * o[0] + c * o[1]])
+                    self._landing_yaw[t, i] = yaw
+
+    def planned_supports(self) -> list[NDArray[np.float64] | None]:
+        """Per frame of the last ``plan``, the support polygon (N, 2) of the planned contacts (each
+        foot's sole rectangle at its landing point and heading), None where no foot is in contact."""
+        out: list[NDArray[np.float64] | None] = []
+        for t, cts in enumerate(self._plan_contacts):
+            corners = []
+            for i, foot in enumerate(self._model.problem.feet):
+                if cts[i]:
+                    pose = np.eye(4)
+                    c, s_ = np.cos(self._landing_yaw[t, i]), np.sin(self._landing_yaw[t, i])
+                    pose[:2, :2] = [[c, -s_], [s_, c]]
+                    pose[:2, 3] = self._landing[t, i]
+                    corners.append(sole_corners(pose, foot.half_length, foot.half_width))
+            out.append(np.asarray(convex_polygon_clockwise(np.concatenate(corners))) if corners else None)
+        return out
 
     def attach(self, solver: object, robot: object) -> None:
         self._robot = robot
@@ -1057,13 +1076,13 @@ class VelocityLimits:
 
 
 class Balance:
-    """While a foot is in contact, the CoM (static) or the ZMP (zmp) stays over the support polygon.
+    """While a foot is in contact, the CoM stays over the support polygon (static); or, in the zmp
+    mode, the CoM stays near a whole-clip plan whose ZMP is over the planned support.
 
-    The ZMP is c − (c_z/g)·c̈ with c̈ = (c_t − 2c_{t−h} + c_{t−2h}) / (h·dt)², a finite difference
-    over the previous frames with a stencil of h frames (``config.zmp_stencil_s``; a one-frame
-    stencil at 30 fps makes k = c_z/(g·dt²) ≈ 80 and the constraint pins the CoM to its
-    extrapolation). Linear in c_t, so the ZMP polygon maps to a polygon for the CoM, which
-    placo's CoM-polygon constraint enforces.
+    static: the CoM's ground projection inside the support polygon of the planted feet, shrunk by
+    the margin (hard while the contacts are). zmp: the CoM within ``box_m`` of the plan of
+    ``wbr.solve.com_plan`` (``set_plan``) at every frame, flight included (hard likewise); without
+    a plan, static.
     """
 
     name = "com_polygon"
@@ -1075,8 +1094,9 @@ class Balance:
         self._feet = feet
         self._constraint: object | None = None
         self._hard = True
-        self._stencil_s = config.zmp_stencil_s
         self._cached_version = -1
+        self._plan: NDArray[np.float64] | None = None
+        self._box = 0.02
         self._history: list[NDArray[np.float64]] = []
 
     def attach(self, solver: object, robot: object) -> None:
@@ -1087,22 +1107,43 @@ class Balance:
         c.configure("com_polygon", "hard", 1.0)
         self._constraint = c
 
+    def set_plan(self, plan: NDArray[np.float64] | None, box_m: float) -> None:
+        """The zmp mode's CoM plan (T, 2) (m) and the half-size of the square kept around it."""
+        self._plan = None if plan is None else np.asarray(plan, dtype=float)
+        self._box = float(box_m)
+        self._cached_version = -1
+
+    @property
+    def planned(self) -> bool:
+        """Whether the CoM follows a plan (the zmp mode with a plan)."""
+        return self._mode == "zmp" and self._plan is not None
+
     def record(self, com: NDArray[np.float64]) -> None:
-        """Store the CoM reached at a solved frame (the ZMP mode differentiates it)."""
+        """Store the CoM reached at a solved frame."""
         self._history.append(np.asarray(com, dtype=float))
         if len(self._history) > 64:
             del self._history[:-64]
+
+    def _configure(self, hard: bool) -> None:
+        if hard:
+            self._constraint.configure("com_polygon", "hard", 1.0)  # type: ignore[union-attr]
+        else:
+            self._constraint.configure("com_polygon", "soft", 1e3)  # type: ignore[union-attr]
 
     def update(self, frame: FrameInput, robot: object) -> None:
         c = self._constraint
         # A support polygon is only as firm as the contacts that make it: with the contacts
         # relaxed, a hard CoM bound would drag the whole robot (feet included) over it.
         hard = self._hard and self._feet.contacts_hard
-        if self._mode == "static" and self._cached_version == self._feet.version:
-            if hard:
-                c.configure("com_polygon", "hard", 1.0)  # type: ignore[union-attr]
-            else:
-                c.configure("com_polygon", "soft", 1e3)  # type: ignore[union-attr]
+        if self.planned:
+            centre = self._plan[min(frame.index, len(self._plan) - 1)]  # type: ignore[index]
+            b = self._box
+            c.polygon = [centre + np.array(v) for v in ((-b, b), (b, b), (b, -b), (-b, -b))]  # type: ignore[union-attr]
+            c.margin = 0.0  # type: ignore[union-attr]
+            self._configure(hard)
+            return
+        if self._cached_version == self._feet.version:
+            self._configure(hard)
             return
         self._cached_version = self._feet.version
         poly = self._feet.support_polygon(self._model)
@@ -1113,19 +1154,9 @@ class Balance:
         centre = pts.mean(axis=0)
         # Shrink by the margin towards the centroid (placo's own margin is applied as well).
         pts = centre + (pts - centre) * np.maximum(0.0, 1.0 - self._margin / np.maximum(np.linalg.norm(pts - centre, axis=1), 1e-9))[:, None]
-        h = max(1, min(int(round(self._stencil_s * frame.fps)), 32))
-        if self._mode == "zmp" and len(self._history) >= 2 * h:
-            c1, c2 = self._history[-h], self._history[-2 * h]
-            # c_t lies h frames after c1: c̈ = (c_t - 2 c1 + c2) / (h dt)^2.
-            k = c1[2] * (frame.fps / h) ** 2 / GRAVITY
-            b = 2.0 * c1[:2] - c2[:2]
-            pts = (pts - k * b) / (1.0 - k)
         c.polygon = convex_polygon_clockwise(pts)  # type: ignore[union-attr]
         c.margin = 0.0  # type: ignore[union-attr]
-        if hard:
-            c.configure("com_polygon", "hard", 1.0)  # type: ignore[union-attr]
-        else:
-            c.configure("com_polygon", "soft", 1e3)  # type: ignore[union-attr]
+        self._configure(hard)
 
     def relax(self) -> bool:
         if not self._hard:

@@ -12,8 +12,8 @@ class SolverConfig:
     """Per-frame solver options.
 
     Attributes:
-        balance: "static" (CoM over the support polygon), "zmp" (zero-moment point, with the CoM
-            acceleration from finite differences over the previous frames) or "off".
+        balance: "static" (CoM over the support polygon), "zmp" (the CoM near a whole-clip plan
+            whose zero-moment point stays over the planned support, ``wbr.solve.com_plan``) or "off".
         self_collision: enforce self-collision avoidance (capsules fitted around the hulls).
         ground: keep every collision body above the ground (z = 0).
         velocity_limits: enforce URDF joint velocity limits at the clip's frame rate.
@@ -22,7 +22,7 @@ class SolverConfig:
         initial_iterations: most QP iterations to converge onto the first frame from the nominal pose.
         converged_step: the first frame has converged when an iteration moves no coordinate more
             than this (rad or m).
-        zmp_stencil_s: time step of the finite-difference CoM acceleration in the zmp mode (s).
+        zmp_box_m: in the zmp mode, the CoM keeps within this distance (m, per axis) of the plan.
         max_step_rad: largest joint step of one QP before the frame is split into sub-steps (rad).
         max_substeps: most sub-steps per frame.
         max_substeps_crossing: most sub-steps of a frame redone because two bodies still crossed
@@ -44,7 +44,7 @@ class SolverConfig:
     ground_margin_m: float = 0.002
     initial_iterations: int = 60
     converged_step: float = 5e-3
-    zmp_stencil_s: float = 0.1
+    zmp_box_m: float = 0.0001
     max_step_rad: float = 0.25
     max_substeps: int = 4
     max_substeps_crossing: int = 8

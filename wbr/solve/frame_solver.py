@@ -209,6 +209,8 @@ class FrameSolver:
             frame = FrameInput(t, pos[t], cts[t], targets.fps)
             if t == 0:
                 self._converge_first(solver, comps, frame)
+                if balance is not None and self.config.balance == "zmp":
+                    self._plan_com(balance, feet, pos, targets.fps)
             for c in comps:
                 c.update(frame, robot)
             q_start = np.array(robot.state.q)  # type: ignore[attr-defined]
@@ -252,6 +254,15 @@ class FrameSolver:
             wall_time_s=wall,
             relaxations=tuple(relaxations),
         )
+
+    def _plan_com(self, balance: Balance, feet: FootContacts, pos: NDArray[np.float64], fps: float) -> None:
+        """The zmp mode's CoM plan (``wbr.solve.com_plan``), from the CoM reached at frame 0."""
+        from wbr.solve.com_plan import PlanConfig, plan_com, target_com
+
+        start = np.asarray(self.placo_robot.com_world())[:2]  # type: ignore[attr-defined]
+        cfg = PlanConfig(margin_m=self.config.balance_margin_m, box_m=self.config.zmp_box_m)
+        plan = plan_com(target_com(self.robot, pos), feet.planned_supports(), fps, start, cfg)
+        balance.set_plan(plan, cfg.box_m)
 
     def _correct(self, solver: object, feet: FootContacts, fps: float, q_start: NDArray[np.float64]) -> None:
         """Remove the second-order residual a linearised step leaves on the hard contacts.

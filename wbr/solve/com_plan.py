@@ -1,0 +1,193 @@
+"""A whole-clip centre-of-mass plan whose zero-moment point stays over the planned support.
+
+The ``zmp`` balance mode. Bounding the ZMP frame by frame (greedily) lets the CoM run away like
+an inverted pendulum: each frame can only keep its own ZMP inside the support, by accelerating
+further. Planned over the whole clip at once the problem is a small convex QP (the cart-table
+model: ZMP p = c − (h/g)·c̈ is linear in the CoM path c for known heights h):
+
+    minimise   Σ_t |c_t − r_t|²  +  w Σ_t |τ² c̈_t|²
+    subject to p_t inside the support polygon of frame t, shrunk by a margin (a foot in contact),
+               c̈_t = 0 (no foot in contact: in flight the CoM moves ballistically),
+               c_0 = the robot's CoM at the first frame,
+
+with r the CoM the robot would have at the prior's targets (``target_com``) and τ a time scale
+(``PlanConfig.smoothing_s``) that makes the weight independent of the frame rate. The support
+polygons are those of the contact plan: each contact's sole rectangle at its planned landing pose.
+The per-frame solver then keeps the robot's CoM within ``PlanConfig.box_m`` of the plan (hard),
+which is what carries the human's weight shifts onto the robot without lurching over the feet.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+
+from wbr.robot.model import RobotModel
+from wbr.skeleton import JOINT_INDEX
+
+log = logging.getLogger(__name__)
+
+GRAVITY = 9.81
+
+
+@dataclass(frozen=True)
+class PlanConfig:
+    """Options of the CoM plan.
+
+    Attributes:
+        margin_m: the ZMP keeps this far inside each support polygon (m).
+        smoothing_s: time scale τ of the acceleration penalty (s); larger is smoother.
+        smoothing_weight: weight w of the acceleration penalty against tracking the reference.
+        box_m: half-size of the square around the planned CoM that the per-frame solver keeps
+            the robot's CoM in (m).
+        max_iter: OSQP iteration limit.
+    """
+
+    margin_m: float = 0.01
+    smoothing_s: float = 0.1
+    smoothing_weight: float = 0.1
+    box_m: float = 0.02
+    max_iter: int = 20000
+
+
+def com_weights(robot: RobotModel) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The robot's mass lumped onto its 18 keypoints, and what that leaves out.
+
+    Each body's mass goes to the keypoint nearest to its centre of mass in the nominal pose.
+
+    Returns:
+        (18,) weights summing to 1, and (3,) the CoM minus the weighted keypoints in the nominal
+        pose, expressed in the pelvis heading frame (x forward, z up; metres).
+    """
+    import pinocchio as pin
+
+    from wbr.robot.kinematics import rest_keypoints
+
+    model = robot.model
+    data = model.createData()  # type: ignore[attr-defined]
+    q = robot.q_nominal
+    pin.forwardKinematics(model, data, q)
+    com = np.asarray(pin.centerOfMass(model, data, q))
+    kp = rest_keypoints(robot)
+    weights = np.zeros(len(kp))
+    for j in range(1, model.njoints):  # type: ignore[attr-defined]
+        inertia = model.inertias[j]  # type: ignore[attr-defined]
+        if inertia.mass <= 0:
+            continue
+        c = np.asarray(data.oMi[j].act(inertia.lever))
+        weights[int(np.argmin(np.linalg.norm(kp - c, axis=1)))] += inertia.mass
+    weights /= weights.sum()
+    heading = _heading(kp[None])[0]
+    residual = heading.T @ (com - weights @ kp)
+    return weights, residual
+
+
+def _heading(kps: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(T, 3, 3) yaw rotations of the pelvis (x forward: left hip to right hip turned by 90°)."""
+    j = JOINT_INDEX
+    lateral = kps[:, j["left_hip"], :2] - kps[:, j["right_hip"], :2]
+    yaw = np.arctan2(lateral[:, 1], lateral[:, 0]) - np.pi / 2.0
+    c, s = np.cos(yaw), np.sin(yaw)
+    out = np.zeros((len(kps), 3, 3))
+    out[:, 0, 0], out[:, 0, 1], out[:, 1, 0], out[:, 1, 1], out[:, 2, 2] = c, -s, s, c, 1.0
+    return out
+
+
+def target_com(robot: RobotModel, targets: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(T, 3) the robot's CoM were it at the keypoint targets (T, 18, 3), estimated (m)."""
+    weights, residual = com_weights(robot)
+    return np.einsum("k,tkd->td", weights, targets) + _heading(targets) @ residual
+
+
+def _inward_edges(polygon: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(E, 2) inward unit normals and (E,) offsets of a convex polygon (any winding): n·p ≥ d inside."""
+    pts = np.asarray(polygon, dtype=float)
+    centre = pts.mean(axis=0)
+    edge = np.roll(pts, -1, axis=0) - pts
+    normal = np.stack([-edge[:, 1], edge[:, 0]], axis=1)
+    length = np.linalg.norm(normal, axis=1)
+    keep = length > 1e-9
+    normal, pts = normal[keep] / length[keep, None], pts[keep]
+    flip = np.einsum("ij,ij->i", normal, centre - pts) < 0
+    normal[flip] *= -1.0
+    return normal, np.einsum("ij,ij->i", normal, pts)
+
+
+def plan_com(
+    reference: NDArray[np.float64],
+    supports: list[NDArray[np.float64] | None],
+    fps: float,
+    start: NDArray[np.float64],
+    config: PlanConfig | None = None,
+) -> NDArray[np.float64] | None:
+    """The CoM path (T, 2) of the module docstring's QP, or None if OSQP finds none.
+
+    Args:
+        reference: (T, 3) the reference CoM r (its heights are the cart-table heights h; m).
+        supports: per frame, the (N, 2) support polygon of the feet in contact, or None in flight.
+        fps: frame rate (frames per second).
+        start: (2,) the CoM at frame 0 (m).
+        config: plan options.
+    """
+    from wbr.refine.problem import new_osqp
+
+    cfg = config or PlanConfig()
+    n = len(reference)
+    if n < 3:
+        return np.repeat(np.asarray(start, dtype=float)[None, :2], n, axis=0)
+    # Variables: x = (c_0x, c_0y, c_1x, c_1y, ...).
+    d2 = sp.diags([np.ones(n - 2), -2.0 * np.ones(n - 2), np.ones(n - 2)], [0, 1, 2], shape=(n - 2, n)) * fps**2
+    acc = sp.kron(d2, sp.eye(2), format="csc")  # (2(n-2), 2n): c̈ at frames 1..n-2
+    w_acc = cfg.smoothing_weight * cfg.smoothing_s**4
+    p_mat = sp.eye(2 * n, format="csc") + w_acc * (acc.T @ acc)
+    q = -reference[:, :2].reshape(-1)
+    rows, lower, upper = [], [], []
+    # c_0 fixed.
+    rows.append(sp.csr_matrix((np.ones(2), ([0, 1], [0, 1])), shape=(2, 2 * n)))
+    lower.append(np.asarray(start[:2], dtype=float))
+    upper.append(np.asarray(start[:2], dtype=float))
+    k = np.clip(reference[:, 2], 0.1, None) / GRAVITY
+    zmp_rows, zmp_low = [], []
+    flight = []
+    for t in range(1, n - 1):
+        poly = supports[t]
+        if poly is None:
+            flight.append(t - 1)
+            continue
+        normal, offset = _inward_edges(poly)
+        for nv, dv in zip(normal, offset):
+            # n·(c_t − k_t c̈_t) ≥ d + margin
+            row = np.zeros(6)
+            cols = np.array([2 * (t - 1), 2 * (t - 1) + 1, 2 * t, 2 * t + 1, 2 * (t + 1), 2 * (t + 1) + 1])
+            a = -k[t] * fps**2
+            row[:] = [a * nv[0], a * nv[1], (1.0 - 2.0 * a) * nv[0], (1.0 - 2.0 * a) * nv[1], a * nv[0], a * nv[1]]
+            zmp_rows.append((cols, row))
+            zmp_low.append(dv + cfg.margin_m)
+    if zmp_rows:
+        r_idx = np.repeat(np.arange(len(zmp_rows)), 6)
+        c_idx = np.concatenate([c for c, _ in zmp_rows])
+        vals = np.concatenate([v for _, v in zmp_rows])
+        rows.append(sp.csr_matrix((vals, (r_idx, c_idx)), shape=(len(zmp_rows), 2 * n)))
+        lower.append(np.asarray(zmp_low))
+        upper.append(np.full(len(zmp_rows), np.inf))
+    if flight:
+        sel = np.concatenate([[2 * f, 2 * f + 1] for f in flight])
+        rows.append(acc[sel] / fps**2)
+        lower.append(np.zeros(len(sel)))
+        upper.append(np.zeros(len(sel)))
+    a_mat = sp.vstack(rows, format="csc")
+    solver = new_osqp()
+    solver.setup(  # type: ignore[attr-defined]
+        sp.triu(p_mat, format="csc"), q, a_mat, np.concatenate(lower), np.concatenate(upper),
+        verbose=False, max_iter=cfg.max_iter, eps_abs=1e-5, eps_rel=1e-5, polish=True,
+    )
+    res = solver.solve()  # type: ignore[attr-defined]
+    status = str(getattr(res.info, "status", "")).lower()
+    if res.x is None or status not in ("solved", "solved inaccurate") or not np.all(np.isfinite(res.x)):
+        log.warning("CoM plan: OSQP returned %r; balance falls back to static", status)
+        return None
+    return np.asarray(res.x, dtype=float).reshape(n, 2)
