@@ -13,6 +13,10 @@ from wbr.robot.model import RobotModel, load_robot
 from wbr.skeleton import CANONICAL_JOINTS
 from wbr.solve.config import SolverConfig
 from wbr.solve.frame_solver import FrameSolver
+
+#: With ``balance="zmp"``, the refinement keeps each frame's CoM within this distance (m, per axis)
+#: of the per-frame solution's, which follows the ZMP plan (``RefineConfig.com_box_m``).
+ZMP_REFINE_BOX_M = 5e-5
 from wbr.solve.rate import decimate_clip, decimation, upsample_trajectory
 from wbr.types import Contacts, HumanClip, RobotTrajectory, Targets
 
@@ -104,7 +108,13 @@ def solve_clip(
     if refine != "none":
         from wbr.refine import refine as refine_fn
 
-        traj = refine_fn(traj, model, targets, contacts, method=refine)
+        refine_cfg = None
+        if solver.config.balance == "zmp":
+            from wbr.refine.config import RefineConfig
+
+            # The refined CoM stays on the per-frame solution's, which follows the ZMP plan.
+            refine_cfg = RefineConfig(com_box_m=ZMP_REFINE_BOX_M)
+        traj = refine_fn(traj, model, targets, contacts, method=refine, config=refine_cfg)
     traj = upsample_trajectory(traj, model, k, clip.num_frames)
     import dataclasses
 

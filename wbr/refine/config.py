@@ -93,6 +93,11 @@ class RefineConfig:
             ``support_halfplanes``); False: no further out than per-frame there.
         balance_margin_m: the support polygon's edges are moved in by this much (but never past
             the per-frame solution's CoM) (m).
+        com_box_m: instead of the support polygon, keep the CoM's ground projection within this
+            distance (m, per axis) of the per-frame solution's, at every frame (the zmp balance
+            mode, whose per-frame CoM follows a plan with its ZMP over the support: free, the
+            refined CoM wandered off it by millimetres, which the ZMP's second derivative
+            turns into decimetres). None: the support polygon.
         self_collision: keep the capsules of the problem file's collision group pairs (fitted
             around the collision hulls) at least ``margin_m`` apart, or no closer than in the
             per-frame solution where that was closer (linearised, hard; which pairs:
@@ -214,6 +219,7 @@ class RefineConfig:
     balance: bool = True
     balance_margin_m: float = 1e-3
     balance_free_outside: bool = True
+    com_box_m: float | None = None
     self_collision: bool = True
     capsule_rows: Literal["all", "separated", "none"] = "separated"
     hull_reach_m: float = 0.05

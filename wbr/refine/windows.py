@@ -172,6 +172,12 @@ def clip_data(
         config.balance_margin_m,
         config.balance_free_outside,
     )
+    if config.com_box_m is not None:
+        # The CoM held near the per-frame solution's (a square: four half-planes) at every frame.
+        poly_a = np.zeros_like(poly_a)
+        poly_b = np.full_like(poly_b, np.inf)
+        poly_a[:, :4] = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
+        poly_b[:, :4] = np.einsum("ei,ti->te", poly_a[0, :4], kin.com[:, :2]) + config.com_box_m
     if not config.balance:
         poly_b[:] = np.inf
     if kin.coll_dist is None:

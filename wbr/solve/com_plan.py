@@ -15,6 +15,8 @@ with r the CoM the robot would have at the prior's targets (``target_com``) and 
 polygons are those of the contact plan: each contact's sole rectangle at its planned landing pose.
 The per-frame solver then keeps the robot's CoM within ``PlanConfig.box_m`` of the plan (hard),
 which is what carries the human's weight shifts onto the robot without lurching over the feet.
+The box is 10 µm: the ZMP is the CoM less (h/g)·c̈, and at 30 fps a CoM wandering by 0.1 mm from
+one frame to the next already moves it by centimetres (h/g·fps² ≈ 80).
 """
 
 from __future__ import annotations
@@ -50,7 +52,7 @@ class PlanConfig:
     margin_m: float = 0.01
     smoothing_s: float = 0.1
     smoothing_weight: float = 0.1
-    box_m: float = 0.02
+    box_m: float = 1e-5
     max_iter: int = 20000
 
 

@@ -22,7 +22,8 @@ class SolverConfig:
         initial_iterations: most QP iterations to converge onto the first frame from the nominal pose.
         converged_step: the first frame has converged when an iteration moves no coordinate more
             than this (rad or m).
-        zmp_box_m: in the zmp mode, the CoM keeps within this distance (m, per axis) of the plan.
+        zmp_box_m: in the zmp mode, the CoM keeps within this distance (m, per axis) of the plan
+            (the ZMP amplifies the CoM's frame-to-frame wander by h/g·fps², 80 at 30 fps).
         max_step_rad: largest joint step of one QP before the frame is split into sub-steps (rad).
         max_substeps: most sub-steps per frame.
         max_substeps_crossing: most sub-steps of a frame redone because two bodies still crossed
@@ -44,7 +45,7 @@ class SolverConfig:
     ground_margin_m: float = 0.002
     initial_iterations: int = 60
     converged_step: float = 5e-3
-    zmp_box_m: float = 0.0001
+    zmp_box_m: float = 1e-5
     max_step_rad: float = 0.25
     max_substeps: int = 4
     max_substeps_crossing: int = 8

@@ -127,6 +127,7 @@ class FrameSolver:
         self._feet: FootContacts | None = None
         self._feet_state: tuple[object, ...] | None = None  # the contacts at the frame's start (``_undo``)
         self._qp_count, self._qp_time = 0, 0.0
+        self._planned_com = False  # the CoM follows a plan (balance "zmp")
         self.last_stats: SolveStats | None = None
 
     def _build(self, weights: NDArray[np.float64], fps: float) -> tuple[object, list[Component], FootContacts, Balance | None]:
@@ -193,6 +194,7 @@ class FrameSolver:
         cts = contacts.as_array()
         solver, comps, feet, balance = self._build(targets.weights, targets.fps)
         self._k_next = 1
+        self._planned_com = False
         feet.plan(pos, cts)
         robot = self.placo_robot
         self._initial_state(pos[0])
@@ -263,6 +265,7 @@ class FrameSolver:
         cfg = PlanConfig(margin_m=self.config.balance_margin_m, box_m=self.config.zmp_box_m)
         plan = plan_com(target_com(self.robot, pos), feet.planned_supports(), fps, start, cfg)
         balance.set_plan(plan, cfg.box_m)
+        self._planned_com = balance.planned
 
     def _correct(self, solver: object, feet: FootContacts, fps: float, q_start: NDArray[np.float64]) -> None:
         """Remove the second-order residual a linearised step leaves on the hard contacts.
@@ -281,7 +284,8 @@ class FrameSolver:
         robot = self.placo_robot
         q_before = np.array(robot.state.q)  # type: ignore[attr-defined]
         hold = feet.single_hold()
-        if hold is not None and residual <= _REDO_RESIDUAL_M:
+        if hold is not None and residual <= _REDO_RESIDUAL_M and not self._planned_com:
+            # (Not with a CoM plan: the translation would move the CoM off it, by the residual.)
             # One foot holds the robot: translating the whole robot (the floating base only, by
             # the residual, millimetres) puts that foot exactly on its position, with no QP and
             # no joint velocity spent; the joints, and so every self-collision distance, are
