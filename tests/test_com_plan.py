@@ -93,3 +93,21 @@ def test_zmp_mode_walks_without_lurching(name: str) -> None:
     assert m["slip_mean_m_s"] < 0.02 and m["slip_frac"] < 0.02
     assert m["zmp_frac"] < out["static"][1]["zmp_frac"] - 0.2
     assert m["tracking_mm"] < out["static"][1]["tracking_mm"]
+
+
+def test_a_re_plan_starts_where_the_robot_is_and_joins_the_old_plan() -> None:
+    """A re-plan (``FrameSolver._replan``) fixes the first frame at the robot's CoM and the last two
+    at the plan it replaces (position and velocity), with the ZMP over the support in between."""
+    fps, n, h = 30.0, 40, 0.9
+    ref = np.zeros((n, 3))
+    ref[:, 0] = np.linspace(0.0, 0.3, n)
+    ref[:, 2] = h
+    supports = [_square(0.15, 0.0, 0.3)] * n
+    start = np.array([-0.05, 0.02])  # 5 cm behind, 2 cm aside
+    end = ref[-2:, :2]
+    plan = plan_com(ref, supports, fps, start, PlanConfig(), end=end)
+    assert plan is not None
+    np.testing.assert_allclose(plan[0], start, atol=1e-6)
+    np.testing.assert_allclose(plan[-2:], end, atol=1e-6)
+    normal, offset = _inward_edges(supports[0])
+    assert np.all(_zmp(plan, h, fps) @ normal.T >= offset + 0.01 - 1e-4)

@@ -31,6 +31,7 @@ def summarize(traj: RobotTrajectory, robot: RobotModel, total_s: float, out: Pat
             ("foot slip", "slip_mean_m_s", "m/s"),
             ("self-collision depth", "self_collision_max_m", "m"),
             ("CoM outside support", "balance_frac", "of contact frames"),
+            ("ZMP outside support", "zmp_frac", "of contact frames"),
         )
         parts = [f"{label} {m[key]:.3g} {unit}" for label, key, unit in shown if key in m.values]
         if parts:

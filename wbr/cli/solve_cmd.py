@@ -26,7 +26,9 @@ from wbr.cli.common import clip_options, load_clip_from_options, progress_bar
     type=click.Choice(["static", "zmp", "off"]),
     default="static",
     show_default=True,
-    help="CoM (static) or ZMP over the support polygon while a foot is down, or off.",
+    help="static: the CoM over the support polygon while a foot is down (hard; walks lurch at the "
+    "foot switch). zmp: the CoM follows a whole-clip plan whose zero-moment point stays over the "
+    "planned support and that flies ballistically (smooth walks, runs and jumps). off: no balance.",
 )
 @click.option(
     "--refine",

@@ -125,6 +125,7 @@ def plan_com(
     fps: float,
     start: NDArray[np.float64],
     config: PlanConfig | None = None,
+    end: NDArray[np.float64] | None = None,
 ) -> NDArray[np.float64] | None:
     """The CoM path (T, 2) of the module docstring's QP, or None if OSQP finds none.
 
@@ -132,15 +133,21 @@ def plan_com(
         reference: (T, 3) the reference CoM r (its heights are the cart-table heights h; m).
         supports: per frame, the (N, 2) support polygon of the feet in contact, or None in flight.
         fps: frame rate (frames per second).
-        start: (2,) the CoM at frame 0 (m).
+        start: (2,) the CoM at frame 0, or (h, 2) at frames 0..h-1 (m; two frames fix the
+            velocity too: a re-plan from where the robot is).
         config: plan options.
+        end: (m, 2) the CoM at the last m frames (m; a re-plan joining the plan it replaces), or None.
     """
     from wbr.refine.problem import new_osqp
 
     cfg = config or PlanConfig()
     n = len(reference)
-    if n < 3:
-        return np.repeat(np.asarray(start, dtype=float)[None, :2], n, axis=0)
+    head = np.atleast_2d(np.asarray(start, dtype=float))[:, :2]
+    tail = np.zeros((0, 2)) if end is None else np.atleast_2d(np.asarray(end, dtype=float))[:, :2]
+    if n < 3 or len(head) + len(tail) >= n:
+        out = np.repeat(head[-1:], n, axis=0)
+        out[: min(n, len(head))] = head[:n]
+        return out
     # Variables: x = (c_0x, c_0y, c_1x, c_1y, ...).
     d2 = sp.diags([np.ones(n - 2), -2.0 * np.ones(n - 2), np.ones(n - 2)], [0, 1, 2], shape=(n - 2, n)) * fps**2
     acc = sp.kron(d2, sp.eye(2), format="csc")  # (2(n-2), 2n): c̈ at frames 1..n-2
@@ -148,10 +155,13 @@ def plan_com(
     p_mat = sp.eye(2 * n, format="csc") + w_acc * (acc.T @ acc)
     q = -reference[:, :2].reshape(-1)
     rows, lower, upper = [], [], []
-    # c_0 fixed.
-    rows.append(sp.csr_matrix((np.ones(2), ([0, 1], [0, 1])), shape=(2, 2 * n)))
-    lower.append(np.asarray(start[:2], dtype=float))
-    upper.append(np.asarray(start[:2], dtype=float))
+    # The first (and last) frames fixed.
+    fixed = list(range(len(head))) + list(range(n - len(tail), n))
+    values = np.concatenate([head, tail]).reshape(-1)
+    cols = np.array([[2 * f, 2 * f + 1] for f in fixed]).reshape(-1)
+    rows.append(sp.csr_matrix((np.ones(len(cols)), (np.arange(len(cols)), cols)), shape=(len(cols), 2 * n)))
+    lower.append(values)
+    upper.append(values)
     k = np.clip(reference[:, 2], 0.1, None) / GRAVITY
     zmp_rows, zmp_low = [], []
     flight = []
@@ -190,6 +200,6 @@ def plan_com(
     res = solver.solve()  # type: ignore[attr-defined]
     status = str(getattr(res.info, "status", "")).lower()
     if res.x is None or status not in ("solved", "solved inaccurate") or not np.all(np.isfinite(res.x)):
-        log.warning("CoM plan: OSQP returned %r; balance falls back to static", status)
+        log.debug("CoM plan over %d frames: OSQP returned %r", n, status)
         return None
     return np.asarray(res.x, dtype=float).reshape(n, 2)

@@ -390,6 +390,10 @@ class FootContacts:
                     self._landing[t, i] = a + np.array([c * o[0] - s_ * o[1], s_ * o[0] + c * o[1]])
                     self._landing_yaw[t, i] = yaw
 
+    def plan_contacts(self, t: int) -> NDArray[np.bool_]:
+        """(2,) the contacts of the last ``plan`` at frame ``t``."""
+        return self._plan_contacts[min(t, len(self._plan_contacts) - 1)]
+
     def planned_supports(self) -> list[NDArray[np.float64] | None]:
         """Per frame of the last ``plan``, the support polygon (N, 2) of the planned contacts (each
         foot's sole rectangle at its landing point and heading), None where no foot is in contact."""
@@ -1112,6 +1116,21 @@ class Balance:
         self._plan = None if plan is None else np.asarray(plan, dtype=float)
         self._box = float(box_m)
         self._cached_version = -1
+
+    @property
+    def plan(self) -> NDArray[np.float64] | None:
+        """The zmp mode's CoM plan (T, 2) (m), or None."""
+        return self._plan
+
+    def deviation(self, t: int, com: NDArray[np.float64]) -> float:
+        """Largest horizontal distance (m, per axis) of ``com`` from the plan at frame ``t``."""
+        if self._plan is None:
+            return 0.0
+        return float(np.max(np.abs(np.asarray(com)[:2] - self._plan[min(t, len(self._plan) - 1)])))
+
+    def history(self, count: int) -> list[NDArray[np.float64]]:
+        """The CoMs (3,) recorded at the last ``count`` solved frames, oldest first."""
+        return self._history[-count:]
 
     @property
     def planned(self) -> bool:

@@ -65,6 +65,11 @@ _FIRST_PASS = 0.85
 #: Shares of a frame's velocity budget tried, in turn, when the finest sub-steps still cross.
 _CROSSING_SCALES = (0.5, 0.25)
 
+#: In the zmp mode, a frame whose CoM ended further than this from the plan (m) re-plans the next
+#: ``_REPLAN_S`` seconds from where the robot is.
+_REPLAN_M = 2e-3
+_REPLAN_S = 3.0
+
 #: A held foot further than this (m) from its pose after a frame's step redoes the frame finer.
 _REDO_RESIDUAL_M = 3e-3
 
@@ -237,7 +242,10 @@ class FrameSolver:
                 self._k_next = min(max(self._k_next, k_travel), self.config.max_substeps)
             enforced[t] = [p is not None for p in feet.poses]
             if balance is not None:
-                balance.record(np.asarray(robot.com_world()))  # type: ignore[attr-defined]
+                com = np.asarray(robot.com_world())  # type: ignore[attr-defined]
+                balance.record(com)
+                if self._planned_com and t > 0 and balance.deviation(t, com) > _REPLAN_M:
+                    self._replan(balance, feet, t, targets.fps)
             if progress is not None and (t + 1) % 50 == 0:
                 progress(50)
         wall = time.perf_counter() - t0
@@ -263,9 +271,50 @@ class FrameSolver:
 
         start = np.asarray(self.placo_robot.com_world())[:2]  # type: ignore[attr-defined]
         cfg = PlanConfig(margin_m=self.config.balance_margin_m, box_m=self.config.zmp_box_m)
-        plan = plan_com(target_com(self.robot, pos), feet.planned_supports(), fps, start, cfg)
+        self._com_ref = target_com(self.robot, pos)
+        self._supports = feet.planned_supports()
+        self._plan_cfg = cfg
+        plan = plan_com(self._com_ref, self._supports, fps, start, cfg)
+        if plan is None:
+            log.warning("no CoM plan found (OSQP); balance falls back to static")
         balance.set_plan(plan, cfg.box_m)
         self._planned_com = balance.planned
+
+    def _replan(self, balance: Balance, feet: FootContacts, t: int, fps: float) -> None:
+        """Re-plan the CoM from where the robot is, after frame ``t`` left the plan.
+
+        A robot that cannot follow (TALOS crouched on a stance foot whose ankle cannot tilt far
+        enough, with the CoM relaxed) otherwise falls further behind a plan that moves on, by
+        metres. The next ``_REPLAN_S`` are planned again from the robot's CoM at frames t-1 and t,
+        on the planted feet's actual support while their contacts last, joining the old plan at the
+        window's end (position and velocity). The start fixes the position only: the robot's
+        velocity, off the plan, can make the ZMP rows infeasible.
+        """
+        from wbr.solve.com_plan import plan_com
+
+        plan = balance.plan
+        assert plan is not None
+        n = len(plan)
+        lo, hi = t, min(n, t + 1 + int(round(_REPLAN_S * fps)))
+        if hi - lo < 6:
+            return
+        supports = list(self._supports[lo:hi])
+        actual = self._feet.support_polygon(self.robot) if self._feet is not None else []
+        if len(actual) >= 3:
+            now = feet.plan_contacts(t)
+            for k in range(1, hi - lo):  # the current contacts' frames: their actual poses
+                if not np.array_equal(feet.plan_contacts(lo + k), now):
+                    break
+                supports[k] = np.asarray(actual)
+        start = np.asarray(balance.history(1)[-1])[:2]
+        tail = plan[hi - 2 : hi] if hi < n else None
+        new = plan_com(self._com_ref[lo:hi], supports, fps, start, self._plan_cfg, end=tail)
+        if new is None:
+            log.debug("frame %d: no CoM re-plan found; the plan is kept", t)
+            return
+        updated = plan.copy()
+        updated[lo:hi] = new
+        balance.set_plan(updated, self._plan_cfg.box_m)
 
     def _correct(self, solver: object, feet: FootContacts, fps: float, q_start: NDArray[np.float64]) -> None:
         """Remove the second-order residual a linearised step leaves on the hard contacts.
