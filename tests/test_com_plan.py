@@ -111,3 +111,27 @@ def test_a_re_plan_starts_where_the_robot_is_and_joins_the_old_plan() -> None:
     np.testing.assert_allclose(plan[-2:], end, atol=1e-6)
     normal, offset = _inward_edges(supports[0])
     assert np.all(_zmp(plan, h, fps) @ normal.T >= offset + 0.01 - 1e-4)
+
+
+def test_a_frame_on_hands_or_knees_is_no_flight() -> None:
+    """No foot in contact with a knee on the ground (CMU 49_08: a G1 knee pressed 6 mm into the
+    ground by a ballistic plan): such frames get no row; a true flight moves straight."""
+    from wbr.solve.com_plan import grounded
+
+    fps, n, h = 30.0, 30, 0.9
+    targets = np.zeros((n, 18, 3))
+    targets[:, :, 2] = 0.5
+    targets[10:20, 2, 2] = 0.05  # a knee down while no foot is in contact
+    free = grounded(targets)
+    assert free.tolist() == [False] * 10 + [True] * 10 + [False] * 10
+    ref = np.zeros((n, 3))
+    ref[:, 2] = h
+    ref[10:20, 0] = 0.1 * np.sin(np.linspace(0.0, np.pi, 10))  # the body sways over the knee
+    supports: list[np.ndarray | None] = [_square(0.0, 0.0)] * 10 + [None] * 10 + [_square(0.0, 0.0)] * 10
+    cfg = PlanConfig(smoothing_weight=0.0)
+    kneeling = plan_com(ref, supports, fps, np.zeros(2), cfg, free=free)
+    flying = plan_com(ref, supports, fps, np.zeros(2), cfg)
+    assert kneeling is not None and flying is not None
+    assert np.abs(kneeling[12:18, 0] - ref[12:18, 0]).max() < 0.01  # free to follow the sway
+    acc = (flying[12:19] - 2.0 * flying[11:18] + flying[10:17]) * fps**2
+    np.testing.assert_allclose(acc, 0.0, atol=1e-3)

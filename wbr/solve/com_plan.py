@@ -105,6 +105,16 @@ def target_com(robot: RobotModel, targets: NDArray[np.float64]) -> NDArray[np.fl
     return np.einsum("k,tkd->td", weights, targets) + _heading(targets) @ residual
 
 
+#: A frame with no foot in contact is a flight only if every target keypoint is this high (m).
+FLIGHT_CLEARANCE_M = 0.15
+
+
+def grounded(targets: NDArray[np.float64]) -> NDArray[np.bool_]:
+    """(T,) bool: some keypoint target (T, 18, 3) is within ``FLIGHT_CLEARANCE_M`` of the ground
+    (hands, knees: with no foot in contact, the frame is not a flight)."""
+    return np.min(targets[:, :, 2], axis=1) < FLIGHT_CLEARANCE_M
+
+
 def _inward_edges(polygon: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """(E, 2) inward unit normals and (E,) offsets of a convex polygon (any winding): n·p ≥ d inside."""
     pts = np.asarray(polygon, dtype=float)
@@ -126,6 +136,7 @@ def plan_com(
     start: NDArray[np.float64],
     config: PlanConfig | None = None,
     end: NDArray[np.float64] | None = None,
+    free: NDArray[np.bool_] | None = None,
 ) -> NDArray[np.float64] | None:
     """The CoM path (T, 2) of the module docstring's QP, or None if OSQP finds none.
 
@@ -137,6 +148,9 @@ def plan_com(
             velocity too: a re-plan from where the robot is).
         config: plan options.
         end: (m, 2) the CoM at the last m frames (m; a re-plan joining the plan it replaces), or None.
+        free: (T,) bool, frames with no foot in contact that are not flights either (a hand or a
+            knee on the ground carries the body): no row at all there. None: every frame with
+            no support is a flight.
     """
     from wbr.refine.problem import new_osqp
 
@@ -168,7 +182,8 @@ def plan_com(
     for t in range(1, n - 1):
         poly = supports[t]
         if poly is None:
-            flight.append(t - 1)
+            if free is None or not free[t]:
+                flight.append(t - 1)
             continue
         normal, offset = _inward_edges(poly)
         for nv, dv in zip(normal, offset):

@@ -267,14 +267,15 @@ class FrameSolver:
 
     def _plan_com(self, balance: Balance, feet: FootContacts, pos: NDArray[np.float64], fps: float) -> None:
         """The zmp mode's CoM plan (``wbr.solve.com_plan``), from the CoM reached at frame 0."""
-        from wbr.solve.com_plan import PlanConfig, plan_com, target_com
+        from wbr.solve.com_plan import PlanConfig, grounded, plan_com, target_com
 
         start = np.asarray(self.placo_robot.com_world())[:2]  # type: ignore[attr-defined]
         cfg = PlanConfig(margin_m=self.config.balance_margin_m, box_m=self.config.zmp_box_m)
         self._com_ref = target_com(self.robot, pos)
         self._supports = feet.planned_supports()
         self._plan_cfg = cfg
-        plan = plan_com(self._com_ref, self._supports, fps, start, cfg)
+        self._free = grounded(pos)
+        plan = plan_com(self._com_ref, self._supports, fps, start, cfg, free=self._free)
         if plan is None:
             log.warning("no CoM plan found (OSQP); balance falls back to static")
         balance.set_plan(plan, cfg.box_m)
@@ -308,7 +309,7 @@ class FrameSolver:
                 supports[k] = np.asarray(actual)
         start = np.asarray(balance.history(1)[-1])[:2]
         tail = plan[hi - 2 : hi] if hi < n else None
-        new = plan_com(self._com_ref[lo:hi], supports, fps, start, self._plan_cfg, end=tail)
+        new = plan_com(self._com_ref[lo:hi], supports, fps, start, self._plan_cfg, end=tail, free=self._free[lo:hi])
         if new is None:
             log.debug("frame %d: no CoM re-plan found; the plan is kept", t)
             return
