@@ -105,14 +105,20 @@ def target_com(robot: RobotModel, targets: NDArray[np.float64]) -> NDArray[np.fl
     return np.einsum("k,tkd->td", weights, targets) + _heading(targets) @ residual
 
 
-#: A frame with no foot in contact is a flight only if every target keypoint is this high (m).
+#: A frame with no foot in contact is a flight only if every target keypoint but the feet's is
+#: this high (m).
 FLIGHT_CLEARANCE_M = 0.15
+
+#: The feet's keypoints (a swing foot skims the ground in a run's flight).
+_FEET = [JOINT_INDEX[n] for n in ("left_ankle", "left_toe", "right_ankle", "right_toe")]
 
 
 def grounded(targets: NDArray[np.float64]) -> NDArray[np.bool_]:
-    """(T,) bool: some keypoint target (T, 18, 3) is within ``FLIGHT_CLEARANCE_M`` of the ground
-    (hands, knees: with no foot in contact, the frame is not a flight)."""
-    return np.min(targets[:, :, 2], axis=1) < FLIGHT_CLEARANCE_M
+    """(T,) bool: a keypoint target (T, 18, 3) other than the feet's is within
+    ``FLIGHT_CLEARANCE_M`` of the ground (hands, knees: with no foot in contact, the frame is
+    not a flight)."""
+    body = np.delete(targets[:, :, 2], _FEET, axis=1)
+    return np.min(body, axis=1) < FLIGHT_CLEARANCE_M
 
 
 def _inward_edges(polygon: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
