@@ -7,7 +7,7 @@
 
 Each clip is resampled to about 30 fps (``--fps``; 0: kept at its own rate, 120 fps for CMU) and
 cut to its first ``--seconds``; it is solved
-per frame once (rotation-copy prior, static balance), then refined with each method. Every row is
+per frame once (rotation-copy prior, static balance or ``--balance``), then refined with each method. Every row is
 judged by ``wbr.metrics.evaluate`` (the numbers ``wbr eval`` prints) against the issue's targets:
 joint limits within 1e-3 rad, velocity ≤ the URDF limit, ground penetration ≤ 5 mm, foot slip
 mean < 0.02 m/s and < 2 % of touching frames above 0.1 m/s, self-collision ≤ 2 mm, balance no
@@ -76,7 +76,7 @@ COLUMNS = (
 
 
 def _per_frame(  # type: ignore[no-untyped-def]
-    path: str, robot: str, fps: float, seconds: float, cache: Path | None
+    path: str, robot: str, fps: float, seconds: float, cache: Path | None, balance: str = "static"
 ):
     """(human clip, per-frame trajectory, targets, contacts), cached on disk when ``cache`` is set."""
     from wbr.io.load import load_clip
@@ -85,7 +85,7 @@ def _per_frame(  # type: ignore[no-untyped-def]
     from wbr.robot.model import load_robot
     from wbr.solve.config import SolverConfig
 
-    key = hashlib.sha1(f"{Path(path).resolve()}|{robot}|{fps}|{seconds}".encode()).hexdigest()[:16]
+    key = hashlib.sha1(f"{Path(path).resolve()}|{robot}|{fps}|{seconds}|{balance}".encode()).hexdigest()[:16]
     file = None if cache is None else cache / f"{Path(path).stem}_{robot}_{key}.pkl"
     if file is not None and file.exists():
         with open(file, "rb") as fh:
@@ -97,7 +97,7 @@ def _per_frame(  # type: ignore[no-untyped-def]
     clip = dataclasses.replace(clip, positions=clip.positions[:n])
     model = load_robot(robot)
     human, contacts, targets = prepare(clip, model)
-    traj = get_solver(robot, SolverConfig()).solve(targets, contacts)
+    traj = get_solver(robot, SolverConfig(balance=balance)).solve(targets, contacts)
     out = (human, traj, targets, contacts)
     if file is not None:
         file.parent.mkdir(parents=True, exist_ok=True)
@@ -134,6 +134,8 @@ def main() -> int:
     parser.add_argument("--cache", type=Path, default=None, help="directory caching the per-frame solutions")
     parser.add_argument("--json", type=Path, default=None, help="also write the rows as JSON")
     parser.add_argument("--config", default=None, help="RefineConfig overrides as JSON")
+    parser.add_argument("--balance", default="static", help="per-frame balance mode (static, zmp, off); "
+                        "zmp refines with the CoM held on the per-frame one, as wbr solve does")
     args = parser.parse_args()
 
     import logging
@@ -143,7 +145,12 @@ def main() -> int:
     from wbr.refine import RefineConfig, refine
     from wbr.robot.model import load_robot
 
-    config = RefineConfig(**json.loads(args.config)) if args.config else None
+    overrides = json.loads(args.config) if args.config else {}
+    if args.balance == "zmp":
+        from wbr.pipeline import ZMP_REFINE_BOX_M
+
+        overrides.setdefault("com_box_m", ZMP_REFINE_BOX_M)
+    config = RefineConfig(**overrides) if overrides else None
 
     rows: list[dict[str, object]] = []
     head = " | ".join(COLUMNS)
@@ -155,7 +162,7 @@ def main() -> int:
             if not Path(path).exists():
                 print(f"| {Path(path).name} | {robot} | missing | | | | " + " | " * len(COLUMNS) + "| | |")
                 continue
-            human, traj, targets, contacts = _per_frame(path, robot, args.fps, args.seconds, args.cache)
+            human, traj, targets, contacts = _per_frame(path, robot, args.fps, args.seconds, args.cache, args.balance)
             base = dict(evaluate(traj, model, human).values)
             results = [("none", traj, float(traj.wall_time_s))]
             for method in args.methods:
