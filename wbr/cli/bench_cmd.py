@@ -19,7 +19,8 @@ def bench_cmd(clip: Path, robots: str, repeat: int) -> None:
     """Time the per-frame solver on CLIP: every constraint on, against a baseline in the same run.
 
     The baseline is the same QP with self-collision, ground and balance off (joint and velocity
-    limits and contacts kept), so the ratio shows what the feasibility constraints cost.
+    limits and contacts kept), so the ratio shows what the feasibility constraints cost; the
+    default (static balance) and the zmp mode (CoM plan included) follow.
     Single-threaded BLAS is forced (one core). The last columns say what dominates: placo QP solves
     per frame (sub-steps, corrections and relaxation retries included), milliseconds per QP, and
     the share of the time spent inside placo's solve (the rest is Python around it).
@@ -44,6 +45,7 @@ def bench_cmd(clip: Path, robots: str, repeat: int) -> None:
         for label, cfg in (
             ("baseline (limits+contacts)", SolverConfig(balance="off", self_collision=False, ground=False)),
             ("all constraints (static)", SolverConfig(balance="static")),
+            ("all constraints (zmp)", SolverConfig(balance="zmp")),
         ):
             solver = get_solver(name, cfg)
             best, stats = float("inf"), None
