@@ -12,6 +12,7 @@ rows on the offending pairs (``WindowProblem.hull_*``) and tighter support edges
 from __future__ import annotations
 
 import logging
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -183,15 +184,25 @@ def ground_repairs(
     if not len(fn):
         return GroundRows.empty(), np.zeros(0, dtype=np.int64)
     bad = np.unique(sel[fn]).astype(np.int64)
-    keys = sorted({(s, int(p)) for t, p in zip(sel[fn], sn)
-                   for s in range(max(0, int(t) - spread), min(t_count, int(t) + spread + 1))})
+    kf, ks, z_ref = _spread_rows(robot, q_ref, zip(sel[fn].tolist(), sn.tolist()), spread)
+    log.info("refine: %d frames put a body deeper under the ground than the per-frame solution; re-solving",
+             len(bad))
+    return GroundRows(kf, ks, np.minimum(margin_m, z_ref)), bad
+
+
+def _spread_rows(
+    robot: RobotModel, q_ref: NDArray[np.float64], hits: Iterable[tuple[int, int]], spread: int
+) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64]]:
+    """Each (frame, shape) of ``hits`` and the ``spread`` frames either side of it: (frames, shapes,
+    the shape's lowest-point height in ``q_ref`` there), sorted, without repeats."""
+    t_count = len(q_ref)
+    keys = sorted({(f, int(shape)) for t, shape in hits
+                   for f in range(max(0, int(t) - spread), min(t_count, int(t) + spread + 1))})
     kf = np.array([k[0] for k in keys], dtype=np.int64)
     ks = np.array([k[1] for k in keys], dtype=np.int64)
     spread_frames = np.unique(kf)
     z_ref = shape_heights(robot, q_ref[spread_frames])[np.searchsorted(spread_frames, kf), ks]
-    log.info("refine: %d frames put a body deeper under the ground than the per-frame solution; re-solving",
-             len(bad))
-    return GroundRows(kf, ks, np.minimum(margin_m, z_ref)), bad
+    return kf, ks, z_ref
 
 
 def touch_repairs(
@@ -228,13 +239,8 @@ def touch_repairs(
         return GroundRows.empty(), np.zeros(0, dtype=np.int64)
     geom = robot_geometry(robot)
     bad = np.unique(sel[fn]).astype(np.int64)
-    keys = sorted({(f, int(shape)) for t, foot in zip(sel[fn], feet)
-                   for f in range(max(0, int(t) - spread), min(t_count, int(t) + spread + 1))
-                   for shape in geom.feet[int(foot)]})
-    kf = np.array([k[0] for k in keys], dtype=np.int64)
-    ks = np.array([k[1] for k in keys], dtype=np.int64)
-    spread_frames = np.unique(kf)
-    z_ref = shape_heights(robot, q_ref[spread_frames])[np.searchsorted(spread_frames, kf), ks]
+    hits = [(int(t), shape) for t, foot in zip(sel[fn], feet) for shape in geom.feet[int(foot)]]
+    kf, ks, z_ref = _spread_rows(robot, q_ref, hits, spread)
     log.info("refine: %d frames bring a swing foot down to touching; re-solving", len(bad))
     return GroundRows(kf, ks, np.minimum(touch_m + 1e-3, z_ref)), bad
 
