@@ -224,3 +224,69 @@ def plan_com(
         log.debug("CoM plan over %d frames: OSQP returned %r", n, status)
         return None
     return np.asarray(res.x, dtype=float).reshape(n, 2)
+
+
+class ComPlanner:
+    """The zmp mode's plan for one clip, and its re-plans from where the robot is.
+
+    Args:
+        robot: the robot model.
+        targets: (T, 18, 3) the prior's keypoint targets (m).
+        supports: per frame, the planned support polygon (N, 2), None with no foot in contact.
+        contacts: (T, 2) bool, the planned contacts.
+        fps: frame rate (frames per second).
+        config: plan options.
+    """
+
+    #: A re-plan covers this many seconds after the frame that left the plan.
+    replan_s = 3.0
+
+    def __init__(
+        self,
+        robot: RobotModel,
+        targets: NDArray[np.float64],
+        supports: list[NDArray[np.float64] | None],
+        contacts: NDArray[np.bool_],
+        fps: float,
+        config: PlanConfig,
+    ) -> None:
+        self.config = config
+        self._fps = fps
+        self._reference = target_com(robot, targets)
+        self._supports = supports
+        self._contacts = np.asarray(contacts, dtype=bool)
+        self._free = grounded(targets)
+
+    def plan(self, start: NDArray[np.float64]) -> NDArray[np.float64] | None:
+        """The whole clip's plan (T, 2) from the CoM ``start`` (2,) at frame 0, or None."""
+        return plan_com(self._reference, self._supports, self._fps, start, self.config, free=self._free)
+
+    def replan(
+        self, plan: NDArray[np.float64], t: int, start: NDArray[np.float64], actual: NDArray[np.float64] | None
+    ) -> NDArray[np.float64] | None:
+        """``plan`` (T, 2) re-planned from the robot's CoM ``start`` (2,) at frame ``t``, or None.
+
+        A robot that cannot follow (TALOS crouched on a stance foot whose ankle cannot tilt far
+        enough, its CoM bound relaxed) otherwise falls further behind a plan that moves on, by
+        metres. The next ``replan_s`` seconds are planned again, on ``actual`` (N, 2), the planted
+        feet's support polygon, while the current contacts last, joining the old plan at the
+        window's end (position and velocity). The start fixes the position only: the robot's
+        velocity, off the plan, can make the ZMP rows infeasible.
+        """
+        n = len(plan)
+        lo, hi = t, min(n, t + 1 + int(round(self.replan_s * self._fps)))
+        if hi - lo < 6:
+            return None
+        supports = list(self._supports[lo:hi])
+        if actual is not None and len(actual) >= 3:
+            for k in range(1, hi - lo):  # the current contacts' frames: their actual poses
+                if not np.array_equal(self._contacts[lo + k], self._contacts[t]):
+                    break
+                supports[k] = np.asarray(actual)
+        tail = plan[hi - 2 : hi] if hi < n else None
+        new = plan_com(self._reference[lo:hi], supports, self._fps, start, self.config, end=tail, free=self._free[lo:hi])
+        if new is None:
+            return None
+        out = plan.copy()
+        out[lo:hi] = new
+        return out

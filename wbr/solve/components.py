@@ -390,9 +390,9 @@ class FootContacts:
                     self._landing[t, i] = a + np.array([c * o[0] - s_ * o[1], s_ * o[0] + c * o[1]])
                     self._landing_yaw[t, i] = yaw
 
-    def plan_contacts(self, t: int) -> NDArray[np.bool_]:
-        """(2,) the contacts of the last ``plan`` at frame ``t``."""
-        return self._plan_contacts[min(t, len(self._plan_contacts) - 1)]
+    def plan_contacts(self) -> NDArray[np.bool_]:
+        """(T, 2) the contacts of the last ``plan``."""
+        return self._plan_contacts
 
     def planned_supports(self) -> list[NDArray[np.float64] | None]:
         """Per frame of the last ``plan``, the support polygon (N, 2) of the planned contacts (each

@@ -27,6 +27,7 @@ from numpy.typing import NDArray
 
 from wbr.robot.model import RobotModel
 from wbr.robot.kinematics import trajectory_from_configurations
+from wbr.solve.com_plan import ComPlanner, PlanConfig
 from wbr.solve.collision_model import ExactDistances, build_solver_collision_model, collision_bodies
 from wbr.solve.components import (
     Balance,
@@ -66,9 +67,8 @@ _FIRST_PASS = 0.85
 _CROSSING_SCALES = (0.5, 0.25)
 
 #: In the zmp mode, a frame whose CoM ended further than this from the plan (m) re-plans the next
-#: ``_REPLAN_S`` seconds from where the robot is.
+#: seconds from where the robot is (``ComPlanner.replan``).
 _REPLAN_M = 2e-3
-_REPLAN_S = 3.0
 
 #: A held foot further than this (m) from its pose after a frame's step redoes the frame finer.
 _REDO_RESIDUAL_M = 3e-3
@@ -133,6 +133,7 @@ class FrameSolver:
         self._feet_state: tuple[object, ...] | None = None  # the contacts at the frame's start (``_undo``)
         self._qp_count, self._qp_time = 0, 0.0
         self._planned_com = False  # the CoM follows a plan (balance "zmp")
+        self._planner: ComPlanner | None = None  # its plan and re-plans
         self.last_stats: SolveStats | None = None
 
     def _build(self, weights: NDArray[np.float64], fps: float) -> tuple[object, list[Component], FootContacts, Balance | None]:
@@ -245,7 +246,7 @@ class FrameSolver:
                 com = np.asarray(robot.com_world())  # type: ignore[attr-defined]
                 balance.record(com)
                 if self._planned_com and t > 0 and balance.deviation(t, com) > _REPLAN_M:
-                    self._replan(balance, feet, t, targets.fps)
+                    self._replan(balance, feet, t)
             if progress is not None and (t + 1) % 50 == 0:
                 progress(50)
         wall = time.perf_counter() - t0
@@ -267,55 +268,24 @@ class FrameSolver:
 
     def _plan_com(self, balance: Balance, feet: FootContacts, pos: NDArray[np.float64], fps: float) -> None:
         """The zmp mode's CoM plan (``wbr.solve.com_plan``), from the CoM reached at frame 0."""
-        from wbr.solve.com_plan import PlanConfig, grounded, plan_com, target_com
-
-        start = np.asarray(self.placo_robot.com_world())[:2]  # type: ignore[attr-defined]
         cfg = PlanConfig(margin_m=self.config.balance_margin_m, box_m=self.config.zmp_box_m)
-        self._com_ref = target_com(self.robot, pos)
-        self._supports = feet.planned_supports()
-        self._plan_cfg = cfg
-        self._free = grounded(pos)
-        plan = plan_com(self._com_ref, self._supports, fps, start, cfg, free=self._free)
+        self._planner = ComPlanner(self.robot, pos, feet.planned_supports(), feet.plan_contacts(), fps, cfg)
+        plan = self._planner.plan(np.asarray(self.placo_robot.com_world())[:2])  # type: ignore[attr-defined]
         if plan is None:
             log.warning("no CoM plan found (OSQP); balance falls back to static")
         balance.set_plan(plan, cfg.box_m)
         self._planned_com = balance.planned
 
-    def _replan(self, balance: Balance, feet: FootContacts, t: int, fps: float) -> None:
-        """Re-plan the CoM from where the robot is, after frame ``t`` left the plan.
-
-        A robot that cannot follow (TALOS crouched on a stance foot whose ankle cannot tilt far
-        enough, with the CoM relaxed) otherwise falls further behind a plan that moves on, by
-        metres. The next ``_REPLAN_S`` are planned again from the robot's CoM at frames t-1 and t,
-        on the planted feet's actual support while their contacts last, joining the old plan at the
-        window's end (position and velocity). The start fixes the position only: the robot's
-        velocity, off the plan, can make the ZMP rows infeasible.
-        """
-        from wbr.solve.com_plan import plan_com
-
-        plan = balance.plan
-        assert plan is not None
-        n = len(plan)
-        lo, hi = t, min(n, t + 1 + int(round(_REPLAN_S * fps)))
-        if hi - lo < 6:
-            return
-        supports = list(self._supports[lo:hi])
-        actual = self._feet.support_polygon(self.robot) if self._feet is not None else []
-        if len(actual) >= 3:
-            now = feet.plan_contacts(t)
-            for k in range(1, hi - lo):  # the current contacts' frames: their actual poses
-                if not np.array_equal(feet.plan_contacts(lo + k), now):
-                    break
-                supports[k] = np.asarray(actual)
-        start = np.asarray(balance.history(1)[-1])[:2]
-        tail = plan[hi - 2 : hi] if hi < n else None
-        new = plan_com(self._com_ref[lo:hi], supports, fps, start, self._plan_cfg, end=tail, free=self._free[lo:hi])
+    def _replan(self, balance: Balance, feet: FootContacts, t: int) -> None:
+        """Re-plan the CoM from the robot's, frame ``t`` having ended off the plan
+        (``ComPlanner.replan``); the plan is kept if none is found."""
+        assert self._planner is not None and balance.plan is not None
+        actual = np.asarray(feet.support_polygon(self.robot)) if any(p is not None for p in feet.poses) else None
+        new = self._planner.replan(balance.plan, t, np.asarray(balance.history(1)[-1])[:2], actual)
         if new is None:
             log.debug("frame %d: no CoM re-plan found; the plan is kept", t)
             return
-        updated = plan.copy()
-        updated[lo:hi] = new
-        balance.set_plan(updated, self._plan_cfg.box_m)
+        balance.set_plan(new, self._planner.config.box_m)
 
     def _correct(self, solver: object, feet: FootContacts, fps: float, q_start: NDArray[np.float64]) -> None:
         """Remove the second-order residual a linearised step leaves on the hard contacts.
