@@ -28,7 +28,6 @@ from wbr.solve.geometry import (
 from wbr.solve.collision_model import SWING_FLOOR_M, geometry_points
 from wbr.solve.placo_robot import SOLE_FRAMES, keypoint_frame
 
-GRAVITY = 9.81
 #: A planted foot is re-planted where it is (``FootContacts.relax``) only if its lowest point is
 #: this close to the ground (m): a foot still settling from higher up keeps its flat pose.
 _REPLANT_HEIGHT_M = 0.003
@@ -1100,7 +1099,7 @@ class Balance:
         self._hard = True
         self._cached_version = -1
         self._plan: NDArray[np.float64] | None = None
-        self._box = 0.02
+        self._box = 0.0
         self._history: list[NDArray[np.float64]] = []
 
     def attach(self, solver: object, robot: object) -> None:
