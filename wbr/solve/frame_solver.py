@@ -382,6 +382,10 @@ class FrameSolver:
             self._undo(comps, relaxed, relaxations, mark, q0, frame)
         kept = self._substeps(solver, comps, frame, relaxations, k, budget)
         cap = self.config.max_substeps
+        # With the CoM pinned to its plan (zmp) the held foot's drift has nothing else to give:
+        # it is split as finely as a crossing (G1 lifting a foot, CMU 49_08 at 30 fps: the planted
+        # one 1 cm off after 4 sub-steps, none after 8).
+        cap_drift = self.config.max_substeps_crossing if self._planned_com else cap
         while True:
             step = self._joint_step(q0)
             need = min(int(np.ceil(step / self.config.max_step_rad)), cap)
@@ -389,8 +393,8 @@ class FrameSolver:
                 # The predicted split was too coarse (each sub-step moved a joint further than
                 # max_step_rad; the hard contacts drift with the square of the step): redo.
                 k_new = need
-            elif k < cap and self._drifted():
-                k_new = min(2 * k, cap)
+            elif k < cap_drift and self._drifted():
+                k_new = min(2 * k, cap_drift)
             elif k < self.config.max_substeps_crossing and self._penetrates():
                 # The linearised avoidance let two bodies cross within the step: redo finer.
                 k_new = cap if k < cap else self.config.max_substeps_crossing
