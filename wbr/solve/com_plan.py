@@ -13,10 +13,13 @@ model: ZMP p = c − (h/g)·c̈ is linear in the CoM path c for known heights h)
 with r the CoM the robot would have at the prior's targets (``target_com``) and τ a time scale
 (``PlanConfig.smoothing_s``) that makes the weight independent of the frame rate. The support
 polygons are those of the contact plan: each contact's sole rectangle at its planned landing pose.
-The per-frame solver then keeps the robot's CoM within ``PlanConfig.box_m`` of the plan (hard),
+A frame with no foot in contact but a body target (a hand, a knee) near the ground is no flight:
+it gets no row (``grounded``). The per-frame solver then keeps the robot's CoM within
+``PlanConfig.box_m`` of the plan (hard),
 which is what carries the human's weight shifts onto the robot without lurching over the feet.
 The box is 10 µm: the ZMP is the CoM less (h/g)·c̈, and at 30 fps a CoM wandering by 0.1 mm from
-one frame to the next already moves it by centimetres (h/g·fps² ≈ 80).
+one frame to the next already moves it by centimetres (h/g·fps² ≈ 80). Where the robot cannot
+follow, ``ComPlanner.replan`` plans the next seconds again from where it is.
 """
 
 from __future__ import annotations
@@ -184,6 +187,7 @@ def plan_com(
     upper.append(values)
     k = np.clip(reference[:, 2], 0.1, None) / GRAVITY
     zmp_rows, zmp_low = [], []
+    edges: dict[bytes, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
     flight = []
     for t in range(1, n - 1):
         poly = supports[t]
@@ -191,7 +195,10 @@ def plan_com(
             if free is None or not free[t]:
                 flight.append(t - 1)
             continue
-        normal, offset = _inward_edges(poly)
+        key = np.asarray(poly).tobytes()  # a contact run repeats its polygon
+        if key not in edges:
+            edges[key] = _inward_edges(poly)
+        normal, offset = edges[key]
         for nv, dv in zip(normal, offset):
             # n·(c_t − k_t c̈_t) ≥ d + margin
             row = np.zeros(6)
