@@ -28,7 +28,8 @@ class SolverConfig:
         max_substeps: most sub-steps per frame.
         max_substeps_crossing: most sub-steps of a frame redone because two bodies still crossed
             in ``max_substeps`` (hands swinging past each other: the distances' linearisation
-            is only good for short steps).
+            is only good for short steps), or a held foot still drifted further than the
+            correction passes take back.
         max_travel_m: largest keypoint travel of one sub-step before the frame is split (m).
         swing_floor: a swing foot, once lifted, keeps its lowest point 1.5 cm above the ground
             until its next contact (hard, part of the ground constraint): a foot skimming the

@@ -382,10 +382,12 @@ class FrameSolver:
             self._undo(comps, relaxed, relaxations, mark, q0, frame)
         kept = self._substeps(solver, comps, frame, relaxations, k, budget)
         cap = self.config.max_substeps
-        # With the CoM pinned to its plan (zmp) the held foot's drift has nothing else to give:
-        # it is split as finely as a crossing (G1 lifting a foot, CMU 49_08 at 30 fps: the planted
-        # one 1 cm off after 4 sub-steps, none after 8).
-        cap_drift = self.config.max_substeps_crossing if self._planned_com else cap
+        # A held foot's drift is split as finely as a crossing: with the CoM pinned to its plan
+        # (zmp; G1 lifting a foot, CMU 49_08 at 30 fps: the planted one 1 cm off after 4
+        # sub-steps, none after 8), or with the self-collision relaxed to soft, whose large
+        # weight drives the knees at full speed (G1 on noisy CMU 02_04: both planted feet 2 cm
+        # off after 4 sub-steps, slip on 6.6% of touching frames; none after 8).
+        cap_drift = self.config.max_substeps_crossing
         while True:
             step = self._joint_step(q0)
             need = min(int(np.ceil(step / self.config.max_step_rad)), cap)
