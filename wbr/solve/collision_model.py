@@ -406,12 +406,15 @@ class ExactDistances:
             self._limb_cache = {}
         cache = self._limb_cache
         out = np.empty(len(pairs))
+        placed = False  # the geometry placements are at ``q`` (checked once per call)
         for k, p in enumerate(pairs):
             d = cache.get(p)
             if d is None:
-                if self._q is None or not np.array_equal(q, self._q):
-                    pin.updateGeometryPlacements(self._model, self._data, self._geom, self._gdata, q)
-                    self._q = np.array(q, copy=True)
+                if not placed:
+                    if self._q is None or not np.array_equal(q, self._q):
+                        pin.updateGeometryPlacements(self._model, self._data, self._geom, self._gdata, q)
+                        self._q = np.array(q, copy=True)
+                    placed = True
                 d = pin.computeDistance(self._geom, self._gdata, self._index[p]).min_distance
                 if self._limb[p]:
                     cache[p] = d

@@ -840,6 +840,7 @@ class CollisionConstraint:
         for i, geoms in enumerate(bodies.foot_geometries):
             self._foot_of[np.isin(self._all[:, 0], np.asarray(geoms, dtype=np.int64))] = i
         self._active_key: tuple[object, ...] | None = None
+        self._active_memo: dict[tuple[object, ...], tuple[tuple[tuple[int, int], ...], NDArray[np.int64], NDArray[np.int64]]] = {}
         self._active: tuple[tuple[tuple[int, int], ...], NDArray[np.int64], NDArray[np.int64]] = ((), np.zeros((0, 2), dtype=np.int64), np.zeros(0, dtype=np.int64))
         self._gap_cache: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
         # Capsule transforms: one placo frame lookup per distinct link, not per geometry.
@@ -926,6 +927,10 @@ class CollisionConstraint:
         key = (self.active["self"], self.active["ground"], self._swing)
         if key == self._active_key:
             return self._active
+        known = self._active_memo.get(key)
+        if known is not None:  # a few switch and swing states recur all clip long
+            self._active, self._active_key = known, key
+            return known
         kind, foot = self._kind, self._foot_of
         lifted = np.array([bool(self._swing[i]) if 0 <= i < len(self._swing) else False for i in foot.tolist()], dtype=bool)
         mask = np.zeros(len(self._all), dtype=bool)
@@ -937,6 +942,7 @@ class CollisionConstraint:
         arr = self._all[idx]
         self._active = (tuple((int(a), int(c)) for a, c in arr.tolist()), arr, idx)
         self._active_key = key
+        self._active_memo[key] = self._active
         return self._active
 
     def lower_bounds(self) -> tuple[tuple[tuple[int, int], ...], NDArray[np.float64]]:

@@ -128,6 +128,7 @@ class FrameSolver:
         self._exact = ExactDistances(self.placo_robot, self.bodies)
         # The solver's joint speed limits (rad/s): the correction passes' share of a frame.
         self._step_limit = np.maximum(VELOCITY_SAFETY * np.asarray(robot.velocity_limit, dtype=float), 1e-9)
+        self._lower, self._upper = robot.lower.copy(), robot.upper.copy()  # (n,) rad, read once
         self._collision: CollisionConstraint | None = None
         self._feet: FootContacts | None = None
         self._feet_state: tuple[object, ...] | None = None  # the contacts at the frame's start (``_undo``)
@@ -652,7 +653,7 @@ class FrameSolver:
         # The QP meets the limits to solver tolerance; a joint left 1e-16 beyond its limit makes
         # the next hard QP infeasible, so clamp into the limits exactly.
         q = np.asarray(robot.state.q)  # type: ignore[attr-defined]
-        q[7:] = np.clip(q[7:], self.robot.lower, self.robot.upper)
+        q[7:] = np.clip(q[7:], self._lower, self._upper)
         robot.state.q = q  # type: ignore[attr-defined]
         robot.update_kinematics()  # type: ignore[attr-defined]
         return True
