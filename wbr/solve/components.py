@@ -719,21 +719,8 @@ class FootContacts:
         were infeasible on every frame, and soft contacts let the feet slide (Bandai "giant"
         clips: 54% of touching frames slipping). Re-planted as they are, they stay put.
         """
-        if self._hard and not self._paused and self._robot is not None and not self.settling:
-            # A foot still settling in the air first pauses where it is (it settles on over the
-            # next frames; nothing slides): its way down, with the other foot held in the low band
-            # and a leg at its limits, was what made the frame infeasible.
-            self._paused = True
-            paused = False
-            for i, name in enumerate(SOLE_FRAMES):
-                if self._active[i] and self._approach[i] is not None:
-                    current = np.array(self._robot.get_T_world_frame(name))  # type: ignore[attr-defined]
-                    if self.lowest_m(current, i) > _REPLANT_HEIGHT_M:
-                        self._approach[i] = current
-                        paused = True
-            if paused:
-                self.version += 1
-                return True
+        if self.pause_settling():
+            return True
         if self._band_hard and self.holding_low():
             self._band_hard = False
             return True
@@ -765,6 +752,27 @@ class FootContacts:
             if self._active[i]:
                 self._configure(task, name, hard=False)
         return True
+
+    def pause_settling(self) -> bool:
+        """Relaxation stage 1 (also tried before any other relaxation, ``FrameSolver``): a planted
+        foot still settling in the air pauses where it is for the frame (it settles on over the
+        next frames; nothing slides, every hard constraint is kept). Its way down, with the other
+        foot held in the low band and a leg at its limits, or turning flat into the other foot,
+        was what made the frame infeasible. Returns whether a foot was paused (once per frame).
+        """
+        if not self._hard or self._paused or self._robot is None or self.settling:
+            return False
+        paused = False
+        for i, name in enumerate(SOLE_FRAMES):
+            if self._active[i] and self._approach[i] is not None:
+                current = np.array(self._robot.get_T_world_frame(name))  # type: ignore[attr-defined]
+                if self.lowest_m(current, i) > _REPLANT_HEIGHT_M:
+                    self._approach[i] = current
+                    paused = True
+        if paused:
+            self._paused = True
+            self.version += 1
+        return paused
 
     def tighten(self) -> None:
         if not self._band_hard:

@@ -602,6 +602,18 @@ class FrameSolver:
         robot = self.placo_robot
         if self._try(solver):
             return []
+        paused: list[Component] = []
+        feet = self._feet
+        if feet is not None and feet.pause_settling():
+            # A foot settling in the air first waits where it is (every hard constraint kept):
+            # with the self-collision made soft instead, G1's foot settling flat next to the other
+            # one sank 6 mm into it (CMU 61_10 at 60 fps).
+            relaxations.append(Relaxation(frame.index, feet.name))
+            paused = [feet]
+            for comp in comps:
+                comp.update(frame, robot)
+            if self._try(solver):
+                return paused
         order = [c for name in RELAXATION_ORDER for c in comps if c.name == name]
         for c in order:  # one culprit? (a component may relax in stages, least first)
             if c.name not in RELAX_ALONE:
@@ -613,13 +625,13 @@ class FrameSolver:
                     comp.update(frame, robot)
                 if self._try(solver):
                     relaxations.append(Relaxation(frame.index, c.name))
-                    return [c]
+                    return paused + [c]
             if not changed:
                 continue
             c.tighten()
             for comp in comps:
                 comp.update(frame, robot)
-        relaxed: list[Component] = []
+        relaxed: list[Component] = list(paused)
         for c in order:  # several: relax in the stated order until feasible
             while c.relax():
                 if c not in relaxed:
@@ -627,7 +639,7 @@ class FrameSolver:
                     relaxations.append(Relaxation(frame.index, c.name))
                 for comp in comps:
                     comp.update(frame, robot)
-                if len(relaxed) == 1 and c.name in RELAX_ALONE:
+                if len(relaxed) == 1 + len(paused) and c.name in RELAX_ALONE:
                     continue  # tried alone above
                 if self._try(solver):
                     return relaxed
