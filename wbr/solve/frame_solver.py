@@ -63,6 +63,11 @@ RELAX_ALONE = ("self_collision", "com_polygon")
 #: Share of a frame's velocity budget given to the main QP step; the rest is for the correction pass.
 _FIRST_PASS = 0.85
 
+#: Convergence onto the first frame stops once the keypoints' mean distance to their targets
+#: has come less than ``_PLATEAU_M`` closer over the last ``_PLATEAU_ITERATIONS`` iterations.
+_PLATEAU_ITERATIONS = 4
+_PLATEAU_M = 2e-4
+
 #: Shares of a frame's velocity budget tried, in turn, when the finest sub-steps still cross.
 _CROSSING_SCALES = (0.5, 0.25)
 
@@ -564,12 +569,14 @@ class FrameSolver:
         for f in feet:
             f.settling = True
         scratch: list[Relaxation] = []
+        kp_frames = [keypoint_frame(k.name) for k in self.robot.problem.keypoints]
         # First free (the feet go where the targets put them), then with frame 0's contacts, which
         # freeze the feet where they arrived and set them flat on the ground before the clip starts.
         free = dataclasses.replace(frame, contacts=np.zeros(2, dtype=bool))
         for phase, n in ((free, self.config.initial_iterations), (frame, self.config.initial_iterations // 2)):
             for c in comps:
                 c.update(phase, self.placo_robot)
+            errors: list[float] = []
             for _ in range(n):
                 before = np.array(self.placo_robot.state.q)  # type: ignore[attr-defined]
                 for c in self._solve_with_relaxation(solver, comps, phase, scratch):
@@ -579,6 +586,13 @@ class FrameSolver:
                 moved = np.asarray(self.placo_robot.state.q) - before  # type: ignore[attr-defined]
                 if float(np.max(np.abs(moved))) < self.config.converged_step:
                     break  # converged (each iteration is a full Newton step on the soft tasks)
+                # Or no longer getting closer: a joint chattering between two poses at its trust
+                # region, the targets still 6 cm off (TALOS on the shipped dance: 57 iterations
+                # of ±0.07 rad, then 60 more alternating infeasible and relaxed steps).
+                reached = np.array([np.asarray(self.placo_robot.get_T_world_frame(f))[:3, 3] for f in kp_frames])  # type: ignore[attr-defined]
+                errors.append(float(np.mean(np.linalg.norm(reached - phase.targets, axis=1))))
+                if len(errors) > _PLATEAU_ITERATIONS and errors[-1 - _PLATEAU_ITERATIONS] - errors[-1] < _PLATEAU_M:
+                    break
         for f in feet:
             f.settling = False
         for c in comps:
