@@ -31,6 +31,10 @@ from wbr.solve.placo_robot import SOLE_FRAMES, keypoint_frame
 #: A planted foot is re-planted where it is (``FootContacts.relax``) only if its lowest point is
 #: this close to the ground (m): a foot still settling from higher up keeps its flat pose.
 _REPLANT_HEIGHT_M = 0.003
+
+#: Frames a foot held in the low band may stay off the ground (lowest point at or above the swing
+#: floor) before the hold lets go (``FootContacts.update``).
+_BAND_ALOFT_FRAMES = 2
 _FREE_POLYGON = [np.array([-100.0, 100.0]), np.array([100.0, 100.0]), np.array([100.0, -100.0]), np.array([-100.0, -100.0])]
 
 
@@ -261,6 +265,9 @@ class FootContacts:
         self._low_rot: list[NDArray[np.float64] | None] = [None, None]
         self._band_frame = [-1, -1]
         self._band_low = [False, False]
+        # Per foot, consecutive frames it began held in the band with its lowest point at or above
+        # the swing floor (off the ground: not touching by the slip metric's 1 cm).
+        self._band_aloft = [0, 0]
         # placo tasks per foot: sole pose, xy lock, z pull, orientation hold.
         self._tasks: list[object] = []
         self._locks: list[object] = []
@@ -524,6 +531,7 @@ class FootContacts:
                 self._last[i] = (frame.index, self.poses[i])  # type: ignore[assignment]
                 self.swing_clear[i] = False
                 self._low_xy[i] = None
+                self._band_aloft[i] = 0
                 self._turns[i].configure(f"turn_{frame_name}", "soft", 0.0)  # type: ignore[attr-defined]
                 continue
             if self._active[i]:
@@ -549,7 +557,18 @@ class FootContacts:
             # out of the band half-way through a frame must not slide in the rest of it.
             if self._band_frame[i] != frame.index or self.settling:
                 self._band_frame[i] = frame.index
-                self._band_low[i] = not self.settling and (height < band or (self._low_xy[i] is not None and height < band + 0.005))
+                held = self._low_xy[i] is not None
+                # A held foot that has stayed off the ground for _BAND_ALOFT_FRAMES frames is let go
+                # until it next comes down (it keeps above the swing floor): the frames on which it
+                # touched, and their central differences, have it still. Held on, a foot the leg
+                # could lift no higher than 2.9 cm stayed pinned while the targets walked away (G1,
+                # a Bandai sideways walk: the other foot stepped on into a 1.1 m split, tracking 0.7 m).
+                if height < SWING_FLOOR_M or pending:
+                    self._band_aloft[i] = 0
+                elif held or self._band_aloft[i] >= _BAND_ALOFT_FRAMES:
+                    self._band_aloft[i] += 1
+                released = self._band_aloft[i] >= _BAND_ALOFT_FRAMES
+                self._band_low[i] = not self.settling and not released and (height < band or (held and height < band + 0.005))
             low = self._band_low[i]
             if pending:
                 # Down over the landing point at a bounded speed (a hard pull would swing the
@@ -623,6 +642,7 @@ class FootContacts:
             list(self._low_rot),
             list(self._band_frame),
             list(self._band_low),
+            list(self._band_aloft),
             list(self._active),
             list(self.poses),
             list(self._last),
@@ -642,6 +662,7 @@ class FootContacts:
             self._low_rot,
             self._band_frame,
             self._band_low,
+            self._band_aloft,
             self._active,
             self.poses,
             self._last,
