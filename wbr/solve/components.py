@@ -35,6 +35,9 @@ _REPLANT_HEIGHT_M = 0.003
 #: Frames a foot held in the low band may stay off the ground (lowest point at or above the swing
 #: floor) before the hold lets go (``FootContacts.update``).
 _BAND_ALOFT_FRAMES = 2
+
+#: Longest a settling foot may be paused, per contact, before any other relaxation is tried (s).
+_EARLY_PAUSE_S = 0.1
 _FREE_POLYGON = [np.array([-100.0, 100.0]), np.array([100.0, 100.0]), np.array([100.0, -100.0]), np.array([-100.0, -100.0])]
 
 
@@ -268,6 +271,8 @@ class FootContacts:
         # Per foot, consecutive frames it began held in the band with its lowest point at or above
         # the swing floor (off the ground: not touching by the slip metric's 1 cm).
         self._band_aloft = [0, 0]
+        self._early_pauses = [0, 0]  # per foot, early pauses of its settling in this contact
+        self._fps = 30.0  # the clip's rate, from the last update
         # placo tasks per foot: sole pose, xy lock, z pull, orientation hold.
         self._tasks: list[object] = []
         self._locks: list[object] = []
@@ -489,6 +494,7 @@ class FootContacts:
         return planted, pending
 
     def update(self, frame: FrameInput, robot: object) -> None:
+        self._fps = frame.fps
         fps_lock = max(1.0, self._lock_s * frame.fps)
         planted, pendings = self._wanted(frame, robot)
         self.pending = pendings
@@ -509,6 +515,7 @@ class FootContacts:
                     near = self.lowest_m(other, 1 - i) < SWING_FLOOR_M + 0.01  # the other foot is down or in the low band
                     self.poses[i] = self.clear_of_other(pose, i, other if near else None)
                     self._active[i] = True
+                    self._early_pauses[i] = 0
                     self.version += 1
                     # The foot is held where it is and settles onto that pose at a bounded speed:
                     # snapped down and flattened in one step, the linearised hard contacts of
@@ -643,6 +650,7 @@ class FootContacts:
             list(self._band_frame),
             list(self._band_low),
             list(self._band_aloft),
+            list(self._early_pauses),
             list(self._active),
             list(self.poses),
             list(self._last),
@@ -663,6 +671,7 @@ class FootContacts:
             self._band_frame,
             self._band_low,
             self._band_aloft,
+            self._early_pauses,
             self._active,
             self.poses,
             self._last,
@@ -774,21 +783,25 @@ class FootContacts:
                 self._configure(task, name, hard=False)
         return True
 
-    def pause_settling(self) -> bool:
-        """Relaxation stage 1 (also tried before any other relaxation, ``FrameSolver``): a planted
-        foot still settling in the air pauses where it is for the frame (it settles on over the
-        next frames; nothing slides, every hard constraint is kept). Its way down, with the other
-        foot held in the low band and a leg at its limits, or turning flat into the other foot,
-        was what made the frame infeasible. Returns whether a foot was paused (once per frame).
+    def pause_settling(self, early: bool = False) -> bool:
+        """Relaxation stage 1 (also tried before any other relaxation, ``early``, by
+        ``FrameSolver``): a planted foot still settling in the air pauses where it is for the
+        frame (it settles on over the next frames; nothing slides, every hard constraint is kept).
+        Its way down, with the other foot held in the low band and a leg at its limits, or turning
+        flat into the other foot, was what made the frame infeasible. Early pauses are limited to
+        ``_EARLY_PAUSE_S`` per contact (paused first on every frame, TALOS's feet hovered 1.2 cm
+        up through a double support, CMU 05_03). Returns whether a foot was paused (once per frame).
         """
         if not self._hard or self._paused or self._robot is None or self.settling:
             return False
+        budget = max(2, int(np.ceil(_EARLY_PAUSE_S * self._fps)))
         paused = False
         for i, name in enumerate(SOLE_FRAMES):
-            if self._active[i] and self._approach[i] is not None:
+            if self._active[i] and self._approach[i] is not None and not (early and self._early_pauses[i] >= budget):
                 current = np.array(self._robot.get_T_world_frame(name))  # type: ignore[attr-defined]
                 if self.lowest_m(current, i) > _REPLANT_HEIGHT_M:
                     self._approach[i] = current
+                    self._early_pauses[i] += int(early)
                     paused = True
         if paused:
             self._paused = True

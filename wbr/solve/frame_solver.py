@@ -618,7 +618,7 @@ class FrameSolver:
             return []
         paused: list[Component] = []
         feet = self._feet
-        if feet is not None and feet.pause_settling():
+        if feet is not None and feet.pause_settling(early=True):
             # A foot settling in the air first waits where it is (every hard constraint kept):
             # with the self-collision made soft instead, G1's foot settling flat next to the other
             # one sank 6 mm into it (CMU 61_10 at 60 fps).
