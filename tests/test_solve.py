@@ -463,6 +463,35 @@ def test_the_first_frame_converges_in_short_steps(robot, walk) -> None:
     assert max(steps) <= fs.config.max_step_rad + 1e-6
 
 
+def test_the_first_frame_stops_once_the_keypoints_come_no_closer() -> None:
+    """TALOS on the shipped dance: a joint chattering at its trust region had kept the convergence
+    onto the first frame going for 120 iterations (the targets 6 cm off throughout); it stops once
+    the keypoints come no closer, as close as they were."""
+    import dataclasses
+
+    from wbr.pipeline import prepare
+    from wbr.solve.frame_solver import FrameSolver
+
+    talos = load_robot("talos")
+    dance = load_clip_npz(CLIPS / "dance.npz")
+    _, contacts, targets = prepare(dance, talos)
+    first = dataclasses.replace(targets, positions=targets.positions[:2], weights=targets.weights)
+    two = type(contacts)(contacts.left[:2], contacts.right[:2])
+    fs = FrameSolver(talos)
+    counts: list[int] = []
+    original = fs._converge_first
+
+    def converge(*args):
+        before = fs._qp_count
+        original(*args)
+        counts.append(fs._qp_count - before)
+
+    fs._converge_first = converge
+    traj = fs.solve(first, two)
+    assert counts and counts[0] <= 40
+    assert np.mean(np.linalg.norm(traj.keypoints[0] - traj.targets[0], axis=1)) < 0.075
+
+
 def test_a_settling_foot_pauses_before_the_other_foot_slides(robot, walk) -> None:
     """Relaxing the feet first pauses a foot still settling in the air where it is (nothing
     slides); the low-band hold of the other foot is relaxed only after that."""
