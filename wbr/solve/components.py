@@ -38,6 +38,8 @@ _BAND_ALOFT_FRAMES = 2
 
 #: Longest a settling foot may be paused, per contact, before any other relaxation is tried (s).
 _EARLY_PAUSE_S = 0.1
+#: ... and only for a foot whose footprint is within this of the other planted foot's (m).
+_EARLY_PAUSE_GAP_M = 0.03
 _FREE_POLYGON = [np.array([-100.0, 100.0]), np.array([100.0, 100.0]), np.array([100.0, -100.0]), np.array([-100.0, -100.0])]
 
 
@@ -788,9 +790,13 @@ class FootContacts:
         ``FrameSolver``): a planted foot still settling in the air pauses where it is for the
         frame (it settles on over the next frames; nothing slides, every hard constraint is kept).
         Its way down, with the other foot held in the low band and a leg at its limits, or turning
-        flat into the other foot, was what made the frame infeasible. Early pauses are limited to
-        ``_EARLY_PAUSE_S`` per contact (paused first on every frame, TALOS's feet hovered 1.2 cm
-        up through a double support, CMU 05_03). Returns whether a foot was paused (once per frame).
+        flat into the other foot, was what made the frame infeasible. Early pauses are only for a
+        foot settling next to the other planted one (footprints within ``_EARLY_PAUSE_GAP_M`` of
+        each other: the conflict is then between the two feet) and at most ``_EARLY_PAUSE_S`` per
+        contact (paused first on every frame, TALOS's feet hovered 1.2 cm up through a double
+        support, CMU 05_03; paused in an ordinary walk, where the balance was what had to give,
+        the whole-clip refinement could no longer smooth it). Returns whether a foot was paused
+        (once per frame).
         """
         if not self._hard or self._paused or self._robot is None or self.settling:
             return False
@@ -799,6 +805,8 @@ class FootContacts:
         for i, name in enumerate(SOLE_FRAMES):
             if self._active[i] and self._approach[i] is not None and not (early and self._early_pauses[i] >= budget):
                 current = np.array(self._robot.get_T_world_frame(name))  # type: ignore[attr-defined]
+                if early and not self._beside_other(current, i):
+                    continue
                 if self.lowest_m(current, i) > _REPLANT_HEIGHT_M:
                     self._approach[i] = current
                     self._early_pauses[i] += int(early)
@@ -807,6 +815,15 @@ class FootContacts:
             self._paused = True
             self.version += 1
         return paused
+
+    def _beside_other(self, pose: NDArray[np.float64], foot: int) -> bool:
+        """Whether foot ``foot`` at ``pose`` (4, 4) is within ``_EARLY_PAUSE_GAP_M`` of the other
+        foot's planted pose (footprints, ground projection)."""
+        other = self.poses[1 - foot]
+        if other is None:
+            return False
+        gap, _ = separation(self._footprint(pose, foot), self._footprint(other, 1 - foot))
+        return gap < _EARLY_PAUSE_GAP_M
 
     def tighten(self) -> None:
         if not self._band_hard:
