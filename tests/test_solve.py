@@ -519,6 +519,46 @@ def test_a_settling_foot_pauses_before_the_other_foot_slides(robot, walk) -> Non
     assert feet._band_hard and not feet._paused
 
 
+def test_early_settling_pauses_only_beside_the_other_foot_and_briefly(robot) -> None:
+    """Before any relaxation, a settling foot is paused only when it comes down beside the other
+    planted foot (the two feet then conflict), and for at most 0.1 s of a contact: paused on
+    every frame, TALOS's feet hovered through a double support; paused in an ordinary stance, the
+    refinement could no longer smooth a walk."""
+    from wbr.solve.components import _EARLY_PAUSE_S, SOLE_FRAMES
+    from wbr.solve.frame_solver import FrameSolver
+
+    fs = FrameSolver(robot)
+    info = fs.collision_info
+    feet = FootContacts(robot, info.foot_clearance_m, foot_points=info.foot_points)
+    pr = fs.placo_robot
+    q = robot.q_nominal.copy()
+    q[2] += 0.05  # the feet 5 cm up
+    pr.state.q = q
+    pr.update_kinematics()
+    feet._robot = pr
+    left = np.array(pr.get_T_world_frame(SOLE_FRAMES[0]))
+    right = np.array(pr.get_T_world_frame(SOLE_FRAMES[1]))
+    below = left.copy()
+    below[2, 3] -= 0.01
+    feet._active[0], feet.poses[0], feet._approach[0] = True, below, below  # settling, its target 1 cm lower
+    planted = right.copy()
+    planted[2, 3] = 0.0
+    feet._active[1], feet.poses[1] = True, planted  # the other foot planted where it stands
+    assert not feet.pause_settling(early=True)  # the nominal stance: the feet are well apart
+    assert feet.pause_settling()  # (as a relaxation stage it still pauses)
+    feet.tighten()
+    gap, axis = separation(feet._footprint(left, 0), feet._footprint(planted, 1))
+    planted[:2, 3] += (gap - 0.01) * axis  # the planted foot 1 cm from the settling one
+    feet.poses[1] = planted
+    budget = max(2, int(np.ceil(_EARLY_PAUSE_S * feet._fps)))
+    for _ in range(budget):
+        feet._approach[0] = below
+        assert feet.pause_settling(early=True)
+        feet.tighten()
+    feet._approach[0] = below
+    assert not feet.pause_settling(early=True)  # the contact's early pauses are spent
+
+
 @pytest.mark.parametrize("name", ["talos", "g1"])
 def test_a_heel_is_kept_off_its_own_thigh(name: str) -> None:
     """A kick's chamber brings a heel against its own thigh: the solver pairs each foot with the
