@@ -492,10 +492,8 @@ def test_the_first_frame_stops_once_the_keypoints_come_no_closer() -> None:
     assert np.mean(np.linalg.norm(traj.keypoints[0] - traj.targets[0], axis=1)) < 0.075
 
 
-def test_a_settling_foot_pauses_before_the_other_foot_slides(robot, walk) -> None:
-    """Relaxing the feet first pauses a foot still settling in the air where it is (nothing
-    slides); the low-band hold of the other foot is relaxed only after that."""
-    from wbr.solve.components import SOLE_FRAMES
+def _feet_in_the_air(robot):
+    """A ``FootContacts`` on a solver's placo robot standing in its nominal pose 5 cm up."""
     from wbr.solve.frame_solver import FrameSolver
 
     fs = FrameSolver(robot)
@@ -507,6 +505,15 @@ def test_a_settling_foot_pauses_before_the_other_foot_slides(robot, walk) -> Non
     pr.state.q = q
     pr.update_kinematics()
     feet._robot = pr
+    return feet, pr
+
+
+def test_a_settling_foot_pauses_before_the_other_foot_slides(robot, walk) -> None:
+    """Relaxing the feet first pauses a foot still settling in the air where it is (nothing
+    slides); the low-band hold of the other foot is relaxed only after that."""
+    from wbr.solve.components import SOLE_FRAMES
+
+    feet, pr = _feet_in_the_air(robot)
     current = np.array(pr.get_T_world_frame(SOLE_FRAMES[0]))
     below = current.copy()
     below[2, 3] -= 0.01
@@ -525,17 +532,8 @@ def test_early_settling_pauses_only_beside_the_other_foot_and_briefly(robot) -> 
     every frame, TALOS's feet hovered through a double support; paused in an ordinary stance, the
     refinement could no longer smooth a walk."""
     from wbr.solve.components import _EARLY_PAUSE_S, SOLE_FRAMES
-    from wbr.solve.frame_solver import FrameSolver
 
-    fs = FrameSolver(robot)
-    info = fs.collision_info
-    feet = FootContacts(robot, info.foot_clearance_m, foot_points=info.foot_points)
-    pr = fs.placo_robot
-    q = robot.q_nominal.copy()
-    q[2] += 0.05  # the feet 5 cm up
-    pr.state.q = q
-    pr.update_kinematics()
-    feet._robot = pr
+    feet, pr = _feet_in_the_air(robot)
     left = np.array(pr.get_T_world_frame(SOLE_FRAMES[0]))
     right = np.array(pr.get_T_world_frame(SOLE_FRAMES[1]))
     below = left.copy()
