@@ -270,8 +270,9 @@ class FootContacts:
         self._low_rot: list[NDArray[np.float64] | None] = [None, None]
         self._band_frame = [-1, -1]
         self._band_low = [False, False]
-        # Per foot, consecutive frames it began held in the band with its lowest point at or above
-        # the swing floor (off the ground: not touching by the slip metric's 1 cm).
+        # Per foot, frames begun off the ground (lowest point at or above the swing floor) since it
+        # was held in the band; from ``_BAND_ALOFT_FRAMES`` on, the hold is off until the foot comes
+        # down or its contact is pending.
         self._band_aloft = [0, 0]
         self._early_pauses = [0, 0]  # per foot, early pauses of its settling in this contact
         self._fps = 30.0  # the clip's rate, from the last update

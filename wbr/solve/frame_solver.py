@@ -134,6 +134,7 @@ class FrameSolver:
         # The solver's joint speed limits (rad/s): the correction passes' share of a frame.
         self._step_limit = np.maximum(VELOCITY_SAFETY * np.asarray(robot.velocity_limit, dtype=float), 1e-9)
         self._lower, self._upper = robot.lower.copy(), robot.upper.copy()  # (n,) rad, read once
+        self._kp_frames = [keypoint_frame(k.name) for k in robot.problem.keypoints]  # placo frame per keypoint
         self._collision: CollisionConstraint | None = None
         self._feet: FootContacts | None = None
         self._feet_state: tuple[object, ...] | None = None  # the contacts at the frame's start (``_undo``)
@@ -216,7 +217,7 @@ class FrameSolver:
         kps = np.empty_like(pos)
         enforced = np.zeros((n_frames, 2), dtype=bool)
         relaxations: list[Relaxation] = []
-        kp_frames = [keypoint_frame(k.name) for k in self.robot.problem.keypoints]
+        kp_frames = self._kp_frames
         self._qp_count, self._qp_time = 0, 0.0
         t0 = time.perf_counter()
         for t in range(n_frames):
@@ -569,7 +570,7 @@ class FrameSolver:
         for f in feet:
             f.settling = True
         scratch: list[Relaxation] = []
-        kp_frames = [keypoint_frame(k.name) for k in self.robot.problem.keypoints]
+        kp_frames = self._kp_frames
         # First free (the feet go where the targets put them), then with frame 0's contacts, which
         # freeze the feet where they arrived and set them flat on the ground before the clip starts.
         free = dataclasses.replace(frame, contacts=np.zeros(2, dtype=bool))
