@@ -50,26 +50,27 @@ def sole_corners(pose: NDArray, half_length: float, half_width: float) -> NDArra
 
 def convex_polygon_clockwise(points: NDArray) -> list[NDArray[np.float64]]:
     """Convex hull of (N, 2) points as a clockwise list of (2,) vertices (placo's convention)."""
-    pts = np.unique(np.round(np.asarray(points, dtype=float), 12), axis=0)
+    # Monotone chain on Python tuples: a few corners per call, where numpy's per-element access
+    # costs more than the arithmetic (same points, same order, same result as on arrays).
+    pts = sorted(set(map(tuple, np.round(np.asarray(points, dtype=float), 12).tolist())))
     if len(pts) < 3:
-        return [p for p in pts]
-    pts = pts[np.lexsort((pts[:, 1], pts[:, 0]))]
+        return [np.array(p) for p in pts]
 
-    def cross(o: NDArray, a: NDArray, b: NDArray) -> float:
-        return float((a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]))
+    def cross(o: tuple[float, ...], a: tuple[float, ...], b: tuple[float, ...]) -> float:
+        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
 
-    lower: list[NDArray] = []
+    lower: list[tuple[float, ...]] = []
     for p in pts:
         while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
             lower.pop()
         lower.append(p)
-    upper: list[NDArray] = []
-    for p in pts[::-1]:
+    upper: list[tuple[float, ...]] = []
+    for p in reversed(pts):
         while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
             upper.pop()
         upper.append(p)
     ccw = lower[:-1] + upper[:-1]
-    return ccw[::-1]
+    return [np.array(p) for p in ccw[::-1]]
 
 
 def point_in_convex_polygon(point: NDArray, polygon_cw: list[NDArray], margin: float = 0.0) -> bool:
