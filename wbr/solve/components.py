@@ -908,6 +908,7 @@ class CollisionConstraint:
         lookup = {f: k for k, f in enumerate(self._frame_names)}
         self._frame_of = np.array([lookup.get(f, 0) for f in bodies.frames], dtype=np.int64)
         self._live = np.array([bool(f) for f in bodies.frames], dtype=bool)
+        self._live_frames = self._frame_of[self._live]  # per live geometry, its link's index
         self._caps: tuple[NDArray[np.float64], NDArray[np.float64]] = (bodies.ends_a, bodies.ends_b)
         self._caps_q: NDArray[np.float64] | None = None
         self._ends = np.stack([bodies.ends_a[self._live], bodies.ends_b[self._live]], axis=2)  # (L, 3, 2)
@@ -931,6 +932,11 @@ class CollisionConstraint:
         c.self_collisions_trigger = self.trigger
         self._constraint = c
         self._robot = robot
+        # The capsules' link poses, from a pinocchio data of our own (placo's is not reachable
+        # from Python): one forward pass and a read per link, half the cost of placo's lookups.
+        self._pin_model = robot.model  # type: ignore[attr-defined]
+        self._pin_data = self._pin_model.createData()
+        self._frame_ids = [int(self._pin_model.getFrameId(name)) for name in self._frame_names]
         self._attached = True
 
     def _world_capsules(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -940,8 +946,12 @@ class CollisionConstraint:
         q = np.asarray(robot.state.q)  # type: ignore[union-attr]
         if self._caps_q is not None and np.array_equal(q, self._caps_q):
             return self._caps
-        poses = np.array([robot.get_T_world_frame(name) for name in self._frame_names])  # type: ignore[union-attr]
-        idx = self._frame_of[self._live]
+        import pinocchio as pin
+
+        pin.framesForwardKinematics(self._pin_model, self._pin_data, q)
+        placements = self._pin_data.oMf
+        poses = np.array([placements[i].homogeneous for i in self._frame_ids])
+        idx = self._live_frames
         ends = poses[idx, :3, :3] @ self._ends + poses[idx, :3, 3:4]  # (L, 3, 2)
         wa = np.zeros_like(self._bodies.ends_a)
         wb = np.zeros_like(self._bodies.ends_b)
