@@ -54,6 +54,17 @@ def test_polygon_is_clockwise_and_contains_centre() -> None:
     assert not point_in_convex_polygon(np.array([1.5, 0.5]), poly)
 
 
+def test_polygon_drops_duplicate_collinear_and_inner_points() -> None:
+    # Two feet's corners: a shared corner (twice), a point on an edge, one inside, a 1e-13 copy.
+    pts = np.array([[0, 0], [2, 0], [2, 1], [0, 1], [2, 0], [1, 0], [1, 0.5], [1e-13, 0]], dtype=float)
+    poly = convex_polygon_clockwise(pts)
+    assert {tuple(v) for v in poly} == {(0.0, 0.0), (2.0, 0.0), (2.0, 1.0), (0.0, 1.0)}
+    assert len(poly) == 4
+    area2 = sum(poly[i][0] * poly[(i + 1) % 4][1] - poly[(i + 1) % 4][0] * poly[i][1] for i in range(4))
+    assert area2 == -4.0  # clockwise, twice the area
+    assert [tuple(v) for v in convex_polygon_clockwise(pts[[1, 4]])] == [(2.0, 0.0)]  # fewer than 3: as they are
+
+
 def test_separation_of_polygons_by_hand() -> None:
     square = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], dtype=float)
     gap, axis = separation(square + [1.5, 0.0], square)
