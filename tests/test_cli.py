@@ -100,3 +100,29 @@ def test_solve_resample_option(tmp_path: Path) -> None:
     assert res.exit_code == 0, res.output
     traj = load_trajectory_npz(out)
     assert traj.fps == 15.0 and traj.num_frames == 62
+
+
+def test_atomic_write_has_plain_permissions_and_leaves_nothing_on_failure(tmp_path: Path) -> None:
+    import os
+    import stat
+
+    from wbr.io.atomic import atomic_open
+
+    old = os.umask(0o022)
+    try:
+        new = tmp_path / "new.bin"
+        with atomic_open(new) as fh:
+            fh.write(b"x")
+        assert stat.S_IMODE(new.stat().st_mode) == 0o644  # as open() would make it, not mkstemp's 0600
+        kept = tmp_path / "kept.bin"
+        kept.write_bytes(b"old")
+        kept.chmod(0o640)
+        with atomic_open(kept) as fh:
+            fh.write(b"new")
+        assert kept.read_bytes() == b"new" and stat.S_IMODE(kept.stat().st_mode) == 0o640
+        with pytest.raises(RuntimeError), atomic_open(tmp_path / "failed.bin") as fh:
+            fh.write(b"partial")
+            raise RuntimeError("boom")
+        assert sorted(p.name for p in tmp_path.iterdir()) == ["kept.bin", "new.bin"]
+    finally:
+        os.umask(old)
