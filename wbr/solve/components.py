@@ -934,6 +934,9 @@ class CollisionConstraint:
         self._robot = robot
         # The capsules' link poses, from a pinocchio data of our own (placo's is not reachable
         # from Python): one forward pass and a read per link, half the cost of placo's lookups.
+        import pinocchio as pin
+
+        self._forward = pin.framesForwardKinematics
         self._pin_model = robot.model  # type: ignore[attr-defined]
         self._pin_data = self._pin_model.createData()
         self._frame_ids = [int(self._pin_model.getFrameId(name)) for name in self._frame_names]
@@ -946,9 +949,7 @@ class CollisionConstraint:
         q = np.asarray(robot.state.q)  # type: ignore[union-attr]
         if self._caps_q is not None and np.array_equal(q, self._caps_q):
             return self._caps
-        import pinocchio as pin
-
-        pin.framesForwardKinematics(self._pin_model, self._pin_data, q)
+        self._forward(self._pin_model, self._pin_data, q)
         placements = self._pin_data.oMf
         poses = np.array([placements[i].homogeneous for i in self._frame_ids])
         idx = self._live_frames
