@@ -22,6 +22,17 @@ KEYS = ("joint_limit_max_rad", "velocity_max_ratio", "penetration_max_m", "slip_
 LIMITS = {"joint_limit_max_rad": 1e-3, "velocity_max_ratio": 1.0, "penetration_max_m": 0.005, "slip_mean_m_s": 0.02, "slip_frac": 0.02, "self_collision_max_m": 0.002}
 
 
+def add_noise(clip, noise: float, name: str):  # type: ignore[no-untyped-def]
+    """The clip with white noise of ``noise`` m on every joint position (pose-estimation-like
+    jitter), seeded by the file ``name`` so that every robot and script sees the same."""
+    if noise <= 0:
+        return clip
+    import numpy as np
+
+    rng = np.random.default_rng(zlib.crc32(name.encode()))
+    return dataclasses.replace(clip, positions=clip.positions + rng.normal(scale=noise, size=clip.positions.shape))
+
+
 def run_one(job: tuple[str, Path, float, float, float, float, str]) -> tuple[str, str, dict[str, float] | str, int, int, float]:
     """(robot, clip name, metrics or error, relaxed frames, frames, solve frames/s) of one run."""
     robot, path, seconds, fps, max_rate, noise, balance = job
@@ -40,9 +51,7 @@ def run_one(job: tuple[str, Path, float, float, float, float, str]) -> tuple[str
     step = max(1, int(round(clip.fps / fps))) if fps > 0 else 1
     n = int(seconds * clip.fps / step)
     clip = dataclasses.replace(clip, positions=clip.positions[::step][:n], fps=clip.fps / step)
-    if noise > 0:  # pose-estimation-like jitter, the same for both robots
-        rng = np.random.default_rng(zlib.crc32(path.name.encode()))
-        clip = dataclasses.replace(clip, positions=clip.positions + rng.normal(scale=noise, size=clip.positions.shape))
+    clip = add_noise(clip, noise, path.name)
     traj = solve_clip(clip, robot, "rotation-copy", balance=balance, max_rate_hz=max_rate)
     m = evaluate(traj, load_robot(robot), clip)
     relaxed = len({r.frame for r in traj.relaxations})

@@ -76,7 +76,7 @@ COLUMNS = (
 
 
 def _per_frame(  # type: ignore[no-untyped-def]
-    path: str, robot: str, fps: float, seconds: float, cache: Path | None, balance: str = "static"
+    path: str, robot: str, fps: float, seconds: float, cache: Path | None, balance: str = "static", noise: float = 0.0
 ):
     """(human clip, per-frame trajectory, targets, contacts), cached on disk when ``cache`` is set."""
     from wbr.io.load import load_clip
@@ -85,7 +85,7 @@ def _per_frame(  # type: ignore[no-untyped-def]
     from wbr.robot.model import load_robot
     from wbr.solve.config import SolverConfig
 
-    key = hashlib.sha1(f"{Path(path).resolve()}|{robot}|{fps}|{seconds}|{balance}".encode()).hexdigest()[:16]
+    key = hashlib.sha1(f"{Path(path).resolve()}|{robot}|{fps}|{seconds}|{balance}|{noise}".encode()).hexdigest()[:16]
     file = None if cache is None else cache / f"{Path(path).stem}_{robot}_{key}.pkl"
     if file is not None and file.exists():
         with open(file, "rb") as fh:
@@ -95,6 +95,10 @@ def _per_frame(  # type: ignore[no-untyped-def]
         clip = resample_clip(clip, fps)
     n = min(clip.num_frames, int(round(seconds * clip.fps)))
     clip = dataclasses.replace(clip, positions=clip.positions[:n])
+    if noise > 0:
+        from check_mocap_feasibility import add_noise  # the same jitter as the per-frame sweep's
+
+        clip = add_noise(clip, noise, Path(path).name)
     model = load_robot(robot)
     human, contacts, targets = prepare(clip, model)
     traj = get_solver(robot, SolverConfig(balance=balance)).solve(targets, contacts)
@@ -134,6 +138,8 @@ def main() -> int:
     parser.add_argument("--cache", type=Path, default=None, help="directory caching the per-frame solutions")
     parser.add_argument("--json", type=Path, default=None, help="also write the rows as JSON")
     parser.add_argument("--config", default=None, help="RefineConfig overrides as JSON")
+    parser.add_argument("--noise", type=float, default=0.0, help="add white noise of this standard deviation (m) "
+                        "to every joint position (as check_mocap_feasibility.py --noise)")
     parser.add_argument("--balance", default="static", help="per-frame balance mode (static, zmp, off); "
                         "zmp refines with the CoM held on the per-frame one, as wbr solve does")
     args = parser.parse_args()
@@ -162,7 +168,7 @@ def main() -> int:
             if not Path(path).exists():
                 print(f"| {Path(path).name} | {robot} | missing | | | | " + " | " * len(COLUMNS) + "| | |")
                 continue
-            human, traj, targets, contacts = _per_frame(path, robot, args.fps, args.seconds, args.cache, args.balance)
+            human, traj, targets, contacts = _per_frame(path, robot, args.fps, args.seconds, args.cache, args.balance, args.noise)
             base = dict(evaluate(traj, model, human).values)
             results = [("none", traj, float(traj.wall_time_s))]
             for method in args.methods:
