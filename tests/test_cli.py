@@ -126,3 +126,33 @@ def test_atomic_write_has_plain_permissions_and_leaves_nothing_on_failure(tmp_pa
         assert sorted(p.name for p in tmp_path.iterdir()) == ["kept.bin", "new.bin"]
     finally:
         os.umask(old)
+
+
+def test_summary_counts_relaxations_and_says_whose_acceleration_limit(tmp_path: Path) -> None:
+    import dataclasses
+
+    from wbr.metrics_summary import summarize
+    from wbr.robot.model import load_robot
+    from wbr.types import Relaxation
+
+    robot = load_robot("talos")
+    n = 5
+    traj = dataclasses.replace(
+        _still_trajectory(robot, n),
+        relaxations=(Relaxation(1, "com_polygon"), Relaxation(2, "acceleration_limit"), Relaxation(3, "acceleration_limit")),
+    )
+    text = summarize(traj, robot, 1.0, tmp_path / "t.npz")
+    line = [ln for ln in text.splitlines() if "relaxed:" in ln][0]
+    limit = robot.problem.acceleration_limit_rad_s2
+    assert "com_polygon on 1 frame(s)" in line
+    assert f"acceleration_limit on 2 frame(s) (joint acceleration over the problem file's {limit:g} rad/s²)" in line
+    clean = summarize(dataclasses.replace(traj, relaxations=()), robot, 1.0, tmp_path / "t.npz")
+    assert "every hard constraint held on every frame" in clean
+
+
+def _still_trajectory(robot, n: int):  # type: ignore[no-untyped-def]
+    """``n`` frames of the robot standing still in its nominal pose, at 30 fps."""
+    from wbr.types import RobotTrajectory
+
+    q = np.tile(robot.q_nominal, (n, 1))
+    return RobotTrajectory(q[:, 0:3], q[:, 3:7], tuple(robot.joint_names), q[:, 7:], 30.0, "talos")

@@ -40,7 +40,12 @@ def summarize(traj: RobotTrajectory, robot: RobotModel, total_s: float, out: Pat
         pass
     if traj.relaxations:
         counts = Counter(r.constraint for r in traj.relaxations)
-        lines.append("  relaxed: " + ", ".join(f"{c} on {n} frame(s)" for c, n in counts.items()))
+        notes = {
+            # Not a URDF limit: the refinement's, from the problem file (kept no worse than the
+            # per-frame solution where that already exceeded it).
+            "acceleration_limit": f" (joint acceleration over the problem file's {robot.problem.acceleration_limit_rad_s2:g} rad/s²)",
+        }
+        lines.append("  relaxed: " + ", ".join(f"{c} on {n} frame(s){notes.get(c, '')}" for c, n in counts.items()))
     else:
         lines.append("  every hard constraint held on every frame")
     return "\n".join(lines)
