@@ -903,7 +903,7 @@ class CollisionConstraint:
         self._active_memo: dict[tuple[object, ...], tuple[tuple[tuple[int, int], ...], NDArray[np.int64], NDArray[np.int64]]] = {}
         self._active: tuple[tuple[tuple[int, int], ...], NDArray[np.int64], NDArray[np.int64]] = ((), np.zeros((0, 2), dtype=np.int64), np.zeros(0, dtype=np.int64))
         self._gap_cache: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
-        # Capsule transforms: one placo frame lookup per distinct link, not per geometry.
+        # Capsule transforms: one pose per distinct link, not per geometry (``_world_capsules``).
         self._frame_names = tuple(sorted({f for f in bodies.frames if f}))
         lookup = {f: k for k, f in enumerate(self._frame_names)}
         self._frame_of = np.array([lookup.get(f, 0) for f in bodies.frames], dtype=np.int64)

@@ -397,7 +397,7 @@ class FrameSolver:
         # sub-steps, none after 8), or with the self-collision relaxed to soft, whose large
         # weight drives the knees at full speed (G1 on noisy CMU 02_04: both planted feet 2 cm
         # off after 4 sub-steps, slip on 6.6% of touching frames; none after 8).
-        cap_drift = self.config.max_substeps_crossing
+        finest = self.config.max_substeps_crossing
         while True:
             step = self._joint_step(q0)
             need = min(int(np.ceil(step / self.config.max_step_rad)), cap)
@@ -405,11 +405,11 @@ class FrameSolver:
                 # The predicted split was too coarse (each sub-step moved a joint further than
                 # max_step_rad; the hard contacts drift with the square of the step): redo.
                 k_new = need
-            elif k < cap_drift and self._drifted():
-                k_new = min(2 * k, cap_drift)
-            elif k < self.config.max_substeps_crossing and self._penetrates():
+            elif k < finest and self._drifted():
+                k_new = min(2 * k, finest)
+            elif k < finest and self._penetrates():
                 # The linearised avoidance let two bodies cross within the step: redo finer.
-                k_new = cap if k < cap else self.config.max_substeps_crossing
+                k_new = cap if k < cap else finest
             else:
                 break
             self._undo(comps, kept, relaxations, mark, q0, frame)
