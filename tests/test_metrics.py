@@ -8,7 +8,6 @@ from conftest import standing
 
 from wbr.errors import TrajectoryFormatError, UnknownJointError
 from wbr.metrics import METRIC_NAMES, analyse, evaluate
-from wbr.metrics.feasibility import inside_convex
 from wbr.metrics.fidelity import contact_f1
 from wbr.robot.kinematics import keypoint_positions
 from wbr.robot.model import RobotModel
@@ -169,13 +168,6 @@ def test_com_outside_single_support(talos: RobotModel) -> None:
     # Shifting the whole robot does not change which side the CoM is on.
     root = traj.root_pos + np.array([0.3, -0.2, 0.0])
     assert evaluate(with_(traj, root_pos=root, contacts=left), talos)["balance_frac"] == 1.0
-
-
-def test_inside_convex_hand_computed() -> None:
-    square = np.array([[0, 0], [1, 0], [1, 1], [0, 1], [0.5, 0.5]], float)
-    assert inside_convex(np.array([0.5, 0.5]), square)
-    assert inside_convex(np.array([1.0, 0.5]), square)  # boundary
-    assert not inside_convex(np.array([1.01, 0.5]), square)
 
 
 def test_sinusoid_jerk_and_velocity(talos: RobotModel) -> None:

@@ -437,7 +437,7 @@ def test_hand_box_contains_the_hand_hulls_in_any_arm_pose(name: str) -> None:
     import pinocchio as pin
 
     from wbr.refine.kinematics import HAND_KEYPOINTS, hand_ground_points
-    from wbr.solve.collision_model import geometry_points
+    from wbr.geometry.shapes import geometry_points
 
     robot = load_robot(name)
     model, cm = robot.model, robot.collision_model
@@ -821,8 +821,8 @@ def test_steps_over_the_velocity_limits_fall_back_whatever_the_fallback_setting(
 
 def test_com_outside_matches_the_metrics_test(talos: RobotModel) -> None:
     """``com_outside`` (edge-line margins, the metrics' test only near an edge) decides as
-    ``wbr.metrics.feasibility.inside_convex`` does, CoMs on corners, edges and coinciding feet included."""
-    from wbr.metrics.feasibility import inside_convex
+    ``wbr.geometry.polygon.point_in_hull`` does, CoMs on corners, edges and coinciding feet included."""
+    from wbr.geometry.polygon import point_in_hull
     from wbr.refine.repair import com_outside, support_corners
 
     rng = np.random.default_rng(3)
@@ -840,7 +840,7 @@ def test_com_outside_matches_the_metrics_test(talos: RobotModel) -> None:
         com[t, :2] = corners[t, f, 0] if t % 40 else 0.5 * (corners[t, f, 0] + corners[t, f, 1])
     expected = np.zeros(count, dtype=bool)
     for t in np.flatnonzero(contact.any(axis=1)):
-        expected[t] = not inside_convex(com[t, :2], corners[t, contact[t]].reshape(-1, 2))
+        expected[t] = not point_in_hull(com[t, :2], corners[t, contact[t]].reshape(-1, 2))
     np.testing.assert_array_equal(com_outside(talos, com, foot_pos, foot_rot, contact), expected)
 
 

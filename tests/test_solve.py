@@ -8,15 +8,14 @@ import numpy as np
 import pytest
 
 from wbr.contacts import detect_contacts
+from wbr.geometry.polygon import point_in_hull, separation, sole_corners
 from wbr.io.clip_npz import load_clip_npz
 from wbr.pipeline import solve_clip
 from wbr.priors import get_prior
 from wbr.robot.kinematics import rest_keypoints, trajectory_configurations
 from wbr.robot.model import load_robot
 from wbr.skeleton import bone_lengths, leg_length
-from wbr.solve.capsules import fit_capsule
 from wbr.solve.components import FootContacts, _settle
-from wbr.solve.geometry import convex_polygon_clockwise, point_in_convex_polygon, segment_segment_distance, separation
 
 CLIPS = Path(__file__).resolve().parents[1] / "examples" / "clips"
 
@@ -34,64 +33,6 @@ def walk():
 @pytest.fixture(scope="module")
 def solved(robot, walk):
     return solve_clip(walk, robot.name, "rotation-copy")
-
-
-def test_capsule_contains_points() -> None:
-    rng = np.random.default_rng(0)
-    pts = rng.normal(size=(200, 3)) * [0.2, 0.05, 0.03]
-    cap = fit_capsule(pts)
-    assert cap.contains(pts)
-    assert cap.radius < 0.2  # the axis follows the long direction
-
-
-def test_polygon_is_clockwise_and_contains_centre() -> None:
-    square = np.array([[0, 0], [1, 0], [1, 1], [0, 1], [0.5, 0.5]], dtype=float)
-    poly = convex_polygon_clockwise(square)
-    assert len(poly) == 4
-    area2 = sum(poly[i][0] * poly[(i + 1) % 4][1] - poly[(i + 1) % 4][0] * poly[i][1] for i in range(4))
-    assert area2 < 0  # clockwise
-    assert point_in_convex_polygon(np.array([0.5, 0.5]), poly, margin=0.4)
-    assert not point_in_convex_polygon(np.array([1.5, 0.5]), poly)
-
-
-def test_polygon_drops_duplicate_collinear_and_inner_points() -> None:
-    # Two feet's corners: a shared corner (twice), a point on an edge, one inside, a 1e-13 copy.
-    pts = np.array([[0, 0], [2, 0], [2, 1], [0, 1], [2, 0], [1, 0], [1, 0.5], [1e-13, 0]], dtype=float)
-    poly = convex_polygon_clockwise(pts)
-    assert {tuple(v) for v in poly} == {(0.0, 0.0), (2.0, 0.0), (2.0, 1.0), (0.0, 1.0)}
-    assert len(poly) == 4
-    area2 = sum(poly[i][0] * poly[(i + 1) % 4][1] - poly[(i + 1) % 4][0] * poly[i][1] for i in range(4))
-    assert area2 == -4.0  # clockwise, twice the area
-    assert [tuple(v) for v in convex_polygon_clockwise(pts[[1, 4]])] == [(2.0, 0.0)]  # fewer than 3: as they are
-
-
-def test_separation_of_polygons_by_hand() -> None:
-    square = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], dtype=float)
-    gap, axis = separation(square + [1.5, 0.0], square)
-    assert gap == pytest.approx(0.5) and np.allclose(axis, [1.0, 0.0])
-    gap, axis = separation(square + [0.8, 0.1], square)  # overlap: depth along x is the smallest
-    assert gap == pytest.approx(-0.2) and np.allclose(axis, [1.0, 0.0])
-    gap, _ = separation(square + [2.0, 2.0], square)  # corner to corner: a lower bound of sqrt(2)
-    assert 0.99 < gap <= np.sqrt(2.0)
-
-
-def test_segment_distance_by_hand_and_by_sampling() -> None:
-    o = np.zeros((1, 3))
-    x, y, z = (np.eye(3)[i : i + 1] for i in range(3))
-    assert segment_segment_distance(o, x, o + z, x + z) == pytest.approx(1.0)  # parallel
-    assert segment_segment_distance(o, x, 2 * x + y, 3 * x + y) == pytest.approx(np.sqrt(2.0))  # end to end
-    assert segment_segment_distance(-x, x, -y + z, y + z) == pytest.approx(1.0)  # crossing, one above
-    assert segment_segment_distance(o, o, 2 * y - x, 2 * y + x) == pytest.approx(2.0)  # a point
-    assert segment_segment_distance(o, o, 3 * z, 3 * z) == pytest.approx(3.0)  # two points
-    rng = np.random.default_rng(1)
-    p1, q1, p2, q2 = (rng.normal(size=(300, 3)) for _ in range(4))
-    q2[:50] = p2[:50] + 0.3 * (q1[:50] - p1[:50])  # parallel pairs
-    d = segment_segment_distance(p1, q1, p2, q2)
-    s = np.linspace(0.0, 1.0, 201)
-    a = p1[:, None, :] + s[None, :, None] * (q1 - p1)[:, None, :]
-    b = p2[:, None, :] + s[None, :, None] * (q2 - p2)[:, None, :]
-    sampled = np.linalg.norm(a[:, :, None, :] - b[:, None, :, :], axis=-1).min(axis=(1, 2))
-    assert np.all(d <= sampled + 1e-12) and np.all(sampled - d < 0.01)  # exact: at most the sampling error
 
 
 def test_broad_phase_bounds_never_exceed_exact_distances(robot, walk) -> None:
@@ -265,7 +206,6 @@ def test_tracking_is_close_on_a_walk(solved, walk, robot) -> None:
 def test_static_balance_keeps_com_over_support(robot, solved) -> None:
     import pinocchio as pin
 
-    from wbr.solve.geometry import sole_corners
 
     relaxed = {r.frame for r in solved.relaxations}
     qs = trajectory_configurations(robot, solved)
@@ -285,7 +225,7 @@ def test_static_balance_keeps_com_over_support(robot, solved) -> None:
                 pose[:3, 3] = m.act(np.asarray(foot.sole_offset))
                 corners.append(sole_corners(pose, foot.half_length + 2e-3, foot.half_width + 2e-3))
         total += 1
-        inside += point_in_convex_polygon(com[:2], convex_polygon_clockwise(np.concatenate(corners)))
+        inside += point_in_hull(com[:2], np.concatenate(corners))
     assert total > 0 and inside / total > 0.97
 
 
@@ -295,7 +235,8 @@ def test_solver_shapes_contain_the_hulls(robot) -> None:
 
     from wbr.pipeline import get_solver
     from wbr.solve.config import SolverConfig
-    from wbr.solve.collision_model import GROUND_NAME, SWING_FLOOR_NAME, geometry_points
+    from wbr.geometry.shapes import geometry_points
+    from wbr.solve.collision_model import GROUND_NAME, SWING_FLOOR_NAME
     from wbr.solve.config import SolverConfig
 
     solver_cm = get_solver(robot.name, SolverConfig()).placo_robot.collision_model

@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from wbr.geometry.polygon import point_in_hull, sole_rectangle
 from wbr.metrics.geometry import FootPoints, LowestPoints
 from wbr.metrics.kinematics import TrajectoryKinematics
 from wbr.metrics.selfcollision import SelfCollision
@@ -126,48 +127,16 @@ def self_collision_metrics(sc: SelfCollision) -> dict[str, float]:
 
 
 def sole_corners(robot: RobotModel, kin: TrajectoryKinematics) -> NDArray[np.float64]:
-    """(T, 2, 4, 3) world corners of the left and right sole rectangles of ``problem.feet`` (m)."""
+    """(T, 2, 4, 3) world corners of the left and right sole rectangles of ``problem.feet`` (m), clockwise."""
     model = robot.model
     out = np.empty((kin.num_frames, 2, 4, 3))
     for f, foot in enumerate(robot.problem.feet):
         frame = model.frames[model.getFrameId(foot.frame)]  # type: ignore[attr-defined]
         rot, pos = np.array(frame.placement.rotation), np.array(frame.placement.translation)
-        for c, (sx, sy) in enumerate(((1, 1), (-1, 1), (-1, -1), (1, -1))):
-            offset = np.array([sx * foot.half_length, sy * foot.half_width, 0.0])
+        for c, offset in enumerate(sole_rectangle(foot.half_length, foot.half_width)):
             corner = np.asarray(foot.sole_offset) + offset
             out[:, f, c] = kin.transform(int(frame.parentJoint), rot @ corner + pos)
     return out
-
-
-def _hull_ccw(points: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Convex hull of 2-D points, counter-clockwise (Andrew's monotone chain)."""
-    pts = sorted({(float(x), float(y)) for x, y in points})
-    if len(pts) <= 2:
-        return np.asarray(pts)
-
-    def half(seq: list[tuple[float, float]]) -> list[tuple[float, float]]:
-        h: list[tuple[float, float]] = []
-        for p in seq:
-            while len(h) >= 2 and (
-                (h[-1][0] - h[-2][0]) * (p[1] - h[-2][1]) - (h[-1][1] - h[-2][1]) * (p[0] - h[-2][0])
-            ) <= 0:
-                h.pop()
-            h.append(p)
-        return h
-
-    lower, upper = half(pts), half(pts[::-1])
-    return np.asarray(lower[:-1] + upper[:-1])
-
-
-def inside_convex(point: NDArray[np.float64], polygon_points: NDArray[np.float64], tol: float = 1e-9) -> bool:
-    """Whether a 2-D point lies in the convex hull of ``polygon_points`` (boundary counts as inside)."""
-    hull = _hull_ccw(polygon_points)
-    if len(hull) < 3:
-        return False
-    edge = np.roll(hull, -1, axis=0) - hull
-    rel = point - hull
-    cross = edge[:, 0] * rel[:, 1] - edge[:, 1] * rel[:, 0]
-    return bool(np.all(cross >= -tol))
 
 
 GRAVITY = 9.81
@@ -186,7 +155,7 @@ def com_outside_support(
     out = np.zeros(kin.num_frames, dtype=bool)
     for k in np.flatnonzero(contacts.any(axis=1)):
         pts = corners[k, contacts[k]].reshape(-1, 2)
-        out[k] = not inside_convex(pts_xy[k], pts)
+        out[k] = not point_in_hull(pts_xy[k], pts)
     return out
 
 

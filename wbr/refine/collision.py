@@ -1,6 +1,6 @@
 """Capsules around the robot's limbs for the refinement's linearised self-collision constraint.
 
-One capsule per link of the problem file's collision groups, fitted (``wbr.solve.capsules``) to
+One capsule per link of the problem file's collision groups, fitted (``wbr.geometry.capsules``) to
 contain the link's convex collision hulls, so that capsules apart means hulls apart. The pairs are
 the links of the group pairs the problem file lists. A capsule is fatter than its hulls (the two
 feet's capsules overlap in the nominal stance, say), so the constraint is relative: a pair stays
@@ -15,8 +15,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from wbr.geometry.capsules import fit_capsule, segment_closest_points
+from wbr.geometry.shapes import geometry_points
 from wbr.robot.model import RobotModel
-from wbr.solve.geometry import segment_closest_points
 
 #: Pairs closer than this at an iterate get a linearised row in the QP (m).
 TRIGGER_M = 0.1
@@ -47,7 +48,7 @@ def closest_points(
     p1: NDArray[np.float64], q1: NDArray[np.float64], p2: NDArray[np.float64], q2: NDArray[np.float64]
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Closest points of segments [p1, q1] and [p2, q2] (arrays (..., 3)); see
-    ``wbr.solve.geometry.segment_closest_points`` (a segment may be a point)."""
+    ``wbr.geometry.capsules.segment_closest_points`` (a segment may be a point)."""
     return segment_closest_points(p1, q1, p2, q2)
 
 
@@ -142,9 +143,6 @@ _CACHE: dict[int, CapsuleSet] = {}
 
 def build_capsules(robot: RobotModel) -> CapsuleSet:
     """The capsule set of ``robot`` (cached per robot object)."""
-    from wbr.solve.capsules import fit_capsule
-    from wbr.solve.collision_model import geometry_points
-
     key = id(robot)
     if key in _CACHE:
         return _CACHE[key]

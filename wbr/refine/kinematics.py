@@ -15,6 +15,9 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
+from wbr.geometry.polygon import sole_rectangle
+from wbr.geometry.rotations import skew
+from wbr.geometry.shapes import geometry_points
 from wbr.refine.collision import (
     BROAD_PHASE_M,
     TRIGGER_M,
@@ -120,6 +123,10 @@ def sole_plane_z(robot: RobotModel, foot: int) -> float:
     return lowest
 
 
+#: The refinement's sole corner order (its points and ground rows are indexed by it).
+_CORNER_ORDER = ((1, 1), (1, -1), (-1, 1), (-1, -1))
+
+
 def sole_corners(robot: RobotModel) -> NDArray[np.float64]:
     """(2, 4, 3) sole rectangle corners of (left, right) foot, in the foot frame (m).
 
@@ -130,8 +137,7 @@ def sole_corners(robot: RobotModel) -> NDArray[np.float64]:
     for i, foot in enumerate(robot.problem.feet):
         c = np.asarray(foot.sole_offset, dtype=np.float64).copy()
         c[2] = sole_plane_z(robot, i)
-        for k, (sx, sy) in enumerate(((1, 1), (1, -1), (-1, 1), (-1, -1))):
-            out[i, k] = c + np.array([sx * foot.half_length, sy * foot.half_width, 0.0])
+        out[i] = c + sole_rectangle(foot.half_length, foot.half_width, order=_CORNER_ORDER)
     return out
 
 
@@ -159,7 +165,6 @@ def hand_ground_points(robot: RobotModel, keypoint: str) -> NDArray[np.float64]:
     """
     import pinocchio as pin
 
-    from wbr.solve.collision_model import geometry_points
 
     model, cm = robot.model, robot.collision_model
     fid = int(model.getFrameId(robot.problem.keypoint(keypoint).frame))  # type: ignore[attr-defined]
@@ -260,15 +265,6 @@ def evaluate_chunked(
     return Kinematics(
         cat("points"), cat("foot_pos"), cat("foot_rot"), cat("com"), coll_dist=cat("coll_dist")  # type: ignore[arg-type]
     )
-
-
-def _skew(v: NDArray[np.float64]) -> NDArray[np.float64]:
-    """(..., 3, 3) cross-product matrices of (..., 3) vectors."""
-    s = np.zeros(v.shape[:-1] + (3, 3))
-    s[..., 0, 1], s[..., 0, 2] = -v[..., 2], v[..., 1]
-    s[..., 1, 0], s[..., 1, 2] = v[..., 2], -v[..., 0]
-    s[..., 2, 0], s[..., 2, 1] = -v[..., 1], v[..., 0]
-    return s
 
 
 def _joint_masks(robot: RobotModel) -> NDArray[np.bool_]:
@@ -548,11 +544,11 @@ def evaluate(
         # Joint columns: spatial velocity at the world origin, v + ω × x = [I, −[x]×] (v, ω) at x.
         at_x = np.zeros(x.shape + (6,))
         at_x[..., 0:3] = np.eye(3)
-        at_x[..., 3:6] = -_skew(x)
+        at_x[..., 3:6] = -skew(x)
         jac = np.matmul(at_x, jw[:, None])
         jac *= masks[None, :, None, :]
         jac[..., 0:3] = np.eye(3)
-        jac[..., 3:6] = -_skew(x - base)
+        jac[..., 3:6] = -skew(x - base)
         return jac
 
     point_jac = point_jacobian(points, pts.masks)
@@ -563,7 +559,7 @@ def evaluate(
     foot_jac[:, :, 3:, 3:6] = np.eye(3)
     # pinocchio's base columns are the local free-flyer velocity; ours are world increments.
     jc[..., 0:3] = np.eye(3)
-    jc[..., 3:6] = -_skew(com - qs[:, 0:3])
+    jc[..., 3:6] = -skew(com - qs[:, 0:3])
     near = jac_near = None
     if coll is not None and caps is not None and pts.capsule_masks is not None:
         if coll_active is None:

@@ -21,7 +21,10 @@ from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
 from wbr.errors import SolverError
+from wbr.geometry.polygon import convex_hull_ccw, halfplanes
+from wbr.geometry.rotations import log3, rotation_jacobians
 from wbr.io.atomic import atomic_open
+from wbr.qp import new_osqp
 from wbr.refine.config import RefineConfig
 from wbr.refine.kinematics import Kinematics, RefinePoints, base_rotations
 
@@ -180,24 +183,6 @@ class WindowProblem:
             if name in values:
                 values[name] = float(values[name])
         return WindowProblem(**values)
-
-
-#: The algebra ``osqp.OSQP()`` picks (osqp >= 1.0), found once: ``OSQP()`` looks for it on every call
-#: by trying to import the CUDA and MKL modules first, a failed import (a search of ``sys.path``)
-#: each, 2 ms per QP. None: not looked up yet; "": osqp < 1.0 (no algebras).
-_OSQP_ALGEBRA: str | None = None
-
-
-def new_osqp() -> object:
-    """A fresh ``osqp.OSQP()`` with the default algebra (looked up once per process)."""
-    import osqp
-
-    global _OSQP_ALGEBRA
-    if _OSQP_ALGEBRA is None:
-        finder = getattr(osqp, "default_algebra", None) or getattr(getattr(osqp, "interface", None),
-                                                                  "default_algebra", None)
-        _OSQP_ALGEBRA = str(finder()) if callable(finder) else ""
-    return osqp.OSQP(algebra=_OSQP_ALGEBRA) if _OSQP_ALGEBRA else osqp.OSQP()
 
 
 def osqp_setup(
@@ -705,28 +690,6 @@ def contact_references(
     return pos, rot
 
 
-def _cross(o: tuple[float, float], a: tuple[float, float], b: tuple[float, float]) -> float:
-    return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
-
-
-def _hull_ccw(points: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Counter-clockwise convex hull (monotone chain) of (N, 2) points."""
-    pts = sorted(set(map(tuple, np.round(points, 12))))
-    if len(pts) <= 2:
-        return np.array(pts)
-
-    def half(seq: list[tuple[float, float]]) -> list[tuple[float, float]]:
-        out: list[tuple[float, float]] = []
-        for p in seq:
-            while len(out) >= 2 and _cross(out[-2], out[-1], p) <= 0:
-                out.pop()
-            out.append(p)
-        return out
-
-    lower, upper = half(pts), half(pts[::-1])
-    return np.array(lower[:-1] + upper[:-1])
-
-
 #: Largest number of support-polygon edges (two rectangles).
 MAX_EDGES = 8
 
@@ -773,14 +736,8 @@ def support_halfplanes(
         world = np.concatenate([foot_pos_des[t, i] + corners[i] @ foot_rot_des[t, i].T for i in feet])[:, :2]
         key = world.tobytes()
         if key not in polygons:
-            hull = _hull_ccw(world)
-            if len(hull) < 3:
-                polygons[key] = None
-            else:
-                edges = np.roll(hull, -1, axis=0) - hull
-                normals = np.stack([edges[:, 1], -edges[:, 0]], axis=1)
-                normals /= np.linalg.norm(normals, axis=1, keepdims=True)
-                polygons[key] = (normals, np.einsum("ei,ei->e", normals, hull))
+            hull = convex_hull_ccw(world)
+            polygons[key] = None if len(hull) < 3 else halfplanes(hull)
         polygon = polygons[key]
         if polygon is None:
             continue
@@ -793,12 +750,6 @@ def support_halfplanes(
     return poly_a, poly_b
 
 
-def _log3(r: NDArray[np.float64]) -> NDArray[np.float64]:
-    """(..., 3) rotation vectors of (..., 3, 3) rotation matrices."""
-    shape = r.shape[:-2]
-    return Rotation.from_matrix(r.reshape(-1, 3, 3)).as_rotvec().reshape(shape + (3,))
-
-
 def foot_residuals(
     problem: WindowProblem, kin: Kinematics
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -807,19 +758,8 @@ def foot_residuals(
     Zero where the foot is not in contact (or the frame is fixed).
     """
     dp = (problem.foot_pos_des - kin.foot_pos) * problem.free_contact[..., None]
-    dr = _log3(problem.foot_rot_des @ np.swapaxes(kin.foot_rot, -1, -2)) * problem.free_contact[..., None]
+    dr = log3(problem.foot_rot_des @ np.swapaxes(kin.foot_rot, -1, -2)) * problem.free_contact[..., None]
     return dp, dr
-
-
-def rotation_jacobians(rot: NDArray[np.float64]) -> NDArray[np.float64]:
-    """(T, 9, 3) d vec(R) / d δφ for R ← exp(δφ) R, vec row-major: columns vec([e_i]× R)."""
-    out = np.empty(rot.shape[:-2] + (9, 3))
-    for i in range(3):
-        e = np.zeros(3)
-        e[i] = 1.0
-        sk = np.array([[0.0, -e[2], e[1]], [e[2], 0.0, -e[0]], [-e[1], e[0], 0.0]])
-        out[..., i] = (sk @ rot).reshape(rot.shape[:-2] + (9,))
-    return out
 
 
 def hessian_pattern(pts: RefinePoints) -> NDArray[np.bool_]:

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from wbr.geometry.polygon import point_in_hull
 from wbr.robot.model import RobotModel
 
 log = logging.getLogger(__name__)
@@ -430,8 +431,6 @@ def com_outside(
     contact: NDArray[np.bool_],
 ) -> NDArray[np.bool_]:
     """(T,) the metrics' balance test: a foot in contact and the CoM outside the support polygon."""
-    from wbr.metrics.feasibility import inside_convex
-
     corners = support_corners(robot, foot_pos, foot_rot)
     out = np.zeros(len(com), dtype=bool)
     for feet in ((True, False), (False, True), (True, True)):
@@ -444,7 +443,7 @@ def com_outside(
         # Within 10 µm of an edge (or a degenerate polygon): the metrics' own test decides.
         for n in np.flatnonzero(~(np.abs(margin) > MARGIN_SURE_M)):
             t = int(frames[n])
-            out[t] = not inside_convex(com[t, :2], corners[t, contact[t]].reshape(-1, 2))
+            out[t] = not point_in_hull(com[t, :2], corners[t, contact[t]].reshape(-1, 2))
     return out
 
 

@@ -14,8 +14,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from wbr.geometry.capsules import Capsule, fit_capsule
+from wbr.geometry.shapes import geometry_points
 from wbr.robot.model import RobotModel
-from wbr.solve.capsules import Capsule, fit_capsule
 
 log = logging.getLogger(__name__)
 
@@ -27,31 +28,6 @@ SWING_FLOOR_NAME = "wbr_swing_floor"
 SWING_FLOOR_M = 0.015
 #: A pair closer than margin + this in the nominal pose is a structural overlap, not checked (m).
 REST_SLACK_M = 0.002
-
-
-def geometry_points(geometry: object) -> NDArray[np.float64]:
-    """(N, 3) points whose convex hull is ``geometry`` (convex, sphere, box, cylinder, capsule)."""
-    import coal
-
-    if isinstance(geometry, coal.ConvexBase):
-        return np.asarray(geometry.points(), dtype=np.float64).reshape(-1, 3)
-    ang = np.linspace(0.0, 2.0 * np.pi, 24, endpoint=False)
-    if isinstance(geometry, coal.Sphere):
-        r = geometry.radius
-        u, v = np.meshgrid(ang, np.linspace(-np.pi / 2, np.pi / 2, 9))
-        return (r * np.stack([np.cos(v) * np.cos(u), np.cos(v) * np.sin(u), np.sin(v)], -1)).reshape(-1, 3)
-    if isinstance(geometry, coal.Box):
-        h = np.asarray(geometry.halfSide)
-        signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=float)
-        return signs * h
-    if isinstance(geometry, (coal.Cylinder, coal.Capsule)):
-        r, hl = geometry.radius, geometry.halfLength
-        ring = np.stack([r * np.cos(ang), r * np.sin(ang)], -1)
-        pts = [np.c_[ring, np.full(len(ang), z)] for z in (-hl, hl)]
-        if isinstance(geometry, coal.Capsule):
-            pts += [np.array([[0.0, 0.0, -hl - r], [0.0, 0.0, hl + r]])]
-        return np.concatenate(pts)
-    raise TypeError(f"unsupported collision geometry {type(geometry).__name__}")
 
 
 def _capsule_geometry(cap: Capsule) -> tuple[object, object]:

@@ -31,6 +31,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
+from wbr.qp import new_osqp
 from wbr.robot.model import RobotModel
 from wbr.skeleton import JOINT_INDEX
 
@@ -161,8 +162,6 @@ def plan_com(
             knee on the ground carries the body): no row at all there. None: every frame with
             no support is a flight.
     """
-    from wbr.refine.problem import new_osqp
-
     cfg = config or PlanConfig()
     n = len(reference)
     head = np.atleast_2d(np.asarray(start, dtype=float))[:, :2]

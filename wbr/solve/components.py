@@ -14,18 +14,14 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from wbr.geometry.capsules import segment_segment_distance
+from wbr.geometry.polygon import convex_polygon_clockwise, separation, sole_corners
+from wbr.geometry.rotations import frame_from_points, yaw_rotation
+from wbr.geometry.shapes import geometry_points
 from wbr.robot.model import RobotModel
 from wbr.skeleton import JOINT_INDEX
 from wbr.solve.config import SolverConfig
-from wbr.solve.geometry import (
-    convex_polygon_clockwise,
-    frame_from_points,
-    segment_segment_distance,
-    separation,
-    sole_corners,
-    yaw_rotation,
-)
-from wbr.solve.collision_model import SWING_FLOOR_M, geometry_points
+from wbr.solve.collision_model import SWING_FLOOR_M
 from wbr.solve.placo_robot import SOLE_FRAMES, keypoint_frame
 
 #: A planted foot is re-planted where it is (``FootContacts.relax``) only if its lowest point is

@@ -25,6 +25,7 @@ from collections.abc import Callable
 import numpy as np
 from numpy.typing import NDArray
 
+from wbr.geometry.rotations import frame_from_points, quat_xyzw_to_matrix
 from wbr.robot.model import RobotModel
 from wbr.robot.kinematics import trajectory_from_configurations
 from wbr.solve.com_plan import ComPlanner, PlanConfig
@@ -43,7 +44,6 @@ from wbr.solve.components import (
     VelocityLimits,
 )
 from wbr.solve.config import SolverConfig
-from wbr.solve.geometry import frame_from_points
 from wbr.solve.placo_robot import VELOCITY_SAFETY, keypoint_frame, make_placo_robot
 from wbr.skeleton import JOINT_INDEX
 from wbr.types import Contacts, Relaxation, RobotTrajectory, Targets
@@ -77,18 +77,6 @@ _REPLAN_M = 2e-3
 
 #: A held foot further than this (m) from its pose after a frame's step redoes the frame finer.
 _REDO_RESIDUAL_M = 3e-3
-
-
-def _rotation(quat_xyzw: NDArray[np.float64]) -> NDArray[np.float64]:
-    """(3, 3) rotation matrix of a unit quaternion (x, y, z, w)."""
-    x, y, z, w = quat_xyzw
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
 
 
 @dataclass(frozen=True)
@@ -247,7 +235,7 @@ class FrameSolver:
                 # Fast hands on long levers move far for small joint steps: the next frame's
                 # sub-step count also bounds each keypoint's travel per sub-step, measured in
                 # the root's frame (a translation of the whole body is linear: no error to split).
-                local = (kps[t] - q[0:3]) @ _rotation(q[3:7]) - (kps[t - 1] - qs[t - 1, 0:3]) @ _rotation(qs[t - 1, 3:7])
+                local = (kps[t] - q[0:3]) @ quat_xyzw_to_matrix(q[3:7]) - (kps[t - 1] - qs[t - 1, 0:3]) @ quat_xyzw_to_matrix(qs[t - 1, 3:7])
                 travel = float(np.max(np.linalg.norm(local, axis=1)))
                 k_travel = int(np.ceil(travel / self.config.max_travel_m))
                 self._k_next = min(max(self._k_next, k_travel), self.config.max_substeps)
