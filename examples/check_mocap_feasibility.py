@@ -1,9 +1,9 @@
 """Retarget every BVH of a mocap directory to TALOS and G1 and print the feasibility metrics.
 
-    python examples/check_mocap_feasibility.py ../shared/data/mocap/cmu [--seconds 10] [--robots talos,g1]
+    python examples/check_mocap_feasibility.py "$WBR_MOCAP_DIR/cmu" [--seconds 10] [--robots talos,g1]
         [--fps 30] [--jobs 2] [--max-rate 30] [--noise 0.01] [--balance zmp]
 
-Each clip is resampled to about ``--fps`` frames per second (0: its own rate) and cut to its first
+DIRECTORY defaults to ``$WBR_MOCAP_DIR/cmu``. Each clip is resampled to about ``--fps`` frames per second (0: its own rate) and cut to its first
 ``--seconds``; the table lists, per clip and robot, the metrics of the main job's targets (limits,
 velocity, ground, slip, self-collision), the frames on which a hard constraint had to be relaxed and
 the solve rate; the last lines count, per target, the runs that meet it.
@@ -17,6 +17,8 @@ import sys
 import zlib
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
+
+from mocap_corpus import mocap_dir
 
 KEYS = ("joint_limit_max_rad", "velocity_max_ratio", "penetration_max_m", "slip_mean_m_s", "slip_frac", "self_collision_max_m", "balance_frac", "tracking_mm", "zmp_frac", "root_speed_max_m_s")
 LIMITS = {"joint_limit_max_rad": 1e-3, "velocity_max_ratio": 1.0, "penetration_max_m": 0.005, "slip_mean_m_s": 0.02, "slip_frac": 0.02, "self_collision_max_m": 0.002}
@@ -63,7 +65,8 @@ def run_one(job: tuple[str, Path, float, float, float, float, str]) -> tuple[str
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("directory", type=Path)
+    parser.add_argument("directory", type=Path, nargs="?", default=None,
+                        help="directory of clips, searched recursively (default: $WBR_MOCAP_DIR/cmu)")
     parser.add_argument("--seconds", type=float, default=10.0)
     parser.add_argument("--robots", default="talos,g1")
     parser.add_argument("--fps", type=float, default=30.0, help="resample to about this rate (0: the clip's own)")
@@ -73,7 +76,11 @@ def main() -> int:
     parser.add_argument("--balance", default="static", help="balance mode (static, zmp, off)")
     parser.add_argument("--max-rate", type=float, default=0.0, help="solve at most this many frames/s, interpolate the rest (wbr solve --max-rate)")
     args = parser.parse_args()
-    files = sorted(args.directory.rglob(args.glob))
+    directory = mocap_dir(args.directory, "cmu")
+    files = sorted(directory.rglob(args.glob))
+    if not files:
+        print(f"error: no {args.glob} files under {directory}", file=sys.stderr)
+        return 2
     jobs = [(robot, f, args.seconds, args.fps, args.max_rate, args.noise, args.balance) for robot in args.robots.split(",") for f in files]
     print("robot | clip | " + " | ".join(KEYS) + " | relaxed frames | solve fps | meets targets")
     met = dict.fromkeys(LIMITS, 0)

@@ -1,6 +1,8 @@
 """Convert the shipped example clips from the CMU BVH files to canonical clip npz files.
 
-    python examples/convert_cmu_clips.py [--cmu-dir /work/shared/data/mocap/cmu] [--out examples/clips]
+    python examples/convert_cmu_clips.py [--cmu-dir DIR] [--out examples/clips]
+
+``--cmu-dir`` defaults to ``$WBR_MOCAP_DIR/cmu``.
 
 Each clip is a window of a CMU file (after the calibration T-pose is dropped), downsampled from
 120 to 30 fps by keeping every 4th frame (the leap stays at the recorded 120 fps), mapped to the canonical skeleton (wbr.io.load) and
@@ -13,6 +15,8 @@ from __future__ import annotations
 import argparse
 from dataclasses import dataclass, replace
 from pathlib import Path
+
+from mocap_corpus import mocap_dir
 
 from wbr.io.canonical import to_canonical
 from wbr.io.clip_npz import save_clip_npz
@@ -63,13 +67,14 @@ def convert(spec: ClipSpec, cmu_dir: Path, out_dir: Path) -> Path:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--cmu-dir", type=Path, default=Path("/work/shared/data/mocap/cmu"))
+    parser.add_argument("--cmu-dir", type=Path, default=None, help="CMU BVH directory (default: $WBR_MOCAP_DIR/cmu)")
     parser.add_argument("--out", type=Path, default=Path(__file__).parent / "clips")
     parser.add_argument("--only", nargs="*", default=None, help="convert only these clip names")
     args = parser.parse_args()
+    cmu_dir = mocap_dir(args.cmu_dir, "cmu")
     for spec in CLIPS:
         if args.only is None or spec.name in args.only:
-            convert(spec, args.cmu_dir, args.out)
+            convert(spec, cmu_dir, args.out)
 
 
 if __name__ == "__main__":

@@ -3,7 +3,9 @@
     python examples/sweep_refine.py                        # shipped clips + a CMU/Bandai selection
     python examples/sweep_refine.py --clips examples/clips/walk.npz --robots talos --methods sqp nlp
     python examples/sweep_refine.py --cache /tmp/wbr_sweep  # reuse per-frame solutions between runs
-    python examples/sweep_refine.py --fps 0 --seconds 3 --clips ../shared/data/mocap/cmu/02_01.bvh
+    python examples/sweep_refine.py --fps 0 --seconds 3 --clips "$WBR_MOCAP_DIR/cmu/02_01.bvh"
+
+The default selection (no ``--clips``) reads its CMU and Bandai clips from ``$WBR_MOCAP_DIR``.
 
 Each clip is resampled to about 30 fps (``--fps``; 0: kept at its own rate, 120 fps for CMU) and
 cut to its first ``--seconds``; it is solved
@@ -38,18 +40,16 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
-MOCAP = ROOT.parent / "shared" / "data" / "mocap"
-DEFAULT_CLIPS = (
-    "examples/clips/walk.npz",
-    "examples/clips/gesture.npz",
-    "examples/clips/dance.npz",
-    f"{MOCAP}/cmu/02_02.bvh",
-    f"{MOCAP}/cmu/07_12.bvh",
-    f"{MOCAP}/cmu/16_21.bvh",
-    f"{MOCAP}/cmu/05_02.bvh",
-    f"{MOCAP}/cmu/02_05.bvh",
-    f"{MOCAP}/bandai-namco-1/dataset-1_walk_normal_001.bvh",
-    f"{MOCAP}/bandai-namco-1/dataset-1_bow_normal_001.bvh",
+SHIPPED_CLIPS = ("examples/clips/walk.npz", "examples/clips/gesture.npz", "examples/clips/dance.npz")
+#: The rest of the default selection, relative to the mocap corpus ($WBR_MOCAP_DIR).
+CORPUS_CLIPS = (
+    "cmu/02_02.bvh",
+    "cmu/07_12.bvh",
+    "cmu/16_21.bvh",
+    "cmu/05_02.bvh",
+    "cmu/02_05.bvh",
+    "bandai-namco-1/dataset-1_walk_normal_001.bvh",
+    "bandai-namco-1/dataset-1_bow_normal_001.bvh",
 )
 
 #: Hard targets: metric -> absolute bound (a refinement may also keep per-frame's value where
@@ -130,7 +130,8 @@ def _verdict(m: dict[str, float], base: dict[str, float]) -> list[str]:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--clips", nargs="+", default=list(DEFAULT_CLIPS))
+    parser.add_argument("--clips", nargs="+", default=None,
+                        help="clip files (default: the shipped clips and a CMU/Bandai selection from $WBR_MOCAP_DIR)")
     parser.add_argument("--robots", nargs="+", default=["talos", "g1"])
     parser.add_argument("--methods", nargs="+", default=["sqp"])
     parser.add_argument("--fps", type=float, default=30.0, help="resample to this rate (0: the clip's own)")
@@ -143,6 +144,11 @@ def main() -> int:
     parser.add_argument("--balance", default="static", help="per-frame balance mode (static, zmp, off); "
                         "zmp refines with the CoM held on the per-frame one, as wbr solve does")
     args = parser.parse_args()
+    if args.clips is None:
+        from mocap_corpus import mocap_dir
+
+        corpus = mocap_dir()
+        args.clips = [*SHIPPED_CLIPS, *(str(corpus / c) for c in CORPUS_CLIPS)]
 
     import logging
 

@@ -1,6 +1,7 @@
 """Train a small learned prior for TALOS on the CMU clips, evaluate it, retarget one held-out clip.
 
-Run from the repository root:  python examples/train_learned_prior.py  (a few minutes on 2 cores).
+Run from the repository root:  python examples/train_learned_prior.py [CMU_DIR]  (a few minutes on 2 cores;
+CMU_DIR defaults to $WBR_MOCAP_DIR/cmu).
 The shipped models were made with the CLI instead:
     wbr train --data /path/to/cmu --robot talos --method unit -o models/talos_unit --steps 2000
 """
@@ -11,6 +12,7 @@ import sys
 from pathlib import Path
 
 import torch
+from mocap_corpus import mocap_dir
 
 from wbr.cli.train_cmd import evaluate_and_card
 from wbr.io.load import load_clip
@@ -18,7 +20,7 @@ from wbr.learn.config import LearnConfig
 from wbr.learn.train import prepare_data, train
 from wbr.pipeline import solve_clip
 
-data_dir = Path(sys.argv[1] if len(sys.argv) > 1 else "/work/shared/data/mocap/cmu")
+data_dir = mocap_dir(sys.argv[1] if len(sys.argv) > 1 else None, "cmu")
 out = Path("out/talos_unit_small")
 torch.set_num_threads(2)
 

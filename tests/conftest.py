@@ -1,6 +1,9 @@
-"""Shared fixtures: each robot is loaded once per test session; a standing-still trajectory."""
+"""Shared fixtures: each robot is loaded once per test session; a standing-still trajectory; the mocap corpus."""
 
 from __future__ import annotations
+
+import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -8,6 +11,22 @@ import pytest
 from wbr.robot.kinematics import trajectory_from_configurations
 from wbr.robot.model import RobotModel, load_robot
 from wbr.types import RobotTrajectory
+
+
+@pytest.fixture(scope="session")
+def mocap_dir() -> Path:
+    """The mocap corpus (the directory holding cmu/ and bandai-namco-1/), from WBR_MOCAP_DIR.
+
+    Tests that need it skip with the reason when the variable is unset or names no directory;
+    the shipped clips cover the default suite.
+    """
+    value = os.environ.get("WBR_MOCAP_DIR")
+    if not value:
+        pytest.skip("WBR_MOCAP_DIR is not set (the mocap corpus directory, holding cmu/ and bandai-namco-1/)")
+    path = Path(value).expanduser()
+    if not path.is_dir():
+        pytest.skip(f"WBR_MOCAP_DIR={value} is not a directory")
+    return path
 
 
 @pytest.fixture(scope="session")

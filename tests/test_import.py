@@ -28,10 +28,9 @@ def write(tmp_path: Path, text: str, name: str) -> Path:
     return path
 
 
-MOCAP = Path("/work/shared/data/mocap")
 CLIPS = Path(__file__).resolve().parents[1] / "examples" / "clips"
 
-# One file of each conversion type in the shared data: (path, preset, detected units).
+# One file of each conversion type in the mocap corpus (WBR_MOCAP_DIR): (path, preset, detected units).
 REAL_FILES = (
     ("cmu/02_02.bvh", "cmu-mb", "auto:cmu"),  # MotionBuilder, CRLF, T-pose
     ("cmu/02_03.bvh", "cmu-mb", "auto:cmu"),  # MotionBuilder, LF
@@ -56,11 +55,11 @@ def _head_of_file(src: Path, dst: Path, frames: int) -> Path:
 
 @pytest.mark.parametrize(("rel", "preset", "units"), REAL_FILES)
 def test_real_files_detect_preset_units_and_plausible_body(
-    tmp_path: Path, rel: str, preset: str, units: str
+    tmp_path: Path, mocap_dir: Path, rel: str, preset: str, units: str
 ) -> None:
-    src = MOCAP / rel
+    src = mocap_dir / rel
     if not src.exists():
-        pytest.skip(f"shared mocap data not present ({src})")
+        pytest.skip(f"{rel} not found under WBR_MOCAP_DIR ({mocap_dir})")
     report = import_clip(_head_of_file(src, tmp_path / src.name, 40))
     assert report.preset == preset
     assert report.units == units
@@ -86,10 +85,10 @@ def test_real_files_detect_preset_units_and_plausible_body(
         assert "CC BY-NC 4.0" in clip.source
 
 
-def test_cmu_tpose_dropped_and_fps_override(tmp_path: Path) -> None:
-    src = MOCAP / "cmu/07_12.bvh"
+def test_cmu_tpose_dropped_and_fps_override(tmp_path: Path, mocap_dir: Path) -> None:
+    src = mocap_dir / "cmu/07_12.bvh"
     if not src.exists():
-        pytest.skip("shared mocap data not present")
+        pytest.skip(f"cmu/07_12.bvh not found under WBR_MOCAP_DIR ({mocap_dir})")
     path = _head_of_file(src, tmp_path / "07_12.bvh", 30)
     assert import_clip(path).dropped_frames == 2  # T-pose + the all-zero frame
     assert load_clip(path, keep_tpose=True).num_frames == 30
