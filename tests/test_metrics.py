@@ -1,4 +1,4 @@
-"""Metrics on hand-built trajectories whose answers are known (docs/design.md, "Metrics")."""
+"""Metrics on hand-built trajectories whose answers are known (docs/metrics.md)."""
 
 from __future__ import annotations
 

@@ -28,10 +28,11 @@ class ContactConfig:
         floor_window_s: window of the local floor estimate (s).
         noise_m_s: foot-joint jitter (estimated from the clip, see ``jitter_m``) times the frame
             rate, the speed it reads as (m/s), above which the foot trajectories are low-pass
-            filtered before the thresholds (pose-estimation output: 2.5 cm of jitter at 30 fps
-            reads as 0.7 m/s and lifts the standing-level estimate by 6 cm, so no contact was
-            detected at all). Recorded mocap shows under 0.08 m/s (CMU, Bandai Namco at 30 and
-            120 fps), fast runs up to 0.4 m/s (their swing accelerations), and are filtered too.
+            filtered before the thresholds. Jitter of pose-estimation size (centimetres) reads as
+            a speed above ``speed_off_m_s`` and drags the minimum-based standing level below the
+            floor, so unfiltered it hides every contact; recorded mocap reads an order of
+            magnitude below this threshold, and fast runs, whose swing accelerations read as
+            jitter too, are filtered but keep their unfiltered detection (``detect_contacts``).
             A filtered clip's standing level is a low percentile over the window, not its minimum.
         smoothing_s: standard deviation (s) of that filter's Gaussian kernel.
     """

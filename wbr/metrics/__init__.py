@@ -1,4 +1,4 @@
-"""Feasibility and fidelity metrics of a robot trajectory (definitions: docs/design.md, "Metrics").
+"""Feasibility and fidelity metrics of a robot trajectory (definitions: docs/metrics.md).
 
 ``evaluate(traj, robot, clip)`` judges a trajectory from the file alone and the robot model
 (pinocchio kinematics, the collision model's convex hulls through coal), whatever produced it.

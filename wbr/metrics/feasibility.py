@@ -1,6 +1,6 @@
 """Feasibility metrics: what the robot alone does (limits, ground, slip, self-collision, balance, jerk).
 
-Definitions are those of docs/design.md ("Metrics") and ``wbr.metrics.spec``. Every function takes
+Definitions are those of docs/metrics.md and ``wbr.metrics.spec``. Every function takes
 arrays already computed by ``compute_kinematics`` / ``lowest_points`` and returns named floats.
 """
 

@@ -1,6 +1,6 @@
 """The metric table: every metric's name, unit, family and which direction is better.
 
-The definitions are those of docs/design.md ("Metrics"); each module of ``wbr.metrics``
+The definitions are those of docs/metrics.md; each module of ``wbr.metrics``
 computes one family and names its results after this table, so the report, the CSV/JSON
 writers and the tests all read units and directions from one place.
 """

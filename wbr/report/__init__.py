@@ -85,7 +85,7 @@ def render_markdown(results: Sequence[EvalResult], robot: str, figures: Sequence
         f"# wbr eval: {robot}",
         "",
         f"{len(clips)} clip(s) × {len(priors)} prior(s): {', '.join(priors)}. Metrics as rows, priors as "
-        "columns; the best value of each row is in **bold** (definitions at the end, and in docs/design.md).",
+        "columns; the best value of each row is in **bold** (definitions at the end, and in wbr's docs/metrics.md).",
         "",
         *timing_lines(results),
         "",
