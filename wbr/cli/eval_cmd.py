@@ -85,8 +85,15 @@ def _finish(
 @click.option("--skeleton", default=None, help="Skeleton preset of the clips (detected if omitted).")
 @click.option("--units", default=None, help="BVH length unit (auto, cm, m, ...).")
 @click.option("--trajectory", "trajectories", multiple=True, type=click.Path(exists=True, dir_okay=False),
-              help="Evaluate this trajectory npz (any tool, documented layout) instead of solving; "
-              "repeatable.")
+              help="Evaluate this trajectory instead of solving; repeatable. Reads wbr's npz, npz-motion "
+              "(BeyondMimic), holosoma's qpos npz, GMR's pkl (restricted unpickler: numpy and plain "
+              "containers only) and the csv / csv-unitree CSVs.")
+@click.option("--quat-order", "quat_order", type=click.Choice(["xyzw", "wxyz"]), default=None,
+              help="Root quaternion order of --trajectory files where the format is ambiguous (default: "
+              "the format's: GMR xyzw, holosoma wxyz, CSV xyzw); a warning says when it looks wrong.")
+@click.option("--trajectory-fps", "trajectory_fps", type=click.FloatRange(min=0.0, min_open=True), default=None,
+              help="Frame rate of --trajectory files that hold none (a CSV without wbr's sidecar, some "
+              "holosoma files); overrides the file's.")
 @click.option("--clip", "clip_path", default=None, type=click.Path(exists=True, dir_okay=False),
               help="With --trajectory: the human clip it was made from (enables fidelity metrics).")
 @click.option("-o", "--out", default="wbr_eval", show_default=True, help="Output directory.")
@@ -103,6 +110,8 @@ def eval_cmd(
     skeleton: str | None,
     units: str | None,
     trajectories: tuple[str, ...],
+    quat_order: str | None,
+    trajectory_fps: float | None,
     clip_path: str | None,
     out: str,
     plots: bool,
@@ -117,7 +126,8 @@ def eval_cmd(
     if trajectories:
         if clips:
             raise click.UsageError("give either CLIPS to solve or --trajectory files to evaluate, not both")
-        _eval_trajectories(trajectories, robot, clip_path, skeleton, units, out, plots)
+        _eval_trajectories(trajectories, robot, clip_path, skeleton, units, out, plots,
+                           quat_order=quat_order, fps=trajectory_fps)
         return
     if not clips:
         raise click.UsageError("give CLIP files or directories, or --trajectory FILE")
@@ -187,15 +197,25 @@ def _eval_trajectories(
     units: str | None,
     out: str,
     plots: bool,
+    *,
+    quat_order: str | None = None,
+    fps: float | None = None,
 ) -> None:
     """Evaluate existing trajectory files (no solving), optionally against one human clip."""
-    from wbr.io.trajectory import load_trajectory_npz
+    from wbr.io.foreign import load_any_trajectory
     from wbr.metrics import evaluate
     from wbr.report import EvalResult
     from wbr.robot.model import load_robot
 
     clip = _load_clip(Path(clip_path), skeleton, units) if clip_path else None
-    trajs = [(Path(p), load_trajectory_npz(p)) for p in paths]
+    named = load_robot(robot_name) if robot_name else None
+    trajs = [
+        (Path(p), load_any_trajectory(
+            p, robot=named.name if named else "", robot_joints=named.joint_names if named else (),
+            quat_order=quat_order, fps=fps,
+        ))
+        for p in paths
+    ]
     names = {robot_name} if robot_name else {t.robot for _, t in trajs}
     if not robot_name and "" in names:
         raise click.UsageError("a trajectory file names no robot: give --robot")

@@ -9,6 +9,9 @@ import click
 
 from wbr.cli.common import clip_options, load_clip_from_options, progress_bar
 
+#: ``--format`` values (wbr.io.writers.write_trajectory).
+OUTPUT_FORMATS = ("npz", "csv", "csv-unitree", "npz-motion")
+
 
 @click.command("solve")
 @click.argument("clip", type=click.Path(dir_okay=False, path_type=Path))
@@ -49,8 +52,28 @@ from wbr.cli.common import clip_options, load_clip_from_options, progress_bar
     "(about 4x faster on 120 fps mocap). The interpolated frames keep the joint limits, not the "
     "other constraints (feet slip, bodies dip into the ground). 0: every frame (feasible).",
 )
-@click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path), default=None, help="Output file (default: <clip>_<robot>.npz next to the clip).")
-@click.option("--format", "fmt", type=click.Choice(["npz", "csv"]), default="npz", show_default=True, help="Output format.")
+@click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path), default=None, help="Output file (default: <clip>_<robot>.npz next to the clip; .csv for the CSV formats, _motion.npz for npz-motion).")
+@click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(OUTPUT_FORMATS),
+    default="npz",
+    show_default=True,
+    help="npz: wbr's trajectory (root_quat_xyzw, dof_pos, targets ...). csv: the same with a header. "
+    "csv-unitree: headerless root xyz, quaternion xyzw, joints in the vendor order (the G1's 36 "
+    "columns of the Unitree LAFAN1 release; BeyondMimic, unitree_rl_lab, mjlab), column names in "
+    "<file>.joints.txt. npz-motion: fps, joint/body names, joint_pos/vel, body_pos_w, body_quat_w "
+    "(wxyz), body_lin_vel_w, body_ang_vel_w from forward kinematics.",
+)
+@click.option(
+    "--output-fps",
+    "output_fps",
+    type=click.FloatRange(min=0.0, min_open=True),
+    default=None,
+    help="Resample the written trajectory to this rate (root position and joints linear, root "
+    "orientation slerp), e.g. 50 for BeyondMimic; velocity limits are re-checked (a warning names "
+    "the joints and frames over them).",
+)
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar and no summary.")
 @clip_options
 def solve_cmd(
@@ -63,24 +86,25 @@ def solve_cmd(
     max_rate: float,
     output: Path | None,
     fmt: str,
+    output_fps: float | None,
     quiet: bool,
     **clip_kw: object,
 ) -> None:
     """Retarget CLIP (a human clip .npz or a .bvh file) to ROBOT and write the trajectory."""
-    from wbr.io.trajectory import save_trajectory_csv, save_trajectory_npz
+    from wbr.io.writers import default_output_name, write_trajectory
     from wbr.metrics_summary import summarize
     from wbr.pipeline import solve_clip
     from wbr.robot.model import load_robot
 
     human = load_clip_from_options(clip, clip_kw)
     model = load_robot(robot)
-    out = output or clip.with_name(f"{clip.stem}_{model.name}.{fmt}")
+    out = output or clip.with_name(default_output_name(clip.stem, model.name, fmt))
     t0 = time.perf_counter()
     with progress_bar(human.num_frames, f"solve {clip.name} → {model.name}", disable=quiet or human.duration_s < 3.0) as bar:
         traj = solve_clip(human, robot, prior, balance=balance, refine=refine, model_path=model_path, progress=bar.update, max_rate_hz=max_rate)
-    (save_trajectory_csv if fmt == "csv" else save_trajectory_npz)(traj, out)
+    written = write_trajectory(traj, model, out, fmt, output_fps=output_fps)
     if not quiet:
-        click.echo(summarize(traj, model, time.perf_counter() - t0, out))
+        click.echo(summarize(written.trajectory, model, time.perf_counter() - t0, out))
 
 
 COMMANDS = [solve_cmd]

@@ -25,14 +25,16 @@ def validate_clip(clip: HumanClip, where: str) -> HumanClip:
         raise ClipFormatError(f"{where}: field 'positions' has {t} frame(s); a clip needs at least 2 frames")
     if j < 1:
         raise ClipFormatError(f"{where}: field 'positions' has no joints")
-    if not np.all(np.isfinite(pos)):
-        bad = np.argwhere(~np.isfinite(pos))[0]
-        raise ClipFormatError(
-            f"{where}: field 'positions' has NaN or infinite values (first at frame {bad[0]}, joint {bad[1]})"
-        )
     if len(clip.joint_names) != j:
         raise ClipFormatError(
             f"{where}: field 'joint_names' has {len(clip.joint_names)} names, expected {j} (positions' J)"
+        )
+    if not np.all(np.isfinite(pos)):
+        t_bad, j_bad = (int(v) for v in np.argwhere(~np.isfinite(pos))[0][:2])
+        raise ClipFormatError(
+            f"{where}: field 'positions' at frame {t_bad}, joint '{clip.joint_names[j_bad]}' is "
+            f"{pos[t_bad, j_bad].tolist()} (not finite); {int((~np.isfinite(pos)).any(axis=-1).sum())} "
+            "sample(s) in all are NaN or infinite"
         )
     if clip.parents.shape != (j,):
         raise ClipFormatError(f"{where}: field 'parents' must have shape ({j},), found {clip.parents.shape}")

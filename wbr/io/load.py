@@ -14,16 +14,62 @@ from wbr.errors import ClipFormatError
 from wbr.io.bvh import estimate_height, read_bvh_full, resolve_scale
 from wbr.io.canonical import to_canonical
 from wbr.io.clip_npz import load_clip_npz
+from wbr.io.keypoints import (
+    DEFAULT_MIN_CONFIDENCE,
+    LAYOUT_NAMES,
+    is_keypoint_npz,
+    keypoints_to_canonical,
+    layout_for,
+    read_keypoint_file,
+)
 from wbr.io.presets import resolve_preset
-from wbr.skeleton import JOINT_INDEX
+from wbr.io.sanity import check_positions
+from wbr.io.smpl import is_smpl_npz, read_smpl_clip
+from wbr.skeleton import CANONICAL_PARENTS, JOINT_INDEX
 from wbr.types import HumanClip
 
 log = logging.getLogger(__name__)
 
-__all__ = ["ImportReport", "import_clip", "load_clip", "to_canonical"]
+__all__ = ["ImportReport", "InputOptions", "import_clip", "load_clip", "to_canonical"]
 
 #: File suffixes load_clip reads.
-SUFFIXES = (".bvh", ".npz")
+SUFFIXES = (".bvh", ".npz", ".npy")
+
+
+@dataclass(frozen=True)
+class InputOptions:
+    """Importer options for SMPL-family parameter files and keypoint files.
+
+    Attributes:
+        body_model: body-model directory for AMASS / SMPL parameters (else ``$WBR_BODY_MODELS``).
+        gender: override the gender an AMASS file names ("neutral", "male", "female").
+        up: the file's axis convention, "z", "y" or "y-down" (wbr.io.keypoints.UP_AXES); None:
+            the format's default (AMASS/SMPL z; COCO-17 and Human3.6M-17 keypoints y-down).
+        min_confidence: keypoint samples below this confidence are filled over time.
+    """
+
+    body_model: str | None = None
+    gender: str | None = None
+    up: str | None = None
+    min_confidence: float = DEFAULT_MIN_CONFIDENCE
+
+
+def _npz_kind(where: str) -> str:
+    """"clip", "smpl" or "keypoints": what an npz holds, from its keys (nothing is unpickled)."""
+    import zipfile
+
+    try:
+        with np.load(where, allow_pickle=False) as d:
+            files = list(d.files)
+    except FileNotFoundError as exc:
+        raise ClipFormatError(f"{where}: file not found") from exc
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
+        raise ClipFormatError(f"{where}: not a readable npz ({exc})") from exc
+    if is_smpl_npz(files):
+        return "smpl"
+    if is_keypoint_npz(files):
+        return "keypoints"
+    return "clip"
 
 
 @dataclass(frozen=True)
@@ -61,16 +107,23 @@ def import_clip(
     units: str | float | None = None,
     fps: float | None = None,
     keep_tpose: bool = False,
+    inputs: InputOptions | None = None,
 ) -> ImportReport:
-    """Read a .bvh or .npz clip and map it to the canonical skeleton; see :func:`load_clip`."""
+    """Read a clip (BVH, clip npz, AMASS/SMPL npz, keypoint npz/npy) as the canonical skeleton; see :func:`load_clip`."""
     where = str(path)
     suffix = Path(where).suffix.lower()
+    opts = inputs or InputOptions()
     if suffix not in SUFFIXES:
         raise ClipFormatError(
             f"{where}: unsupported clip format '{suffix}'; expected one of {list(SUFFIXES)}"
         )
     if fps is not None and not (fps > 0 and math.isfinite(fps)):
         raise ClipFormatError(f"{where}: fps override must be a number > 0, found {fps}")
+    kind = "bvh" if suffix == ".bvh" else ("keypoints" if suffix == ".npy" else _npz_kind(where))
+    if kind == "clip" and skeleton is not None and skeleton.lower() in LAYOUT_NAMES:
+        kind = "keypoints"
+    if kind in ("smpl", "keypoints"):
+        return _import_computed(where, kind, skeleton, units, fps, opts)
     dropped = 0
     if suffix == ".bvh":
         raw = read_bvh_full(where, units=units, fps=fps, keep_tpose=keep_tpose)
@@ -89,6 +142,7 @@ def import_clip(
         body_height = estimate_height(clip.positions, up_axis=2)
     preset = resolve_preset(clip.joint_names, skeleton, where)
     canonical = to_canonical(clip, preset)
+    _check_canonical(canonical, where, dropped)
     report = ImportReport(canonical, preset.name, unit_name, dropped, _head_height(canonical), body_height)
     log.info(
         "%s: %d frames at %g fps, preset %s, units %s, body height %.2f m, head height %.2f m",
@@ -103,6 +157,58 @@ def import_clip(
     return report
 
 
+def _check_canonical(clip: HumanClip, where: str, dropped: int = 0) -> None:
+    """Far-away joints and impossible bones of a canonical clip are an error naming frame and joint.
+
+    ``dropped`` leading frames were removed (BVH calibration frames): messages count the file's frames.
+    """
+    check_positions(
+        clip.positions, clip.joint_names, where, CANONICAL_PARENTS,
+        field="joint positions", hint="check the file's unit (--units)", frame_offset=dropped,
+    )
+
+
+def _import_computed(
+    where: str, kind: str, skeleton: str | None, units: str | float | None, fps: float | None, opts: InputOptions
+) -> ImportReport:
+    """AMASS/SMPL parameters or keypoints -> canonical clip (grounded and checked)."""
+    if kind == "smpl":
+        if skeleton is not None and skeleton.lower() not in ("smpl",):
+            raise ClipFormatError(f"{where}: SMPL-family parameters have the 'smpl' skeleton, not '{skeleton}'")
+        raw = read_smpl_clip(where, body_model_dir=opts.body_model, gender=opts.gender, up=opts.up, fps=fps)
+        scale, unit_name = 1.0, "m"
+        if units is not None and not (isinstance(units, str) and units.lower() == "auto"):
+            scale, unit_name = resolve_scale(units, 1.0, where)
+            raw = replace(raw, positions=raw.positions * scale)
+        check_positions(raw.positions, raw.joint_names, where, raw.parents, field="model joints")
+        preset_name = "smpl"
+        canonical = to_canonical(raw, "smpl")
+        body_height = estimate_height(raw.positions, up_axis=2)
+    else:
+        data = read_keypoint_file(where)
+        layout = layout_for(data.positions.shape[1], skeleton if skeleton else data.layout, where)
+        rate = fps if fps is not None else data.fps
+        if rate is None:
+            raise ClipFormatError(f"{where}: no frame rate in the file ('fps' key): give --fps")
+        scale, unit_name = 1.0, "m"
+        if units is not None and not (isinstance(units, str) and units.lower() == "auto"):
+            scale, unit_name = resolve_scale(units, 1.0, where)
+        clip = keypoints_to_canonical(
+            data.positions, layout, rate, where, confidence=data.confidence,
+            min_confidence=opts.min_confidence, up=opts.up, scale=scale,
+        )
+        preset_name = layout.name
+        canonical = to_canonical(clip, "canonical")
+        body_height = estimate_height(canonical.positions, up_axis=2)
+    _check_canonical(canonical, where)
+    report = ImportReport(canonical, preset_name, unit_name, 0, _head_height(canonical), body_height)
+    log.info(
+        "%s: %d frames at %g fps, %s, body height %.2f m",
+        where, canonical.num_frames, canonical.fps, preset_name, body_height,
+    )
+    return report
+
+
 def load_clip(
     path: str | os.PathLike[str],
     *,
@@ -110,18 +216,23 @@ def load_clip(
     units: str | float | None = None,
     fps: float | None = None,
     keep_tpose: bool = False,
+    inputs: InputOptions | None = None,
 ) -> HumanClip:
     """Load a human clip as the canonical skeleton (18 joints, metres, z up, feet on z = 0).
 
     Args:
-        path: a ``.bvh`` file, or a clip ``.npz`` (canonical, or any skeleton with a preset).
-        skeleton: skeleton preset name (wbr.io.presets.PRESET_NAMES); detected from joint names if None.
+        path: a ``.bvh`` file; a clip ``.npz`` (canonical, or any skeleton with a preset); an AMASS /
+            SMPL parameter ``.npz`` (wbr.io.smpl; needs a body model); a keypoint ``.npz`` / ``.npy``
+            (SMPL-24, COCO-17, Human3.6M-17: wbr.io.keypoints).
+        skeleton: skeleton preset name (wbr.io.presets.PRESET_NAMES) or keypoint layout
+            (wbr.io.keypoints.LAYOUT_NAMES); detected from joint names / joint count if None.
         units: BVH length unit: None/"auto" (from body height), "cm", "m", "mm", "inch", "cmu",
             "daz-scaled", or metres per unit. An npz is already in metres: only an explicit unit
             or factor (not "auto") rescales it.
         fps: frame-rate override (BVH headers can be wrong; never guessed).
         keep_tpose: keep a BVH's leading calibration frames (CMU T-pose, 07_12's zero frame, the
             DAZ root-reset frame; see wbr.io.bvh.detect_rest_frames).
+        inputs: body model, gender, axis convention and confidence threshold (:class:`InputOptions`).
 
     Returns:
         Canonical clip; the ground is at z = 0 with the planted feet's lowest joint 2 cm above it
@@ -129,7 +240,8 @@ def load_clip(
         licence when the skeleton identifies the dataset (CMU acknowledgement, Bandai CC BY-NC).
 
     Raises:
-        ClipFormatError: unreadable or malformed file.
+        ClipFormatError: unreadable or malformed file; a non-finite value, a joint more than
+            500 m away or a bone longer than 2 m (the message names the frame and the joint).
         UnknownJointError: joint names match no preset or the named preset's joints are missing.
     """
-    return import_clip(path, skeleton=skeleton, units=units, fps=fps, keep_tpose=keep_tpose).clip
+    return import_clip(path, skeleton=skeleton, units=units, fps=fps, keep_tpose=keep_tpose, inputs=inputs).clip
