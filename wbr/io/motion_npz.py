@@ -12,7 +12,8 @@ Keys (B bodies, n joints, T frames; float64 unless stated):
 - ``body_lin_vel_w`` (T, B, 3) m/s: velocity of the link frame's origin, world axes;
   ``body_ang_vel_w`` (T, B, 3) rad/s, world axes; both by central differences of the poses
   (one-sided on the first and last frames), like ``joint_vel``, so they are consistent with the
-  positions rather than with a simulator's state;
+  positions rather than with a simulator's state (the angular one averages the rotation steps
+  into and out of each frame);
 - ``robot``, ``wbr_version`` str.
 
 The joint and body orders are the robot's (for the G1, Unitree's joint order); a consumer whose
@@ -71,19 +72,20 @@ def body_poses(robot: RobotModel, qs: NDArray[np.float64]) -> tuple[list[str], N
 def angular_velocity_w(rot: NDArray[np.float64], fps: float) -> NDArray[np.float64]:
     """(T, ..., 3) world-frame angular velocity of rotations (T, ..., 3, 3), rad/s.
 
-    Central: log(R[t+1] R[t-1]^T) fps / 2; first and last frames one-sided.
+    Central difference on the rotation group: the mean of the backward and forward steps,
+    (log(R[t] R[t-1]^T) + log(R[t+1] R[t]^T)) fps / 2; one-sided on the first and last frames.
+    Each step is taken over one frame, so a link turning fast (up to pi per frame) is not aliased.
     """
     from scipy.spatial.transform import Rotation
 
     t = rot.shape[0]
     flat = rot.reshape(t, -1, 3, 3)
-    nxt = np.concatenate([flat[1:2], flat[2:], flat[-1:]], axis=0)
-    prv = np.concatenate([flat[:1], flat[:-2], flat[-2:-1]], axis=0)
-    span = np.full(t, 2.0)
-    span[0] = span[-1] = 1.0
-    rel = np.einsum("tbij,tbkj->tbik", nxt, prv)
-    vec = Rotation.from_matrix(rel.reshape(-1, 3, 3)).as_rotvec().reshape(t, -1, 3)
-    return (vec * (fps / span)[:, None, None]).reshape(*rot.shape[:-2], 3)
+    rel = np.einsum("tbij,tbkj->tbik", flat[1:], flat[:-1])
+    step = Rotation.from_matrix(rel.reshape(-1, 3, 3)).as_rotvec().reshape(t - 1, -1, 3) * fps
+    out = np.empty((t, flat.shape[1], 3))
+    out[0], out[-1] = step[0], step[-1]
+    out[1:-1] = 0.5 * (step[:-1] + step[1:])
+    return out.reshape(*rot.shape[:-2], 3)
 
 
 def rotation_to_wxyz(rot: NDArray[np.float64]) -> NDArray[np.float64]:
