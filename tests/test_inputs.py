@@ -24,7 +24,13 @@ from wbr.io.load import InputOptions, import_clip, load_clip
 from wbr.io.smpl import BODY_MODEL_ENV, MODEL_JOINTS, BodyModelError
 from wbr.skeleton import CANONICAL_JOINTS, JOINT_INDEX
 
-pytest.importorskip("smplx")
+try:
+    import smplx  # noqa: F401
+
+    HAVE_SMPLX = True
+except ImportError:  # the optional extra "smpl" (in the "test" extra) is not installed
+    HAVE_SMPLX = False
+needs_smplx = pytest.mark.skipif(not HAVE_SMPLX, reason="smplx not installed (pip install 'wbr[smpl]')")
 
 ROOT = Path(__file__).resolve().parents[1]
 WALK = ROOT / "examples" / "clips" / "walk.npz"
@@ -149,6 +155,7 @@ def expected_world(model_type: str, betas0: float = 0.0, knee: float = 0.0) -> n
     return (rest - root) @ _rx(np.pi / 2).T + root
 
 
+@needs_smplx
 @pytest.mark.parametrize("model_type", ["smpl", "smplh", "smplx"])
 def test_amass_joints_come_from_the_body_model_with_shape_and_pose(
     tmp_path: Path, models: Path, model_type: str
@@ -178,6 +185,7 @@ def test_amass_joints_come_from_the_body_model_with_shape_and_pose(
     assert p[0, JOINT_INDEX["left_hip"], 0] > p[0, JOINT_INDEX["right_hip"], 0]
 
 
+@needs_smplx
 def test_body_model_from_env_and_clear_errors_when_missing(
     tmp_path: Path, models: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -191,6 +199,7 @@ def test_body_model_from_env_and_clear_errors_when_missing(
         load_clip(src, inputs=InputOptions(gender="female"))
 
 
+@needs_smplx
 def test_amass_layout_of_the_model_directory_is_found(tmp_path: Path) -> None:
     root = tmp_path / "amass_models"
     write_body_model(root / "smplh" / "male" / "model.npz", "smplh")
@@ -198,6 +207,7 @@ def test_amass_layout_of_the_model_directory_is_found(tmp_path: Path) -> None:
     assert load_clip(src, inputs=InputOptions(body_model=str(root))).num_frames == 12
 
 
+@needs_smplx
 def test_pickled_body_models_never_run_code(tmp_path: Path) -> None:
     """A chumpy-era .pkl (any class) is refused with advice; a plain-array .pkl (SMPL v1.1.0) loads."""
     import scipy.sparse
@@ -232,6 +242,7 @@ def test_pickled_body_models_never_run_code(tmp_path: Path) -> None:
     assert not marker.exists()
 
 
+@needs_smplx
 def test_wrong_model_for_the_parameters_is_named(tmp_path: Path) -> None:
     root = tmp_path / "m"
     write_body_model(root / "smplh" / "SMPLH_MALE.npz", "smpl")  # 24 joints where 52 are needed
@@ -448,6 +459,7 @@ def test_bvh_with_overflowing_values_is_a_clear_error(tmp_path: Path) -> None:
         load_clip(bad)
 
 
+@needs_smplx
 def test_cli_exit_codes_for_inputs(tmp_path: Path, models: Path) -> None:
     runner = CliRunner()
     p = _walk()

@@ -275,8 +275,13 @@ def smpl_joint_positions(
     Raises:
         BodyModelError: the model's joint count or vertex count does not fit.
     """
-    import torch
-    from smplx.lbs import batch_rigid_transform, batch_rodrigues, blend_shapes, vertices2joints
+    try:
+        import torch
+        from smplx.lbs import batch_rigid_transform, batch_rodrigues, blend_shapes, vertices2joints
+    except ImportError as exc:
+        raise BodyModelError(
+            f"{where}: reading SMPL-family parameters needs the smplx package ({exc}): pip install 'wbr[smpl]'"
+        ) from exc
 
     n_joints = MODEL_JOINTS[params.model_type]
     v_template, shapedirs = model["v_template"], model["shapedirs"]
