@@ -186,6 +186,26 @@ def test_amass_joints_come_from_the_body_model_with_shape_and_pose(
 
 
 @needs_smplx
+def test_smplx_fit_files_and_amass_stage_ii_keys(tmp_path: Path, models: Path) -> None:
+    """A smplx-style fit (global_orient, body_pose (T, 63), transl, betas (1, B), fps) gives the
+    same joints as the AMASS file of the same motion; AMASS's extra keys are not read."""
+    from wbr.io.smpl import read_smpl_clip
+
+    betas = np.zeros(N_BETAS)
+    betas[0] = 1.0
+    amass = amass_file(tmp_path / "a.npz", "smplx", betas=betas, knee=0.4)
+    d = dict(np.load(amass))
+    np.savez(tmp_path / "fit.npz", global_orient=d["poses"][:, None, :3], body_pose=d["poses"][:, 3:66],
+             transl=d["trans"], betas=betas[None], fps=60.0, model_type="smplx", gender="male")
+    ref = read_smpl_clip(amass, body_model_dir=models)
+    fit = read_smpl_clip(tmp_path / "fit.npz", body_model_dir=models)
+    np.testing.assert_allclose(fit.positions, ref.positions, atol=1e-12)
+    # An object array among the keys wbr does not read (AMASS stage-ii marker metadata) is harmless.
+    np.savez(tmp_path / "b.npz", **d, markers_latent_vids=np.array([{"a": 1}], dtype=object))
+    np.testing.assert_allclose(read_smpl_clip(tmp_path / "b.npz", body_model_dir=models).positions, ref.positions)
+
+
+@needs_smplx
 def test_body_model_from_env_and_clear_errors_when_missing(
     tmp_path: Path, models: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:

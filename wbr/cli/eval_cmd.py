@@ -244,13 +244,17 @@ def _eval_trajectories(
               help="Human clip, for its contact timeline.")
 @click.option("-o", "--out", default=".", show_default=True, help="Output directory.")
 def plot_cmd(trajectory: str, robot: str | None, clip_path: str | None, out: str) -> None:
-    """Write the PNG plots of one TRAJECTORY: joints against limits, foot height with contacts."""
-    from wbr.io.trajectory import load_trajectory_npz
+    """Write the PNG plots of one TRAJECTORY (any format --trajectory reads): joints against limits,
+    foot height with contacts."""
+    from wbr.io.foreign import load_any_trajectory
     from wbr.metrics import evaluate
     from wbr.report import EvalResult, trajectory_plots
     from wbr.robot.model import load_robot
 
-    traj = load_trajectory_npz(trajectory)
+    named = load_robot(robot) if robot else None
+    traj = load_any_trajectory(
+        trajectory, robot=named.name if named else "", robot_joints=named.joint_names if named else ()
+    )
     name = robot or traj.robot
     if not name:
         raise click.UsageError(f"{trajectory} names no robot: give --robot")
