@@ -83,6 +83,15 @@ def test_csv_unitree_maps_joints_by_name(tmp_path: Path, g1_walk: RobotTrajector
     assert not (tmp_path / "c.csv").exists()
 
 
+def test_wbr_csv_with_a_header_reads_back(tmp_path: Path, g1_walk: RobotTrajectory) -> None:
+    from wbr.io.trajectory import save_trajectory_csv
+
+    out = save_trajectory_csv(g1_walk, tmp_path / "h.csv")
+    back = load_any_trajectory(out, fps=30.0)
+    assert back.joint_names == g1_walk.joint_names
+    np.testing.assert_allclose(back.dof_pos, g1_walk.dof_pos, rtol=1e-8, atol=1e-9)  # written with 9 digits
+
+
 def test_csv_for_another_robot_writes_its_order_beside_it(tmp_path: Path, talos: RobotModel) -> None:
     from conftest import standing
 

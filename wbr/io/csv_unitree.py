@@ -137,7 +137,8 @@ def load_trajectory_csv(
     except (OSError, UnicodeDecodeError) as exc:
         raise TrajectoryFormatError(f"{where}: not a readable CSV ({exc})") from exc
     header: tuple[str, ...] = ()
-    if first and re.search(r"[A-Za-z_]{2,}", first.replace("nan", "").replace("inf", "")):
+    # A header has names; a data row only numbers (nan and inf spelled in any case).
+    if first and re.search(r"[a-z_]{2,}", first.lower().replace("nan", "").replace("inf", "")):
         header = tuple(c.strip() for c in first.split(","))
     try:
         table = np.loadtxt(path, delimiter=",", skiprows=1 if header else 0, ndmin=2, dtype=np.float64)

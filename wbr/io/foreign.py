@@ -20,6 +20,7 @@ rotation about the vertical alone reads as a valid rotation about the vertical u
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import os
 import zipfile
@@ -234,7 +235,7 @@ def load_any_trajectory(
         if "root_quat_xyzw" in files:
             traj = load_trajectory_npz(where)
             if fps is not None:
-                traj = RobotTrajectory(**{**traj.__dict__, "fps": float(fps)})
+                traj = dataclasses.replace(traj, fps=float(fps))
             return traj
         return _load_npz_foreign(
             where, files, robot=robot, robot_joints=robot_joints, quat_order=quat_order, fps=fps

@@ -5,6 +5,7 @@ from __future__ import annotations
 import logging
 import math
 import os
+import zipfile
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -56,8 +57,6 @@ class InputOptions:
 
 def _npz_kind(where: str) -> str:
     """"clip", "smpl" or "keypoints": what an npz holds, from its keys (nothing is unpickled)."""
-    import zipfile
-
     try:
         with np.load(where, allow_pickle=False) as d:
             files = list(d.files)
@@ -173,7 +172,7 @@ def _import_computed(
 ) -> ImportReport:
     """AMASS/SMPL parameters or keypoints -> canonical clip (grounded and checked)."""
     if kind == "smpl":
-        if skeleton is not None and skeleton.lower() not in ("smpl",):
+        if skeleton is not None and skeleton.lower() not in ("smpl", "smpl24"):
             raise ClipFormatError(f"{where}: SMPL-family parameters have the 'smpl' skeleton, not '{skeleton}'")
         raw = read_smpl_clip(where, body_model_dir=opts.body_model, gender=opts.gender, up=opts.up, fps=fps)
         scale, unit_name = 1.0, "m"
