@@ -335,6 +335,11 @@ def test_smpl24_keypoints_are_the_smpl_preset(tmp_path: Path) -> None:
     report = import_clip(tmp_path / "smpl24.npz")
     assert report.preset == "smpl24"
     np.testing.assert_allclose(report.clip.positions, p, atol=1e-9)
+    # The 22 body joints (HumanML3D's new_joints: y up) as a bare array.
+    np.save(tmp_path / "smpl22.npy", kp[:, :22] @ AXIS_ROTATIONS["y"])
+    report = import_clip(tmp_path / "smpl22.npy", fps=30.0)
+    assert report.preset == "smpl22"
+    np.testing.assert_allclose(report.clip.positions, p, atol=1e-9)
 
 
 @pytest.mark.parametrize("layout", ["coco17", "h36m17"])

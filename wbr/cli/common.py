@@ -66,7 +66,7 @@ def clip_options(f: Callable[..., Any]) -> Callable[..., Any]:
     f = click.option(
         "--skeleton",
         default=None,
-        help="Skeleton preset or keypoint layout (smpl24, coco17, h36m17); default: detected from "
+        help="Skeleton preset or keypoint layout (smpl24, smpl22, coco17, h36m17); default: detected from "
         "joint names / joint count.",
     )(f)
     f = click.option("--units", default=None, help="BVH length unit: auto, m, cm, cmu, inch or a scale factor.")(f)

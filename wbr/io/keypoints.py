@@ -1,4 +1,5 @@
-"""Joint positions already computed: SMPL-24 joints and pose-estimator keypoints (COCO-17, Human3.6M-17).
+"""Joint positions already computed: SMPL joints (24, or the 22 body joints) and pose-estimator
+keypoints (COCO-17, Human3.6M-17).
 
 A keypoint file is an ``.npz`` with ``keypoints`` (T, J, 3) or (T, J, 4) (the 4th channel a
 per-joint confidence), optionally ``confidence`` (T, J), ``fps`` and ``layout`` (one of
@@ -203,6 +204,8 @@ _H36M_SPEC: dict[str, tuple[str, ...]] = {
 LAYOUTS: dict[str, KeypointLayout] = {
     "smpl24": _build("smpl24", "SMPL 24 body joints in model order (joints a SMPL/SMPL-H/SMPL-X fit outputs)",
                      SMPL24_JOINTS, "z", _SMPL_SPEC),
+    "smpl22": _build("smpl22", "the 22 SMPL body joints (SMPL-H/SMPL-X body; HumanML3D new_joints, y up, 20 fps)",
+                     SMPL24_JOINTS[:22], "y", _SMPL_SPEC),
     "coco17": _build("coco17", "COCO-17 keypoints (nose, eyes, ears, shoulders ... ankles), 3-D lifted",
                      COCO17_JOINTS, "y-down", _COCO_SPEC),
     "h36m17": _build("h36m17", "Human3.6M 17 joints (hip, right_hip ... thorax, nose, head_top ...)",
