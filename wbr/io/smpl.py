@@ -161,6 +161,8 @@ def read_smpl_params(path: str | os.PathLike[str], *, gender: str | None = None)
         raise ClipFormatError(f"{where}: file not found") from exc
     except (OSError, ValueError, zipfile.BadZipFile, EOFError, KeyError, TypeError, IndexError) as exc:
         raise ClipFormatError(f"{where}: not a readable SMPL/AMASS parameter npz ({exc})") from exc
+    if poses.shape[0] < 2:
+        raise ClipFormatError(f"{where}: 'poses' has {poses.shape[0]} frame(s); a clip needs at least 2 frames")
     if transl.shape != (poses.shape[0], 3):
         raise ClipFormatError(f"{where}: 'trans' must be ({poses.shape[0]}, 3), found {transl.shape}")
     g = (gender or file_gender).lower()

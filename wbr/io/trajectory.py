@@ -72,7 +72,7 @@ def load_trajectory_npz(path: str | os.PathLike[str]) -> RobotTrajectory:
             names = tuple(str(n) for n in np.atleast_1d(d["joint_names"]))
             dof = np.asarray(d["dof_pos"], dtype=np.float64)
             fps = float(np.asarray(d["fps"]).reshape(()))
-            get = lambda k: np.asarray(d[k]) if k in d.files else None  # noqa: E731
+            get = lambda k: np.asarray(d[k]) if k in d.files else None
             targets, keypoints, contacts = get("targets"), get("keypoints"), get("contacts")
             kp_names = tuple(str(n) for n in np.atleast_1d(d["keypoint_names"])) if "keypoint_names" in d.files else ()
             robot = str(d["robot"]) if "robot" in d.files else ""
