@@ -93,7 +93,7 @@ def test_write_report_files(results: list[EvalResult], talos: RobotModel, tmp_pa
 
     names = {p.name for p in files.figures}
     assert "metrics_bars.png" in names and "feet_clip_a_good.png" in names and "joints_clip_b_bad.png" in names
-    assert len(files.figures) == 1 + 2 * len(results)
+    assert len(files.figures) == 1 + 3 * len(results)
     img = mpimg.imread(tmp_path / "metrics_bars.png")
     assert img.ndim == 3 and np.ptp(img[..., :3]) > 0.5
     for p in files.figures:

@@ -36,6 +36,12 @@ def summarize(traj: RobotTrajectory, robot: RobotModel, total_s: float, out: Pat
         parts = [f"{label} {m[key]:.3g} {unit}" for label, key, unit in shown if key in m.values]
         if parts:
             lines.append("  " + ", ".join(parts))
+        if not np.isnan(m.values.get("dyn_consistent_frac", float("nan"))):
+            lines.append(
+                f"  dynamics: {m['dyn_consistent_frac']:.0%} of frames consistent, root speed up to "
+                f"{m['root_speed_max_m_s']:.2f} m/s, CoM acceleration up to {m['com_acc_max_g']:.1f} g, "
+                f"torque up to {m['torque_max_ratio']:.2f} x effort limit ({m['torque_over_frac']:.0%} of frames over)"
+            )
     except Exception:  # noqa: BLE001 - the summary must never fail the solve
         pass
     if traj.relaxations:

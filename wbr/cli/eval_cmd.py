@@ -224,7 +224,7 @@ def _eval_trajectories(
               help="Human clip, for its contact timeline.")
 @click.option("-o", "--out", default=".", show_default=True, help="Output directory.")
 def plot_cmd(trajectory: str, robot: str | None, clip_path: str | None, out: str) -> None:
-    """Write the PNG plots of one TRAJECTORY: joints against limits, foot height with contacts."""
+    """Write the PNG plots of one TRAJECTORY: joints against limits, foot height with contacts, dynamics."""
     from wbr.io.trajectory import load_trajectory_npz
     from wbr.metrics import evaluate
     from wbr.report import EvalResult, trajectory_plots

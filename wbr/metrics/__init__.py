@@ -5,7 +5,8 @@
 
 Modules, one family each: ``kinematics`` (one FK pass), ``geometry`` (lowest points of the
 collision shapes), ``selfcollision`` (coal distances with a sphere broad phase), ``feasibility``,
-``fidelity``; ``spec`` is the table of names, units and directions.
+``fidelity``, ``dynamics`` (dynamic consistency, joint torques); ``spec`` is the table of names,
+units and directions.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from numpy.typing import NDArray
 
 from wbr.metrics import feasibility as fe
 from wbr.metrics import fidelity as fi
+from wbr.metrics.dynamics import DynamicsAnalysis, analyse_dynamics, dynamics_metrics
 from wbr.metrics.geometry import FootPoints, LowestPoints, foot_points, lowest_points, robot_geometry
 from wbr.metrics.kinematics import TrajectoryKinematics, compute_kinematics
 from wbr.metrics.selfcollision import SelfCollision, self_collision_depths
@@ -79,6 +81,7 @@ class TrajectoryAnalysis:
         contacts: (T, 2) bool, contacts used by the balance metric (the trajectory's, else ``touching``).
         self_collision: deepest self-penetration on every frame.
         timings_s: stage name -> seconds.
+        dynamics: dynamic residual, contacts and torques on the strided (about 30 fps) frames.
     """
 
     kin: TrajectoryKinematics
@@ -88,6 +91,7 @@ class TrajectoryAnalysis:
     contacts: NDArray[np.bool_]
     self_collision: SelfCollision
     timings_s: Mapping[str, float]
+    dynamics: DynamicsAnalysis | None = None
 
 
 def analyse(traj: RobotTrajectory, robot: RobotModel) -> TrajectoryAnalysis:
@@ -114,12 +118,14 @@ def analyse(traj: RobotTrajectory, robot: RobotModel) -> TrajectoryAnalysis:
     lap("lowest_points")
     sc = self_collision_depths(robot, geom, kin)
     lap("self_collision")
+    dyn = analyse_dynamics(robot, geom, kin, low)
+    lap("dynamics")
     contacts = touch
     if traj.contacts is not None:
         c = np.asarray(traj.contacts, dtype=bool)
         if c.shape == (traj.num_frames, 2):
             contacts = c
-    return TrajectoryAnalysis(kin, low, feet, touch, contacts, sc, timings)
+    return TrajectoryAnalysis(kin, low, feet, touch, contacts, sc, timings, dyn)
 
 
 def evaluate(traj: RobotTrajectory, robot: RobotModel, clip: HumanClip | None = None) -> Metrics:
@@ -151,6 +157,8 @@ def evaluate(traj: RobotTrajectory, robot: RobotModel, clip: HumanClip | None = 
     values.update(fe.self_collision_metrics(an.self_collision))
     values.update(fe.balance_metrics(robot, kin, an.contacts))
     values.update(fe.jerk_metrics(dof, kin.fps))
+    dyn = an.dynamics if an.dynamics is not None else analyse_dynamics(robot, robot_geometry(robot), kin, an.lowest)
+    values.update(dynamics_metrics(dyn))
     t_feas = time.perf_counter() - clock
 
     clock = time.perf_counter()

@@ -74,6 +74,22 @@ METRIC_SPECS: tuple[MetricSpec, ...] = (
     MetricSpec("zmp_frac", "ZMP outside support, frames", "-", "feasibility", "lower",
                "fraction of frames with a foot in contact whose zero-moment point (cart-table: "
                "c - c_z/g * c'' with central differences) is outside the support polygon"),
+    MetricSpec("dyn_consistent_frac", "dynamically consistent, frames", "-", "feasibility", "higher",
+               "fraction of frames (strided to about 30 fps) whose centroidal wrench contact forces in the "
+               "friction cone at the touching bodies can produce within 0.1 body weights (dynamics module)"),
+    MetricSpec("dyn_residual_median", "dynamic residual, median", "bw", "feasibility", "lower",
+               "median over frames of the dynamic residual: distance of the needed wrench from the "
+               "contact wrench cone, in body weights (bw = m g)"),
+    MetricSpec("dyn_residual_p95", "dynamic residual, 95th pct", "bw", "feasibility", "lower",
+               "95th percentile over frames of the dynamic residual (body weights)"),
+    MetricSpec("root_speed_max_m_s", "floating-base speed, max", "m/s", "feasibility", "lower",
+               "largest horizontal speed of the floating base, central differences at about 30 fps"),
+    MetricSpec("com_acc_max_g", "CoM acceleration, max", "g", "feasibility", "lower",
+               "largest CoM acceleration magnitude, central differences at about 30 fps, in g"),
+    MetricSpec("torque_max_ratio", "joint torque / effort limit, max", "-", "feasibility", "lower",
+               "largest |inverse-dynamics torque with the least-norm contact forces| / URDF effort limit"),
+    MetricSpec("torque_over_frac", "torque over limit, frames", "-", "feasibility", "lower",
+               "fraction of frames where any joint's torque exceeds its URDF effort limit"),
     MetricSpec("jerk_mean_rad_s3", "joint jerk, mean |.|", "rad/s^3", "feasibility", "lower",
                "mean absolute third finite difference of the joint angles times fps^3"),
     MetricSpec("tracking_mm", "keypoint tracking error", "mm", "fidelity", "lower",

@@ -59,10 +59,10 @@ def trajectory_plots(
     robot: RobotModel,
     out_dir: str | os.PathLike[str],
     human_contacts: NDArray[np.bool_] | None = None,
-) -> tuple[Path, Path]:
-    """Joint-limit and foot-height plots of one result's trajectory; returns their paths."""
+) -> tuple[Path, ...]:
+    """Joint-limit, foot-height and dynamics plots of one result's trajectory; returns their paths."""
     from wbr.metrics import analyse
-    from wbr.report.plots import plot_foot_heights, plot_joint_limits
+    from wbr.report.plots import plot_dynamics, plot_foot_heights, plot_joint_limits
 
     if result.trajectory is None:
         raise ValueError(f"result {result.clip}/{result.prior} has no trajectory to plot")
@@ -74,7 +74,8 @@ def trajectory_plots(
         an, robot, d / f"joints_{stem}.png", f"joint angles against URDF limits: {label}"
     )
     feet = plot_foot_heights(an, d / f"feet_{stem}.png", human_contacts, f"foot height and contacts: {label}")
-    return joints, feet
+    dyn = plot_dynamics(an, d / f"dynamics_{stem}.png", f"dynamic consistency and torques: {label}")
+    return joints, feet, dyn
 
 
 def render_markdown(results: Sequence[EvalResult], robot: str, figures: Sequence[Path] = ()) -> str:

@@ -1,4 +1,5 @@
-"""PNG plots (matplotlib, Agg backend): metric bars by prior, joints against limits, foot heights.
+"""PNG plots (matplotlib, Agg backend): metric bars by prior, joints against limits, foot heights,
+dynamic consistency and joint torques.
 
 The plotted quantities come from ``wbr.metrics.analyse``, the same per-frame arrays the metrics are
 computed from, so a figure and its table never disagree on a definition.
@@ -147,5 +148,57 @@ def plot_foot_heights(
     tl.set_ylim(0, y)
     tl.set_xlabel("time (s)")
     fig.suptitle(title or "foot height and contact timeline", fontsize=10)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_dynamics(an: TrajectoryAnalysis, path: str | os.PathLike[str], title: str = "") -> Path:
+    """The dynamic residual per frame over the contact timeline, and the joint torques against limits.
+
+    Panels, on the dynamics check's strided (about 30 fps) frames: the residual r (body weights,
+    consistent at or below the dashed line); which bodies touch (lowest point at most 1 cm high);
+    the largest |torque| / effort limit over the joints, with the joints that exceed their limit
+    drawn and named (worst first, at most six).
+    """
+    if an.dynamics is None:
+        raise ValueError("the analysis has no dynamics; build it with wbr.metrics.analyse")
+    dyn = an.dynamics
+    plt = _pyplot()
+    t = dyn.frames / an.kin.fps
+    dt = 1.0 / dyn.fps
+    fig, (ax, tl, tq) = plt.subplots(3, 1, figsize=(11, 8), sharex=True,
+                                     gridspec_kw={"height_ratios": [2, 1, 2]})
+    ok = dyn.consistent
+    ax.plot(t, dyn.residual, color="0.3", lw=1)
+    ax.plot(t[ok], dyn.residual[ok], "o", color="C2", ms=3, label="consistent")
+    bad = dyn.evaluated & ~ok
+    ax.plot(t[bad], dyn.residual[bad], "o", color="C3", ms=3, label="not consistent")
+    ax.axhline(dyn.config.consistent_residual, color="k", ls="--", lw=1,
+               label=f"threshold ({dyn.config.consistent_residual:g})")
+    ax.set_yscale("symlog", linthresh=0.01)
+    ax.set_ylim(bottom=0.0)
+    ax.set_ylabel("dynamic residual (body weights)")
+    share = float(np.mean(ok[dyn.evaluated])) if dyn.evaluated.any() else float("nan")
+    ax.set_title(f"{share:.0%} of frames dynamically consistent", fontsize=9)
+    ax.legend(fontsize=8, loc="upper right")
+    ever = np.flatnonzero(dyn.touching.any(axis=0))
+    for row, b in enumerate(ever):
+        starts = np.flatnonzero(dyn.touching[:, b])
+        tl.broken_barh([(t[s] - dt / 2, dt) for s in starts], (row + 0.1, 0.8), color=f"C{row % 10}")
+    tl.set_yticks(np.arange(len(ever)) + 0.5, [dyn.body_names[b] for b in ever], fontsize=7)
+    tl.set_ylim(0, max(len(ever), 1))
+    tl.set_ylabel("touching", fontsize=8)
+    tq.plot(t, dyn.frame_torque_ratio, color="0.3", lw=1.2, label="max over joints")
+    for k, over in enumerate(dyn.joints_over_limit()[:6]):
+        j = dyn.joint_names.index(over.joint)
+        tq.plot(t, dyn.torque_ratio[:, j], lw=0.8, color=f"C{k}",
+                label=f"{over.joint} (max {over.max_ratio:.3g}, {len(over.frames)} frames)")
+    tq.axhline(1.0, color="k", ls="--", lw=1, label="effort limit")
+    tq.set_yscale("symlog", linthresh=0.1)
+    tq.set_ylim(bottom=0.0)
+    tq.set_ylabel("|torque| / effort limit")
+    tq.legend(fontsize=6, loc="center left", bbox_to_anchor=(1.0, 0.5))
+    tq.set_xlabel("time (s)")
+    fig.suptitle(title or "dynamic consistency, contacts and joint torques", fontsize=10)
     fig.tight_layout()
     return _save(fig, path)
