@@ -192,7 +192,7 @@ def _nnls_residual(
     h: float,
     mu: float,
     start: tuple[int, ...] = (),
-    tol: float = 1e-12,
+    tol: float = 1e-14,
 ) -> tuple[NDArray[np.float64], tuple[int, ...]]:
     """ρ = b - A λ* (6,) at the optimum of min over λ ≥ 0 of ‖A λ - b‖, A = ``wrench_columns``, and the
     active columns of λ*.
@@ -201,7 +201,10 @@ def _nnls_residual(
     for this shape: 6 rows and thousands of columns (4 per point; a G1 foot has 1,235 hull vertices)
     of which at most about 6 (the rank) are ever active, so each step costs one gradient A^T ρ and a
     least-squares solve on the active columns, never a factorisation of A. It stops when no column
-    has a·ρ > tol, the optimality (KKT) condition of the whole problem.
+    has a·ρ > tol, the optimality (KKT) condition of the whole problem, or when the entering column's
+    weight comes out non-positive (its gradient is rounding error; adding it again would cycle).
+    The tolerance is near rounding because a foot mesh's neighbouring vertices give nearly parallel
+    columns: a gradient g on a column only ε outside the active span still lowers ‖ρ‖² by g²/ε².
 
     Args:
         arm: (n, 3) contact points relative to the CoM (m).
@@ -214,37 +217,64 @@ def _nnls_residual(
         tol: optimality tolerance on a·ρ (body weights).
     """
     edges = friction_edges(mu)
-    # Every column's moment part, (4 n, 3), and the full column matrix built lazily by index.
+    # Every column of A as a row, (4 n, 6): the edge and its moment about the CoM over h.
     moments = _cross(arm[:, None, :], edges[None, :, :]).reshape(-1, 3) / h
-    forces = np.tile(edges, (len(arm), 1))
+    rows = np.concatenate([np.tile(edges, (len(arm), 1)), moments], axis=1)
     passive: list[int] = []  # column index = point * 4 + edge
     x: NDArray[np.float64] = np.zeros(0)
     rho = b.copy()
 
-    def columns(idx: list[int]) -> NDArray[np.float64]:
-        return np.concatenate([forces[idx], moments[idx]], axis=1).T  # (6, len(idx))
+    def fit(idx: list[int], exact: bool = False) -> NDArray[np.float64]:
+        """Least squares of b on the columns ``idx`` (independent: Lawson-Hanson only adds a column
+        with a positive gradient, which the previous fit's residual makes independent of the others);
+        normal equations, or an SVD where ``exact`` or they are singular."""
+        a = rows[idx]
+        if len(idx) <= len(b) and not exact:
+            try:
+                return np.asarray(np.linalg.solve(a @ a.T, a @ b), dtype=np.float64)
+            except np.linalg.LinAlgError:
+                pass
+        return np.asarray(np.linalg.lstsq(a.T, b, rcond=None)[0], dtype=np.float64)
 
     # Any set whose least-squares fit is strictly positive is a valid start: shrink ``start`` to one.
-    trial = [c for c in start if c < len(forces)]
+    trial = [c for c in start if c < len(rows)]
     while trial:
-        z = np.asarray(np.linalg.lstsq(columns(trial), b, rcond=None)[0], dtype=np.float64)
+        z = fit(trial)
         if np.all(z > 0.0):
             passive, x = trial, z
-            rho = b - columns(passive) @ x
+            rho = b - x @ rows[passive]
             break
         del trial[int(np.argmin(z))]
 
-    for _ in range(12 * len(arm) + 30):  # a bound Lawson-Hanson never reaches short of cycling
-        flat = forces @ rho[:3] + moments @ rho[3:]  # a·ρ of every column, (4 n,)
+    polished = False
+    for _ in range(3 * len(rows) + 30):  # a bound Lawson-Hanson never reaches short of cycling
+        flat = rows @ rho  # a·ρ of every column, (4 n,)
         if passive:
             flat[passive] = -np.inf
         j = int(np.argmax(flat))
         if flat[j] <= tol:
-            break
+            if polished or not passive:
+                break
+            # Optimal by the normal equations' fit: refit with the SVD and check once more.
+            polished = True
+            z = fit(passive, exact=True)
+            if np.all(z > 0.0):
+                x = z
+                rho = b - x @ rows[passive]
+            continue
+        polished = False
         passive.append(j)
         x = np.append(x, 0.0)
+        z = fit(passive)
+        if z[-1] <= 0.0:
+            z = fit(passive, exact=True)
+        if z[-1] <= 0.0:
+            # In exact arithmetic the entering column's weight is positive; here its gradient is
+            # rounding error, so the fit is already optimal (re-adding it would cycle).
+            passive.pop()
+            x = x[:-1]
+            break
         while True:
-            z = np.asarray(np.linalg.lstsq(columns(passive), b, rcond=None)[0], dtype=np.float64)
             if np.all(z > 0.0):
                 x = z
                 break
@@ -260,7 +290,8 @@ def _nnls_residual(
             x = x[keep]
             if not passive:
                 break
-        rho = b - (columns(passive) @ x if passive else 0.0)
+            z = fit(passive)
+        rho = b - (x @ rows[passive] if passive else 0.0)
     return np.asarray(rho, dtype=np.float64), tuple(passive)
 
 
