@@ -420,11 +420,12 @@ class DynamicsAnalysis:
 
     @property
     def frame_torque_ratio(self) -> NDArray[np.float64]:
-        """(T',) largest torque ratio over the joints (NaN where not evaluated)."""
+        """(T',) largest torque ratio over the joints (NaN where not evaluated or no joint has a limit)."""
         out = np.full(len(self.frames), np.nan)
         rows = self.torque_ratio[self.evaluated]
-        if rows.size and rows.shape[1]:
-            out[self.evaluated] = np.nanmax(np.nan_to_num(rows, nan=0.0), axis=1)
+        finite = np.isfinite(rows)
+        best = np.where(finite, rows, -np.inf).max(axis=1, initial=-np.inf)
+        out[self.evaluated] = np.where(finite.any(axis=1), best, np.nan)
         return out
 
     def joints_over_limit(self) -> tuple[JointOverLimit, ...]:
@@ -602,6 +603,7 @@ def dynamics_metrics(an: DynamicsAnalysis) -> dict[str, float]:
         return {key: float("nan") for key in keys}
     r = an.residual[ev]
     per_frame = an.frame_torque_ratio[ev]
+    per_frame = per_frame[np.isfinite(per_frame)]  # empty when the URDF gives no effort limit
     return {
         "dyn_consistent_frac": float(np.mean(an.consistent[ev])),
         "dyn_residual_median": float(np.median(r)),
