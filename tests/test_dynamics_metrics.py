@@ -147,7 +147,7 @@ def test_every_support_point_and_the_footprint_hull_give_the_same_residual(g1: R
     dyn = an.dynamics
     assert dyn is not None
     bodies = dy.body_points(robot_geometry(g1))
-    touching, heights = dy._touching_bodies(bodies, an.lowest, dyn.frames, dy.DEFAULT_DYNAMICS.touch_height_m)
+    touching, heights = dy.touching_bodies(bodies, an.lowest, dyn.frames, dy.DEFAULT_DYNAMICS.touch_height_m)
     import pinocchio as pin
 
     mass = float(pin.computeTotalMass(g1.model))
@@ -155,7 +155,7 @@ def test_every_support_point_and_the_footprint_hull_give_the_same_residual(g1: R
     com = an.kin.com[dyn.frames]
     checked = 0
     for t_ in np.flatnonzero(dyn.evaluated)[::3]:
-        pts, owner = dy._contact_points(bodies, an.kin, an.lowest, int(dyn.frames[t_]), touching[t_], heights[t_])
+        pts, owner = dy.contact_points(bodies, an.kin, an.lowest, int(dyn.frames[t_]), touching[t_], heights[t_])
         force = mass * ((com[t_ + 1] - 2 * com[t_] + com[t_ - 1]) * f**2 + np.array([0.0, 0.0, G]))
         torque = np.zeros(3)  # a rigid translation: L = 0
         r = dy.centroidal_residual(pts, com[t_], force, torque, mass)

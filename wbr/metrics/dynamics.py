@@ -70,9 +70,11 @@ __all__ = [
     "analyse_dynamics",
     "body_points",
     "centroidal_residual",
+    "contact_points",
     "dynamics_metrics",
     "friction_edges",
     "stride",
+    "touching_bodies",
     "wrench_columns",
 ]
 
@@ -83,9 +85,8 @@ class DynamicsConfig:
 
     Attributes:
         target_fps: the check runs at about this rate (frames per second): every k-th frame,
-            k = max(1, round(fps / target_fps)); finite differences of a 120 fps clip amplify
-            the solver's frame-to-frame noise 16-fold in an acceleration, 30 fps is what a
-            physics tracker or a hardware controller sees.
+            k = max(1, round(fps / target_fps)), so a clip is judged on the same time step whatever
+            its rate (a second difference at 120 fps amplifies frame-to-frame noise 16-fold).
         touch_height_m: a body touches when its lowest collision point is at most this high (m);
             the same 1 cm as the ground and contact metrics.
         friction: Coulomb coefficient μ of the linearised (4-edge pyramid) friction cone.
@@ -439,15 +440,27 @@ class DynamicsAnalysis:
         return tuple(sorted(out, key=lambda o: -o.max_ratio))
 
 
-def _touching_bodies(bodies: BodyPoints, low: LowestPoints, frames: NDArray[np.int64], height: float) -> tuple[
-    NDArray[np.bool_], NDArray[np.float64]
-]:
-    """(T', B) touching mask and (T', B) each body's lowest-point height (m) on the strided frames."""
-    z = np.stack([low.z[frames][:, list(s)].min(axis=1) for s in bodies.shapes], axis=1)
+def touching_bodies(
+    bodies: BodyPoints, low: LowestPoints, frames: NDArray[np.int64], height: float
+) -> tuple[NDArray[np.bool_], NDArray[np.float64]]:
+    """Which bodies touch on the given frames.
+
+    Args:
+        bodies: the robot's bodies (``body_points``).
+        low: lowest point of every geometry on every frame.
+        frames: (T',) frame indices.
+        height: touch height (m).
+
+    Returns:
+        (T', B) bool, the body's lowest point is at most ``height`` high, and (T', B) that lowest
+        point's height (m).
+    """
+    zf = low.z[frames]
+    z = np.stack([zf[:, list(s)].min(axis=1) for s in bodies.shapes], axis=1)
     return z <= height, z
 
 
-def _contact_points(
+def contact_points(
     bodies: BodyPoints,
     kin: TrajectoryKinematics,
     low: LowestPoints,
@@ -455,7 +468,15 @@ def _contact_points(
     touching: NDArray[np.bool_],
     heights: NDArray[np.float64],
 ) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
-    """The contact points of one (original-index) frame and the body of each.
+    """The contact points of one frame (an index into the trajectory) and the body of each.
+
+    Args:
+        bodies: the robot's bodies.
+        kin: forward kinematics of the trajectory.
+        low: lowest points (cylinders' rim points).
+        frame: trajectory frame index.
+        touching: (B,) which bodies touch (``touching_bodies``).
+        heights: (B,) each body's lowest-point height (m).
 
     Returns:
         (k, 3) points (each touching body's support points: their (x, y), at its lowest-point
@@ -530,7 +551,7 @@ def analyse_dynamics(
     g = config.gravity_m_s2
     mass = float(pin.computeTotalMass(model))
     qs, com = kin.qs[frames], kin.com[frames]
-    touching, heights = _touching_bodies(bodies, low, frames, config.touch_height_m)
+    touching, heights = touching_bodies(bodies, low, frames, config.touch_height_m)
     effort = np.asarray(model.effortLimit[6:], dtype=np.float64)
     nj = len(effort)
 
@@ -565,7 +586,7 @@ def analyse_dynamics(
     limited = effort > 0
     active: tuple[int, ...] = ()
     for i, t in enumerate(inner.tolist()):
-        pts, owner = _contact_points(bodies, kin, low, int(frames[t]), touching[t], heights[t])
+        pts, owner = contact_points(bodies, kin, low, int(frames[t]), touching[t], heights[t])
         same_contacts = bool(np.array_equal(touching[t], touching[t - 1]))
         residual[t], active = _residual(pts, com[t], force[i], tau_c[i], mass, config,
                                         active if same_contacts else ())
