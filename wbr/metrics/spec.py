@@ -75,8 +75,8 @@ METRIC_SPECS: tuple[MetricSpec, ...] = (
                "fraction of frames with a foot in contact whose zero-moment point (cart-table: "
                "c - c_z/g * c'' with central differences) is outside the support polygon"),
     MetricSpec("dyn_consistent_frac", "dynamically consistent, frames", "-", "feasibility", "higher",
-               "fraction of frames (strided to about 30 fps) whose centroidal wrench contact forces in the "
-               "friction cone at the touching bodies can produce within 0.1 body weights (dynamics module)"),
+               "fraction of frames (strided to about 30 fps) where contact forces in the friction cone at "
+               "the touching bodies produce the motion's centroidal wrench to within 0.1 body weights"),
     MetricSpec("dyn_residual_median", "dynamic residual, median", "bw", "feasibility", "lower",
                "median over frames of the dynamic residual: distance of the needed wrench from the "
                "contact wrench cone, in body weights (bw = m g)"),
