@@ -200,6 +200,9 @@ def test_joints_over_their_effort_limit_are_named(talos: RobotModel) -> None:
     assert {"arm_left_2_joint", "arm_right_2_joint"} <= {o.joint for o in over}
     assert all(np.all(np.diff(o.frames) > 0) for o in over)
     assert over[0].max_ratio == pytest.approx(float(np.nanmax(dyn.torque_ratio)))
+    per_joint = dyn.max_ratio_per_joint()
+    assert all(per_joint[o.joint] == pytest.approx(o.max_ratio) for o in over)
+    assert {o.joint for o in over} == {j for j, v in per_joint.items() if v > 1.0}
     m = dy.dynamics_metrics(dyn)
     assert m["torque_max_ratio"] == pytest.approx(over[0].max_ratio) and 0.0 < m["torque_over_frac"] <= 1.0
 

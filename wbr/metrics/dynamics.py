@@ -429,6 +429,16 @@ class DynamicsAnalysis:
         out[self.evaluated] = np.where(finite.any(axis=1), best, np.nan)
         return out
 
+    def max_ratio_per_joint(self) -> dict[str, float]:
+        """Joint name -> largest |τ| / effort over the evaluated frames (NaN: no limit or no frame)."""
+        rows = self.torque_ratio[self.evaluated]
+        out = {}
+        for j, name in enumerate(self.joint_names):
+            col = rows[:, j]
+            col = col[np.isfinite(col)]
+            out[name] = float(col.max()) if col.size else float("nan")
+        return out
+
     def joints_over_limit(self) -> tuple[JointOverLimit, ...]:
         """The joints whose torque exceeds the URDF effort limit, worst first."""
         ratio = np.nan_to_num(self.torque_ratio, nan=0.0)
