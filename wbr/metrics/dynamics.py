@@ -14,10 +14,9 @@ The check, exactly (``DynamicsConfig`` holds every threshold):
 
 1. Stride the trajectory to about 30 fps: every k-th frame, k = max(1, round(fps / 30)), halves
    rounded up; f = fps / k is the strided rate. Frames below are strided frames.
-2. Per frame t with both neighbours' neighbours (t = 2 .. T' - 3; the first and last two frames have
-   no central difference of L): c = pinocchio's centre of mass, v[t] = difference(q[t-1], q[t+1])·f/2,
-   L[t] = the angular part of ``computeCentroidalMomentum(model, data, q[t], v[t])`` (about the CoM,
-   world axes), c̈ = (c[t+1] - 2 c[t] + c[t-1])·f², F = m (c̈ + g e_z), τ = (L[t+1] - L[t-1])·f/2.
+2. Per frame t = 2 .. T' - 3 (the first and last two have no central difference of L):
+   c = pinocchio's centre of mass, v[t] = difference(q[t-1], q[t+1])·f/2, L[t] = the angular part of
+   ``computeCentroidalMomentum(model, data, q[t], v[t])`` (about the CoM, world axes), c̈ = (c[t+1] - 2 c[t] + c[t-1])·f², F = m (c̈ + g e_z), τ = (L[t+1] - L[t-1])·f/2.
 3. Contact points: every body (pinocchio joint carrying collision geometry) whose lowest collision
    point (the ground metric's, ``lowest_points``) is at most 1 cm above z = 0 touches; its support
    points (the same points as the ground metric: every geometry's hull vertices, box corners, sphere
@@ -31,8 +30,8 @@ The check, exactly (``DynamicsConfig`` holds every threshold):
 
 Cost. The non-negative least squares is Lawson and Hanson's (``scipy.optimize.nnls``'s algorithm) on
 the implicit A: 6 rows, 4 columns per point (a G1 foot mesh has 1,235 hull vertices), at most about
-6 active, so each step is one gradient A^T ρ in closed form and a least-squares solve on the active
-columns, warm-started from the previous frame's; tests check r against ``scipy.optimize.nnls`` on
+6 active, so each step is one product A^T ρ and a least-squares solve on the few active columns,
+warm-started from the previous frame's; tests check r against ``scipy.optimize.nnls`` on
 the explicit A to 1e-9. Reducing each body's points to the vertices of their (x, y) convex hull would
 give the same r exactly: for a fixed edge the column is affine in p, so the column of a convex
 combination of points is that combination of their columns and the cone they span (whose distance
