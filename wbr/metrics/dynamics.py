@@ -16,7 +16,8 @@ The check, exactly (``DynamicsConfig`` holds every threshold):
    rounded up; f = fps / k is the strided rate. Frames below are strided frames.
 2. Per frame t = 2 .. T' - 3 (the first and last two have no central difference of L):
    c = pinocchio's centre of mass, v[t] = difference(q[t-1], q[t+1])·f/2, L[t] = the angular part of
-   ``computeCentroidalMomentum(model, data, q[t], v[t])`` (about the CoM, world axes), c̈ = (c[t+1] - 2 c[t] + c[t-1])·f², F = m (c̈ + g e_z), τ = (L[t+1] - L[t-1])·f/2.
+   ``computeCentroidalMomentum(model, data, q[t], v[t])`` (about the CoM, world axes),
+   c̈ = (c[t+1] - 2 c[t] + c[t-1])·f², F = m (c̈ + g e_z), τ = (L[t+1] - L[t-1])·f/2.
 3. Contact points: every body (pinocchio joint carrying collision geometry) whose lowest collision
    point (the ground metric's, ``lowest_points``) is at most 1 cm above z = 0 touches; its support
    points (the same points as the ground metric: every geometry's hull vertices, box corners, sphere
