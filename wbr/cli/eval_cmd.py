@@ -245,7 +245,7 @@ def _eval_trajectories(
 @click.option("-o", "--out", default=".", show_default=True, help="Output directory.")
 def plot_cmd(trajectory: str, robot: str | None, clip_path: str | None, out: str) -> None:
     """Write the PNG plots of one TRAJECTORY (any format --trajectory reads): joints against limits,
-    foot height with contacts."""
+    foot height with contacts, dynamics."""
     from wbr.io.foreign import load_any_trajectory
     from wbr.metrics import evaluate
     from wbr.report import EvalResult, trajectory_plots
