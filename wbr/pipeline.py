@@ -61,6 +61,7 @@ def solve_clip(
     progress: Callable[[int], None] | None = None,
     config: SolverConfig | None = None,
     max_rate_hz: float = 0.0,
+    on_stage: Callable[[str, float], None] | None = None,
 ) -> RobotTrajectory:
     """Retarget a human clip to a robot.
 
@@ -76,6 +77,9 @@ def solve_clip(
         max_rate_hz: solve at most this many frames per second: a faster clip is solved on every
             k-th frame (k = ceil(fps / max_rate_hz)) and interpolated back to its own rate
             (``wbr.solve.rate``); 0 solves every frame.
+        on_stage: called as each stage ends with its name and wall time in seconds: "prior"
+            (canonical mapping, contacts, prior targets), "solve" (per-frame QP), "refine"
+            (refinement and interpolation back to the clip's rate; 0 s when neither runs).
 
     Returns:
         The robot trajectory (``wall_time_s`` covers the prior, the solve and the refinement).
@@ -103,8 +107,19 @@ def solve_clip(
     work = decimate_clip(clip, k)
     # Progress counts the clip's own frames.
     step = None if progress is None else (lambda n: progress(n * k))
+    stage_t0 = time.perf_counter()
+
+    def stage_done(name: str) -> None:
+        nonlocal stage_t0
+        now = time.perf_counter()
+        if on_stage is not None:
+            on_stage(name, now - stage_t0)
+        stage_t0 = now
+
     _, contacts, targets = prepare(work, model, prior, model_path)
+    stage_done("prior")
     traj = solver.solve(targets, contacts, progress=step)
+    stage_done("solve")
     if refine != "none":
         from wbr.refine import refine as refine_fn
 
@@ -116,6 +131,7 @@ def solve_clip(
             refine_cfg = RefineConfig(com_box_m=ZMP_REFINE_BOX_M)
         traj = refine_fn(traj, model, targets, contacts, method=refine, config=refine_cfg)
     traj = upsample_trajectory(traj, model, k, clip.num_frames)
+    stage_done("refine")
     import dataclasses
 
     return dataclasses.replace(traj, wall_time_s=time.perf_counter() - t0)

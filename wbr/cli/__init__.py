@@ -47,7 +47,7 @@ def _register() -> None:
 
 
 #: Command modules, each exporting ``COMMANDS`` (a list of click commands).
-_COMMAND_MODULES = ("solve_cmd", "import_cmd", "robots_cmd", "bench_cmd", "eval_cmd", "view_cmd", "train_cmd")
+_COMMAND_MODULES = ("solve_cmd", "import_cmd", "robots_cmd", "bench_cmd", "eval_cmd", "view_cmd", "train_cmd", "batch_cmd")
 
 _register()
 

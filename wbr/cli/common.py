@@ -27,6 +27,64 @@ def clip_options(f: Callable[..., Any]) -> Callable[..., Any]:
     return f
 
 
+#: Output formats ``wbr solve`` and ``wbr batch`` write (the file suffix is the format's name).
+OUTPUT_FORMATS = ("npz", "csv")
+
+
+def solve_options(f: Callable[..., Any]) -> Callable[..., Any]:
+    """How a clip is solved and written: the options ``wbr solve`` and ``wbr batch`` share.
+
+    The prior, its checkpoint, the balance mode, the refinement, the preview rate, the output
+    format and the importer options of ``clip_options``; both commands take them under the same
+    names, so a batch solves each clip exactly as ``wbr solve`` would.
+    """
+    decorators = (
+        click.option(
+            "--prior",
+            type=click.Choice(["ik-only", "rotation-copy", "learned"]),
+            default="rotation-copy",
+            show_default=True,
+            help="How human motion becomes keypoint targets.",
+        ),
+        click.option("--model", "model_path", default=None, help="Learned-prior checkpoint directory (with --prior learned)."),
+        click.option(
+            "--balance",
+            type=click.Choice(["static", "zmp", "off"]),
+            default="static",
+            show_default=True,
+            help="static: the CoM over the support polygon while a foot is down (hard; walks lurch at the "
+            "foot switch). zmp: the CoM follows a whole-clip plan whose zero-moment point stays over the "
+            "planned support and that flies ballistically (smooth walks, runs and jumps). off: no balance.",
+        ),
+        click.option(
+            "--refine",
+            type=click.Choice(["none", "sqp", "nlp"]),
+            default="sqp",
+            show_default=True,
+            help="Whole-clip refinement after the per-frame QP: sqp smooths the motion under the same hard "
+            "limits plus acceleration limits (jerk 0.02-0.5x per-frame); none is the per-frame solution, "
+            "fastest; nlp is exact and slow (casadi/IPOPT).",
+        ),
+        click.option(
+            "--max-rate",
+            "max_rate",
+            type=click.FloatRange(min=0.0),
+            default=0.0,
+            show_default=True,
+            help="Preview: solve at most this many frames per second and interpolate to the clip's rate "
+            "(about 4x faster on 120 fps mocap). The interpolated frames keep the joint limits, not the "
+            "other constraints (feet slip, bodies dip into the ground). 0: every frame (feasible).",
+        ),
+        click.option(
+            "--format", "fmt", type=click.Choice(OUTPUT_FORMATS), default="npz", show_default=True, help="Output format."
+        ),
+        clip_options,
+    )
+    for decorator in reversed(decorators):
+        f = decorator(f)
+    return f
+
+
 def load_clip_from_options(path: Path, kw: dict[str, Any]) -> HumanClip:
     """Load a canonical clip with the importer options of ``clip_options``."""
     from wbr.io.load import load_clip

@@ -7,52 +7,15 @@ from pathlib import Path
 
 import click
 
-from wbr.cli.common import clip_options, load_clip_from_options, progress_bar
+from wbr.cli.common import load_clip_from_options, progress_bar, solve_options
 
 
 @click.command("solve")
 @click.argument("clip", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--robot", "-r", default="talos", show_default=True, help="Robot name (see `wbr robots`) or a problem TOML.")
-@click.option(
-    "--prior",
-    type=click.Choice(["ik-only", "rotation-copy", "learned"]),
-    default="rotation-copy",
-    show_default=True,
-    help="How human motion becomes keypoint targets.",
-)
-@click.option("--model", "model_path", default=None, help="Learned-prior checkpoint directory (with --prior learned).")
-@click.option(
-    "--balance",
-    type=click.Choice(["static", "zmp", "off"]),
-    default="static",
-    show_default=True,
-    help="static: the CoM over the support polygon while a foot is down (hard; walks lurch at the "
-    "foot switch). zmp: the CoM follows a whole-clip plan whose zero-moment point stays over the "
-    "planned support and that flies ballistically (smooth walks, runs and jumps). off: no balance.",
-)
-@click.option(
-    "--refine",
-    type=click.Choice(["none", "sqp", "nlp"]),
-    default="sqp",
-    show_default=True,
-    help="Whole-clip refinement after the per-frame QP: sqp smooths the motion under the same hard "
-    "limits plus acceleration limits (jerk 0.02-0.5x per-frame); none is the per-frame solution, "
-    "fastest; nlp is exact and slow (casadi/IPOPT).",
-)
-@click.option(
-    "--max-rate",
-    "max_rate",
-    type=click.FloatRange(min=0.0),
-    default=0.0,
-    show_default=True,
-    help="Preview: solve at most this many frames per second and interpolate to the clip's rate "
-    "(about 4x faster on 120 fps mocap). The interpolated frames keep the joint limits, not the "
-    "other constraints (feet slip, bodies dip into the ground). 0: every frame (feasible).",
-)
+@solve_options
 @click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path), default=None, help="Output file (default: <clip>_<robot>.npz next to the clip).")
-@click.option("--format", "fmt", type=click.Choice(["npz", "csv"]), default="npz", show_default=True, help="Output format.")
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar and no summary.")
-@clip_options
 def solve_cmd(
     clip: Path,
     robot: str,
