@@ -89,7 +89,8 @@ def _finish(
               "repeatable.")
 @click.option("--clip", "clip_path", default=None, type=click.Path(exists=True, dir_okay=False),
               help="With --trajectory: the human clip it was made from (enables fidelity metrics).")
-@click.option("-o", "--out", default="wbr_eval", show_default=True, help="Output directory.")
+@click.option("-o", "--out", default=None,
+              help="Output directory (default: wbr_eval; for a batch directory, OUTDIR/report).")
 @click.option("--plots/--no-plots", default=True, show_default=True, help="Write the PNG figures.")
 @click.option("--save-trajectories/--no-save-trajectories", default=True, show_default=True,
               help="Also write each solved trajectory to OUT/trajectories/<clip>_<prior>.npz.")
@@ -104,7 +105,7 @@ def eval_cmd(
     units: str | None,
     trajectories: tuple[str, ...],
     clip_path: str | None,
-    out: str,
+    out: str | None,
     plots: bool,
     save_trajectories: bool,
 ) -> None:
@@ -112,8 +113,15 @@ def eval_cmd(
 
     Writes OUT/report.md (a table per clip and a mean table; metrics as rows, priors as columns,
     best value in bold), metrics.csv, metrics.json and PNG plots. With --trajectory, evaluates
-    existing trajectories without solving.
+    existing trajectories without solving. Given the OUTDIR of `wbr batch` (a directory with a
+    manifest.jsonl), writes its dataset report from the manifest, solving nothing.
     """
+    from wbr.report.dataset import is_batch_dir
+
+    if len(clips) == 1 and not trajectories and is_batch_dir(clips[0]):
+        _eval_batch(clips[0], robot, out, plots)
+        return
+    out = out or "wbr_eval"
     if trajectories:
         if clips:
             raise click.UsageError("give either CLIPS to solve or --trajectory files to evaluate, not both")
@@ -128,6 +136,15 @@ def eval_cmd(
         raise click.UsageError("--priors is empty")
     _eval_clips(expand_clips(clips), robot, prior_list, balance, refine, model_path, skeleton, units, out,
                 plots, save_trajectories)
+
+
+def _eval_batch(batch_dir: str, robot: str | None, out: str | None, plots: bool) -> None:
+    """The dataset report of a batch directory (from its manifest; nothing is solved)."""
+    from wbr.report.dataset import write_dataset_report
+
+    files = write_dataset_report(batch_dir, out, robot=robot, plots=plots)
+    click.echo(f"wrote {files.report_md}, {files.clips_csv.name}, {files.dataset_json.name}"
+               f" and {len(files.figures)} figure(s) in {files.report_md.parent}")
 
 
 def _eval_clips(

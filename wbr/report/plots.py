@@ -74,6 +74,50 @@ def plot_metric_bars(results: Sequence[EvalResult], path: str | os.PathLike[str]
     return _save(fig, path)
 
 
+
+def plot_metric_histograms(results: Sequence[EvalResult], path: str | os.PathLike[str]) -> Path:
+    """One panel per metric: the histogram of its values over clips, one outline per robot.
+
+    ``EvalResult.prior`` labels the series (a batch report puts the robot there). Made for
+    datasets: the figure's size does not grow with the number of clips.
+
+    Returns:
+        The PNG path written.
+    """
+    plt = _pyplot()
+    series = unique([r.prior for r in results])
+    ncol = 5
+    nrow = math.ceil(len(METRIC_SPECS) / ncol)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(3.2 * ncol, 2.6 * nrow), squeeze=False)
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for ax, spec in zip(axes.flat, METRIC_SPECS):
+        per_series = [
+            np.array([r.metrics.values.get(spec.name, math.nan) for r in results if r.prior == s], dtype=float)
+            for s in series
+        ]
+        finite = [v[~np.isnan(v)] for v in per_series]
+        every = np.concatenate(finite) if finite else np.empty(0)
+        if every.size:
+            lo, hi = float(every.min()), float(every.max())
+            if hi - lo <= 1e-9 * max(1.0, abs(lo)):  # every clip the same: one bin around the value
+                pad = max(0.1 * abs(lo), 1e-3)
+                lo, hi = lo - pad, hi + pad
+            edges = np.linspace(lo, hi, 21)
+            for i, (label, vals) in enumerate(zip(series, finite)):
+                if vals.size:
+                    ax.hist(vals, bins=edges, histtype="step", color=colours[i % len(colours)], label=label)
+        arrow = "↓" if spec.better == "lower" else "↑"
+        ax.set_title(f"{spec.label} [{spec.unit}] {arrow}", fontsize=8)
+        ax.tick_params(labelsize=7)
+        ax.ticklabel_format(axis="x", useOffset=False)
+    for ax in list(axes.flat)[len(METRIC_SPECS):]:
+        ax.axis("off")
+    handles = [plt.Line2D([], [], color=colours[i % len(colours)], label=s) for i, s in enumerate(series)]
+    fig.legend(handles=handles, loc="lower right", fontsize=8, title="clips per bin")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
 def plot_joint_limits(
     an: TrajectoryAnalysis, robot: RobotModel, path: str | os.PathLike[str], title: str = ""
 ) -> Path:
