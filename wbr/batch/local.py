@@ -211,14 +211,15 @@ class LocalPool:
             worker.proc.kill()
             return worker.proc.wait()
 
-    def kill(self, worker: int) -> None:
-        """SIGKILL a worker now (its clip ran past the timeout) and start its replacement."""
+    def kill(self, worker: int, replace: bool = True) -> None:
+        """SIGKILL a worker now (its clip ran past the timeout) and start its replacement if asked."""
         w = self._workers.get(worker)
         if w is None:
             return
         w.proc.kill()
         self._discard(w)
-        self._spawn()
+        if replace:
+            self._spawn()
 
     def pid(self, worker: int) -> int | None:
         """The process id of a live worker (None once it is gone)."""
@@ -226,10 +227,12 @@ class LocalPool:
         return None if w is None else w.proc.pid
 
     def close(self) -> None:
-        """Close every worker's pipe (it exits), then kill any that lingers."""
+        """Close every worker's pipe (a ready one exits), kill those still starting or lingering."""
         for w in list(self._workers.values()):
             os.close(w.to_worker)
             w.to_worker = -1
+            if not w.ready:
+                w.proc.kill()
         for w in list(self._workers.values()):
             try:
                 w.proc.wait(timeout=5)

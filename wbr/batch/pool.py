@@ -69,8 +69,8 @@ class WorkerPool(Protocol):
     def events(self, timeout_s: float | None) -> list[Event]:
         """Wait up to ``timeout_s`` seconds (None: until something happens) and return what happened."""
 
-    def kill(self, worker: int) -> None:
-        """Kill a worker now (a task past its timeout) and start its replacement."""
+    def kill(self, worker: int, replace: bool = True) -> None:
+        """Kill a worker now (a task past its timeout) and start its replacement if ``replace``."""
 
     def close(self) -> None:
         """Stop every worker."""

@@ -172,11 +172,12 @@ class RayPool:
         if actor is not None:
             self._ray.kill(actor, no_restart=True)
 
-    def kill(self, worker: int) -> None:
-        """Kill an actor now (its clip ran past the timeout) and start its replacement."""
+    def kill(self, worker: int, replace: bool = True) -> None:
+        """Kill an actor now (its clip ran past the timeout) and start its replacement if asked."""
         if worker in self._actors:
             self._discard(worker)
-            self._spawn()
+            if replace:
+                self._spawn()
 
     def close(self) -> None:
         """Kill every actor; shut Ray down if this pool started it."""

@@ -104,7 +104,7 @@ def run_tasks(
             for worker, run in list(running.items()):
                 if run.deadline is not None and now >= run.deadline:
                     del running[worker]
-                    pool.kill(worker)
+                    pool.kill(worker, replace=len(pending) > len(idle))
                     record = run.task.record(
                         FAILED,
                         error=f"timed out: still solving after {timeout_s:g} s (--timeout-s); its worker was killed",
