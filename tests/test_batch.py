@@ -315,10 +315,14 @@ def test_inputs_directories_globs_and_lists(tmp_path: Path) -> None:
     ]:
         with pytest.raises(BatchInputError, match=fragment):
             discover(bad)
+    # OUTDIR inside an input directory: its outputs are never read back as inputs.
+    cut_clip("walk", tmp_path / "data" / "cmu" / "out" / "talos" / "a.npz", 3)
+    found = discover([str(tmp_path / "data" / "cmu")], exclude=tmp_path / "data" / "cmu" / "out")
+    assert [str(f.rel) for f in found] == ["a.npz", "deep/b.npz"]
     twin = tmp_path / "data" / "cmu" / "a.bvh"
     twin.write_text(CORRUPT_BVH)
     with pytest.raises(BatchInputError, match="would both write"):
-        check_unique_outputs(discover([str(tmp_path / "data" / "cmu")]), "npz")
+        check_unique_outputs(discover([str(tmp_path / "data" / "cmu")], exclude=tmp_path / "data" / "cmu" / "out"), "npz")
 
 
 def test_usage_errors_exit_2_and_write_nothing(tmp_path: Path) -> None:

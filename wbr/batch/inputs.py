@@ -104,12 +104,14 @@ def _expand_match(path: Path) -> list[tuple[Path, Path]]:
     return [(path, path.parent)] if path.is_file() and is_clip_file(path) else []
 
 
-def discover(inputs: Sequence[str]) -> list[InputClip]:
+def discover(inputs: Sequence[str], exclude: str | os.PathLike[str] | None = None) -> list[InputClip]:
     """Every clip named by ``inputs``, each once, in the order given (directories sorted).
 
     Args:
         inputs: clip files, directories (searched recursively), glob patterns (``**`` recursive)
             or text files listing such paths, one per line.
+        exclude: a directory whose files are never inputs (the batch's OUTDIR, which may lie
+            inside an input directory: its outputs are clip-like ``.npz`` files).
 
     Raises:
         BatchInputError: no inputs, an input that names nothing or holds no clip.
@@ -118,12 +120,17 @@ def discover(inputs: Sequence[str]) -> list[InputClip]:
         raise BatchInputError("no inputs: give clip files, directories, glob patterns or a list of paths")
     pairs: list[tuple[Path, Path]] = []
     seen: set[Path] = set()
+    skip = None if exclude is None else Path(os.path.abspath(exclude))
     for spec in inputs:
         for clip, root in _expand(spec, in_list=None):
             absolute = Path(os.path.abspath(clip))
+            if skip is not None and absolute.is_relative_to(skip):
+                continue
             if absolute not in seen:
                 seen.add(absolute)
                 pairs.append((absolute, Path(os.path.abspath(root))))
+    if not pairs:
+        raise BatchInputError(f"no clips in {list(inputs)} outside OUTDIR {skip}")
     common = Path(os.path.commonpath([str(root) for _, root in pairs]))
     return [InputClip(path, PurePosixPath(path.relative_to(common).as_posix())) for path, _ in pairs]
 

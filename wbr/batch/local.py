@@ -45,6 +45,7 @@ class _Worker:
     from_worker: int
     buffer: bytearray = field(default_factory=bytearray)
     ready: bool = False
+    busy: bool = False
     init_error: str | None = None
 
 
@@ -138,7 +139,9 @@ class LocalPool:
 
     def submit(self, worker: int, task: ClipTask) -> None:
         """Send ``task`` to an idle, ready worker."""
-        self._send(self._workers[worker], {"type": "task", "task": json.loads(task.to_json())})
+        w = self._workers[worker]
+        w.busy = True
+        self._send(w, {"type": "task", "task": json.loads(task.to_json())})
 
     def events(self, timeout_s: float | None) -> list[Event]:
         """What the workers reported within ``timeout_s`` seconds; dead workers are replaced."""
@@ -179,6 +182,7 @@ class LocalPool:
             elif kind == "progress":
                 out.append(Progress(worker.id, int(message["frames"])))
             elif kind == "result":
+                worker.busy = False
                 out.append(Done(worker.id, ClipRecord.from_dict(message["record"])))
             elif kind == "log":
                 logging.getLogger(message["name"]).log(
@@ -227,11 +231,14 @@ class LocalPool:
         return None if w is None else w.proc.pid
 
     def close(self) -> None:
-        """Close every worker's pipe (a ready one exits), kill those still starting or lingering."""
+        """Close every worker's pipe (an idle one exits); kill those starting, busy or lingering.
+
+        A worker is busy only when the batch stops early (an interrupt or an error).
+        """
         for w in list(self._workers.values()):
             os.close(w.to_worker)
             w.to_worker = -1
-            if not w.ready:
+            if not w.ready or w.busy:
                 w.proc.kill()
         for w in list(self._workers.values()):
             try:

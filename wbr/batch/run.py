@@ -239,9 +239,9 @@ def run_batch(
     if config.timeout_s is not None and not config.timeout_s > 0:
         raise BatchOptionsError(f"--timeout-s must be > 0, found {config.timeout_s}")
     names = robot_names(config.robots)
-    clips = discover(config.inputs)
-    check_unique_outputs(clips, options.fmt)
     out_dir = Path(config.out_dir)
+    clips = discover(config.inputs, exclude=out_dir)
+    check_unique_outputs(clips, options.fmt)
     out_dir.mkdir(parents=True, exist_ok=True)
     run_id = new_run_id()
     opts = options.as_dict()
@@ -286,7 +286,12 @@ def run_batch(
             records.append(record)
 
         if tasks and pool is not None:
-            run_tasks(pool, tasks, timeout_s=config.timeout_s, on_record=on_record, observer=observer)
+            try:
+                run_tasks(pool, tasks, timeout_s=config.timeout_s, on_record=on_record, observer=observer)
+            finally:
+                # A worker killed mid-write (timeout, crash) leaves its temporary file; every worker is
+                # stopped now and OUTDIR is still locked.
+                remove_stale_temporaries(out_dir)
     return BatchResult(run_id, out_dir, tuple(records), time.perf_counter() - t0, workers)
 
 

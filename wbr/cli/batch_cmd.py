@@ -23,6 +23,7 @@ class _ProgressBar:
         self._bar: Any = None
         self._frames = 0
         self._current: dict[str, str] = {}
+        self._reported: dict[str, int] = {}  # frames of the worker's current clip counted so far
 
     def planned(self, total: int, skipped: int, workers: int) -> None:
         from tqdm import tqdm
@@ -31,14 +32,20 @@ class _ProgressBar:
 
     def task_started(self, worker: str, task: ClipTask) -> None:
         self._current[worker] = f"{task.input_rel}→{task.robot_name}"
+        self._reported[worker] = 0
         self._refresh()
 
     def frames_solved(self, worker: str, frames: int) -> None:
         self._frames += frames
+        self._reported[worker] = self._reported.get(worker, 0) + frames
         self._refresh()
 
     def task_finished(self, worker: str, record: ClipRecord) -> None:
         self._current.pop(worker, None)
+        # Ray actors report no frames as they go: count a solved clip's frames when it ends.
+        if record.frames is not None:
+            self._frames += max(0, record.frames - self._reported.get(worker, 0))
+        self._reported.pop(worker, None)
         if self._bar is not None:
             self._bar.update(1)
         self._refresh()
