@@ -286,6 +286,22 @@ def test_a_worker_killed_mid_clip_is_recorded_and_replaced(tmp_path: Path) -> No
     assert str(observer.killed[0]) not in records["2_gesture.npz"].worker
 
 
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="--memory-limit-mb caps RLIMIT_AS (Linux)")
+def test_a_clip_out_of_memory_is_recorded_and_its_worker_replaced(tmp_path: Path) -> None:
+    for name in ("walk", "dance"):
+        cut_clip(name, tmp_path / "in" / f"{name}.npz")
+    out = tmp_path / "out"
+    # Resampled to 3 MHz, a 1 s clip needs 1.3 GB for its positions alone: past a 700 MiB cap at once.
+    res = batch([str(tmp_path / "in"), "-r", "talos", "-o", str(out), "-j", "1", "--memory-limit-mb", "700",
+                 "--resample", "3e6", *FAST])
+    assert res.exit_code == 1
+    records = by_input(read_manifest(out / "manifest.jsonl"))
+    assert [r.error_kind for r in records.values()] == ["out_of_memory", "out_of_memory"]
+    assert all("load stage" in (r.error or "") for r in records.values())
+    assert records["dance.npz"].worker != records["walk.npz"].worker  # a fresh worker after each
+    assert not list(out.rglob("*.npz")) and temp_files(out) == []
+
+
 def test_inputs_directories_globs_and_lists(tmp_path: Path) -> None:
     a = cut_clip("walk", tmp_path / "data" / "cmu" / "a.npz", 3)
     b = cut_clip("walk", tmp_path / "data" / "cmu" / "deep" / "b.npz", 3)

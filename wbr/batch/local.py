@@ -161,7 +161,8 @@ class LocalPool:
                 out.extend(self._messages(worker))
             else:
                 out.extend(self._messages(worker))
-                out.append(self._reap(worker))
+                if worker.id in self._workers:
+                    out.append(self._reap(worker))
         return out
 
     def _messages(self, worker: _Worker) -> list[Event]:
@@ -184,6 +185,11 @@ class LocalPool:
             elif kind == "result":
                 worker.busy = False
                 out.append(Done(worker.id, ClipRecord.from_dict(message["record"])))
+                if message.get("retiring"):
+                    # The worker exits after this result: replace it now, before the scheduler
+                    # could hand the idle-looking worker another clip.
+                    out.append(self._reap(worker, "retired after running out of memory"))
+                    return out
             elif kind == "log":
                 logging.getLogger(message["name"]).log(
                     int(message["level"]), "[worker %d] %s", worker.proc.pid, message["message"]
@@ -191,10 +197,10 @@ class LocalPool:
             elif kind == "init_failed":
                 worker.init_error = message["error"]
 
-    def _reap(self, worker: _Worker) -> Died:
-        """Close a worker that reached end of file, start its replacement, and say how it ended."""
+    def _reap(self, worker: _Worker, why: str | None = None) -> Died:
+        """Close a worker that ended (or says it will), start its replacement, and say how it ended."""
         returncode = self._discard(worker)
-        reason = f"worker pid {worker.proc.pid} {describe_exit(returncode)}"
+        reason = f"worker pid {worker.proc.pid} {why or describe_exit(returncode)}"
         if not worker.ready:
             self._start_failures += 1
             detail = worker.init_error or reason

@@ -144,7 +144,12 @@ class RayPool:
                 self._start_failures = 0
                 out.append(Ready(worker, f"ray {value}"))
             else:
-                out.append(Done(worker, ClipRecord.from_json(value)))
+                record = ClipRecord.from_json(value)
+                out.append(Done(worker, record))
+                if record.error_kind == "out_of_memory":
+                    # Its heap may be fragmented or half-built: a fresh actor takes its place.
+                    self.kill(worker)
+                    out.append(Died(worker, "Ray worker retired after running out of memory"))
         return out
 
     def _reap(self, worker: int, kind: str, exc: Exception) -> Died:

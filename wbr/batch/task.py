@@ -54,6 +54,9 @@ def _save_csv(traj: RobotTrajectory, path: Path) -> None:
     save_trajectory_csv(traj, path)
 
 
+#: The stages of a task, in order (keys of ``ClipRecord.timings_s``, with "total").
+STAGES = ("load", "prior", "solve", "refine", "write", "metrics")
+
 #: Output format -> writer (each writes atomically through ``wbr.io.atomic``).
 WRITERS: Mapping[str, Callable[[RobotTrajectory, Path], None]] = {"npz": _save_npz, "csv": _save_csv}
 
@@ -186,7 +189,8 @@ def run_task(task: ClipTask, progress: Callable[[int], None] | None = None) -> C
         _solve_and_write(task, progress, timings, state)
     except MemoryError as exc:
         log.debug("%s: out of memory", task.input, exc_info=True)
-        return _failed(task, timings, t_start, state, "out_of_memory", exc, "out of memory")
+        stage = next((s for s in STAGES if s not in timings), "metrics")
+        return _failed(task, timings, t_start, state, "out_of_memory", exc, f"out of memory in the {stage} stage")
     except Exception as exc:  # noqa: BLE001 - a clip's failure is recorded, never fatal to the batch
         log.debug("%s: %s", task.input, "".join(traceback.format_exception(exc)))
         return _failed(task, timings, t_start, state, "exception", exc, str(exc) or repr(exc))

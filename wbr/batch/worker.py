@@ -104,9 +104,12 @@ def main(argv: list[str]) -> int:
         message = json.loads(line)
         task = ClipTask(**message["task"])
         record = run_task(task, progress=lambda n: channel.send({"type": "progress", "frames": int(n)}))
-        channel.send({"type": "result", "record": json.loads(record.to_json())})
-        if record.error_kind == "out_of_memory":
-            return 0  # its heap may be fragmented or half-built: the pool starts a fresh worker
+        # After running out of memory its heap may be fragmented or half-built: it exits, and
+        # says so with the result, so that the pool starts a fresh worker in its place.
+        retiring = record.error_kind == "out_of_memory"
+        channel.send({"type": "result", "record": json.loads(record.to_json()), "retiring": retiring})
+        if retiring:
+            return 0
     return 0
 
 
