@@ -26,7 +26,7 @@ class _ProgressBar:
         self._reported: dict[str, int] = {}  # frames of the worker's current clip counted so far
 
     def planned(self, total: int, skipped: int, workers: int) -> None:
-        from tqdm import tqdm
+        from tqdm import tqdm  # type: ignore[import-untyped]
 
         self._bar = tqdm(total=total, initial=skipped, desc="clips", unit="clip", disable=self._disable)
 
@@ -120,7 +120,7 @@ def batch_cmd(
         force=force,
     )
     bar = _ProgressBar(disable=quiet or not sys.stderr.isatty())
-    from tqdm.contrib.logging import logging_redirect_tqdm
+    from tqdm.contrib.logging import logging_redirect_tqdm  # type: ignore[import-untyped]
 
     try:
         with logging_redirect_tqdm():
