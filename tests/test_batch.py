@@ -23,6 +23,7 @@ from click.testing import CliRunner
 from wbr.batch import BatchConfig, SolveOptions, read_manifest, run_batch
 from wbr.batch.inputs import BatchInputError, check_unique_outputs, discover
 from wbr.batch.manifest import FAILED, OK, SKIPPED, ClipRecord, ManifestWriter, latest_by_output
+from wbr.batch.run import locked
 from wbr.cli import cli
 from wbr.cli.common import solve_options
 from wbr.io.trajectory import load_trajectory_npz
@@ -353,6 +354,11 @@ def test_usage_errors_exit_2_and_write_nothing(tmp_path: Path) -> None:
         assert res.exit_code == 2, res.output
         assert fragment in res.output
     assert not (out / "manifest.jsonl").exists()
+    # A second batch on an OUTDIR another one is writing is refused.
+    out.mkdir()
+    with locked(out):
+        res = CliRunner().invoke(cli, ["batch", str(tmp_path / "in"), "-r", "talos", "-o", str(out)])
+    assert res.exit_code == 2 and "another wbr batch" in res.output
 
 
 def test_manifest_torn_last_line_is_ignored_and_cut(tmp_path: Path) -> None:
