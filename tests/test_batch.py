@@ -287,7 +287,7 @@ def test_a_worker_killed_mid_clip_is_recorded_and_replaced(tmp_path: Path) -> No
     assert str(observer.killed[0]) not in records["2_gesture.npz"].worker
 
 
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="--memory-limit-mb caps RLIMIT_AS (Linux)")
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="--memory-limit-mb caps RLIMIT_DATA (Linux semantics)")
 def test_a_clip_out_of_memory_is_recorded_and_its_worker_replaced(tmp_path: Path) -> None:
     for name in ("walk", "dance"):
         cut_clip(name, tmp_path / "in" / f"{name}.npz")

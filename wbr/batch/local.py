@@ -79,7 +79,7 @@ class LocalPool:
         size: number of workers.
         robots: robots each worker loads before its first task.
         options: ``SolveOptions.as_dict()`` (the solver each worker builds depends on them).
-        memory_limit_mb: cap of each worker's address space (MiB); None: no cap.
+        memory_limit_mb: cap of each worker's private memory (MiB, ``limit_memory``); None: no cap.
     """
 
     def __init__(

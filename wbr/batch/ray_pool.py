@@ -70,7 +70,7 @@ class RayPool:
         robots: robots each actor loads.
         options: ``SolveOptions.as_dict()``.
         address: Ray cluster address ("auto", "ray://host:10001", ...); None: a local Ray.
-        memory_limit_mb: cap of each actor's address space (MiB); None: no cap.
+        memory_limit_mb: cap of each actor's private memory (MiB, ``limit_memory``); None: no cap.
     """
 
     def __init__(

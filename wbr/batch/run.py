@@ -65,7 +65,7 @@ class BatchConfig:
         executor: "local" (worker processes here) or "ray" (Ray actors).
         ray_address: Ray cluster address; None: a local Ray.
         timeout_s: most seconds one clip may take on its worker; None: no limit.
-        memory_limit_mb: cap of each worker's address space (MiB); None: no cap.
+        memory_limit_mb: cap of each worker's private memory (MiB, ``limit_memory``); None: no cap.
         force: solve every clip again, even those with a valid output.
     """
 

@@ -144,16 +144,19 @@ def peak_rss_mb() -> float | None:
 
 
 def limit_memory(limit_mb: int | None) -> None:
-    """Cap this process's address space (MiB), so a clip that needs more raises MemoryError.
+    """Cap this process's private writable memory (MiB), so a clip that needs more raises MemoryError.
 
-    The cap covers virtual memory (``RLIMIT_AS``): set it well above the worker's resident size.
+    The cap is ``RLIMIT_DATA`` (heap and private anonymous mappings, the ``VmData`` of
+    ``/proc/<pid>/status``): unlike the address-space cap it leaves out shared mappings such as
+    Ray's object store, so it means the same for a local worker and a Ray actor. It counts
+    memory reserved but not yet touched: set it well above the worker's ``peak_rss_mb``.
     """
     if not limit_mb:
         return
     import resource
 
     limit = int(limit_mb) << 20
-    resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+    resource.setrlimit(resource.RLIMIT_DATA, (limit, limit))
 
 
 def prepare_worker(robots: Sequence[str], options: Mapping[str, Any]) -> None:

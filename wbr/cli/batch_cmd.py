@@ -76,7 +76,7 @@ class _ProgressBar:
 @click.option("--timeout-s", type=click.FloatRange(min=0.0, min_open=True), default=None,
               help="Fail a clip still solving after this many seconds (its worker is killed and replaced).")
 @click.option("--memory-limit-mb", type=click.IntRange(min=1), default=None,
-              help="Cap each worker's address space (MiB): a clip needing more fails as out of memory.")
+              help="Cap each worker's private memory (MiB): a clip needing more fails as out of memory.")
 @click.option("--force", is_flag=True, help="Solve every clip again, even those already done.")
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar and no summary table.")
 @solve_options
