@@ -171,6 +171,27 @@ def _batch_subprocess(args: list[str]) -> subprocess.Popen[bytes]:
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
+def _children(pid: int) -> list[int]:
+    """Process ids whose parent is ``pid`` (Linux /proc; [] elsewhere)."""
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            out.append(int(stat.parent.name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
 def _ok_lines(manifest: Path) -> int:
     try:
         return manifest.read_bytes().count(b'"status": "ok"')
@@ -189,8 +210,15 @@ def test_kill_9_mid_batch_then_rerun_solves_each_clip_exactly_once(tmp_path: Pat
     while _ok_lines(manifest) < 2 and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.02)
     assert proc.poll() is None, "the batch ended before it could be killed"
+    workers = _children(proc.pid)
+    assert workers or not sys.platform.startswith("linux")
     proc.send_signal(signal.SIGKILL)
     proc.wait()
+    # Its workers die with it (none goes on solving, or writing, for a batch that is gone).
+    give_up = time.monotonic() + 10
+    while any(_alive(w) for w in workers) and time.monotonic() < give_up:
+        time.sleep(0.05)
+    assert not any(_alive(w) for w in workers)
     first = read_manifest(manifest)
     assert 2 <= sum(r.status == OK for r in first) < len(clips)
     res = batch(args)
