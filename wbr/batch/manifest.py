@@ -194,10 +194,14 @@ class ManifestWriter:
 
     def append(self, record: ClipRecord) -> None:
         """Write ``record`` as one line and fsync it."""
-        line = (record.to_json() + "\n").encode("utf-8")
-        written = os.write(self._fd, line)
-        while written < len(line):  # a short write (signal, full disk) continues where it stopped
-            written += os.write(self._fd, line[written:])
+        self.append_many([record])
+
+    def append_many(self, records: Iterable[ClipRecord]) -> None:
+        """Write ``records``, one line each, with one fsync (a crash can tear only the last line)."""
+        data = "".join(r.to_json() + "\n" for r in records).encode("utf-8")
+        written = 0
+        while written < len(data):  # a short write (signal, full disk) continues where it stopped
+            written += os.write(self._fd, data[written:])
         os.fsync(self._fd)
 
     def close(self) -> None:

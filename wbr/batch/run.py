@@ -266,13 +266,13 @@ def run_batch(
                         solved_run_id=previous.solved_run_id or previous.run_id,
                         time_utc=utc_now(),
                     )
-                    manifest.append(record)
                     records.append(record)
                     continue
                 log.debug("%s (%s): solving, %s", clip.path, name, reason)
                 tasks.append(
                     ClipTask(robot, name, str(clip.path), str(clip.rel), str(out_dir / rel), str(rel), opts, run_id)
                 )
+        manifest.append_many(records)  # the skipped ones, with one fsync
         if tasks and pool is None:
             pool = _make_pool(config, list(names), opts, len(tasks))
         workers = pool.size if tasks and pool is not None else 0
