@@ -238,6 +238,10 @@ def run_batch(
         raise BatchOptionsError(f"--workers must be at least 1, found {config.workers}")
     if config.timeout_s is not None and not config.timeout_s > 0:
         raise BatchOptionsError(f"--timeout-s must be > 0, found {config.timeout_s}")
+    if config.executor == "ray" and pool is None:
+        from wbr.batch.ray_pool import import_ray
+
+        import_ray()  # Ray missing is a usage error, found before OUTDIR is touched
     names = robot_names(config.robots)
     out_dir = Path(config.out_dir)
     clips = discover(config.inputs, exclude=out_dir)
