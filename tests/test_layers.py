@@ -55,3 +55,23 @@ def test_geometry_imports_no_stage() -> None:
         if name.startswith("wbr")
     ]
     assert not offenders, "\n".join(offenders)
+
+
+def test_learn_features_import_neither_torch_nor_the_pipeline() -> None:
+    """The learned prior's features are pure: the pipeline imports the prior, the prior the features."""
+    names = _imported_modules(WBR / "learn" / "features.py")
+    assert not {n for n in names if n.split(".")[0] == "torch" or n.startswith(("wbr.pipeline", "wbr.learn.dataset"))}
+
+
+def test_no_private_name_crosses_packages() -> None:
+    """``from wbr.a.b import _name`` only inside package ``wbr.a`` (private names stay private)."""
+    offenders = []
+    for path in sorted(WBR.rglob("*.py")):
+        own = path.relative_to(WBR).parts[0].removesuffix(".py")
+        for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+            if isinstance(node, ast.ImportFrom) and not node.level and (node.module or "").startswith("wbr."):
+                other = (node.module or "").split(".")[1]
+                private = [a.name for a in node.names if a.name.startswith("_") and not a.name.startswith("__")]
+                if private and other != own:
+                    offenders.append(f"{path.relative_to(WBR.parent)}: from {node.module} import {', '.join(private)}")
+    assert not offenders, "\n".join(offenders)

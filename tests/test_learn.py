@@ -17,18 +17,17 @@ from wbr.errors import CheckpointError
 from wbr.learn import losses
 from wbr.learn.checkpoint import WEIGHTS_FILE, load_model, save_model
 from wbr.learn.config import LearnConfig
-from wbr.learn.data import (
-    WindowSet,
+from wbr.learn.dataset import sample_bodies
+from wbr.learn.evaluate import protocol_table
+from wbr.learn.features import (
     body_scale_m,
     features_from_positions,
     pose_from_directions,
-    sample_bodies,
     world_from_features,
 )
-from wbr.learn.evaluate import protocol_table
 from wbr.learn.graph import DirectedGraphConv, EdgeNodeGraphConv
 from wbr.learn.model import bone_vectors, create_model
-from wbr.learn.train import TrainingData, train, train_step, make_optimizers
+from wbr.learn.train import TrainingData, make_optimizers, train, train_step
 from wbr.skeleton import BONES, CANONICAL_JOINTS, CANONICAL_PARENTS
 
 TINY = LearnConfig(channels=(4, 6, 8), window=16, batch_size=4, steps=6, checkpoint_every=3, log_every=1)
@@ -65,7 +64,7 @@ def synthetic_motion(t: int, seed: int, lengths: np.ndarray | None = None) -> np
 
 def tiny_data(config: LearnConfig, seed: int = 0) -> TrainingData:
     """A small two-domain problem: human clips on varied bodies, a 'robot' with other proportions."""
-    from wbr.learn.data import make_windows
+    from wbr.learn.dataset import make_windows
 
     human = {f"h{i}": synthetic_motion(64, seed + i) for i in range(3)}
     robot_l = np.array([0.2, 0.35, 0.32, 0.13, 0.2, 0.35, 0.32, 0.13, 0.2, 0.2, 0.15, 0.3, 0.27, 0.26, 0.3, 0.27, 0.26])
@@ -284,7 +283,7 @@ def test_protocol_table_rotation_copy_is_exact_and_position_copy_is_not() -> Non
 
 
 def test_learned_prior_handles_any_length_and_follows_robot_bones(talos, tmp_path: Path) -> None:
-    from wbr.learn.data import body_scale_m as h_of
+    from wbr.learn.features import body_scale_m as h_of
     from wbr.priors.learned import LearnedPrior
     from wbr.robot.kinematics import rest_keypoints
     from wbr.skeleton import bone_lengths

@@ -22,7 +22,7 @@ from wbr import __version__
 from wbr.errors import CheckpointError
 from wbr.io.atomic import atomic_open
 from wbr.learn.config import LearnConfig
-from wbr.learn.data import REPRESENTATION_VERSION
+from wbr.learn.features import REPRESENTATION_VERSION
 from wbr.learn.model import Retargeter, create_model
 
 log = logging.getLogger(__name__)

@@ -20,14 +20,8 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
-from wbr.learn.data import (
-    WindowSet,
-    body_scale_m,
-    features_from_positions,
-    make_windows,
-    sample_bodies,
-    world_from_x,
-)
+from wbr.learn.dataset import WindowSet, make_windows, sample_bodies
+from wbr.learn.features import body_scale_m, features_from_positions, world_from_x
 from wbr.learn.model import Retargeter, compose
 
 

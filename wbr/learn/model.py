@@ -1,6 +1,6 @@
 """Encoder, decoder and discriminator of the learned prior, and the ``create_model`` factory.
 
-Tensors x (B, T, 18, 3) follow ``wbr.learn.data``: node 0 carries the root channel, nodes 1..17 the
+Tensors x (B, T, 18, 3) follow ``wbr.learn.features``: node 0 carries the root channel, nodes 1..17 the
 root-relative joint positions divided by the body scale h. Bone lengths l (B, 17) are divided by h.
 """
 
@@ -13,7 +13,7 @@ import torch
 from torch import nn
 
 from wbr.learn.config import LearnConfig
-from wbr.learn.data import path_matrix
+from wbr.learn.features import path_matrix
 from wbr.learn.graph import DirectedGraphConv, EdgeNodeGraphConv, TemporalConv, activation_fn, upsample_time
 from wbr.skeleton import CANONICAL_PARENTS
 

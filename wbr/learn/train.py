@@ -25,16 +25,15 @@ from wbr.io.atomic import atomic_open
 from wbr.learn import losses
 from wbr.learn.checkpoint import load_model, load_train_state, save_model, save_train_state
 from wbr.learn.config import LearnConfig
-from wbr.learn.data import (
+from wbr.learn.dataset import (
     WindowSet,
-    body_scale_m,
-    features_from_positions,
     load_corpus,
     make_windows,
     robot_keypoints_cached,
     sample_bodies,
     split_clips,
 )
+from wbr.learn.features import body_scale_m, features_from_positions
 from wbr.learn.model import Retargeter, compose, create_model
 
 log = logging.getLogger(__name__)

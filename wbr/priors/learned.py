@@ -1,20 +1,26 @@
 """The ``learned`` prior: a trained encoder-decoder translates the human motion onto the robot's bones.
 
-Torch is imported here only, when the prior is built, so the other priors never load it.
+This module imports torch; the prior registry (``wbr.priors.registry``) imports it only when the
+``learned`` prior is asked for, so ``import wbr`` and the other priors never load torch.
 """
 
 from __future__ import annotations
 
 import logging
 from pathlib import Path
-from typing import Any
 
 import numpy as np
+import torch
 from numpy.typing import NDArray
 
 from wbr.errors import CheckpointError
+from wbr.learn.checkpoint import LoadedModel, load_model
+from wbr.learn.features import body_scale_m, features_from_positions, resample, rotate_z
+from wbr.learn.model import TEMPORAL_STRIDE, Retargeter, compose
+from wbr.priors.copy import keypoint_weights
+from wbr.robot.kinematics import rest_keypoints
 from wbr.robot.model import RobotModel
-from wbr.skeleton import CANONICAL_JOINTS, leg_length
+from wbr.skeleton import CANONICAL_JOINTS, bone_lengths, leg_length
 from wbr.types import Contacts, HumanClip, Targets
 
 log = logging.getLogger(__name__)
@@ -47,11 +53,9 @@ class LearnedPrior:
     def __init__(self, model_path: str | Path | None = None, chunk_frames: int = 4096) -> None:
         self.model_path = Path(model_path) if model_path is not None else None
         self.chunk_frames = chunk_frames
-        self._cache: dict[Path, Any] = {}
+        self._cache: dict[Path, LoadedModel] = {}
 
-    def _load(self, robot: RobotModel) -> Any:
-        from wbr.learn.checkpoint import load_model
-
+    def _load(self, robot: RobotModel) -> LoadedModel:
         path = self.model_path or default_model_path(robot.name)
         if path not in self._cache:
             loaded = load_model(path)
@@ -65,12 +69,6 @@ class LearnedPrior:
 
     def __call__(self, clip: HumanClip, robot: RobotModel, contacts: Contacts) -> Targets:
         """Targets (T, 18, 3), metres, world frame, in the robot's proportions."""
-        from wbr.priors.copy import keypoint_weights
-        from wbr.robot.kinematics import rest_keypoints
-
-        from wbr.learn.data import body_scale_m
-        from wbr.skeleton import bone_lengths
-
         loaded = self._load(robot)
         rest = rest_keypoints(robot)
         rest_l = bone_lengths(rest)
@@ -84,7 +82,7 @@ class LearnedPrior:
 
 
 def retarget_positions(
-    model: Any,
+    model: Retargeter,
     positions: NDArray[np.float64],
     fps: float,
     robot_rest: NDArray[np.float64],
@@ -104,12 +102,6 @@ def retarget_positions(
     Returns:
         (T, 18, 3) target positions (metres, world frame).
     """
-    import torch
-
-    from wbr.learn.data import _rotate_z, body_scale_m, features_from_positions, resample
-    from wbr.learn.model import TEMPORAL_STRIDE, compose
-    from wbr.skeleton import bone_lengths
-
     t_orig = len(positions)
     work = resample(positions, fps, model_fps) if len(positions) > 1 else positions
     feats = features_from_positions(work, model_fps)
@@ -128,7 +120,7 @@ def retarget_positions(
         y = _translate_chunked(model, x, l_b, chunk_frames)[0].double().numpy()[:t]
     rel = y.copy()
     rel[:, 0] = 0.0
-    rel = _rotate_z(rel * h_b, feats.yaw)
+    rel = rotate_z(rel * h_b, feats.yaw)
     ratio = leg_length(robot_rest) / leg_length(work)
     out = rel + (work[:, 0] * ratio)[:, None, :]
     if len(out) != t_orig:
@@ -143,10 +135,8 @@ def _fit_length(p: NDArray[np.float64], t: int) -> NDArray[np.float64]:
     return np.concatenate([p, np.repeat(p[-1:], t - len(p), axis=0)])
 
 
-def _translate_chunked(model: Any, x: Any, l_b: Any, chunk: int) -> Any:
+def _translate_chunked(model: Retargeter, x: torch.Tensor, l_b: torch.Tensor, chunk: int) -> torch.Tensor:
     """Fully convolutional: one call for clips up to ``chunk`` frames, else overlapping chunks."""
-    import torch
-
     t = x.shape[1]
     if t <= chunk:
         return model.translate(x, l_b)
