@@ -2,27 +2,31 @@
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import logging
+import time
 from collections.abc import Callable
 
 from wbr.contacts import detect_contacts
-from wbr.priors import get_prior
+from wbr.io.load import to_canonical
+from wbr.priors.registry import DEFAULT_PRIOR, get_prior
 from wbr.priors.swing import plant_feet
+from wbr.refine import refine as refine_trajectory
+from wbr.refine.config import METHODS as REFINE_METHODS
+from wbr.refine.config import RefineConfig
 from wbr.robot.model import RobotModel, load_robot
 from wbr.skeleton import CANONICAL_JOINTS
 from wbr.solve.config import SolverConfig
 from wbr.solve.frame_solver import FrameSolver
-
-#: With ``balance="zmp"``, the refinement keeps each frame's CoM within this distance (m, per axis)
-#: of the per-frame solution's, which follows the ZMP plan (``RefineConfig.com_box_m``).
-ZMP_REFINE_BOX_M = 5e-5
 from wbr.solve.rate import decimate_clip, decimation, upsample_trajectory
 from wbr.types import Contacts, HumanClip, RobotTrajectory, Targets
 
 log = logging.getLogger(__name__)
 
-REFINE_METHODS = ("none", "sqp", "nlp")
+#: With ``balance="zmp"``, the refinement keeps each frame's CoM within this distance (m, per axis)
+#: of the per-frame solution's, which follows the ZMP plan (``RefineConfig.com_box_m``).
+ZMP_REFINE_BOX_M = 5e-5
 
 
 @functools.lru_cache(maxsize=4)
@@ -35,13 +39,11 @@ def canonical(clip: HumanClip) -> HumanClip:
     """The clip on the canonical skeleton (passed through when it already is)."""
     if tuple(clip.joint_names) == CANONICAL_JOINTS:
         return clip
-    from wbr.io.load import to_canonical
-
     return to_canonical(clip)
 
 
 def prepare(
-    clip: HumanClip, robot: RobotModel, prior: str = "rotation-copy", model_path: str | None = None
+    clip: HumanClip, robot: RobotModel, prior: str = DEFAULT_PRIOR, model_path: str | None = None
 ) -> tuple[HumanClip, Contacts, Targets]:
     """The stages before the solver: canonical clip, detected contacts, planted prior targets."""
     human = canonical(clip)
@@ -53,7 +55,7 @@ def prepare(
 def solve_clip(
     clip: HumanClip,
     robot: RobotModel | str,
-    prior: str = "rotation-copy",
+    prior: str = DEFAULT_PRIOR,
     *,
     balance: str = "static",
     refine: str = "none",
@@ -67,9 +69,10 @@ def solve_clip(
     Args:
         clip: human clip (any skeleton with a preset; mapped to canonical here).
         robot: robot name, problem TOML path, or a loaded model.
-        prior: "ik-only", "rotation-copy" or "learned".
-        balance: "static", "zmp" or "off" (ignored when ``config`` is given).
-        refine: "none", "sqp" or "nlp" whole-clip refinement.
+        prior: one of ``wbr.priors.registry.PRIOR_NAMES``.
+        balance: one of ``wbr.solve.config.BALANCE_MODES`` (ignored when ``config`` is given).
+        refine: the whole-clip refinement, one of ``wbr.refine.config.METHODS`` ("none": the
+            per-frame solution).
         model_path: checkpoint directory for the learned prior (default: the shipped one).
         progress: called with the number of frames done since the last call.
         config: full solver configuration (overrides ``balance``).
@@ -80,8 +83,6 @@ def solve_clip(
     Returns:
         The robot trajectory (``wall_time_s`` covers the prior, the solve and the refinement).
     """
-    import time
-
     name = robot if isinstance(robot, str) else str(robot.problem.path)
     model = load_robot(name)
     cfg = config or SolverConfig(balance=balance)
@@ -106,16 +107,10 @@ def solve_clip(
     _, contacts, targets = prepare(work, model, prior, model_path)
     traj = solver.solve(targets, contacts, progress=step)
     if refine != "none":
-        from wbr.refine import refine as refine_fn
-
         refine_cfg = None
         if solver.config.balance == "zmp":
-            from wbr.refine.config import RefineConfig
-
             # The refined CoM stays on the per-frame solution's, which follows the ZMP plan.
             refine_cfg = RefineConfig(com_box_m=ZMP_REFINE_BOX_M)
-        traj = refine_fn(traj, model, targets, contacts, method=refine, config=refine_cfg)
+        traj = refine_trajectory(traj, model, targets, contacts, method=refine, config=refine_cfg)
     traj = upsample_trajectory(traj, model, k, clip.num_frames)
-    import dataclasses
-
     return dataclasses.replace(traj, wall_time_s=time.perf_counter() - t0)

@@ -8,6 +8,9 @@ from pathlib import Path
 import click
 
 from wbr.cli.common import clip_options, load_clip_from_options, progress_bar
+from wbr.priors.registry import PRIOR_NAMES
+from wbr.refine.config import METHODS as REFINE_METHODS
+from wbr.solve.config import BALANCE_MODES
 
 
 @click.command("solve")
@@ -15,7 +18,7 @@ from wbr.cli.common import clip_options, load_clip_from_options, progress_bar
 @click.option("--robot", "-r", default="talos", show_default=True, help="Robot name (see `wbr robots`) or a problem TOML.")
 @click.option(
     "--prior",
-    type=click.Choice(["ik-only", "rotation-copy", "learned"]),
+    type=click.Choice(PRIOR_NAMES),
     default="rotation-copy",
     show_default=True,
     help="How human motion becomes keypoint targets.",
@@ -23,7 +26,7 @@ from wbr.cli.common import clip_options, load_clip_from_options, progress_bar
 @click.option("--model", "model_path", default=None, help="Learned-prior checkpoint directory (with --prior learned).")
 @click.option(
     "--balance",
-    type=click.Choice(["static", "zmp", "off"]),
+    type=click.Choice(BALANCE_MODES),
     default="static",
     show_default=True,
     help="static: the CoM over the support polygon while a foot is down (hard; walks lurch at the "
@@ -32,7 +35,7 @@ from wbr.cli.common import clip_options, load_clip_from_options, progress_bar
 )
 @click.option(
     "--refine",
-    type=click.Choice(["none", "sqp", "nlp"]),
+    type=click.Choice(REFINE_METHODS),
     default="sqp",
     show_default=True,
     help="Whole-clip refinement after the per-frame QP: sqp smooths the motion under the same hard "

@@ -8,6 +8,8 @@ from pathlib import Path
 
 import click
 
+from wbr.learn.config import METHODS as LEARN_METHODS
+
 log = logging.getLogger(__name__)
 
 
@@ -27,7 +29,7 @@ def _channels(value: str) -> tuple[int, int, int]:
 @click.option("--data", "data_dir", required=True, type=click.Path(exists=True, file_okay=False, path_type=Path),
               help="Corpus directory of BVH or npz clips (human domain).")
 @click.option("--robot", required=True, help="Robot name (problem file).")
-@click.option("--method", type=click.Choice(["unit", "cyclegan"]), default="unit", show_default=True)
+@click.option("--method", type=click.Choice(LEARN_METHODS), default="unit", show_default=True)
 @click.option("-o", "--output", "out_dir", required=True, type=click.Path(file_okay=False, path_type=Path),
               help="Model directory to write (config.json, model.pt, split.json, curves, card.md).")
 @click.option("--steps", type=int, default=None, help="Optimiser steps (default from the config).")

@@ -9,7 +9,8 @@ from typing import Any
 
 from wbr.errors import CheckpointError
 
-METHODS = ("unit", "cyclegan")
+#: The training methods (``LearnConfig.method``; ``wbr train --method`` lists them).
+METHODS: tuple[str, ...] = ("unit", "cyclegan")
 
 
 @dataclass(frozen=True)

@@ -18,6 +18,7 @@ from wbr.learn.checkpoint import LoadedModel, load_model
 from wbr.learn.features import body_scale_m, features_from_positions, resample, rotate_z
 from wbr.learn.model import TEMPORAL_STRIDE, Retargeter, compose
 from wbr.priors.copy import keypoint_weights
+from wbr.priors.registry import LEARNED
 from wbr.robot.kinematics import rest_keypoints
 from wbr.robot.model import RobotModel
 from wbr.skeleton import CANONICAL_JOINTS, bone_lengths, leg_length
@@ -48,7 +49,7 @@ class LearnedPrior:
         chunk_frames: frames per network call for long clips (windows overlap by 64 frames).
     """
 
-    name = "learned"
+    name = LEARNED
 
     def __init__(self, model_path: str | Path | None = None, chunk_frames: int = 4096) -> None:
         self.model_path = Path(model_path) if model_path is not None else None
