@@ -29,9 +29,9 @@ class ContactConfig:
         noise_m_s: foot-joint jitter (estimated from the clip, see ``jitter_m``) times the frame
             rate, the speed it reads as (m/s), above which the foot trajectories are low-pass
             filtered before the thresholds (pose-estimation output: 2.5 cm of jitter at 30 fps
-            reads as 0.7 m/s and lifts the standing-level estimate by 6 cm, so no contact was
-            detected at all). Recorded mocap shows under 0.08 m/s (CMU, Bandai Namco at 30 and
-            120 fps), fast runs up to 0.4 m/s (their swing accelerations), and are filtered too.
+            reads as 0.7 m/s, above ``speed_off_m_s``, and lifts the standing-level estimate by
+            6 cm, so no contact would start). Recorded mocap reads under 0.08 m/s; fast runs read
+            up to 0.4 m/s (their swing accelerations) and are filtered too.
             A filtered clip's standing level is a low percentile over the window, not its minimum.
         smoothing_s: standard deviation (s) of that filter's Gaussian kernel.
     """
@@ -90,7 +90,7 @@ def _foot_contacts(pts: NDArray[np.float64], fps: float, cfg: ContactConfig, fil
     # Standing level of each joint: its lowest height within ±floor_window_s/2 (recorded
     # floors drift and tilt by several cm over a clip), never above the clip-wide level
     # plus max_rest_height_m (a foot held up longer than the window is not standing).
-    window = max(1, int(round(cfg.floor_window_s * fps)) | 1)
+    window = max(1, round(cfg.floor_window_s * fps) | 1)
     if filtered:  # the minimum of noisy heights sits several of the noise's sigmas under the floor
         local = percentile_filter(pts[:, :, 2], 5, size=(window, 1), mode="nearest")
     else:
@@ -105,7 +105,7 @@ def _foot_contacts(pts: NDArray[np.float64], fps: float, cfg: ContactConfig, fil
     speed = np.linalg.norm(vel[rows, low], axis=1)
     on = (height < cfg.height_on_m) & (speed < cfg.speed_on_m_s)
     off = (height > cfg.height_off_m) | (speed > cfg.speed_off_m_s)
-    return _remove_short(_hysteresis(on, off), max(1, int(round(cfg.min_duration_s * fps))))
+    return _remove_short(_hysteresis(on, off), max(1, round(cfg.min_duration_s * fps)))
 
 
 def detect_contacts(clip: HumanClip, config: ContactConfig | None = None) -> Contacts:

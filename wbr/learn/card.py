@@ -66,28 +66,28 @@ def render_card(loaded: LoadedModel, table_md: str, extra: str = "") -> str:
     lines = [
         f"# {c.robot} {method} learned prior",
         "",
-        f"Model directory `{loaded.directory.name}`: `{WEIGHTS_FILE}` (tensor-only state dict, "
+        (f"Model directory `{loaded.directory.name}`: `{WEIGHTS_FILE}` (tensor-only state dict, "
         f"{weights_kb:.0f} KiB, loaded with `torch.load(weights_only=True)`), `{CONFIG_FILE}` (config, "
-        "robot bone lengths, SHA-256 of the weights), `split.json`, `training.csv`, `training.png`.",
+        "robot bone lengths, SHA-256 of the weights), `split.json`, `training.csv`, `training.png`."),
         "Use: `wbr solve clip.npz --robot " + c.robot + " --prior learned --model models/"
         + loaded.directory.name + "`.",
         "",
         "## Design",
-        "Annabi, Ma, Nguyen, *Unsupervised Motion Retargeting for Human-Robot Imitation*, HRI '24 Companion "
+        ("Annabi, Ma, Nguyen, *Unsupervised Motion Retargeting for Human-Robot Imitation*, HRI '24 Companion "
         "(see docs/learned-prior.md). Encoder: three directed graph convolutions (self, children, parent "
         "weights) interleaved with temporal convolutions (kernel 3, stride 2); it never sees bone lengths. "
         "Decoder: three steps of x2 nearest upsampling, temporal convolution (kernel 3, stride 1) and a "
         "two-stage edge/node graph convolution with the target bone lengths l_B as edge features; linear "
         "output layer. Discriminator: like the encoder with the two-stage convolutions (sees l), then a "
-        "dense layer on the time-averaged features.",
-        f"Channels {list(c.channels)}; hidden activation `{c.activation}`. The published sigmoid was tried "
+        "dense layer on the time-averaged features."),
+        (f"Channels {list(c.channels)}; hidden activation `{c.activation}`. The published sigmoid was tried "
         "first: with nine stacked sigmoid layers the decoder output stopped depending on the latent "
         "within 40 steps (identical reconstruction and cycle losses for UNIT and CycleGAN, the "
         "discriminator stuck at 0.5 on every input), so hidden layers use leaky ReLU (slope 0.2); all "
-        "output layers stay linear.",
+        "output layers stay linear."),
         f"Parameters: encoder {size.encoder}, decoder {size.decoder}, discriminator {size.discriminator}.",
         "",
-        "**Representation.** Canonical 18 joints at 30 fps, windows of 64 frames for training (any length "
+        ("**Representation.** Canonical 18 joints at 30 fps, windows of 64 frames for training (any length "
         "multiple of 8 at inference, the clip is padded and cropped). Per frame: the 17 bone directions "
         "in the heading frame (yaw from hips and shoulders), root-relative joint positions divided by the "
         "body scale h = leg length + pelvis-spine-neck-head chain (the same size measure as the ik-only "
@@ -96,25 +96,25 @@ def render_card(loaded: LoadedModel, table_md: str, extra: str = "") -> str:
         "non-root joint, the direction of its parent bone; it is normalised, multiplied by l_B and "
         "accumulated along the kinematic tree, so the output bone lengths equal l_B exactly (tested). "
         "In `wbr solve` the root is placed like rotation copy places it (human root position times the "
-        "robot/human leg-length ratio) and the pose is turned back to the human's heading.",
+        "robot/human leg-length ratio) and the pose is turned back to the human's heading."),
         "",
         "## Data and licence",
-        f"Human domain: CMU Graphics Lab Motion Capture Database clips in `{m.get('data_dir', '?')}` "
+        (f"Human domain: CMU Graphics Lab Motion Capture Database clips in `{m.get('data_dir', '?')}` "
         f"({m.get('train_clips', '?')} training clips, {m.get('human_windows', '?')} windows of {c.window} "
         f"frames, stride {c.window // 8}), resampled to 30 fps. Many bodies: every batch draws a new "
         f"body per window, each bone of the subject's skeleton scaled by U{tuple(c.bone_scale)} (left and "
         "right bones by the same factor). CMU terms: free for research; may be included in products, not "
-        f"resold. {CMU_ACK} No Bandai-Namco data was used.",
-        f"Robot domain: {m.get('robot_windows', '?')} windows of keypoints the robot reached "
+        f"resold. {CMU_ACK} No Bandai-Namco data was used."),
+        (f"Robot domain: {m.get('robot_windows', '?')} windows of keypoints the robot reached "
         f"(`{m.get('robot_windows_source', '?')}`: the whole-body solver run on the training clips with "
-        "the rotation-copy prior), on the robot's bone lengths from its nominal pose.",
-        f"Split by clip, seed {split.get('seed', c.seed)}, held-out fraction {c.heldout_fraction:g}; held-out "
-        f"clips (never used in training): {', '.join(split.get('heldout', m.get('heldout_clips', [])))}.",
+        "the rotation-copy prior), on the robot's bone lengths from its nominal pose."),
+        (f"Split by clip, seed {split.get('seed', c.seed)}, held-out fraction {c.heldout_fraction:g}; held-out "
+        f"clips (never used in training): {', '.join(split.get('heldout', m.get('heldout_clips', [])))}."),
         "",
         "## Losses and weights",
         _losses_text(loaded),
-        f"Adam, lr {c.lr:g}, betas (0.5, 0.999), batch {c.batch_size} windows per domain, {c.steps} steps, "
-        f"seed {c.seed} (every draw derived from the seed and the step: repeatable, resumable).",
+        (f"Adam, lr {c.lr:g}, betas (0.5, 0.999), batch {c.batch_size} windows per domain, {c.steps} steps, "
+        f"seed {c.seed} (every draw derived from the seed and the step: repeatable, resumable)."),
         "",
         "## Training",
         f"{m.get('steps_done', '?')} steps in {float(m.get('train_time_s', 0.0)) / 60:.1f} min wall time"
@@ -126,11 +126,11 @@ def render_card(loaded: LoadedModel, table_md: str, extra: str = "") -> str:
         "## Evaluation (published protocol, held-out clips)",
         table_md,
         "",
-        "Position copy and rotation copy do not reconstruct (0 by definition). The paired ground truth is "
+        ("Position copy and rotation copy do not reconstruct (0 by definition). The paired ground truth is "
         "rotation copy onto the target body, which is exact on a shared skeleton: this column can show how "
         "close a learned model comes to rotation copy, never that it beats it (unlike the paper's Mixamo "
         "ground truth, where rotation copy was 79 mm off). Feasibility on the robot is judged through the "
-        "whole-body solver instead (`wbr eval`).",
+        "whole-body solver instead (`wbr eval`)."),
     ]
     solver_eval = loaded.directory / SOLVER_EVAL_FILE
     if solver_eval.is_file():

@@ -14,6 +14,7 @@ import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -173,7 +174,11 @@ def load_corpus(
     return clips
 
 
-def _save_npz(path: Path, arrays: dict[str, NDArray[np.generic]]) -> None:
+def _save_npz(path: Path, arrays: dict[str, Any]) -> None:
+    """Write ``arrays`` (name -> array) to a compressed npz, atomically.
+
+    ``Any`` values: numpy's stub checks ``**kwds`` against ``savez_compressed``'s ``allow_pickle: bool``.
+    """
     os.makedirs(path.parent, exist_ok=True)
     with atomic_open(path, "wb") as fh:
         np.savez_compressed(fh, **arrays)

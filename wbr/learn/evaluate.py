@@ -51,8 +51,8 @@ class ProtocolTable:
     def to_markdown(self) -> str:
         """The table as GitHub markdown, with a line saying what it was computed on."""
         lines = [
-            "| method | reconstruction (train) | reconstruction (held-out) | retargeting to other bodies "
-            f"(held-out) | retargeting to {self.robot} body (held-out) |",
+            ("| method | reconstruction (train) | reconstruction (held-out) | retargeting to other bodies "
+            f"(held-out) | retargeting to {self.robot} body (held-out) |"),
             "|---|---|---|---|---|",
         ]
         for r in self.rows:
@@ -67,8 +67,8 @@ class ProtocolTable:
             f"(held-out clips: {', '.join(self.heldout_clips)}). Paired ground truth = rotation copy "
             "onto the target body, so rotation copy is 0 by construction."
         )
-        lines += ["", "Same windows, root-relative pose only (the part `wbr solve` takes from the network; it places "
-                  "the root like rotation copy):", "", *lines[:2]]
+        lines += ["", ("Same windows, root-relative pose only (the part `wbr solve` takes from the network; it places "
+                  "the root like rotation copy):"), "", *lines[:2]]
         for r in self.pose_rows:
             lines.append(
                 f"| {r.method} | {r.reconstruction_train_mm:.1f} | {r.reconstruction_heldout_mm:.1f} | "

@@ -68,6 +68,10 @@ class DirectedGraphConv(nn.Module):
     (B, T, J, C_in) -> (B, T, J, C_out).
     """
 
+    # Buffers (register_buffer), declared for the type checker: (J, J) adjacency matrices.
+    a_child: torch.Tensor
+    a_parent: torch.Tensor
+
     def __init__(self, c_in: int, c_out: int, parents: Sequence[int], activation: str = "sigmoid") -> None:
         super().__init__()
         self.w_self = nn.Linear(c_in, c_out)
@@ -93,6 +97,13 @@ class EdgeNodeGraphConv(nn.Module):
     stage 2, nodes from their edges: x_i <- act(W_r x_i + sum_{j in C(i)} W_c e_ij + W_p e_{P(i) i}).
     Nodes (B, T, J, C_in), edges (B, T, E, C_edge) -> nodes (B, T, J, C_out).
     """
+
+    # Buffers (register_buffer), declared for the type checker: (J, E) incidence matrices and the
+    # (E,) parent and child joint of each edge.
+    m_child: torch.Tensor
+    m_parent: torch.Tensor
+    edge_parent: torch.Tensor
+    edge_child: torch.Tensor
 
     def __init__(
         self, c_in: int, c_edge: int, c_out: int, parents: Sequence[int], activation: str = "sigmoid"

@@ -21,6 +21,7 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
+from wbr.errors import CheckpointError
 from wbr.io.atomic import atomic_open
 from wbr.learn import losses
 from wbr.learn.checkpoint import load_model, load_train_state, save_model, save_train_state
@@ -35,6 +36,9 @@ from wbr.learn.dataset import (
 )
 from wbr.learn.features import body_scale_m, features_from_positions
 from wbr.learn.model import Retargeter, compose, create_model
+from wbr.robot.kinematics import rest_keypoints
+from wbr.robot.model import RobotModel, load_robot
+from wbr.skeleton import bone_lengths
 
 log = logging.getLogger(__name__)
 
@@ -73,18 +77,13 @@ class TrainingData:
     data_dir: str
 
 
-def robot_rest_lengths(robot: Any) -> NDArray[np.float64]:
+def robot_rest_lengths(robot: RobotModel) -> NDArray[np.float64]:
     """(17,) bone lengths of the robot's nominal pose (metres)."""
-    from wbr.robot.kinematics import rest_keypoints
-    from wbr.skeleton import bone_lengths
-
     return np.asarray(bone_lengths(rest_keypoints(robot)), dtype=np.float64)
 
 
 def prepare_data(config: LearnConfig, data_dir: str | Path, cache_dir: str | Path | None) -> TrainingData:
     """Load the corpus, split it by clip, build human and robot windows (cached)."""
-    from wbr.robot.model import load_robot
-
     cache = Path(cache_dir) if cache_dir is not None else None
     clips = load_corpus(Path(data_dir), config.fps, cache)
     clips = {n: p for n, p in clips.items() if len(p) >= config.window}
@@ -259,6 +258,7 @@ def write_curve(directory: Path, curve: list[dict[str, float]]) -> None:
         fh.write(buf.getvalue())
     if not curve:
         return
+    # Imported here: matplotlib is needed for the plot only, and the Agg backend must be chosen before pyplot.
     import matplotlib
 
     matplotlib.use("Agg")
@@ -324,8 +324,6 @@ def train(
         mine = config.to_dict()
         diff = sorted(k for k in mine if k != "steps" and mine[k] != saved[k])
         if diff:
-            from wbr.errors import CheckpointError
-
             raise CheckpointError(f"{out}: cannot resume, config fields differ from the checkpoint: {diff}")
         model.load_state_dict(loaded.model.state_dict())
         state = load_train_state(out)

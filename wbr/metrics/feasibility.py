@@ -131,7 +131,7 @@ def sole_corners(robot: RobotModel, kin: TrajectoryKinematics) -> NDArray[np.flo
     model = robot.model
     out = np.empty((kin.num_frames, 2, 4, 3))
     for f, foot in enumerate(robot.problem.feet):
-        frame = model.frames[model.getFrameId(foot.frame)]  # type: ignore[attr-defined]
+        frame = model.frames[model.getFrameId(foot.frame)]
         rot, pos = np.array(frame.placement.rotation), np.array(frame.placement.translation)
         for c, offset in enumerate(sole_rectangle(foot.half_length, foot.half_width)):
             corner = np.asarray(foot.sole_offset) + offset
@@ -177,7 +177,7 @@ def balance_metrics(
 
     NaN when no frame has a foot in contact.
     """
-    in_contact = contacts.any(axis=1)
+    in_contact = np.asarray(contacts.any(axis=1), dtype=bool)
     if not in_contact.any():
         return {"balance_frac": float("nan"), "zmp_frac": float("nan")}
     outside = com_outside_support(robot, kin, contacts)

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -19,6 +18,7 @@ from numpy.typing import NDArray
 from wbr.errors import RobotModelError
 from wbr.metrics.kinematics import TrajectoryKinematics
 from wbr.robot.model import RobotModel
+from wbr.robot.typing import GeometryObject, PinModel
 
 log = logging.getLogger(__name__)
 
@@ -86,7 +86,7 @@ def _unit(d: NDArray[np.float64]) -> NDArray[np.float64]:
     return np.divide(d, n, out=np.zeros_like(d), where=n > 1e-12)
 
 
-def _shape_of(model: Any, go: Any) -> Shape:
+def _shape_of(model: PinModel, go: GeometryObject) -> Shape:
     import coal
 
     g = go.geometry
@@ -179,8 +179,7 @@ def _pairs_apart_at_nominal(robot: RobotModel) -> tuple[NDArray[np.int64], NDArr
     """
     import pinocchio as pin
 
-    model: Any = robot.model
-    coll: Any = robot.collision_model
+    model, coll = robot.model, robot.collision_model
     data = model.createData()
     gdata = pin.GeometryData(coll)
     pin.computeDistances(model, data, coll, gdata, robot.q_nominal)
@@ -204,12 +203,12 @@ def robot_geometry(robot: RobotModel) -> RobotGeometry:
     if hit is not None and hit[0] is robot:
         return hit[1]
     model, coll = robot.model, robot.collision_model
-    shapes = tuple(_shape_of(model, go) for go in coll.geometryObjects)  # type: ignore[attr-defined]
+    shapes = tuple(_shape_of(model, go) for go in coll.geometryObjects)
     pairs, pair_index = _pairs_apart_at_nominal(robot)
     foot_joints = []
     feet = []
     for foot in robot.problem.feet:
-        joint = int(model.frames[model.getFrameId(foot.frame)].parentJoint)  # type: ignore[attr-defined]
+        joint = int(model.frames[model.getFrameId(foot.frame)].parentJoint)
         members = tuple(i for i, s in enumerate(shapes) if s.joint == joint)
         if not members:
             raise RobotModelError(

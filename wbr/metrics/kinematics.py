@@ -87,9 +87,9 @@ def compute_kinematics(robot: RobotModel, traj: RobotTrajectory) -> TrajectoryKi
 
     check_trajectory(traj, robot)
     model = robot.model
-    data = model.createData()  # type: ignore[attr-defined]
+    data = model.createData()
     qs = trajectory_configurations(robot, traj)
-    t, nj = qs.shape[0], int(model.njoints)  # type: ignore[attr-defined]
+    t, nj = qs.shape[0], int(model.njoints)
     rot = np.empty((t, nj, 3, 3))
     pos = np.empty((t, nj, 3))
     com = np.empty((t, 3))

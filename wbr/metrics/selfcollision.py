@@ -48,7 +48,7 @@ def self_collision_depths(robot: RobotModel, geom: RobotGeometry, kin: Trajector
     gap = np.linalg.norm(centres[:, a] - centres[:, b], axis=-1) - (radii[a] + radii[b])  # (T, P)
     candidates = gap < 0.0
     model, coll = robot.model, robot.collision_model
-    data = model.createData()  # type: ignore[attr-defined]
+    data = model.createData()
     gdata = pin.GeometryData(coll)
     checked = 0
     for k in np.flatnonzero(candidates.any(axis=1)):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -27,12 +29,12 @@ def trajectory_configurations(robot: RobotModel, traj: RobotTrajectory) -> NDArr
 
 
 def trajectory_from_configurations(
-    robot: RobotModel, qs: NDArray[np.float64], fps: float, **fields: object
+    robot: RobotModel, qs: NDArray[np.float64], fps: float, **fields: Any
 ) -> RobotTrajectory:
     """A trajectory from (T, nq) configurations (inverse of ``trajectory_configurations``).
 
     The root quaternion is renormalised; ``fields`` are passed on to ``RobotTrajectory``
-    (targets, keypoints, contacts, prior, ...).
+    (targets, keypoints, contacts, prior, ...; typed by its constructor, so ``Any`` here).
     """
     q = np.atleast_2d(np.asarray(qs, dtype=np.float64))
     quat = q[:, 3:7] / np.linalg.norm(q[:, 3:7], axis=1, keepdims=True)
@@ -43,7 +45,7 @@ def trajectory_from_configurations(
         dof_pos=q[:, 7:].copy(),
         fps=fps,
         robot=robot.name,
-        **fields,  # type: ignore[arg-type]
+        **fields,
     )
 
 
@@ -60,10 +62,10 @@ def keypoint_positions(robot: RobotModel, qs: NDArray[np.float64]) -> NDArray[np
     import pinocchio as pin
 
     model = robot.model
-    data = model.createData()  # type: ignore[attr-defined]
+    data = model.createData()
     q2 = np.atleast_2d(qs)
     kps = robot.problem.keypoints
-    fids = [model.getFrameId(k.frame) for k in kps]  # type: ignore[attr-defined]
+    fids = [model.getFrameId(k.frame) for k in kps]
     offsets = [np.asarray(k.offset) for k in kps]
     out = np.empty((q2.shape[0], len(kps), 3))
     for t, q in enumerate(q2):

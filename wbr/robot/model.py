@@ -9,17 +9,18 @@ from __future__ import annotations
 import functools
 import logging
 import os
-
 import sys
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from wbr.errors import RobotModelError
 from wbr.robot.problem import Problem, load_problem
+from wbr.robot.typing import GeometryModel, GeometryObject, PinModel
 
 log = logging.getLogger(__name__)
 
@@ -70,8 +71,8 @@ class RobotModel:
 
     problem: Problem
     urdf_path: Path
-    model: object
-    collision_model: object
+    model: PinModel
+    collision_model: GeometryModel
     joint_names: tuple[str, ...]
     q_nominal: NDArray[np.float64]
 
@@ -83,17 +84,17 @@ class RobotModel:
     @property
     def lower(self) -> NDArray[np.float64]:
         """(n,) lower joint limits (rad)."""
-        return np.asarray(self.model.lowerPositionLimit[7:], dtype=np.float64)  # type: ignore[attr-defined]
+        return np.asarray(self.model.lowerPositionLimit[7:], dtype=np.float64)
 
     @property
     def upper(self) -> NDArray[np.float64]:
         """(n,) upper joint limits (rad)."""
-        return np.asarray(self.model.upperPositionLimit[7:], dtype=np.float64)  # type: ignore[attr-defined]
+        return np.asarray(self.model.upperPositionLimit[7:], dtype=np.float64)
 
     @property
     def velocity_limit(self) -> NDArray[np.float64]:
         """(n,) joint velocity limits (rad/s) from the URDF."""
-        return np.asarray(self.model.velocityLimit[6:], dtype=np.float64)  # type: ignore[attr-defined]
+        return np.asarray(self.model.velocityLimit[6:], dtype=np.float64)
 
     def q_from(self, root_pos: NDArray, root_quat_xyzw: NDArray, dof_pos: NDArray) -> NDArray[np.float64]:
         """Configuration(s) from root position (.., 3), quaternion xyzw (.., 4), joints (.., n)."""
@@ -103,10 +104,10 @@ class RobotModel:
         """Standing height in the nominal pose: highest visual-free keypoint estimate (head keypoint z)."""
         import pinocchio as pin
 
-        data = self.model.createData()  # type: ignore[attr-defined]
+        data = self.model.createData()
         pin.framesForwardKinematics(self.model, data, self.q_nominal)
         kp = self.problem.keypoint("head")
-        fid = self.model.getFrameId(kp.frame)  # type: ignore[attr-defined]
+        fid = self.model.getFrameId(kp.frame)
         return float(data.oMf[fid].act(np.asarray(kp.offset))[2])
 
 
@@ -123,7 +124,7 @@ def _srdf_state(srdf: Path, state: str) -> dict[str, list[float]]:
     raise RobotModelError(f"{srdf}: no group_state named '{state}'")
 
 
-def _convex(geom: object) -> object:
+def _convex(geom: Any) -> Any:
     import coal
 
     if isinstance(geom, coal.BVHModelBase):
@@ -132,8 +133,8 @@ def _convex(geom: object) -> object:
     return geom
 
 
-def _link_of_geometry(model: object, go: object) -> str:
-    return str(model.frames[go.parentFrame].name)  # type: ignore[attr-defined]
+def _link_of_geometry(model: PinModel, go: GeometryObject) -> str:
+    return str(model.frames[go.parentFrame].name)
 
 
 @functools.lru_cache(maxsize=8)
@@ -206,37 +207,37 @@ def load_robot(robot: str) -> RobotModel:
     return RobotModel(problem, urdf, model, coll, joint_names, q)
 
 
-def _set_collision_pairs(model: object, coll: object, q: NDArray, srdf: Path | None) -> None:
+def _set_collision_pairs(model: PinModel, coll: GeometryModel, q: NDArray[np.float64], srdf: Path | None) -> None:
     import pinocchio as pin
 
     disabled = _srdf_disabled_pairs(srdf) if srdf is not None else set()
     # Adjacent: links whose joints are parent and child (or the same joint).
-    def joint_of(go: object) -> int:
-        return int(go.parentJoint)  # type: ignore[attr-defined]
+    def joint_of(go: GeometryObject) -> int:
+        return int(go.parentJoint)
 
-    n = len(coll.geometryObjects)  # type: ignore[attr-defined]
-    objs = coll.geometryObjects  # type: ignore[attr-defined]
+    n = len(coll.geometryObjects)
+    objs = coll.geometryObjects
     for i in range(n):
         for k in range(i + 1, n):
             ji, jk = joint_of(objs[i]), joint_of(objs[k])
-            if ji == jk or model.parents[ji] == jk or model.parents[jk] == ji:  # type: ignore[attr-defined]
+            if ji == jk or model.parents[ji] == jk or model.parents[jk] == ji:
                 continue
             li, lk = _link_of_geometry(model, objs[i]), _link_of_geometry(model, objs[k])
             if frozenset((li, lk)) in disabled:
                 continue
-            coll.addCollisionPair(pin.CollisionPair(i, k))  # type: ignore[attr-defined]
+            coll.addCollisionPair(pin.CollisionPair(i, k))
     # Pairs already touching in the nominal pose are structural overlaps of the meshes.
     gdata = pin.GeometryData(coll)
-    data = model.createData()  # type: ignore[attr-defined]
+    data = model.createData()
     pin.computeDistances(model, data, coll, gdata, q)
     # Copies: removing a pair shifts the vector that references into it would point into.
     touching = [
         pin.CollisionPair(cp.first, cp.second)
-        for cp, res in zip(coll.collisionPairs, gdata.distanceResults)  # type: ignore[attr-defined]
+        for cp, res in zip(coll.collisionPairs, gdata.distanceResults)
         if res.min_distance < 1e-3
     ]
     for cp in touching:
-        coll.removeCollisionPair(cp)  # type: ignore[attr-defined]
+        coll.removeCollisionPair(cp)
     if touching:
         log.debug("removed %d collision pairs touching in the nominal pose", len(touching))
 

@@ -7,12 +7,12 @@ README ("Adding a robot") and in ``problems/talos.toml``.
 from __future__ import annotations
 
 import os
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import tomllib
 
 from wbr.errors import ProblemFileError, UnknownRobotError
 from wbr.skeleton import CANONICAL_JOINTS
