@@ -9,6 +9,9 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from wbr.errors import UnknownJointError
+from wbr.types import HumanClip
+
 CANONICAL_JOINTS: tuple[str, ...] = (
     "pelvis",
     "left_hip",
@@ -78,3 +81,29 @@ def leg_length(positions: NDArray[np.floating]) -> float:
         h, k, a = JOINT_INDEX[hip], JOINT_INDEX[knee], JOINT_INDEX[ankle]
         total += float(np.mean(np.linalg.norm(p[:, k] - p[:, h], axis=-1) + np.linalg.norm(p[:, a] - p[:, k], axis=-1)))
     return total / 2.0
+
+
+def canonical_positions(clip: HumanClip, where: str | None = None) -> NDArray[np.float64]:
+    """(T, 18, 3) positions of a clip on the canonical joints, in canonical order (metres).
+
+    The clip's joints are matched by name (extra joints are ignored); a clip already in canonical
+    order is returned as it is.
+
+    Args:
+        clip: a human clip.
+        where: what to name in the error (a file); default: the clip and its skeleton.
+
+    Raises:
+        UnknownJointError: the clip lacks canonical joints (map it with the importer first).
+    """
+    names = tuple(clip.joint_names)
+    if names == CANONICAL_JOINTS:
+        return np.asarray(clip.positions, dtype=np.float64)
+    index = {n: i for i, n in enumerate(names)}
+    missing = [j for j in CANONICAL_JOINTS if j not in index]
+    if missing:
+        raise UnknownJointError(
+            f"{where or f'clip (skeleton {clip.skeleton!r})'}: expected the canonical joints; missing {missing} "
+            f"among {list(names)[:6]}... (map it with wbr.io.load.load_clip or `wbr import` first)"
+        )
+    return np.asarray(clip.positions, dtype=np.float64)[:, [index[j] for j in CANONICAL_JOINTS]]

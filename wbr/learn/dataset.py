@@ -22,10 +22,10 @@ from numpy.typing import NDArray
 from wbr.errors import ClipFormatError, WbrError
 from wbr.io.atomic import atomic_open
 from wbr.io.load import load_clip
-from wbr.learn.features import REPRESENTATION_VERSION, MotionFeatures, canonical_positions, resample
+from wbr.learn.features import REPRESENTATION_VERSION, MotionFeatures, resample
 from wbr.pipeline import solve_clip
 from wbr.robot.model import RobotModel
-from wbr.skeleton import CANONICAL_JOINTS, CANONICAL_PARENTS
+from wbr.skeleton import CANONICAL_JOINTS, CANONICAL_PARENTS, canonical_positions
 from wbr.types import HumanClip
 
 log = logging.getLogger(__name__)

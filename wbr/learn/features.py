@@ -21,9 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from wbr.errors import UnknownJointError
 from wbr.skeleton import BONES, CANONICAL_JOINTS, JOINT_INDEX
-from wbr.types import HumanClip
 
 #: Bumped whenever the cached representation changes.
 REPRESENTATION_VERSION = 1
@@ -249,15 +247,3 @@ def resample(positions: NDArray[np.floating], fps: float, target_fps: float) -> 
     flat = p.reshape(len(p), -1)
     out = np.stack([np.interp(t_dst, t_src, flat[:, k]) for k in range(flat.shape[1])], axis=1)
     return out.reshape(len(t_dst), *p.shape[1:])
-
-
-def canonical_positions(clip: HumanClip, where: str) -> NDArray[np.float64]:
-    """(T, 18, 3) positions of a canonical clip, in canonical order; other skeletons raise."""
-    missing = [n for n in CANONICAL_JOINTS if n not in clip.joint_names]
-    if missing:
-        raise UnknownJointError(
-            f"{where}: expected a clip on the canonical skeleton, missing joints {missing} "
-            f"(found {list(clip.joint_names)[:6]}...)"
-        )
-    idx = [clip.joint_names.index(n) for n in CANONICAL_JOINTS]
-    return np.asarray(clip.positions, dtype=np.float64)[:, idx]

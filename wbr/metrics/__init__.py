@@ -25,6 +25,7 @@ from wbr.metrics.kinematics import TrajectoryKinematics, compute_kinematics
 from wbr.metrics.selfcollision import SelfCollision, self_collision_depths
 from wbr.metrics.spec import METRIC_NAMES, METRIC_SPECS, SPEC_BY_NAME, MetricSpec
 from wbr.robot.model import RobotModel
+from wbr.skeleton import canonical_positions
 from wbr.types import HumanClip, RobotTrajectory
 
 __all__ = [
@@ -157,7 +158,7 @@ def evaluate(traj: RobotTrajectory, robot: RobotModel, clip: HumanClip | None = 
     robot_kp = keypoint_positions(robot, kin.qs)
     values.update(fi.tracking_metrics(traj, robot_kp))
     if clip is not None:
-        human = fi.canonical_positions(clip)
+        human = canonical_positions(clip)
         values.update(fi.bone_cosine(human, robot_kp))
         values.update(fi.end_effector_error(human, robot_kp))
     else:

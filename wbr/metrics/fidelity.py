@@ -12,30 +12,11 @@ import logging
 import numpy as np
 from numpy.typing import NDArray
 
-from wbr.errors import TrajectoryFormatError, UnknownJointError
+from wbr.errors import TrajectoryFormatError
 from wbr.skeleton import BONES, CANONICAL_JOINTS, HANDS_AND_FEET, JOINT_INDEX, leg_length
 from wbr.types import HumanClip, RobotTrajectory
 
 log = logging.getLogger(__name__)
-
-
-def canonical_positions(clip: HumanClip) -> NDArray[np.float64]:
-    """(T, 18, 3) positions of a clip on the canonical joints, reordered by name if needed.
-
-    Raises:
-        UnknownJointError: the clip lacks canonical joints (map it with the importer first).
-    """
-    names = tuple(clip.joint_names)
-    if names == CANONICAL_JOINTS:
-        return np.asarray(clip.positions, dtype=np.float64)
-    index = {n: i for i, n in enumerate(names)}
-    missing = [j for j in CANONICAL_JOINTS if j not in index]
-    if missing:
-        raise UnknownJointError(
-            f"clip (skeleton '{clip.skeleton}'): metrics need the canonical joints; missing {missing} "
-            f"among {list(names)[:6]}... (load it with wbr.pipeline.load_clip to map it)"
-        )
-    return np.asarray(clip.positions, dtype=np.float64)[:, [index[j] for j in CANONICAL_JOINTS]]
 
 
 def check_aligned(clip: HumanClip, traj: RobotTrajectory) -> None:

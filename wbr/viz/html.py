@@ -18,10 +18,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from wbr.io.atomic import atomic_open
-from wbr.metrics.fidelity import canonical_positions, check_aligned
+from wbr.metrics.fidelity import check_aligned
 from wbr.metrics.kinematics import compute_kinematics
 from wbr.robot.model import RobotModel
-from wbr.skeleton import BONES, JOINT_INDEX, leg_length
+from wbr.skeleton import BONES, JOINT_INDEX, canonical_positions, leg_length
 from wbr.types import HumanClip, RobotTrajectory
 from wbr.viz.meshes import VisualMesh, robot_visual_meshes
 
