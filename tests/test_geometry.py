@@ -9,6 +9,7 @@ from scipy.spatial.transform import Rotation
 from wbr.geometry.capsules import Capsule, fit_capsule, segment_distance, segment_segment_distance
 from wbr.geometry.polygon import (
     CLOCKWISE_CORNERS,
+    COUNTERCLOCKWISE_CORNERS,
     convex_hull_ccw,
     convex_polygon_clockwise,
     halfplanes,
@@ -126,7 +127,8 @@ def test_sole_rectangle_and_corners() -> None:
     rect = sole_rectangle(0.1, 0.05)
     np.testing.assert_array_equal(rect, [[0.1, 0.05, 0], [0.1, -0.05, 0], [-0.1, -0.05, 0], [-0.1, 0.05, 0]])
     assert _area2(rect[:, :2]) < 0  # clockwise, as the name says
-    assert len(CLOCKWISE_CORNERS) == 4
+    assert _area2(sole_rectangle(0.1, 0.05, order=COUNTERCLOCKWISE_CORNERS)[:, :2]) > 0
+    assert set(CLOCKWISE_CORNERS) == set(COUNTERCLOCKWISE_CORNERS) and len(CLOCKWISE_CORNERS) == 4
     np.testing.assert_array_equal(sole_rectangle(1.0, 2.0, order=((-1, 1),)), [[-1.0, 2.0, 0.0]])
     pose = np.eye(4)
     pose[:3, :3] = Rotation.from_euler("z", 90, degrees=True).as_matrix()

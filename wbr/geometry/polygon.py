@@ -16,6 +16,8 @@ from numpy.typing import NDArray
 #: Sole rectangle corners as (sign of x, sign of y), clockwise seen from above, starting front-left.
 #: Callers whose corners index rows or points (the refinement) pass their own order.
 CLOCKWISE_CORNERS: tuple[tuple[int, int], ...] = ((1, 1), (1, -1), (-1, -1), (-1, 1))
+#: The same corners counter-clockwise, starting front-left.
+COUNTERCLOCKWISE_CORNERS: tuple[tuple[int, int], ...] = ((1, 1), (-1, 1), (-1, -1), (1, -1))
 
 Point = tuple[float, ...]
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from wbr.geometry.polygon import point_in_hull, sole_rectangle
+from wbr.geometry.polygon import COUNTERCLOCKWISE_CORNERS, point_in_hull, sole_rectangle
 from wbr.metrics.geometry import FootPoints, LowestPoints
 from wbr.metrics.kinematics import TrajectoryKinematics
 from wbr.metrics.selfcollision import SelfCollision
@@ -127,13 +127,13 @@ def self_collision_metrics(sc: SelfCollision) -> dict[str, float]:
 
 
 def sole_corners(robot: RobotModel, kin: TrajectoryKinematics) -> NDArray[np.float64]:
-    """(T, 2, 4, 3) world corners of the left and right sole rectangles of ``problem.feet`` (m), clockwise."""
+    """(T, 2, 4, 3) world corners of the left and right sole rectangles of ``problem.feet`` (m), counter-clockwise."""
     model = robot.model
     out = np.empty((kin.num_frames, 2, 4, 3))
     for f, foot in enumerate(robot.problem.feet):
         frame = model.frames[model.getFrameId(foot.frame)]
         rot, pos = np.array(frame.placement.rotation), np.array(frame.placement.translation)
-        for c, offset in enumerate(sole_rectangle(foot.half_length, foot.half_width)):
+        for c, offset in enumerate(sole_rectangle(foot.half_length, foot.half_width, order=COUNTERCLOCKWISE_CORNERS)):
             corner = np.asarray(foot.sole_offset) + offset
             out[:, f, c] = kin.transform(int(frame.parentJoint), rot @ corner + pos)
     return out

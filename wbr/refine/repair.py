@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from wbr.geometry.polygon import point_in_hull
+from wbr.geometry.polygon import COUNTERCLOCKWISE_CORNERS, point_in_hull, sole_rectangle
 from wbr.robot.model import RobotModel
 
 log = logging.getLogger(__name__)
@@ -415,10 +415,9 @@ def support_corners(
     """(T, 2, 4, 2) ground projections of the problem file's sole rectangles at the given foot poses."""
     out = np.empty(foot_pos.shape[:2] + (4, 2))
     for f, foot in enumerate(robot.problem.feet):
-        for c, (sx, sy) in enumerate(((1, 1), (-1, 1), (-1, -1), (1, -1))):
-            corner = np.asarray(foot.sole_offset, dtype=np.float64) + np.array(
-                [sx * foot.half_length, sy * foot.half_width, 0.0]
-            )
+        rectangle = sole_rectangle(foot.half_length, foot.half_width, order=COUNTERCLOCKWISE_CORNERS)
+        for c, offset in enumerate(rectangle):
+            corner = np.asarray(foot.sole_offset, dtype=np.float64) + offset
             out[:, f, c] = (foot_pos[:, f] + foot_rot[:, f] @ corner)[:, :2]
     return out
 
