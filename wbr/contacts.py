@@ -91,7 +91,7 @@ def _foot_contacts(pts: NDArray[np.float64], fps: float, cfg: ContactConfig, fil
     # Standing level of each joint: its lowest height within ±floor_window_s/2 (recorded
     # floors drift and tilt by several cm over a clip), never above the clip-wide level
     # plus max_rest_height_m (a foot held up longer than the window is not standing).
-    window = max(1, int(round(cfg.floor_window_s * fps)) | 1)
+    window = max(1, round(cfg.floor_window_s * fps) | 1)
     if filtered:  # the minimum of noisy heights sits several of the noise's sigmas under the floor
         local = percentile_filter(pts[:, :, 2], 5, size=(window, 1), mode="nearest")
     else:
@@ -106,7 +106,7 @@ def _foot_contacts(pts: NDArray[np.float64], fps: float, cfg: ContactConfig, fil
     speed = np.linalg.norm(vel[rows, low], axis=1)
     on = (height < cfg.height_on_m) & (speed < cfg.speed_on_m_s)
     off = (height > cfg.height_off_m) | (speed > cfg.speed_off_m_s)
-    return _remove_short(_hysteresis(on, off), max(1, int(round(cfg.min_duration_s * fps))))
+    return _remove_short(_hysteresis(on, off), max(1, round(cfg.min_duration_s * fps)))
 
 
 def detect_contacts(clip: HumanClip, config: ContactConfig | None = None) -> Contacts:

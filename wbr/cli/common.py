@@ -10,6 +10,9 @@ from typing import Any
 import click
 
 from wbr.io.writers import FORMAT_SUFFIXES
+from wbr.priors.registry import DEFAULT_PRIOR, PRIOR_NAMES
+from wbr.refine.config import METHODS as REFINE_METHODS
+from wbr.solve.config import BALANCE_MODES
 from wbr.types import HumanClip
 
 
@@ -96,15 +99,15 @@ def solve_options(f: Callable[..., Any]) -> Callable[..., Any]:
     decorators = (
         click.option(
             "--prior",
-            type=click.Choice(["ik-only", "rotation-copy", "learned"]),
-            default="rotation-copy",
+            type=click.Choice(PRIOR_NAMES),
+            default=DEFAULT_PRIOR,
             show_default=True,
             help="How human motion becomes keypoint targets.",
         ),
         click.option("--model", "model_path", default=None, help="Learned-prior checkpoint directory (with --prior learned)."),
         click.option(
             "--balance",
-            type=click.Choice(["static", "zmp", "off"]),
+            type=click.Choice(BALANCE_MODES),
             default="static",
             show_default=True,
             help="static: the CoM over the support polygon while a foot is down (hard; walks lurch at the "
@@ -113,7 +116,7 @@ def solve_options(f: Callable[..., Any]) -> Callable[..., Any]:
         ),
         click.option(
             "--refine",
-            type=click.Choice(["none", "sqp", "nlp"]),
+            type=click.Choice(REFINE_METHODS),
             default="sqp",
             show_default=True,
             help="Whole-clip refinement after the per-frame QP: sqp smooths the motion under the same hard "
