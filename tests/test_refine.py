@@ -15,7 +15,8 @@ from wbr.refine.casadi_fk import build_casadi_fk
 from wbr.refine.kinematics import Kinematics, base_rotations, evaluate, refine_points, retract, sole_corners
 from wbr.refine.nlp import solve_window_nlp
 from wbr.refine.objective import slacks
-from wbr.refine.problem import RefineQP, build_qp, contact_references
+from wbr.refine.assemble import build_qp
+from wbr.refine.problem import RefineQP, contact_references
 from wbr.refine.sqp import solve_window_sqp
 from wbr.refine.synthetic import synthetic_clip
 from wbr.refine.windows import HISTORY, clip_data, window_bounds, window_problem
@@ -663,7 +664,7 @@ def test_chord_qp_at_its_linearisation_is_the_same_qp(talos: RobotModel) -> None
     """At the iterate it was built at, a chord QP has the QP's vectors, and solving it with the
     QP's factorisation gives the QP's solution (to OSQP's tolerance); farther away its residuals
     are those of the new iterate."""
-    from wbr.refine.problem import chord_qp
+    from wbr.refine.assemble import chord_qp
 
     traj, targets, contacts = synthetic_clip(talos, seconds=1.0, fps=30.0, noise_rad=0.01, seed=5)
     cfg = RefineConfig()

@@ -2,13 +2,54 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field
 from typing import Literal
 
 from wbr.errors import SolverError
 
 #: Methods accepted by ``refine(..., method=...)``.
 METHODS = ("sqp", "nlp", "none")
+
+
+@dataclass(frozen=True)
+class ClearanceConfig:
+    """The swing-foot clearance term (``wbr.refine.terms.clearance``; on when
+    ``TermsConfig.extra`` names ``"swing_clearance"``).
+
+    Attributes:
+        clearance_m: lowest allowed height of a mid-swing foot's sole corners (m).
+        edge_s: a frame is mid-swing when its foot is in no contact (nor held) for at least this
+            long before and after it (s); frames outside the window count as its edge frames.
+    """
+
+    clearance_m: float = 0.03
+    edge_s: float = 0.1
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.clearance_m) and self.clearance_m >= 0.0):
+            raise SolverError(f"RefineConfig.terms.clearance.clearance_m: expected a finite value >= 0, "
+                              f"found {self.clearance_m}")
+        if not (math.isfinite(self.edge_s) and self.edge_s >= 0.0):
+            raise SolverError(f"RefineConfig.terms.clearance.edge_s: expected a finite value >= 0, found {self.edge_s}")
+
+
+@dataclass(frozen=True)
+class TermsConfig:
+    """Which terms the window QP stacks beyond the default ones, and their parameters.
+
+    Attributes:
+        extra: names of further terms (``wbr.refine.terms.TERMS``), stacked after the default
+            ones in this order (sqp only: the nlp method writes the default families itself).
+        clearance: parameters of the ``"swing_clearance"`` term.
+    """
+
+    extra: tuple[str, ...] = ()
+    clearance: ClearanceConfig = field(default_factory=ClearanceConfig)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.extra, tuple) or not all(isinstance(n, str) and n for n in self.extra):
+            raise SolverError(f"RefineConfig.terms.extra: expected a tuple of term names, found {self.extra!r}")
 
 
 @dataclass(frozen=True)
@@ -249,6 +290,7 @@ class RefineConfig:
     overlap_frames: int = 12
     ipopt_tol: float = 1e-8
     ipopt_max_iter: int = 500
+    terms: TermsConfig = field(default_factory=TermsConfig)
 
     def __post_init__(self) -> None:
         for name in ("w_track", "w_prox", "w_acc", "w_jerk"):

@@ -6,13 +6,18 @@ the same definitions.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
-from wbr.refine.kinematics import Kinematics, base_rotations
+from wbr.refine.kinematics import Kinematics, RefinePoints, base_rotations
 from wbr.refine.problem import WindowProblem, foot_residuals, smoothing_matrix
+
+if TYPE_CHECKING:
+    from wbr.refine.term import Term
 
 
 @dataclass(frozen=True)
@@ -48,6 +53,8 @@ class Slacks:
         contact_rot: (T, 2) contact orientation error (rad), 0 where not in contact.
         free: (T,) frames that are not fixed history.
         fps: frame rate (velocity and acceleration violations are weighed per frame: /fps, /fps²).
+        extra: the slacks of the configured terms beyond the default families (``Term.slacks``:
+            free frames only, m or rad), one array per term that has any.
     """
 
     lower: NDArray[np.float64]
@@ -61,12 +68,13 @@ class Slacks:
     contact_rot: NDArray[np.float64]
     free: NDArray[np.bool_]
     fps: float
+    extra: tuple[NDArray[np.float64], ...] = field(default_factory=tuple)
 
     def violation(self) -> float:
         """Sum of all violations over free frames (m or rad; velocity and acceleration scaled per frame)."""
         f = self.free
         neg = lambda a: float(np.sum(np.maximum(-a, 0.0)))  # noqa: E731
-        return (
+        total = (
             neg(self.lower[f])
             + neg(self.upper[f])
             + neg(self.velocity) / self.fps
@@ -76,6 +84,9 @@ class Slacks:
             + neg(np.where(np.isfinite(self.self_collision), self.self_collision, 0.0)[f])
             + float(np.sum(self.contact_pos) + np.sum(self.contact_rot))
         )
+        for values in self.extra:
+            total += neg(values)
+        return total
 
     def max_violation(self) -> dict[str, float]:
         """Largest violation of each constraint family (0 when all satisfied)."""
@@ -92,6 +103,7 @@ class Slacks:
             ),
             "contact_pos_m": float(np.max(self.contact_pos, initial=0.0)),
             "contact_rot_rad": float(np.max(self.contact_rot, initial=0.0)),
+            "terms": max((worst(values) for values in self.extra), default=0.0),
         }
 
 
@@ -115,8 +127,24 @@ def cost_terms(problem: WindowProblem, qs: NDArray[np.float64], kin: Kinematics)
     return CostTerms(tracking, prox, smooth)
 
 
-def slacks(problem: WindowProblem, qs: NDArray[np.float64], kin: Kinematics) -> Slacks:
-    """Constraint slacks of configurations ``qs`` (T, nq) (``kin`` without Jacobians is enough)."""
+def slacks(
+    problem: WindowProblem,
+    qs: NDArray[np.float64],
+    kin: Kinematics,
+    terms: Sequence[Term] = (),
+    pts: RefinePoints | None = None,
+) -> Slacks:
+    """Constraint slacks of configurations ``qs`` (T, nq) (``kin`` without Jacobians is enough).
+
+    ``terms``, ``pts``: the window's terms and refinement points; the slacks of those beyond the
+    default families (``Term.slacks`` not None) are ``Slacks.extra``.
+    """
+    extra: list[NDArray[np.float64]] = []
+    if pts is not None:
+        for term in terms:
+            values = term.slacks(problem, pts, qs, kin)
+            if values is not None and values.size:
+                extra.append(values)
     theta = qs[:, 7:]
     fps = problem.fps
     free = ~problem.fixed
@@ -159,4 +187,5 @@ def slacks(problem: WindowProblem, qs: NDArray[np.float64], kin: Kinematics) -> 
         contact_rot=np.linalg.norm(dr, axis=-1),
         free=free,
         fps=fps,
+        extra=tuple(extra),
     )

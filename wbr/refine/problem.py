@@ -14,6 +14,7 @@ import logging
 import os
 from dataclasses import dataclass, field, fields
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.sparse as sp
@@ -24,6 +25,9 @@ from wbr.errors import SolverError
 from wbr.io.atomic import atomic_open
 from wbr.refine.config import RefineConfig
 from wbr.refine.kinematics import Kinematics, RefinePoints, base_rotations
+
+if TYPE_CHECKING:
+    from wbr.refine.term import TermRows
 
 log = logging.getLogger(__name__)
 
@@ -273,28 +277,6 @@ class Factorised:
 
 
 @dataclass(frozen=True)
-class QPRows:
-    """Which geometric and contact rows a QP built by ``build_qp`` holds, in order (``chord_qp``).
-
-    Attributes:
-        ground: (2, M) frames and points of the ground rows.
-        balance: (2, M) frames and support-polygon edges of the balance rows.
-        collision: (2, M) frames and capsule pairs of the self-collision rows.
-        hull: (H,) bool, which of the problem's hull rows (``WindowProblem.hull_frames``) it holds.
-        contact: (2, M) frames and feet of the contact equalities (6 rows each).
-        low: (R,) bool, which of the problem's ground repair rows (``WindowProblem.low_frames``)
-            it holds.
-    """
-
-    ground: NDArray[np.int64]
-    balance: NDArray[np.int64]
-    collision: NDArray[np.int64]
-    hull: NDArray[np.bool_]
-    contact: NDArray[np.int64]
-    low: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, dtype=bool))
-
-
-@dataclass(frozen=True)
 class QPHint:
     """What one QP of a window tells the next (``RefineQP.solve_hinted``): which velocity and
     acceleration rows and which bounds it needed, their multipliers, and OSQP's step size.
@@ -351,8 +333,8 @@ class RefineQP:
             solve (units of the row); empty: ``solve``'s scalar ``activation`` for every row.
         linear_rows: the first rows of ``G`` that are velocity and acceleration rows (their
             number and order depend only on the window, not on the iterate: see ``QPHint``).
-        rows: which geometric and contact rows ``G`` and ``A`` hold (``chord_qp``); None when
-            not known (a loaded QP).
+        rows: which terms' rows ``G`` and ``A`` hold, in order (``wbr.refine.assemble.chord_qp``);
+            None when not known (a loaded QP).
     """
 
     P: sp.csc_matrix
@@ -368,7 +350,7 @@ class RefineQP:
     radius: float
     row_activation: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
     linear_rows: int = 0
-    rows: QPRows | None = None
+    rows: TermRows | None = None
 
     def model_decrease(self, x: NDArray[np.float64]) -> float:
         """Decrease of the quadratic model from 0 to ``x``: −(½ xᵀPx + qᵀx)."""
@@ -819,372 +801,4 @@ def rotation_jacobians(rot: NDArray[np.float64]) -> NDArray[np.float64]:
         e[i] = 1.0
         sk = np.array([[0.0, -e[2], e[1]], [e[2], 0.0, -e[0]], [-e[1], e[0], 0.0]])
         out[..., i] = (sk @ rot).reshape(rot.shape[:-2] + (9,))
-    return out
-
-
-def hessian_pattern(pts: RefinePoints) -> NDArray[np.bool_]:
-    """(nv, nv) structural nonzeros of a frame's block of the cost Hessian."""
-    m = pts.masks.astype(np.int64)
-    pattern = (m.T @ m) > 0
-    pattern[:6, :] = True
-    pattern[:, :6] = True
-    pattern |= np.eye(pts.nv, dtype=bool)
-    return pattern
-
-
-def build_qp(
-    problem: WindowProblem,
-    pts: RefinePoints,
-    qs: NDArray[np.float64],
-    kin: Kinematics,
-    radius: float,
-    pattern: NDArray[np.bool_] | None = None,
-    bands: tuple[float, float] | None = None,
-) -> RefineQP:
-    """Linearise ``problem`` at configurations ``qs`` (T, nq) with kinematics ``kin`` (Jacobians needed).
-
-    Args:
-        problem: the window problem.
-        pts: the refinement points.
-        qs: (T, nq) current iterate.
-        kin: ``evaluate(robot, pts, qs, jacobians=True)``.
-        radius: trust-region half-width on every increment (rad or m).
-        pattern: ``hessian_pattern(pts)`` (recomputed when None).
-        bands: activation bands of ``RefineQP.row_activation``: (velocity and acceleration rows,
-            as a fraction of each row's bound; ground/balance/self-collision rows, m); None: no
-            per-row bands.
-
-    Returns:
-        The QP in the increments.
-    """
-    if kin.point_jac is None or kin.foot_jac is None:
-        raise SolverError("build_qp: kinematics without Jacobians (evaluate(..., jacobians=True))")
-    t_count, nv = problem.num_frames, problem.nv
-    n = nv - 6
-    k_count = problem.targets.shape[1]
-    inv_t = 1.0 / t_count
-    if pattern is None:
-        pattern = hessian_pattern(pts)
-    theta = qs[:, 7:]
-    rot = base_rotations(qs)
-    brot = rotation_jacobians(rot)  # (T, 9, 3)
-
-    # Tracking (Gauss-Newton) and proximity: block-diagonal part.
-    jk = kin.point_jac[:, :k_count]  # (T, K, 3, nv)
-    err = kin.points[:, :k_count] - problem.targets
-    wk = 2.0 * problem.w_track * inv_t * problem.kp_weights
-    # Σ_k w_k J_kᵀ J_k as a batched product over frames (einsum: 8x slower).
-    jw = (jk * wk[None, :, None, None]).reshape(t_count, 3 * k_count, nv)
-    jflat = jk.reshape(t_count, 3 * k_count, nv)
-    blocks = np.matmul(jw.transpose(0, 2, 1), jflat)
-    wp = 2.0 * problem.w_prox * inv_t
-    diag = np.full(nv, wp)
-    blocks[:, np.arange(nv), np.arange(nv)] += diag
-    blocks[:, 3:6, 3:6] += 0.5 * wp * np.einsum("tai,taj->tij", brot, brot) - wp * np.eye(3)
-
-    # Smoothness: band over frames, per linear coordinate (base position, joints) and base rotation.
-    lmat = smoothing_matrix(t_count, problem.smoothing_rate, problem.w_acc, problem.w_jerk,
-                            problem.step_weight).tocoo()
-    lin_idx = np.concatenate([np.arange(3), np.arange(6, nv)])
-    sb = float(problem.base_smoothing)
-    col_scale = np.ones(len(lin_idx))
-    col_scale[:3] = sb
-    grad = _gradient(problem, qs, rot, brot, jk, err, lmat.tocsr())
-
-    rows, cols, vals = [], [], []
-    bi, bj = np.nonzero(pattern)
-    tt = np.arange(t_count)[:, None]
-    rows.append((tt * nv + bi).ravel())
-    cols.append((tt * nv + bj).ravel())
-    vals.append(blocks[:, bi, bj].ravel())
-    lr, lc, lv = lmat.row, lmat.col, lmat.data
-    rows.append((lr[:, None] * nv + lin_idx).ravel())
-    cols.append((lc[:, None] * nv + lin_idx).ravel())
-    vals.append((2.0 * inv_t * lv[:, None] * col_scale[None, :]).ravel())
-    rr = sb * inv_t * lv[:, None, None] * np.einsum("sai,saj->sij", brot[lr], brot[lc])  # (nnzL, 3, 3)
-    ii, jj = np.meshgrid(np.arange(3), np.arange(3), indexing="ij")
-    rows.append((lr[:, None, None] * nv + 3 + ii).ravel())
-    cols.append((lc[:, None, None] * nv + 3 + jj).ravel())
-    vals.append(rr.ravel())
-    size = t_count * nv
-    pmat = sp.csc_matrix(
-        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(size, size)
-    )
-
-    lb, ub = _box(problem, theta, radius)
-
-    # Inequality rows as COO triplets (row within its family, column, value), one CSC at the end.
-    g_parts: list[tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64], int]] = []
-    h_parts: list[NDArray[np.float64]] = []
-    act_parts: list[NDArray[np.float64]] = []
-    free = ~problem.fixed
-    joint_cols = 6 + np.arange(n)
-
-    def difference_rows(coef: NDArray[np.float64], bound: NDArray[np.float64]) -> None:
-        # |Σ_j c_j (θ + δ)_{s+j}| ≤ bound  for windows s touching a free frame, each row divided
-        # by its bound (a fraction of the limit): the rows, OSQP's tolerance on them and their
-        # activation band read the same at every frame rate.
-        k = len(coef)
-        s_idx, inv, h_pos, h_neg = _difference_rhs(problem, theta, coef, bound)
-        if len(s_idx) == 0:
-            return
-        m = len(s_idx) * n
-        r = np.repeat(np.arange(m), k)
-        frames = s_idx[:, None, None] + np.arange(k)[None, None, :]
-        c_idx = (frames * nv + joint_cols[None, :, None]).reshape(-1)
-        v = (coef[None, :] * inv[:, None]).ravel()
-        g_parts.extend([(r, c_idx, v, m), (r, c_idx, -v, m)])
-        h_parts.extend([h_pos, h_neg])
-        act_parts.extend([np.full(m, np.inf)] * 2)
-
-    def frame_rows(
-        frames: NDArray[np.int64], values: NDArray[np.float64], h_part: NDArray[np.float64]
-    ) -> None:
-        # One geometric row per entry: ``values`` (M, nv) on the columns of frame ``frames`` (M,).
-        r = np.repeat(np.arange(len(frames)), nv)
-        c_idx = (frames[:, None] * nv + np.arange(nv)).ravel()
-        g_parts.append((r, c_idx, values.ravel(), len(frames)))
-        h_parts.append(h_part)
-        act_parts.append(np.full(len(frames), -np.inf))
-
-    for coef, bound in _difference_bounds(problem):
-        difference_rows(coef, bound)
-    linear_rows = int(sum(len(part) for part in h_parts))
-
-    # Ground: −J_z δ ≤ z − margin for low points not rigidly on a foot in contact.
-    z = kin.points[..., 2]
-    floor = problem.ground_floor()
-    near = (z - floor < problem.ground_check_height_m) & free[:, None]
-    on_contact_foot = np.zeros_like(near)
-    for i in range(2):
-        on_contact_foot[:, problem.point_foot == i] = problem.contact[:, i : i + 1]
-    near &= ~on_contact_foot
-    tg, pg = np.nonzero(near)
-    if len(tg):
-        frame_rows(tg, -kin.point_jac[tg, pg, 2, :], z[tg, pg] - floor[tg, pg])
-    # Balance: a·(c + J_c[:2] δ) ≤ b on every used support-polygon edge of a free frame.
-    tb = eb = np.zeros(0, dtype=np.int64)
-    if kin.com_jac is not None and kin.com is not None:
-        used = np.isfinite(problem.poly_b) & free[:, None]
-        tb, eb = np.nonzero(used)
-        if len(tb):
-            a = problem.poly_a[tb, eb]  # (M, 2)
-            rows_b = np.einsum("mi,miv->mv", a, kin.com_jac[tb, :2, :])
-            frame_rows(tb, rows_b, problem.poly_b[tb, eb] - np.einsum("mi,mi->m", a, kin.com[tb, :2]))
-    # Self-collision: −J_d δ ≤ d − d_min for the capsule pairs near each other at this iterate.
-    have = kin.coll_near is not None and kin.coll_jac is not None and kin.coll_dist is not None
-    tn = mn = np.zeros(0, dtype=np.int64)
-    if have and len(kin.coll_near):  # type: ignore[arg-type]
-        tn, mn = kin.coll_near[:, 0], kin.coll_near[:, 1]
-        keep = free[tn] & np.isfinite(problem.coll_min[tn, mn])
-        tn, mn, jd = tn[keep], mn[keep], kin.coll_jac[keep]
-        frame_rows(tn, -jd, kin.coll_dist[tn, mn] - problem.coll_min[tn, mn])
-    # Repair rows: −J_h δ ≤ d − d_min on the convex hulls of the pairs the metrics found too close.
-    hull_keep = np.zeros(len(problem.hull_frames), dtype=bool)
-    if kin.hull_dist is not None and kin.hull_jac is not None and len(problem.hull_frames):
-        th = problem.hull_frames
-        hull_keep = free[th]
-        frame_rows(th[hull_keep], -kin.hull_jac[hull_keep],
-                   kin.hull_dist[hull_keep] - problem.hull_min[hull_keep])
-    # Ground repair rows: −J_z δ ≤ z − z_min on the lowest points of the shapes the metrics found
-    # deeper under the ground than per-frame.
-    low_keep = np.zeros(len(problem.low_frames), dtype=bool)
-    if kin.low_z is not None and kin.low_jac is not None and len(problem.low_frames):
-        tl = problem.low_frames
-        low_keep = free[tl]
-        frame_rows(tl[low_keep], -kin.low_jac[low_keep], kin.low_z[low_keep] - problem.low_min[low_keep])
-    gmat = _csc_from_parts(g_parts, size)
-    h = np.concatenate(h_parts) if h_parts else np.zeros(0)
-
-    # Contact feet: J_foot δ = residual (6 rows per foot and frame).
-    dp, dr = foot_residuals(problem, kin)
-    tc, fc = np.nonzero(problem.free_contact)
-    if len(tc):
-        jf = kin.foot_jac[tc, fc]  # (M, 6, nv)
-        r = np.repeat(np.arange(6 * len(tc)), nv)
-        c_idx = np.repeat(tc[:, None] * nv + np.arange(nv)[None, :], 6, axis=0).ravel()
-        amat = _csc_from_parts([(r, c_idx, jf.ravel(), 6 * len(tc))], size)
-        b = np.concatenate([dp[tc, fc], dr[tc, fc]], axis=1).ravel()
-    else:
-        amat, b = sp.csc_matrix((0, size)), np.zeros(0)
-    # Activation bands: +inf marks the linear (velocity, acceleration) rows, -inf the geometric ones.
-    kinds = np.concatenate(act_parts) if act_parts else np.zeros(0)
-    row_act = np.zeros(0)
-    if bands is not None:
-        row_act = np.where(np.isposinf(kinds), bands[0], bands[1]) if kinds.size else np.zeros(0)
-    # Explicit zeros (support masks, base columns of relative distances) would only enlarge
-    # OSQP's KKT factorisation: a third of the stored entries (G and A are pruned as built).
-    ids = QPRows(np.stack([tg, pg]), np.stack([tb, eb]), np.stack([tn, mn]), hull_keep, np.stack([tc, fc]),
-                 low_keep)
-    return RefineQP(
-        _pruned(pmat), grad.ravel(), gmat, h, amat, b, lb.ravel(), ub.ravel(), nv,
-        problem.start, radius, row_act, linear_rows, ids,
-    )
-
-
-def chord_qp(
-    problem: WindowProblem, qs: NDArray[np.float64], kin: Kinematics, old: RefineQP, jac: Kinematics
-) -> RefineQP:
-    """The QP of a simplified-Newton (chord) step at ``qs``: ``old``'s matrices, vectors at ``qs``.
-
-    ``old`` was built by ``build_qp`` at an earlier iterate with kinematics ``jac`` (with
-    Jacobians); ``kin`` is ``evaluate`` at ``qs`` (no Jacobians needed, ``coll_active`` and the
-    hull rows as for ``old``). The rows are ``old``'s (same points, edges, pairs and feet) with
-    their values at ``qs``: the constraint residuals are exact, their Jacobians and the cost's
-    curvature those of the earlier iterate; the tracking gradient uses the earlier Jacobians
-    with the current errors. ``RefineQP.solve_chord`` then solves it without a new
-    factorisation. A small step's linearisation hardly changes (the second-order terms that a
-    Gauss-Newton step after it removes are those of a step ~50x shorter), so this step does what
-    the fresh linearisation's would, to the merit's tolerance, at a fraction of the cost.
-    """
-    if old.rows is None or jac.point_jac is None:
-        raise SolverError("chord_qp: the earlier QP must come from build_qp, with its Jacobians")
-    t_count = problem.num_frames
-    k_count = problem.targets.shape[1]
-    ids = old.rows
-    theta = qs[:, 7:]
-    rot = base_rotations(qs)
-    brot = rotation_jacobians(rot)
-    lmat = smoothing_matrix(t_count, problem.smoothing_rate, problem.w_acc, problem.w_jerk,
-                            problem.step_weight)
-    err = kin.points[:, :k_count] - problem.targets
-    grad = _gradient(problem, qs, rot, brot, jac.point_jac[:, :k_count], err, lmat)
-    h_parts = []
-    for coef, bound in _difference_bounds(problem):
-        s_idx, _, h_pos, h_neg = _difference_rhs(problem, theta, coef, bound)
-        if len(s_idx):
-            h_parts.extend([h_pos, h_neg])
-    tg, pg = ids.ground
-    h_parts.append(kin.points[tg, pg, 2] - problem.ground_floor()[tg, pg])
-    tb, eb = ids.balance
-    if len(tb):
-        assert kin.com is not None
-        a = problem.poly_a[tb, eb]
-        h_parts.append(problem.poly_b[tb, eb] - np.einsum("mi,mi->m", a, kin.com[tb, :2]))
-    tn, mn = ids.collision
-    if len(tn):
-        assert kin.coll_dist is not None
-        h_parts.append(kin.coll_dist[tn, mn] - problem.coll_min[tn, mn])
-    if ids.hull.any():
-        assert kin.hull_dist is not None
-        h_parts.append(kin.hull_dist[ids.hull] - problem.hull_min[ids.hull])
-    if ids.low.any():
-        assert kin.low_z is not None
-        h_parts.append(kin.low_z[ids.low] - problem.low_min[ids.low])
-    h = np.concatenate(h_parts) if h_parts else np.zeros(0)
-    if len(h) != old.G.shape[0]:
-        raise SolverError(f"chord_qp: {len(h)} rows at the new iterate, the earlier QP has {old.G.shape[0]}")
-    dp, dr = foot_residuals(problem, kin)
-    tc, fc = ids.contact
-    b = np.concatenate([dp[tc, fc], dr[tc, fc]], axis=1).ravel() if len(tc) else np.zeros(0)
-    lb, ub = _box(problem, theta, old.radius)
-    return RefineQP(old.P, grad.ravel(), old.G, h, old.A, b, lb.ravel(), ub.ravel(), old.nv, problem.start,
-                    old.radius, old.row_activation, old.linear_rows, old.rows)
-
-
-def _gradient(
-    problem: WindowProblem,
-    qs: NDArray[np.float64],
-    rot: NDArray[np.float64],
-    brot: NDArray[np.float64],
-    jk: NDArray[np.float64],
-    err: NDArray[np.float64],
-    lmat: sp.csr_matrix,
-) -> NDArray[np.float64]:
-    """(T, nv) gradient of the cost at ``qs`` in the increments: tracking with keypoint Jacobians
-    ``jk`` (T, K, 3, nv) and errors ``err`` (T, K, 3) (m), proximity, smoothness (``lmat``);
-    ``rot`` (T, 3, 3) base rotations, ``brot`` their ``rotation_jacobians``."""
-    t_count, nv = problem.num_frames, problem.nv
-    k_count = jk.shape[1]
-    inv_t = 1.0 / t_count
-    theta, base_p = qs[:, 7:], qs[:, 0:3]
-    wk = 2.0 * problem.w_track * inv_t * problem.kp_weights
-    jw = (jk * wk[None, :, None, None]).reshape(t_count, 3 * k_count, nv)
-    grad = np.matmul(jw.transpose(0, 2, 1), err.reshape(t_count, 3 * k_count, 1))[..., 0]
-    wp = 2.0 * problem.w_prox * inv_t
-    ref_rot = base_rotations(problem.q_ref)
-    grad[:, 0:3] += wp * (base_p - problem.q_ref[:, 0:3])
-    grad[:, 6:] += wp * (theta - problem.q_ref[:, 7:])
-    grad[:, 3:6] += 0.5 * wp * np.einsum("tai,ta->ti", brot, (rot - ref_rot).reshape(t_count, 9))
-    lin_idx = np.concatenate([np.arange(3), np.arange(6, nv)])
-    g_lin = np.concatenate([base_p, theta], axis=1)  # (T, 3 + n)
-    sb = float(problem.base_smoothing)
-    col_scale = np.ones(len(lin_idx))
-    col_scale[:3] = sb
-    grad[:, lin_idx] += 2.0 * inv_t * (lmat @ g_lin) * col_scale
-    grad[:, 3:6] += sb * inv_t * np.einsum("tai,ta->ti", brot, lmat @ rot.reshape(t_count, 9))
-    return grad
-
-
-def _box(
-    problem: WindowProblem, theta: NDArray[np.float64], radius: float
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """(T, nv) lower and upper bounds of the increments: trust region, joint limits, fixed frames."""
-    t_count, nv = problem.num_frames, problem.nv
-    lb = np.full((t_count, nv), -radius)
-    ub = np.full((t_count, nv), radius)
-    lb[:, 6:] = np.maximum(lb[:, 6:], problem.lower - theta)
-    ub[:, 6:] = np.minimum(ub[:, 6:], problem.upper - theta)
-    lb = np.minimum(lb, ub)
-    lb[problem.fixed] = 0.0
-    ub[problem.fixed] = 0.0
-    return lb, ub
-
-
-def _difference_bounds(problem: WindowProblem) -> list[tuple[NDArray[np.float64], NDArray[np.float64]]]:
-    """(coefficients, bound per frame step) of the velocity and acceleration rows, in ``G``'s order."""
-    return [
-        (np.array([-1.0, 1.0]), problem.vel_max / problem.fps),
-        (D2, problem.acc_limits()[1:] / problem.fps**2),
-    ]
-
-
-def _difference_rhs(
-    problem: WindowProblem, theta: NDArray[np.float64], coef: NDArray[np.float64], bound: NDArray[np.float64]
-) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    """Rows ``|Σ_j c_j (θ + δ)_{s+j}| ≤ bound`` for the windows s touching a free frame: (s indices,
-    (S n,) inverse bounds, right-hand sides of the + and − rows (fractions of the limit))."""
-    t_count = problem.num_frames
-    k = len(coef)
-    empty = np.zeros(0)
-    if t_count < k:
-        return np.zeros(0, dtype=np.int64), empty, empty, empty
-    free = ~problem.fixed
-    s_all = np.arange(t_count - k + 1)
-    touch = np.zeros(len(s_all), dtype=bool)
-    for j in range(k):
-        touch |= free[s_all + j]
-    s_idx = s_all[touch]
-    if len(s_idx) == 0:
-        return s_idx, empty, empty, empty
-    n = theta.shape[1]
-    cur = sum(c * theta[s_idx + j] for j, c in enumerate(coef))  # (S, n)
-    bnd = bound[s_idx] if bound.ndim == 2 else np.broadcast_to(bound, (len(s_idx), n))
-    inv = 1.0 / bnd.ravel()
-    rel = cur.ravel() * inv
-    return s_idx, inv, 1.0 - rel, 1.0 + rel
-
-
-def _csc_from_parts(
-    parts: list[tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64], int]],
-    n_cols: int,
-    tol: float = 1e-13,
-) -> sp.csc_matrix:
-    """Rows stacked from COO parts ``(row within the part, column, value, rows of the part)``, as
-    CSC without entries below ``tol`` in magnitude (no (row, column) may repeat)."""
-    if not parts:
-        return sp.csc_matrix((0, n_cols))
-    offsets = np.cumsum([0] + [p[3] for p in parts])
-    rows = np.concatenate([p[0] + o for p, o in zip(parts, offsets[:-1])])
-    cols = np.concatenate([p[1] for p in parts])
-    vals = np.concatenate([p[2] for p in parts])
-    keep = np.abs(vals) >= tol
-    return sp.csc_matrix((vals[keep], (rows[keep], cols[keep])), shape=(int(offsets[-1]), n_cols))
-
-
-def _pruned(m: sp.spmatrix, tol: float = 1e-13) -> sp.csc_matrix:
-    """``m`` as CSC without entries of magnitude below ``tol``."""
-    out = sp.csc_matrix(m)
-    out.data[np.abs(out.data) < tol] = 0.0
-    out.eliminate_zeros()
     return out

@@ -24,7 +24,10 @@ from numpy.typing import NDArray
 from wbr.refine.config import RefineConfig
 from wbr.refine.kinematics import Kinematics, RefinePoints, evaluate, retract
 from wbr.refine.objective import cost_terms, slacks
-from wbr.refine.problem import QPHint, RefineQP, WindowProblem, build_qp, chord_qp, hessian_pattern
+from wbr.refine.assemble import build_qp, chord_qp, hessian_pattern
+from wbr.refine.problem import QPHint, RefineQP, WindowProblem
+from wbr.refine.term import Term
+from wbr.refine.terms import configured_terms
 from wbr.robot.model import RobotModel
 
 log = logging.getLogger(__name__)
@@ -69,6 +72,7 @@ def _merit(
     pts: RefinePoints,
     mu: float,
     jacobians: bool = False,
+    terms: tuple[Term, ...] = (),
 ) -> tuple[float, float, float, float, Kinematics]:
     """(merit, cost, total violation, largest contact or ground error, kinematics) at ``qs``.
 
@@ -77,10 +81,10 @@ def _merit(
     """
     kin = _evaluate(robot, pts, problem, qs, jacobians)
     cost = cost_terms(problem, qs, kin).total
-    sl = slacks(problem, qs, kin)
+    sl = slacks(problem, qs, kin, terms, pts)
     worst = sl.max_violation()
     nonlinear = max(worst["contact_pos_m"], worst["contact_rot_rad"], worst["ground_m"], worst["balance_m"],
-                    worst["self_collision_m"])
+                    worst["self_collision_m"], worst["terms"])
     viol = sl.violation()
     return cost + mu * viol / problem.num_frames, cost, viol, nonlinear, kin
 
@@ -91,8 +95,9 @@ def solve_window_sqp(
     """Refine one window by sequential quadratic programming (see the module docstring)."""
     mu = config.merit_penalty
     pattern = hessian_pattern(pts)
+    terms = configured_terms(config)
     qs = problem.q_init.copy()
-    merit, cost, viol, worst_now, kin = _merit(problem, qs, robot, pts, mu, jacobians=True)
+    merit, cost, viol, worst_now, kin = _merit(problem, qs, robot, pts, mu, jacobians=True, terms=terms)
     radius = config.trust_radius
     feasible = converged = False
     x_warm: NDArray[np.float64] | None = None
@@ -118,7 +123,7 @@ def solve_window_sqp(
         if not chorded:
             if kin.point_jac is None:
                 kin = _evaluate(robot, pts, problem, qs, True)
-            qp = build_qp(problem, pts, qs, kin, radius, pattern, bands)
+            qp = build_qp(problem, pts, qs, kin, radius, pattern, bands, terms)
             lin, chords = (qp, kin), 0
             x, new_hint = qp.solve_hinted(
                 config.osqp_eps, initvals=x_warm, activation=config.qp_activation, polish=config.osqp_polish,
@@ -141,7 +146,7 @@ def solve_window_sqp(
         chords += int(chorded)
         chord_next = step <= config.chord_step and chords < MAX_CHORDS
         merit_new, cost_new, viol_new, worst, kin_new = _merit(
-            problem, trial, robot, pts, mu, jacobians=not (final or chord_next)
+            problem, trial, robot, pts, mu, jacobians=not (final or chord_next), terms=terms
         )
         predicted = qp.model_decrease(x) + mu * viol / problem.num_frames
         actual = merit - merit_new
