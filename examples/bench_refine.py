@@ -4,7 +4,7 @@
     python examples/bench_refine.py                    # synthetic jittery 10 s clip, sqp + nlp, memory
     python examples/bench_refine.py --clip examples/clips/walk.npz --robot g1 --no-memory
     python examples/bench_refine.py --memory-only --minutes 10
-    python examples/bench_refine.py --no-memory --methods sqp --config '{"capsule_rows": "none"}'
+    python examples/bench_refine.py --no-memory --methods sqp --config '{"self_collision.capsule_rows": "none"}'
     python examples/bench_refine.py --no-memory --methods sqp --repeat 5   # also min/median of 5 runs
 
 The synthetic per-frame solution is ``wbr.refine.synthetic.synthetic_clip`` (smooth upper-body
@@ -59,7 +59,7 @@ def bench_speed(args: argparse.Namespace) -> dict[str, object]:
     """Seconds of each method on one clip, with jerk and tracking before and after."""
     from wbr.refine import RefineConfig, refine
 
-    config = RefineConfig(**json.loads(args.config)) if args.config else None
+    config = RefineConfig().with_overrides(json.loads(args.config)) if args.config else None
 
     robot, traj, targets, contacts = _per_frame(args)
     out: dict[str, object] = {"robot": args.robot, "frames": traj.num_frames, "fps": traj.fps}

@@ -155,8 +155,8 @@ def main() -> int:
     if args.balance == "zmp":
         from wbr.pipeline import ZMP_REFINE_BOX_M
 
-        overrides.setdefault("com_box_m", ZMP_REFINE_BOX_M)
-    config = RefineConfig(**overrides) if overrides else None
+        overrides.setdefault("balance.com_box_m", ZMP_REFINE_BOX_M)
+    config = RefineConfig().with_overrides(overrides) if overrides else None
 
     rows: list[dict[str, object]] = []
     head = " | ".join(COLUMNS)

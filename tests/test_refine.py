@@ -19,7 +19,8 @@ from wbr.refine.assemble import build_qp
 from wbr.refine.problem import RefineQP, contact_references
 from wbr.refine.sqp import solve_window_sqp
 from wbr.refine.synthetic import synthetic_clip
-from wbr.refine.windows import HISTORY, clip_data, window_bounds, window_problem
+from wbr.refine.config import CostConfig, RepairsConfig, WindowsConfig
+from wbr.refine.windows import clip_data, window_bounds, window_problem
 from wbr.robot.kinematics import trajectory_configurations
 from wbr.robot.model import RobotModel, load_robot
 from wbr.types import Contacts, RobotTrajectory, Targets
@@ -55,7 +56,7 @@ def _world_corners(kin: Kinematics, frames: np.ndarray, foot: int, corners: np.n
 def assert_hard_constraints(robot: RobotModel, traj: RobotTrajectory, contacts: Contacts) -> None:
     """Joint, velocity and acceleration limits, contact feet fixed and flat on z = 0, ground.
 
-    Within OSQP's tolerance (``RefineConfig.osqp_eps`` = 1e-4, m or rad): 0.1 mm.
+    Within OSQP's tolerance (``RefineConfig.qp.eps`` = 1e-4, m or rad): 0.1 mm.
     """
     q = trajectory_configurations(robot, traj)
     theta = q[:, 7:]
@@ -146,10 +147,10 @@ def test_sqp_keeps_hard_constraints_and_halves_jerk(name: str) -> None:
 def test_sqp_and_nlp_agree_on_a_small_clip(g1: RobotModel) -> None:
     """Same optimum: costs within 1 %, the same inequality constraints active."""
     traj, targets, contacts = synthetic_clip(g1, seconds=0.6, fps=30.0, noise_rad=0.03, seed=3)
-    cfg = RefineConfig(
-        tolerance=1e-8, step_tolerance=1e-7, feasibility_tolerance=1e-9, max_iterations=40, osqp_eps=1e-6,
-        osqp_eps_rel=1e-6,
-    )
+    cfg = RefineConfig().with_overrides({
+        "sqp": {"tolerance": 1e-8, "step_tolerance": 1e-7, "feasibility_tolerance": 1e-9, "max_iterations": 40},
+        "qp": {"eps": 1e-6, "eps_rel": 1e-6},
+    })
     pts = refine_points(g1, self_collision=False)  # the nlp has no self-collision rows
     data = clip_data(g1, pts, trajectory_configurations(g1, traj), targets.positions, targets.weights,
                      contacts.as_array(), traj.fps, cfg)
@@ -181,15 +182,16 @@ def test_sqp_and_nlp_agree_on_a_small_clip(g1: RobotModel) -> None:
 
 
 def test_windows_cover_the_clip_and_stitch(talos: RobotModel) -> None:
-    cfg = RefineConfig(window_frames=40, overlap_frames=8)
+    cfg = RefineConfig(windows=WindowsConfig(frames=40, overlap_frames=8))
     bounds = list(window_bounds(100, cfg))
     assert bounds[0] == (0, 40, 0, 32)
     assert bounds[-1][1] == bounds[-1][3] == 100
     for (s0, e0, h0, c0), (s1, e1, h1, c1) in zip(bounds, bounds[1:]):
-        assert s1 == c0 - HISTORY and h1 == HISTORY and c1 > c0
+        history = cfg.windows.history_frames
+        assert s1 == c0 - history and h1 == history and c1 > c0
     traj, targets, contacts = synthetic_clip(talos, seconds=100 / 30.0, fps=30.0, noise_rad=0.01, seed=4)
     windowed = refine(traj, talos, targets, contacts, "sqp", cfg)
-    whole = refine(traj, talos, targets, contacts, "sqp", RefineConfig(window_frames=400, overlap_frames=30))
+    whole = refine(traj, talos, targets, contacts, "sqp", RefineConfig(windows=WindowsConfig(frames=400, overlap_frames=30)))
     assert_hard_constraints(talos, windowed, contacts)
     assert _jerk(windowed) < 0.5 * _jerk(traj)
     # Windows end early in joints the keypoints barely see (wrist rolls); the keypoints agree.
@@ -230,7 +232,7 @@ def test_bad_inputs_raise_and_none_passes_through(talos: RobotModel) -> None:
     with pytest.raises(SolverError, match="targets.positions"):
         refine(traj, talos, bad, contacts, "sqp")
     with pytest.raises(SolverError, match="overlap_frames"):
-        RefineConfig(window_frames=20, overlap_frames=15)
+        RefineConfig(windows=WindowsConfig(frames=20, overlap_frames=15))
 
 
 def test_contact_references_split_at_released_frames_and_flatten(talos: RobotModel) -> None:
@@ -319,7 +321,7 @@ def test_sqp_holds_touching_feet_and_keeps_slip(talos: RobotModel) -> None:
     from wbr.refine.kinematics import foot_heights
 
     q = trajectory_configurations(talos, traj)
-    touching = foot_heights(talos, q) < RefineConfig().touch_height_m
+    touching = foot_heights(talos, q) < RefineConfig().contacts.touch_height_m
     assert np.any(touching & ~contacts.as_array())  # the case the holds are for
     out = refine(traj, talos, targets, contacts, "sqp")
     assert_metrics_no_worse(talos, traj, out)
@@ -340,7 +342,7 @@ def test_acceleration_no_worse_than_per_frame_and_reported(g1: RobotModel) -> No
     q = trajectory_configurations(g1, traj)
     data = clip_data(g1, pts, q, targets.positions, targets.weights, contacts.as_array(), traj.fps, cfg)
     acc_ref = np.abs(np.diff(data.q_ref[:, 7:], n=2, axis=0)) * traj.fps**2
-    limit = g1.problem.acceleration_limit_rad_s2 * cfg.limit_margin
+    limit = g1.problem.acceleration_limit_rad_s2 * cfg.limits.limit_margin
     assert np.any(acc_ref > limit)
     np.testing.assert_allclose(data.acc_max[1:-1], np.maximum(limit, acc_ref * 1.001 + 1e-6))
     out = refine(traj, g1, targets, contacts, "sqp")
@@ -382,7 +384,7 @@ def test_sqp_keeps_the_metrics_at_120_fps(talos: RobotModel) -> None:
     """The shipped walk resampled to 120 fps (the rate of raw CMU mocap), 1.5 s: the per-frame
     solution's jitter is frame-to-frame, so a smoothing weight stated in physical units (the
     30 fps one applied as is) over-smooths at 120 fps and loses tracking; stated per frame
-    (``RefineConfig.smoothing_fps``) it halves the jerk and keeps tracking and the hard targets."""
+    (``RefineConfig.cost.smoothing_fps``) it halves the jerk and keeps tracking and the hard targets."""
     from pathlib import Path
 
     from wbr.io.load import load_clip
@@ -412,7 +414,7 @@ def test_qp_conditioning_does_not_depend_on_the_frame_rate(talos: RobotModel) ->
     q = trajectory_configurations(talos, traj)
 
     def qp_at(fps: float, smoothing_fps: float | None) -> RefineQP:
-        cfg = RefineConfig(smoothing_fps=smoothing_fps)
+        cfg = RefineConfig(cost=CostConfig(smoothing_fps=smoothing_fps))
         data = clip_data(talos, pts, q, targets.positions, targets.weights, contacts.as_array(), fps, cfg)
         problem = window_problem(talos, pts, data, data.q_ref, 0, len(q), 0, cfg)
         kin = evaluate(talos, pts, problem.q_init, jacobians=True)
@@ -517,12 +519,12 @@ def test_hull_rows_guard_pairs_the_capsules_leave_free(g1: RobotModel) -> None:
 
     traj, targets, contacts = _g1_hand_by_the_pelvis(g1)
     depth0 = float(hull_depths(g1, trajectory_configurations(g1, traj)).max())
-    bare = RefineConfig(repair_rounds=0, fallback=False)
+    bare = RefineConfig(repairs=RepairsConfig(rounds=0, fallback=False))
     out = refine(traj, g1, targets, contacts, "sqp", bare)
     assert float(hull_depths(g1, trajectory_configurations(g1, out)).max()) <= depth0 + 2e-4
     assert _jerk(out) < 0.5 * _jerk(traj)
     # Without them (capsule rows only), the case this is for.
-    free = refine(traj, g1, targets, contacts, "sqp", dataclasses.replace(bare, hull_reach_m=0.0))
+    free = refine(traj, g1, targets, contacts, "sqp", bare.with_overrides({"self_collision.hull_reach_m": 0.0}))
     assert float(hull_depths(g1, trajectory_configurations(g1, free)).max()) > depth0 + 2e-3
 
 
@@ -542,8 +544,8 @@ def test_fall_back_replaces_unresolved_frames_within_the_velocity_limits(g1: Rob
     j = 7 + g1.joint_names.index("right_wrist_yaw_joint")
     t = np.arange(len(qs))
     qs[:, j] += 1.5 * np.exp(-(((t - 30) / 8.0) ** 2))
-    assert len(_broken_contacts(data, *_feet(g1, pts, qs))) == 0
-    out, rel = _fall_back(g1, data, qs, np.array([29, 31]), cfg.limit_margin)
+    assert len(_broken_contacts(data, *_feet(g1, pts, qs), cfg.repairs)) == 0
+    out, rel = _fall_back(g1, data, qs, np.array([29, 31]), cfg)
     frames = sorted(r.frame for r in rel)
     assert {r.constraint for r in rel} == {"refinement"}
     assert frames == list(range(frames[0], frames[-1] + 1)) and frames[0] <= 26 and frames[-1] >= 34
@@ -551,18 +553,18 @@ def test_fall_back_replaces_unresolved_frames_within_the_velocity_limits(g1: Rob
     outside = np.setdiff1d(t, frames)
     np.testing.assert_array_equal(out[outside], qs[outside])
     step = np.abs(np.diff(out[:, 7:], axis=0)) * traj.fps
-    assert np.all(step <= g1.velocity_limit * cfg.limit_margin * (1 + 1e-9))
+    assert np.all(step <= g1.velocity_limit * cfg.limits.limit_margin * (1 + 1e-9))
     # A contact foot moved off its pose is found.
     moved = data.q_ref.copy()
     moved[10, 0] += 0.005
-    assert list(_broken_contacts(data, *_feet(g1, pts, moved))) == [10]
+    assert list(_broken_contacts(data, *_feet(g1, pts, moved), cfg.repairs)) == [10]
 
 
 def test_fall_back_blends_back_when_no_seam_is_within_the_velocity_limits(g1: RobotModel) -> None:
     """Where the refined and per-frame motions stay further apart than one frame's velocity budget
     after the frames that fell back, the span no longer runs to the clip's end: the motions are
     joined by a blend within the velocity limits, if ``accept`` passes its frames; else it does."""
-    from wbr.refine import BLEND_FRAMES, _fall_back
+    from wbr.refine import _fall_back
 
     traj, targets, contacts = synthetic_clip(g1, seconds=2.0, fps=30.0, noise_rad=0.0, seed=3)
     cfg = RefineConfig()
@@ -570,7 +572,7 @@ def test_fall_back_blends_back_when_no_seam_is_within_the_velocity_limits(g1: Ro
     q_ref = trajectory_configurations(g1, traj)
     data = clip_data(g1, pts, q_ref, targets.positions, targets.weights, contacts.as_array(), traj.fps, cfg)
     j = 7 + g1.joint_names.index("right_wrist_yaw_joint")
-    vmax = g1.velocity_limit[j - 7] * cfg.limit_margin / traj.fps
+    vmax = g1.velocity_limit[j - 7] * cfg.limits.limit_margin / traj.fps
     qs = data.q_ref.copy()
     qs[20:, j] += 1.5 * vmax  # from frame 20 on, further from per-frame than a frame's step
     seen: list[np.ndarray] = []
@@ -579,17 +581,17 @@ def test_fall_back_blends_back_when_no_seam_is_within_the_velocity_limits(g1: Ro
         seen.append(frames)
         return True
 
-    out, rel = _fall_back(g1, data, qs, np.array([29, 31]), cfg.limit_margin, accept)
+    out, rel = _fall_back(g1, data, qs, np.array([29, 31]), cfg, accept)
     frames = sorted(r.frame for r in rel)
     assert frames[-1] < len(qs) - 1  # not to the clip's end
-    assert frames[-1] <= 31 + 3 + max(BLEND_FRAMES) and seen
+    assert frames[-1] <= 31 + 3 + max(cfg.repairs.blend_frames) and seen
     np.testing.assert_array_equal(out[frames[-1] + 1 :], qs[frames[-1] + 1 :])  # refined after the blend
     step = np.abs(np.diff(out[:, 7:], axis=0)) * traj.fps
-    assert np.all(step <= g1.velocity_limit * cfg.limit_margin * (1 + 1e-9))
+    assert np.all(step <= g1.velocity_limit * cfg.limits.limit_margin * (1 + 1e-9))
     # A blend its check refuses is not used: per-frame to the clip's end, as without a check.
-    out, rel = _fall_back(g1, data, qs, np.array([29, 31]), cfg.limit_margin, lambda q, f: False)
+    out, rel = _fall_back(g1, data, qs, np.array([29, 31]), cfg, lambda q, f: False)
     assert max(r.frame for r in rel) == len(qs) - 1
-    same, rel0 = _fall_back(g1, data, qs, np.array([29, 31]), cfg.limit_margin)
+    same, _ = _fall_back(g1, data, qs, np.array([29, 31]), cfg)
     np.testing.assert_array_equal(out, same)
 
 
@@ -612,7 +614,7 @@ def test_lift_off_steps_are_smoothed_less(talos: RobotModel) -> None:
     data = clip_data(talos, pts, trajectory_configurations(talos, traj), targets.positions, targets.weights,
                      labels, traj.fps, cfg)
     expected = np.ones(traj.num_frames)
-    expected[12] = cfg.liftoff_smoothing
+    expected[12] = cfg.cost.liftoff_smoothing
     np.testing.assert_array_equal(data.step_weight, expected)
     w = difference_weights(data.step_weight, traj.num_frames, 4)
     assert np.flatnonzero(w < 1.0).tolist() == [9, 10, 11]  # the jerk rows spanning frames 11 and 12
@@ -813,7 +815,7 @@ def test_steps_over_the_velocity_limits_fall_back_whatever_the_fallback_setting(
         return qs, ()
 
     monkeypatch.setattr(refine_module, "refine_clip", jumping)
-    cfg = RefineConfig(fallback=False, repair_rounds=0)
+    cfg = RefineConfig(repairs=RepairsConfig(rounds=0, fallback=False))
     out = refine(traj, talos, targets, contacts, "sqp", cfg)
     assert np.max(np.abs(np.diff(out.dof_pos, axis=0)) * fps / talos.velocity_limit) <= 1.0 + 1e-6
     fell = sorted(r.frame for r in out.relaxations if r.constraint == "refinement")

@@ -281,3 +281,28 @@ def window_problem_like(q: np.ndarray, contacts: np.ndarray, fps: float) -> Wind
         lower=np.zeros(n), upper=np.zeros(n), vel_max=np.zeros(n), acc_max=np.zeros(n),
         w_track=1.0, w_prox=1.0, w_acc=0.0, w_jerk=0.0, ground_margin_m=0.0, ground_check_height_m=0.15,
     )
+
+
+def test_config_groups_validate_and_take_overrides() -> None:
+    """Nested groups: defaults as before, overrides by nested tables or dotted keys, errors that
+    name the field."""
+    from wbr.refine.config import BalanceConfig, RepairsConfig, SqpConfig, WindowsConfig
+
+    cfg = RefineConfig().with_overrides({"balance.com_box_m": 0.01, "sqp": {"max_iterations": 4},
+                                         "repairs": {"blend_frames": [2, 5]}})
+    assert cfg.balance == BalanceConfig(com_box_m=0.01) and cfg.sqp == SqpConfig(max_iterations=4)
+    assert cfg.repairs.blend_frames == (2, 5) and cfg.windows == WindowsConfig()
+    for bad, message in [
+        ({"nope": 1}, r"RefineConfig\.nope: unknown setting"),
+        ({"sqp.nope": 1}, r"RefineConfig\.sqp\.nope: unknown setting"),
+        ({"sqp": 3}, r"RefineConfig\.sqp: expected a table"),
+        ({"windows.frames": 3}, r"RefineConfig\.windows\.frames: expected an integer >= 8"),
+        ({"cost.w_jerk": -1.0}, r"RefineConfig\.cost\.w_jerk: expected a finite value >= 0"),
+        ({"repairs.blend_frames": [5, 2]}, r"RefineConfig\.repairs\.blend_frames"),
+        ({"terms.clearance.clearance_m": float("nan")}, r"RefineConfig\.terms\.clearance\.clearance_m"),
+    ]:
+        with pytest.raises(SolverError, match=message):
+            RefineConfig().with_overrides(bad)
+    with pytest.raises(SolverError, match=r"RefineConfig\.repairs: expected a RepairsConfig"):
+        RefineConfig(repairs=SqpConfig())  # type: ignore[arg-type]
+    assert RepairsConfig().rounds == 2

@@ -15,7 +15,7 @@ from wbr.solve.config import SolverConfig
 from wbr.solve.frame_solver import FrameSolver
 
 #: With ``balance="zmp"``, the refinement keeps each frame's CoM within this distance (m, per axis)
-#: of the per-frame solution's, which follows the ZMP plan (``RefineConfig.com_box_m``).
+#: of the per-frame solution's, which follows the ZMP plan (``RefineConfig.balance.com_box_m``).
 ZMP_REFINE_BOX_M = 5e-5
 from wbr.solve.rate import decimate_clip, decimation, upsample_trajectory
 from wbr.types import Contacts, HumanClip, RobotTrajectory, Targets
@@ -110,10 +110,10 @@ def solve_clip(
 
         refine_cfg = None
         if solver.config.balance == "zmp":
-            from wbr.refine.config import RefineConfig
+            from wbr.refine.config import BalanceConfig, RefineConfig
 
             # The refined CoM stays on the per-frame solution's, which follows the ZMP plan.
-            refine_cfg = RefineConfig(com_box_m=ZMP_REFINE_BOX_M)
+            refine_cfg = RefineConfig(balance=BalanceConfig(com_box_m=ZMP_REFINE_BOX_M))
         traj = refine_fn(traj, model, targets, contacts, method=refine, config=refine_cfg)
     traj = upsample_trajectory(traj, model, k, clip.num_frames)
     import dataclasses

@@ -27,7 +27,7 @@ from collections.abc import Callable
 import numpy as np
 
 from wbr.errors import SolverError
-from wbr.refine.config import METHODS, RefineConfig
+from wbr.refine.config import METHODS, RefineConfig, RepairsConfig
 from wbr.refine.kinematics import Kinematics, RefinePoints, evaluate_chunked, foot_heights, refine_points
 from wbr.refine.repair import (
     GroundRows,
@@ -98,17 +98,17 @@ def _repair(
 ) -> tuple[np.ndarray, ClipData, tuple[Relaxation, ...], np.ndarray, Kinematics | None]:
     """Check ``qs`` with the metrics' geometry and re-solve what it finds (``wbr.refine.repair``).
 
-    Up to ``cfg.repair_rounds`` times: frames whose convex hulls penetrate deeper than
-    ``cfg.repair_depth_m`` and than the per-frame solution get hull-distance rows on the offending
+    Up to ``cfg.repairs.rounds`` times: frames whose convex hulls penetrate deeper than
+    ``cfg.repairs.depth_m`` and than the per-frame solution get hull-distance rows on the offending
     pairs; frames whose CoM left a support polygon the per-frame solution's CoM was inside get
-    their support edges moved in by ``cfg.repair_balance_m`` more (never past the per-frame CoM);
-    with ``cfg.repair_ground``, frames where a collision shape's lowest point (the metrics'
-    ground penetration) is deeper than ``cfg.repair_depth_m`` under the ground and lower than in
+    their support edges moved in by ``cfg.repairs.balance_step_m`` more (never past the per-frame CoM);
+    with ``cfg.repairs.ground``, frames where a collision shape's lowest point (the metrics'
+    ground penetration) is deeper than ``cfg.repairs.depth_m`` under the ground and lower than in
     the per-frame solution get ground rows on those shapes (``ground_repairs``; the refinement's
     own ground rows cover only the keypoints, sole corners and hand boxes).
     What is still found after the last round (for the ground: only frames past the metrics' 5 mm
     penetration tolerance and per-frame's depth) is returned (the fourth value: those frames), for
-    ``_fall_back``; with ``cfg.fallback`` False it is reported instead (``self_collision`` /
+    ``_fall_back``; with ``cfg.repairs.fallback`` False it is reported instead (``self_collision`` /
     ``balance`` / ``ground`` relaxations). ``hulls`` False (the nlp method, which has neither
     self-collision nor ground repair rows): balance repairs only. ``hull``: rows to start from
     (``hull_rows_near``). The last value: the kinematics (``evaluate_chunked`` of ``pts`` without
@@ -124,11 +124,13 @@ def _repair(
         assert kin_ref.com is not None
         com_ref, foot_pos_ref, foot_rot_ref = kin_ref.com, kin_ref.foot_pos, kin_ref.foot_rot
     out_ref = com_outside(robot, com_ref, foot_pos_ref, foot_rot_ref, data.balance_contact)
-    check_ground = cfg.repair_ground and hulls
+    check_ground = cfg.repairs.ground and hulls
     ground = GroundRows.empty()
-    rounds = cfg.repair_rounds if cfg.self_collision or cfg.balance or check_ground else 0
+    rounds = cfg.repairs.rounds if cfg.self_collision.enabled or cfg.balance.enabled or check_ground else 0
     # Repair passes start from a converged solution: a few SQP iterations are enough.
-    cfg_repair = dataclasses.replace(cfg, max_iterations=min(cfg.max_iterations, 4))
+    cfg_repair = dataclasses.replace(
+        cfg, sqp=dataclasses.replace(cfg.sqp, max_iterations=min(cfg.sqp.max_iterations, cfg.repairs.max_iterations))
+    )
     previous: tuple[np.ndarray, ClipData, tuple[Relaxation, ...], int] | None = None
     # Frames to check: all at first; after a re-solve, the frames it changed and those it was
     # for (the others were found clean and have not moved).
@@ -137,11 +139,11 @@ def _repair(
     kin_all: tuple[np.ndarray, Kinematics] | None = None  # (configurations, their kinematics)
     for k in range(rounds + 1):
         bad_hull = np.zeros(0, dtype=np.int64)
-        if cfg.self_collision and hulls:
-            rows, bad_hull = hull_repairs(robot, data.q_ref, qs, cfg.repair_depth_m, frames=check)
+        if cfg.self_collision.enabled and hulls:
+            rows, bad_hull = hull_repairs(robot, data.q_ref, qs, cfg.repairs.depth_m, frames=check)
             hull = hull.merged(rows)
         bad_bal = np.zeros(0, dtype=np.int64)
-        if cfg.balance:
+        if cfg.balance.enabled:
             sel = np.arange(len(qs)) if check is None else check
             kin = evaluate_chunked(robot, plain, qs[sel])
             if check is None:
@@ -153,12 +155,12 @@ def _repair(
             # Rows on the offending frames and ±1/15 s around them (a lower body pushed up at one
             # frame sinks at the next ones otherwise: 52, 19, then 3 frames on CMU 49_06 at 120 fps
             # with ±2 frames).
-            spread = max(2, int(round(data.fps / 15.0)))
-            rows_g, bad_ground = ground_repairs(robot, data.q_ref, qs, cfg.repair_depth_m,
-                                                cfg.ground_margin_m, spread=spread, frames=check)
+            spread = max(cfg.repairs.ground_spread_min_frames, int(round(data.fps / cfg.repairs.ground_spread_hz)))
+            rows_g, bad_ground = ground_repairs(robot, data.q_ref, qs, cfg.repairs.depth_m,
+                                                cfg.ground.margin_m, spread=spread, frames=check)
             ground = ground.merged(rows_g)
-            if cfg.hold_touching:
-                rows_t, bad_touch = touch_repairs(robot, data.q_ref, qs, cfg.touch_height_m,
+            if cfg.contacts.hold_touching:
+                rows_t, bad_touch = touch_repairs(robot, data.q_ref, qs, cfg.contacts.touch_height_m,
                                                   spread=spread, frames=check)
                 ground = ground.merged(rows_t)
                 bad_ground = np.union1d(bad_ground, bad_touch).astype(np.int64)
@@ -179,14 +181,14 @@ def _repair(
                 _, deep = ground_repairs(robot, data.q_ref, qs, PENETRATION_TOLERANCE_M,
                                          frames=bad_ground, worse_m=1e-4)
                 touched = np.zeros(0, dtype=np.int64)
-                if cfg.hold_touching:  # a swing foot still brought down to touching
-                    _, touched = touch_repairs(robot, data.q_ref, qs, cfg.touch_height_m, frames=bad_ground)
+                if cfg.contacts.hold_touching:  # a swing foot still brought down to touching
+                    _, touched = touch_repairs(robot, data.q_ref, qs, cfg.contacts.touch_height_m, frames=bad_ground)
                 bad_ground = np.union1d(deep, touched).astype(np.int64)
             if len(bad_hull) or len(bad_bal) or len(bad_ground):
                 log.warning("refine: after %d repair rounds, %d frames still penetrate, %d leave the support "
                             "and %d are under the ground", rounds, len(bad_hull), len(bad_bal),
                             len(bad_ground))
-            if not cfg.fallback:
+            if not cfg.repairs.fallback:
                 relaxations += tuple(Relaxation(int(f), "self_collision") for f in bad_hull)
                 relaxations += tuple(Relaxation(int(f), "balance") for f in bad_bal)
                 relaxations += tuple(Relaxation(int(f), "ground") for f in bad_ground)
@@ -200,7 +202,7 @@ def _repair(
             inner = np.einsum("tei,ti->te", data.poly_a[bad_bal], com_ref[bad_bal, :2]) - 1e-5
             poly_b[bad_bal] = np.where(
                 np.isfinite(poly_b[bad_bal]),
-                np.maximum(poly_b[bad_bal] - cfg.repair_balance_m, inner),
+                np.maximum(poly_b[bad_bal] - cfg.repairs.balance_step_m, inner),
                 np.inf,
             )
             data = dataclasses.replace(data, poly_b=poly_b)
@@ -215,16 +217,12 @@ def _repair(
     return qs, data, relaxations, unresolved, kin_out
 
 
-#: Frames either side of a group of unresolved frames that also fall back to per-frame (at least).
-FALLBACK_PAD = 3
-
-#: Furthest (frames) a fallback seam is looked for beyond the pad.
-FALLBACK_SEARCH = 15
-
-
-def _broken_contacts(data: ClipData, kin_foot_pos: np.ndarray, kin_foot_rot: np.ndarray,
-                     pos_m: float = 2e-3, rot_rad: float = 2e-2) -> np.ndarray:
-    """Frames where a held or contact foot is further than ``pos_m``/``rot_rad`` from its pose."""
+def _broken_contacts(
+    data: ClipData, kin_foot_pos: np.ndarray, kin_foot_rot: np.ndarray, repairs: RepairsConfig
+) -> np.ndarray:
+    """Frames where a held or contact foot is further than ``repairs.contact_slip_m`` /
+    ``contact_turn_rad`` from its pose."""
+    pos_m, rot_rad = repairs.contact_slip_m, repairs.contact_turn_rad
     dp = np.linalg.norm(kin_foot_pos - data.foot_pos_des, axis=-1)
     rel = np.einsum("tfij,tfkj->tfik", data.foot_rot_des, kin_foot_rot)
     angle = np.arccos(np.clip((np.trace(rel, axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0))
@@ -235,10 +233,6 @@ def _broken_contacts(data: ClipData, kin_foot_pos: np.ndarray, kin_foot_rot: np.
 #: ``accept(trajectory, frames)``: whether those frames of a candidate (T, nq) trajectory are no
 #: worse than per-frame on what the repair pass checks.
 SeamCheck = Callable[[np.ndarray, np.ndarray], bool]
-
-#: Lengths (frames) tried for a blended seam, shortest first (``_fall_back``).
-BLEND_FRAMES = (4, 8, 15, 30)
-
 
 def _blend(q_from: np.ndarray, q_to: np.ndarray, w: np.ndarray) -> np.ndarray:
     """(K, nq) configurations ``w`` (K,) of the way from ``q_from`` to ``q_to`` (K, nq): base
@@ -252,26 +246,27 @@ def _blend(q_from: np.ndarray, q_to: np.ndarray, w: np.ndarray) -> np.ndarray:
 
 
 def _fall_back(
-    robot: RobotModel, data: ClipData, qs: np.ndarray, frames: np.ndarray, limit_margin: float,
-    accept: "SeamCheck | None" = None,
+    robot: RobotModel, data: ClipData, qs: np.ndarray, frames: np.ndarray, cfg: RefineConfig,
+    accept: SeamCheck | None = None,
 ) -> tuple[np.ndarray, tuple[Relaxation, ...]]:
     """Per-frame frames (``data.q_ref``) around each group of ``frames``; reported as ``refinement``.
 
     The refinement never returns something worse than per-frame on what the repair pass checks:
     where it could not make frames as good (self-collision, balance, a contact foot off its pose),
     a span around them is replaced by the per-frame solution. Each seam is the frame within
-    ``FALLBACK_SEARCH`` frames beyond ``FALLBACK_PAD`` where the jump between the refined and the
+    ``fallback_search_frames`` frames beyond ``fallback_pad_frames`` (``RepairsConfig``) where the jump between the refined and the
     per-frame configurations is smallest among those within the velocity limits (feet in contact
     are at the per-frame poses in both, so a seam does not make them slip). With none, and an
     ``accept`` check (the repair's tests on given frames of a candidate trajectory), the two
-    motions are joined by a half-cosine blend over a few frames (``BLEND_FRAMES``) instead,
+    motions are joined by a half-cosine blend over a few frames (``blend_frames``) instead,
     kept if its steps stay within the velocity limits and ``accept`` passes its frames; failing
     that, the span runs to the clip's end (CMU 49_06 and 61_10 at 30 fps on TALOS kept per-frame
     frames over 70 and 128 frames to the end, and their jerk was not halved).
     """
     t_count = len(qs)
     out = qs.copy()
-    vmax = robot.velocity_limit * limit_margin / data.fps
+    vmax = robot.velocity_limit * cfg.limits.limit_margin / data.fps
+    pad, search = cfg.repairs.fallback_pad_frames, cfg.repairs.fallback_search_frames
 
     def jump(a: int, b: int) -> float:
         # Largest joint step between out[a] and q_ref[b] in fractions of the per-frame velocity bound.
@@ -280,9 +275,9 @@ def _fall_back(
     def blended(anchor: int, to_ref: bool, a: int, b: int) -> tuple[int, np.ndarray] | None:
         # A blend between the refined and the per-frame motion: from refined to per-frame ending at
         # ``anchor`` (``to_ref``), or back from per-frame starting at it; the shortest of
-        # ``BLEND_FRAMES`` whose steps stay within the velocity limits and whose frames
+        # ``blend_frames`` whose steps stay within the velocity limits and whose frames
         # ``accept`` finds no worse than per-frame, frames [a, b) being per-frame.
-        for n in BLEND_FRAMES:
+        for n in cfg.repairs.blend_frames:
             first = anchor - n if to_ref else anchor
             if first < 1 or first + n >= t_count:
                 break
@@ -299,15 +294,15 @@ def _fall_back(
 
     spans: list[tuple[int, int]] = []
     blends: list[tuple[int, np.ndarray]] = []
-    for lo, hi in _fallback_groups(np.unique(frames), 2 * (FALLBACK_PAD + FALLBACK_SEARCH)):
+    for lo, hi in _fallback_groups(np.unique(frames), 2 * (pad + search)):
         # Start a: frames [a, ...) per-frame, the step a-1 -> a crosses the seam.
         best_a, cost_a = 0, np.inf
-        for a in range(max(1, lo - FALLBACK_PAD - FALLBACK_SEARCH), lo - FALLBACK_PAD + 1):
+        for a in range(max(1, lo - pad - search), lo - pad + 1):
             c = jump(a - 1, a)
             if c <= 1.0 and c < cost_a:
                 best_a, cost_a = a, c
         best_b, cost_b = t_count, np.inf
-        for b in range(hi + FALLBACK_PAD + 1, min(t_count - 1, hi + FALLBACK_PAD + FALLBACK_SEARCH) + 1):
+        for b in range(hi + pad + 1, min(t_count - 1, hi + pad + search) + 1):
             # End b: frames [..., b) per-frame, the step b-1 -> b crosses the seam.
             c = float(np.max(np.abs(data.q_ref[b - 1, 7:] - out[b, 7:]) / vmax))
             if c <= 1.0 and c < cost_b:
@@ -315,13 +310,13 @@ def _fall_back(
         if accept is not None and best_b == t_count:
             # No seam within the velocity limits after the group: back to the refined motion
             # through a blend rather than per-frame to the clip's end.
-            end = hi + FALLBACK_PAD + 1
+            end = hi + pad + 1
             found = blended(end, False, best_a, end)
             if found is not None:
                 blends.append(found)
                 best_b = end
-        if accept is not None and best_a == 0 and lo - FALLBACK_PAD > 1:
-            start = lo - FALLBACK_PAD  # likewise before it: refined, a blend, per-frame from here
+        if accept is not None and best_a == 0 and lo - pad > 1:
+            start = lo - pad  # likewise before it: refined, a blend, per-frame from here
             found = blended(start, True, start, best_b)
             if found is not None:
                 blends.append(found)
@@ -347,18 +342,18 @@ def _seam_check(robot: RobotModel, plain: RefinePoints, data: ClipData, cfg: Ref
 
     def accept(qs: np.ndarray, frames: np.ndarray) -> bool:
         frames = np.asarray(frames, dtype=np.int64)
-        if cfg.self_collision and hulls and len(hull_repairs(robot, data.q_ref, qs, cfg.repair_depth_m, frames=frames)[1]):
+        if cfg.self_collision.enabled and hulls and len(hull_repairs(robot, data.q_ref, qs, cfg.repairs.depth_m, frames=frames)[1]):
             return False
-        if cfg.repair_ground and hulls and len(
+        if cfg.repairs.ground and hulls and len(
             ground_repairs(robot, data.q_ref, qs, PENETRATION_TOLERANCE_M, frames=frames, worse_m=1e-4)[1]
         ):
             return False
         kin = evaluate_chunked(robot, plain, qs[frames])
         sub = dataclasses.replace(data, contact=data.contact[frames], foot_pos_des=data.foot_pos_des[frames],
                                   foot_rot_des=data.foot_rot_des[frames])
-        if len(_broken_contacts(sub, kin.foot_pos, kin.foot_rot)):
+        if len(_broken_contacts(sub, kin.foot_pos, kin.foot_rot, cfg.repairs)):
             return False
-        if cfg.balance:
+        if cfg.balance.enabled:
             ref = evaluate_chunked(robot, plain, data.q_ref[frames])
             contact = data.balance_contact[frames]
             out = com_outside(robot, kin.com, kin.foot_pos, kin.foot_rot, contact)
@@ -471,13 +466,13 @@ def refine(
     if t_count < 4:
         return traj
     y, w = _targets_canonical(targets, t_count)
-    pts = refine_points(robot, cfg.self_collision and cfg.capsule_rows != "none" and method == "sqp")
+    pts = refine_points(robot, cfg.self_collision.enabled and cfg.self_collision.capsule_rows != "none" and method == "sqp")
     q_ref = trajectory_configurations(robot, traj)
     released = np.zeros(t_count, dtype=bool)
     for r in traj.relaxations:
         if r.constraint in RELEASING and 0 <= r.frame < t_count:
             released[r.frame] = True
-    heights = foot_heights(robot, q_ref) if cfg.hold_touching else None
+    heights = foot_heights(robot, q_ref) if cfg.contacts.hold_touching else None
     labels = _enforced_contacts(traj, contacts)
     data = clip_data(robot, pts, q_ref, y, w, labels, traj.fps, cfg, released, heights)
     if pts.capsules is not None and data.coll_min.shape[1]:
@@ -488,32 +483,32 @@ def refine(
         log.debug("refine: %d of %d capsule pairs carry rows", int(used.sum()), len(used))
     solver = _solver(method)
     hull = HullRows.empty()
-    if cfg.self_collision and method == "sqp" and cfg.hull_reach_m > 0.0:
+    if cfg.self_collision.enabled and method == "sqp" and cfg.self_collision.hull_reach_m > 0.0:
         covered: dict[tuple[str, str], np.ndarray] = {}
         if pts.capsules is not None:
             for m, (i, k) in enumerate(pts.capsules.pairs):
                 a, b = pts.capsules.links[int(i)], pts.capsules.links[int(k)]
                 covered[(a, b)] = covered[(b, a)] = np.isfinite(data.coll_min[:, m])
-        hull = hull_rows_near(robot, data.q_ref, cfg.hull_reach_m, covered)
+        hull = hull_rows_near(robot, data.q_ref, cfg.self_collision.hull_reach_m, covered)
         log.debug("refine: %d hull rows from the per-frame solution", len(hull.frames))
     qs, relaxations = refine_clip(robot, pts, data, cfg, solver, hull=hull)
     qs, data, relaxations, unresolved, kin_checked = _repair(robot, pts, data, cfg, solver, qs, relaxations,
                                                              hulls=method == "sqp", hull=hull)
     plain = dataclasses.replace(pts, capsules=None, capsule_masks=None)
     kin = kin_checked if kin_checked is not None else evaluate_chunked(robot, plain, qs)
-    if cfg.fallback:
-        unresolved = np.union1d(unresolved, _broken_contacts(data, kin.foot_pos, kin.foot_rot))
+    if cfg.repairs.fallback:
+        unresolved = np.union1d(unresolved, _broken_contacts(data, kin.foot_pos, kin.foot_rot, cfg.repairs))
         if len(unresolved):
             accept = _seam_check(robot, plain, data, cfg, hulls=method == "sqp")
-            qs, more = _fall_back(robot, data, qs, unresolved, cfg.limit_margin, accept)
+            qs, more = _fall_back(robot, data, qs, unresolved, cfg, accept)
             relaxations += more
             kin = evaluate_chunked(robot, plain, qs)
     over = over_velocity(robot, qs, traj.fps, data.q_ref)
     if len(over):
-        # Last resort (whatever ``cfg.fallback``): the velocity limits are hard, steps still
+        # Last resort (whatever ``cfg.repairs.fallback``): the velocity limits are hard, steps still
         # faster than them (and than per-frame's) fall back to per-frame around them.
         log.warning("refine: %d steps over the velocity limits, first at frame %d", len(over), int(over[0]))
-        qs, more = _fall_back(robot, data, qs, np.union1d(over, over + 1), cfg.limit_margin)
+        qs, more = _fall_back(robot, data, qs, np.union1d(over, over + 1), cfg)
         relaxations += more
         kin = evaluate_chunked(robot, plain, qs)
     relaxations += _acceleration_exceeded(robot, qs, traj.fps, relaxations)

@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
+from wbr.errors import SolverError
 from wbr.refine.casadi_fk import build_casadi_fk
 from wbr.refine.config import RefineConfig
 from wbr.refine.kinematics import RefinePoints, base_rotations, evaluate
@@ -40,7 +41,16 @@ def _difference(ca: object, g: object, coef: NDArray[np.float64]) -> object:
 def solve_window_nlp(
     robot: RobotModel, pts: RefinePoints, problem: WindowProblem, config: RefineConfig
 ) -> WindowResult:
-    """Refine one window with IPOPT (exact kinematics); same result type as the SQP."""
+    """Refine one window with IPOPT (exact kinematics); same result type as the SQP.
+
+    The NLP writes the default families itself, exactly (tracking, proximity, smoothness, joint
+    position / velocity / acceleration limits, contacts, ground, balance); it has no
+    self-collision or repair rows (segment and hull distances are not smooth) and no further
+    terms: ``RefineConfig.terms.extra`` must be empty.
+    """
+    if config.terms.extra:
+        raise SolverError(f"RefineConfig.terms.extra: the nlp method supports the default terms only, "
+                          f"found {list(config.terms.extra)}")
     import casadi as ca
 
     fk = build_casadi_fk(robot, pts)
@@ -160,8 +170,8 @@ def solve_window_nlp(
     opts = {
         "ipopt.print_level": 0,
         "print_time": False,
-        "ipopt.tol": config.ipopt_tol,
-        "ipopt.max_iter": config.ipopt_max_iter,
+        "ipopt.tol": config.nlp.tol,
+        "ipopt.max_iter": config.nlp.max_iter,
         "ipopt.sb": "yes",
     }
     solver = ca.nlpsol("refine", "ipopt", nlp, opts)

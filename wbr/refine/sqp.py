@@ -32,9 +32,6 @@ from wbr.robot.model import RobotModel
 
 log = logging.getLogger(__name__)
 
-#: Chord steps at most on one linearisation (``RefineConfig.chord_step``); then a fresh one.
-MAX_CHORDS = 3
-
 
 @dataclass(frozen=True)
 class WindowResult:
@@ -93,31 +90,31 @@ def solve_window_sqp(
     robot: RobotModel, pts: RefinePoints, problem: WindowProblem, config: RefineConfig
 ) -> WindowResult:
     """Refine one window by sequential quadratic programming (see the module docstring)."""
-    mu = config.merit_penalty
+    mu = config.sqp.merit_penalty
     pattern = hessian_pattern(pts)
     terms = configured_terms(config)
     qs = problem.q_init.copy()
     merit, cost, viol, worst_now, kin = _merit(problem, qs, robot, pts, mu, jacobians=True, terms=terms)
-    radius = config.trust_radius
+    radius = config.sqp.trust_radius
     feasible = converged = False
     x_warm: NDArray[np.float64] | None = None
     hint: QPHint | None = None
     best = (merit, qs, cost, viol)
     rejected: list[float] = []  # lengths of the steps rejected at the current linearisation
     # The last fresh linearisation (its QP, the kinematics with Jacobians it was built with):
-    # chord steps (``chord_qp``) re-use it after short accepted steps, up to MAX_CHORDS in a row.
+    # chord steps (``chord_qp``) re-use it after short accepted steps, up to ``SqpConfig.max_chords`` in a row.
     lin: tuple[RefineQP, Kinematics] | None = None
     chords = 0  # chord steps since ``lin``
     use_chord = False
-    bands = (config.qp_activation_limits, config.qp_activation_geometric)
+    bands = (config.qp.activation_limits, config.qp.activation_geometric)
     it = 0
-    for it in range(1, config.max_iterations + 1):
+    for it in range(1, config.sqp.max_iterations + 1):
         x = new_hint = None
         chorded = False
         if use_chord and lin is not None and hint is not None:
             qp = chord_qp(problem, qs, kin, lin[0], lin[1])
-            x, new_hint = qp.solve_chord(hint, config.osqp_eps, config.osqp_eps_rel,
-                                         config.chord_check_termination)
+            x, new_hint = qp.solve_chord(hint, config.qp.eps, config.qp.eps_rel,
+                                         config.sqp.chord_check_termination)
             chorded = x is not None
         use_chord = False
         if not chorded:
@@ -126,14 +123,14 @@ def solve_window_sqp(
             qp = build_qp(problem, pts, qs, kin, radius, pattern, bands, terms)
             lin, chords = (qp, kin), 0
             x, new_hint = qp.solve_hinted(
-                config.osqp_eps, initvals=x_warm, activation=config.qp_activation, polish=config.osqp_polish,
-                hint=hint, eps_rel=config.osqp_eps_rel, max_iter=config.osqp_max_iter,
+                config.qp.eps, initvals=x_warm, activation=config.qp.activation, polish=config.qp.polish,
+                hint=hint, eps_rel=config.qp.eps_rel, max_iter=config.qp.max_iter, max_rounds=config.qp.max_rounds,
             )
         if x is None:
-            if radius >= config.max_trust_radius:
+            if radius >= config.sqp.max_trust_radius:
                 log.debug("window at %d: QP infeasible at the largest trust region", problem.start)
                 break
-            radius = min(4.0 * radius, config.max_trust_radius)
+            radius = min(4.0 * radius, config.sqp.max_trust_radius)
             continue
         feasible = True
         dx = x.reshape(problem.num_frames, problem.nv)
@@ -142,9 +139,9 @@ def solve_window_sqp(
         # A step below the step tolerance most likely ends the window: its trial needs no Jacobians
         # (computed afterwards if it does not; 0.56x the cost of an evaluation with them). Nor does
         # the trial of a short step from a fresh linearisation: the next QP re-uses it (chord).
-        final = step < config.step_tolerance
+        final = step < config.sqp.step_tolerance
         chords += int(chorded)
-        chord_next = step <= config.chord_step and chords < MAX_CHORDS
+        chord_next = step <= config.sqp.chord_step and chords < config.sqp.max_chords
         merit_new, cost_new, viol_new, worst, kin_new = _merit(
             problem, trial, robot, pts, mu, jacobians=not (final or chord_next), terms=terms
         )
@@ -161,10 +158,10 @@ def solve_window_sqp(
         # it a long step (the first one, mostly) is rejected for contact errors under a
         # millimetre per frame and the trust region shrinks for the rest of the window.
         cost_model = qp.model_decrease(x)
-        envelope = config.filter_violation * problem.num_frames
+        envelope = config.sqp.filter_violation * problem.num_frames
         filtered = (
             not decreased and cost_model > 0.0 and cost - cost_new >= 0.1 * cost_model
-            and viol_new <= max(envelope, viol) and worst <= 10.0 * config.filter_violation
+            and viol_new <= max(envelope, viol) and worst <= 10.0 * config.sqp.filter_violation
         )
         if decreased or filtered:
             rejected = []
@@ -172,9 +169,9 @@ def solve_window_sqp(
             if merit < best[0]:
                 best = (merit, qs, cost, viol)
             if decreased and predicted > 0 and actual > 0.75 * predicted and step > 0.9 * radius:
-                radius = min(2.0 * radius, config.max_trust_radius)
-            small = actual <= config.tolerance * max(abs(merit), 1e-12) or step < config.step_tolerance
-            if decreased and small and worst <= config.feasibility_tolerance:
+                radius = min(2.0 * radius, config.sqp.max_trust_radius)
+            small = actual <= config.sqp.tolerance * max(abs(merit), 1e-12) or step < config.sqp.step_tolerance
+            if decreased and small and worst <= config.sqp.feasibility_tolerance:
                 converged = True
                 break
             # The next QP: the last linearisation's matrices with the values at the new iterate.
@@ -187,7 +184,7 @@ def solve_window_sqp(
         else:
             # A rejected small step from a feasible iterate: nothing left to gain (the merit's
             # rise is the linearisation's error, e.g. a hull witness point switching faces).
-            if step < config.step_tolerance and worst_now <= config.feasibility_tolerance:
+            if step < config.sqp.step_tolerance and worst_now <= config.sqp.feasibility_tolerance:
                 converged = True
                 break
             if any(abs(step - r) <= 0.05 * step for r in rejected):
@@ -201,7 +198,7 @@ def solve_window_sqp(
             x_warm = None
             # The same linearisation in a smaller box: every row this QP needed.
             hint = new_hint
-            if radius < 1e-3 * config.step_tolerance:
+            if radius < 1e-3 * config.sqp.step_tolerance:
                 break
     if not converged and best[0] < merit:
         # Stopped right after a filtered step: the best merit seen is the better answer.

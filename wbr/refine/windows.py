@@ -1,6 +1,6 @@
 """Split a clip into overlapping windows, refine them in order, stitch the results.
 
-Window ``w`` covers frames ``[s, e)``; its first ``HISTORY`` frames are the last committed frames of
+Window ``w`` covers frames ``[s, e)``; its first ``WindowsConfig.history_frames`` frames are the last committed frames of
 the previous window, held fixed, so that velocity, acceleration and jerk stay continuous across
 the seam. A window commits its frames up to ``e − overlap`` (all of them for the last window);
 the overlap is re-solved by the next window, starting from this window's solution. Memory is
@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from wbr.refine.config import RefineConfig
+from wbr.refine.config import LimitsConfig, RefineConfig
 from wbr.refine.kinematics import RefinePoints, evaluate, evaluate_chunked
 from wbr.refine.objective import slacks
 from wbr.refine.problem import WindowProblem, contact_references, support_halfplanes
@@ -27,20 +27,6 @@ from wbr.robot.model import RobotModel
 from wbr.types import Relaxation
 
 log = logging.getLogger(__name__)
-
-#: Frames of fixed history at the start of each window after the first (jerk spans 4 frames).
-HISTORY = 3
-
-#: Capsule pairs further apart than this in the per-frame solution get no rows (m).
-CAPSULE_REACH_M = 0.3
-
-#: Frames around the frames a repair re-solves (``refine_clip(..., only=...)``).
-LOCAL_PAD = 20
-
-#: Longest window of a repair re-solve (frames, pads included) when ``window_frames`` is shorter:
-#: a group of offending frames cut into 20-frame pieces, each held fixed at both ends, can leave
-#: a piece with no feasible QP (CMU 60_10 on TALOS at 120 fps with 60-frame windows).
-LOCAL_WINDOW = 160
 
 WindowSolver = Callable[[RobotModel, RefinePoints, WindowProblem, RefineConfig], WindowResult]
 
@@ -127,7 +113,7 @@ def clip_data(
             per-frame solver re-froze: the refinement keeps that solver's decisions, taken for
             self-collision and balance, which the refinement does not model.
         foot_height: (T, 2) height of each foot's lowest collision point in the per-frame
-            solution (m; ``foot_heights``); with ``config.hold_touching``, feet touching by the
+            solution (m; ``foot_heights``); with ``config.contacts.hold_touching``, feet touching by the
             metrics' rule outside labelled contacts (and the frames next to them) are held at
             the per-frame pose. None: no such holds.
     """
@@ -135,20 +121,21 @@ def clip_data(
     if released is not None:
         contact = contact & ~released[:, None]
     q = q_ref.copy()
-    lo, hi = robot.lower + config.position_margin_rad, robot.upper - config.position_margin_rad
+    lo, hi = robot.lower + config.limits.position_margin_rad, robot.upper - config.limits.position_margin_rad
     moved = float(np.max(np.abs(np.clip(q[:, 7:], lo, hi) - q[:, 7:]), initial=0.0))
     if moved > 1e-6:
         log.info("refine: per-frame solution clamped into the joint limits by up to %.2e rad", moved)
     q[:, 7:] = np.clip(q[:, 7:], lo, hi)
-    # Capsule pairs further apart than CAPSULE_REACH_M get no rows: their distances need not be exact.
-    kin = evaluate_chunked(robot, pts, q, coll_reach=CAPSULE_REACH_M)
-    pos, rot = contact_references(pts, kin, contact, config.flat_contacts)
-    if config.contact_pose == "per_frame":
+    # Capsule pairs further apart than ``capsule_reach_m`` get no rows: their distances need not be exact.
+    reach = config.self_collision.capsule_reach_m
+    kin = evaluate_chunked(robot, pts, q, coll_reach=reach)
+    pos, rot = contact_references(pts, kin, contact, config.contacts.flat)
+    if config.contacts.pose == "per_frame":
         pos[contact] = kin.foot_pos[contact]
         rot[contact] = kin.foot_rot[contact]
     held = np.zeros_like(contact, dtype=bool)
-    if foot_height is not None and config.hold_touching:
-        touch = np.asarray(foot_height) < config.touch_height_m
+    if foot_height is not None and config.contacts.hold_touching:
+        touch = np.asarray(foot_height) < config.contacts.touch_height_m
         near = touch.copy()
         near[1:] |= touch[:-1]
         near[:-1] |= touch[1:]
@@ -159,7 +146,7 @@ def clip_data(
         k = pts.num_keypoints
         for i in range(2):
             low = kin.points[:, k + 4 * i : k + 4 * i + 4, 2].min(axis=1)
-            lift = np.where(held[:, i], np.maximum(config.ground_margin_m - low, 0.0), 0.0)
+            lift = np.where(held[:, i], np.maximum(config.ground.margin_m - low, 0.0), 0.0)
             pos[:, i, 2] += lift
     # Released frames keep a support polygon, at the per-frame solution's foot poses.
     loose = full_contact & ~contact
@@ -169,56 +156,57 @@ def clip_data(
         np.where(loose[..., None, None], kin.foot_rot, rot),
         full_contact,
         kin.com,
-        config.balance_margin_m,
-        config.balance_free_outside,
+        config.balance.margin_m,
+        config.balance.free_outside,
     )
-    if config.com_box_m is not None:
+    if config.balance.com_box_m is not None:
         # The CoM held near the per-frame solution's (a square: four half-planes) at every frame.
         poly_a = np.zeros_like(poly_a)
         poly_b = np.full_like(poly_b, np.inf)
         poly_a[:, :4] = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
-        poly_b[:, :4] = np.einsum("ei,ti->te", poly_a[0, :4], kin.com[:, :2]) + config.com_box_m
-    if not config.balance:
+        poly_b[:, :4] = np.einsum("ei,ti->te", poly_a[0, :4], kin.com[:, :2]) + config.balance.com_box_m
+    if not config.balance.enabled:
         poly_b[:] = np.inf
     if kin.coll_dist is None:
         coll_min = np.zeros((len(q), 0))
     else:
         # 1 mm of slack: contact and ground corrections may bring fixed-together bodies (the two
         # planted feet's capsules) a hair closer; capsules contain the hulls with room to spare.
-        coll_min = np.minimum(robot.problem.margin_m, kin.coll_dist) - 1e-3
-        if config.capsule_rows == "separated":
+        coll_min = np.minimum(robot.problem.margin_m, kin.coll_dist) - config.self_collision.slack_m
+        if config.self_collision.capsule_rows == "separated":
             # Capsules already closer than the margin in the per-frame solution (fat capsules of
             # neighbouring links, mostly) say little about the hulls: the repair pass checks those.
             coll_min = np.where(kin.coll_dist >= robot.problem.margin_m, coll_min, -np.inf)
         # Pairs far apart in the per-frame solution cannot come near within the trust region's
         # steps: no row (and no distance evaluation) for them.
-        coll_min = np.where(kin.coll_dist < CAPSULE_REACH_M, coll_min, -np.inf)
+        coll_min = np.where(kin.coll_dist < reach, coll_min, -np.inf)
     w = np.asarray(kp_weights, dtype=np.float64)
     w = w / max(float(np.mean(w)), 1e-12)
     # Swing feet: sole corners no lower than the per-frame solution's, up to the clearance.
     k = pts.num_keypoints
-    ground_min = np.full((len(q), pts.num_points), config.ground_margin_m)
+    ground_min = np.full((len(q), pts.num_points), config.ground.margin_m)
     for i in range(2):
         cols = slice(k + 4 * i, k + 4 * i + 4)
         swing = ~(contact[:, i] | held[:, i])
-        floor = np.clip(kin.points[:, cols, 2], config.ground_margin_m, max(config.swing_clearance_m, 0.0))
+        floor = np.clip(kin.points[:, cols, 2], config.ground.margin_m, max(config.contacts.swing_clearance_m, 0.0))
         ground_min[swing, cols] = np.maximum(ground_min[swing, cols], floor[swing])
     # Hand box corners: above the ground, or no lower than the per-frame solution had them (the box
     # is larger than the hulls in it, so a hand resting on the ground has corners below it).
     hands = slice(k + 8, pts.num_points)
-    ground_min[:, hands] = np.minimum(config.ground_margin_m, kin.points[:, hands, 2] - 1e-4)
-    acc_limit = robot.problem.acceleration_limit_rad_s2 * config.limit_margin
+    ground_min[:, hands] = np.minimum(config.ground.margin_m, kin.points[:, hands, 2] - config.ground.hand_slack_m)
+    acc_limit = robot.problem.acceleration_limit_rad_s2 * config.limits.limit_margin
     acc_max = np.full((len(q), len(robot.joint_names)), acc_limit)
-    if config.acc_no_worse and len(q) >= 3:
+    if config.limits.acc_no_worse and len(q) >= 3:
         acc_ref = np.abs(q[2:, 7:] - 2.0 * q[1:-1, 7:] + q[:-2, 7:]) * fps**2
-        acc_max[1:-1] = np.maximum(acc_max[1:-1], acc_ref * 1.001 + 1e-6)
+        acc_max[1:-1] = np.maximum(acc_max[1:-1], acc_ref * config.limits.acc_raise_factor
+                                    + config.limits.acc_raise_rad_s2)
     # Lift-off steps (a foot down at t - 1, none at t): the per-frame solution, whose base stalled
     # over the stance foot, catches up with the targets there in one frame.
     step_weight = np.ones(len(q))
     down = full_contact.any(axis=1)
     liftoff = np.zeros(len(q), dtype=bool)
     liftoff[1:] = down[:-1] & ~down[1:]
-    step_weight[liftoff] = config.liftoff_smoothing
+    step_weight[liftoff] = config.cost.liftoff_smoothing
     assert kin.com is not None
     return ClipData(q, targets, w, (contact | held).astype(bool), pos, rot, poly_a, poly_b, coll_min, fps,
                     ground_min, acc_max, held, full_contact, step_weight, kin.com, kin.foot_pos, kin.foot_rot)
@@ -250,7 +238,7 @@ def window_problem(
     fixed[:history] = True
     if tail:
         fixed[-tail:] = True
-    margin = config.position_margin_rad
+    margin = config.limits.position_margin_rad
     return WindowProblem(
         start=start,
         fps=data.fps,
@@ -268,20 +256,20 @@ def window_problem(
         coll_min=data.coll_min[sl],
         lower=robot.lower + margin,
         upper=robot.upper - margin,
-        vel_max=robot.velocity_limit * config.limit_margin,
+        vel_max=robot.velocity_limit * config.limits.limit_margin,
         acc_max=data.acc_max[sl],
-        w_track=config.w_track,
-        w_prox=config.w_prox,
-        w_acc=config.w_acc,
-        w_jerk=config.w_jerk,
-        ground_margin_m=config.ground_margin_m,
-        ground_check_height_m=config.ground_check_height_m,
+        w_track=config.cost.w_track,
+        w_prox=config.cost.w_prox,
+        w_acc=config.cost.w_acc,
+        w_jerk=config.cost.w_jerk,
+        ground_margin_m=config.ground.margin_m,
+        ground_check_height_m=config.ground.check_height_m,
         ground_min=data.ground_min[sl],
         hull_frames=h_frames,
         hull_pairs=h_pairs,
         hull_min=h_min,
-        smoothing_fps=config.smoothing_fps or 0.0,
-        base_smoothing=config.base_smoothing,
+        smoothing_fps=config.cost.smoothing_fps or 0.0,
+        base_smoothing=config.cost.base_smoothing,
         step_weight=data.step_weight[sl],
         low_frames=g_frames,
         low_shapes=g_shapes,
@@ -293,23 +281,25 @@ def window_bounds(t_count: int, config: RefineConfig) -> Iterator[tuple[int, int
     """Yield ``(start, end, history, commit_end)`` of each window over ``t_count`` frames."""
     start, history = 0, 0
     while True:
-        end = min(start + config.window_frames, t_count)
+        end = min(start + config.windows.frames, t_count)
         last = end == t_count
-        commit = end if last else end - config.overlap_frames
+        commit = end if last else end - config.windows.overlap_frames
         yield start, end, history, commit
         if last:
             return
-        start, history = commit - HISTORY, HISTORY
+        start, history = commit - config.windows.history_frames, config.windows.history_frames
 
 
-def _relax_acceleration(problem: WindowProblem, qs: NDArray[np.float64]) -> tuple[WindowProblem, list[int]]:
+def _relax_acceleration(
+    problem: WindowProblem, qs: NDArray[np.float64], limits_cfg: LimitsConfig
+) -> tuple[WindowProblem, list[int]]:
     """Raise the acceleration limit to what ``qs`` already does where it exceeds it."""
     theta = qs[:, 7:]
     acc = np.zeros_like(theta)
     acc[1:-1] = np.abs(theta[2:] - 2.0 * theta[1:-1] + theta[:-2]) * problem.fps**2
     limits = np.array(problem.acc_limits(), dtype=np.float64)
     over = acc > limits
-    limits[over] = acc[over] * 1.001 + 1e-6
+    limits[over] = acc[over] * limits_cfg.acc_raise_factor + limits_cfg.acc_raise_rad_s2
     frames = sorted(set(int(problem.start + t) for t in np.flatnonzero(over.any(axis=1))))
     return problem.with_acc_max(limits), frames
 
@@ -384,8 +374,9 @@ def refine_clip(
         q_start: (T, nq) starting iterate (default: the per-frame solution ``data.q_ref``).
         hull, ground: repair rows (``wbr.refine.repair``).
         only: frames to re-solve: only windows around them are solved again, each from
-            ``LOCAL_PAD`` frames before to ``LOCAL_PAD`` after a group of them (groups span at most
-            ``max(window_frames, LOCAL_WINDOW) − 2 LOCAL_PAD`` frames), with ``HISTORY`` frames
+            ``local_pad_frames`` before to ``local_pad_frames`` after a group of them (groups span
+            at most ``max(windows.frames, local_window_frames) − 2 local_pad_frames`` frames;
+            ``RepairsConfig``), with ``WindowsConfig.history_frames`` frames
             held fixed at both ends so that the seams stay continuous. Default: all.
     """
     q_work = (data.q_ref if q_start is None else q_start).copy()
@@ -393,11 +384,12 @@ def refine_clip(
     t_count = len(q_work)
     if only is not None:
         bounds = []
-        longest = max(1, max(config.window_frames, LOCAL_WINDOW) - 2 * LOCAL_PAD)
-        for lo, hi in _groups(np.asarray(only, dtype=np.int64), 2 * LOCAL_PAD, longest):
-            start, end = max(0, lo - LOCAL_PAD), min(t_count, hi + LOCAL_PAD + 1)
-            tail = HISTORY if end < t_count else 0
-            bounds.append((start, end, HISTORY if start > 0 else 0, end - tail, tail))
+        pad, history = config.repairs.local_pad_frames, config.windows.history_frames
+        longest = max(1, max(config.windows.frames, config.repairs.local_window_frames) - 2 * pad)
+        for lo, hi in _groups(np.asarray(only, dtype=np.int64), 2 * pad, longest):
+            start, end = max(0, lo - pad), min(t_count, hi + pad + 1)
+            tail = history if end < t_count else 0
+            bounds.append((start, end, history if start > 0 else 0, end - tail, tail))
     else:
         bounds = [(s, e, h, c, 0) for s, e, h, c in window_bounds(t_count, config)]
     def violates(res: WindowResult, prob: WindowProblem) -> bool:
@@ -435,7 +427,7 @@ def refine_clip(
             no_collision = dataclasses.replace(problem, coll_min=np.full_like(problem.coll_min, -np.inf))
             no_balance = dataclasses.replace(no_collision, poly_b=np.full_like(problem.poly_b, np.inf))
             attempts = [("self_collision", no_collision, None), ("balance", no_balance, None)]
-            relaxed_acc, acc_frames = _relax_acceleration(attempts[-1][1], problem.q_init)
+            relaxed_acc, acc_frames = _relax_acceleration(attempts[-1][1], problem.q_init, config.limits)
             attempts.append(("acceleration_limit", relaxed_acc, acc_frames))
             done: list[str] = []
             for name, candidate, frames in attempts:
