@@ -22,7 +22,8 @@ from numpy.typing import NDArray
 
 from wbr.errors import SolverError
 from wbr.refine.kinematics import Kinematics, RefinePoints, base_rotations
-from wbr.refine.problem import RefineQP, WindowProblem, rotation_jacobians
+from wbr.geometry.rotations import rotation_jacobians
+from wbr.refine.problem import RefineQP, WindowProblem
 from wbr.refine.term import Linearisation, RowBlock, Term, TermRows
 from wbr.refine.terms import default_terms
 
