@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import itertools
 
 import numpy as np
 import pytest
@@ -11,23 +12,19 @@ from scipy.spatial.transform import Rotation
 
 from wbr.errors import SolverError
 from wbr.refine import RefineConfig, refine
+from wbr.refine.assemble import build_qp
 from wbr.refine.casadi_fk import build_casadi_fk
+from wbr.refine.config import CostConfig, RepairsConfig, WindowsConfig
 from wbr.refine.kinematics import Kinematics, base_rotations, evaluate, refine_points, retract, sole_corners
 from wbr.refine.nlp import solve_window_nlp
 from wbr.refine.objective import slacks
-from wbr.refine.assemble import build_qp
 from wbr.refine.problem import RefineQP, contact_references
 from wbr.refine.sqp import solve_window_sqp
 from wbr.refine.synthetic import synthetic_clip
-from wbr.refine.config import CostConfig, RepairsConfig, WindowsConfig
 from wbr.refine.windows import clip_data, window_bounds, window_problem
 from wbr.robot.kinematics import trajectory_configurations
 from wbr.robot.model import RobotModel, load_robot
 from wbr.types import Contacts, RobotTrajectory, Targets
-
-
-
-
 
 
 def _random_configurations(robot: RobotModel, count: int, seed: int) -> np.ndarray:
@@ -186,7 +183,7 @@ def test_windows_cover_the_clip_and_stitch(talos: RobotModel) -> None:
     bounds = list(window_bounds(100, cfg))
     assert bounds[0] == (0, 40, 0, 32)
     assert bounds[-1][1] == bounds[-1][3] == 100
-    for (s0, e0, h0, c0), (s1, e1, h1, c1) in zip(bounds, bounds[1:]):
+    for (s0, e0, h0, c0), (s1, e1, h1, c1) in itertools.pairwise(bounds):
         history = cfg.windows.history_frames
         assert s1 == c0 - history and h1 == history and c1 > c0
     traj, targets, contacts = synthetic_clip(talos, seconds=100 / 30.0, fps=30.0, noise_rad=0.01, seed=4)
@@ -439,8 +436,8 @@ def test_hand_box_contains_the_hand_hulls_in_any_arm_pose(name: str) -> None:
     """The hand's ground points bound its collision geometry wherever the arm puts it."""
     import pinocchio as pin
 
-    from wbr.refine.kinematics import HAND_KEYPOINTS, hand_ground_points
     from wbr.geometry.shapes import geometry_points
+    from wbr.refine.kinematics import HAND_KEYPOINTS, hand_ground_points
 
     robot = load_robot(name)
     model, cm = robot.model, robot.collision_model
@@ -654,7 +651,7 @@ def test_osqp_setup_factorises_once_and_solves_the_same() -> None:
     p_mat = sp.triu(half @ half.T + sp.eye(n), format="csc")
     a_mat = sp.random(m, n, 0.2, random_state=2, format="csc")
     q, lower, upper = rng.normal(size=n), -np.ones(m), np.ones(m)
-    settings = dict(eps_abs=1e-8, eps_rel=1e-8, verbose=False, rho=0.37, polishing=False)
+    settings = {"eps_abs": 1e-8, "eps_rel": 1e-8, "verbose": False, "rho": 0.37, "polishing": False}
     plain, once = osqp.OSQP(), osqp.OSQP()
     plain.setup(p_mat, q, a_mat, lower, upper, **settings)
     osqp_setup(once, p_mat, q, a_mat, lower, upper, **settings)
@@ -698,9 +695,9 @@ def test_chord_qp_at_its_linearisation_is_the_same_qp(talos: RobotModel) -> None
 
 def test_capsule_distances_beyond_the_reach_are_lower_bounds(talos: RobotModel) -> None:
     """``capsule_distances_at(..., reach=r)``: exact below r, a lower bound (at least r) beyond."""
-    from wbr.refine.collision import capsule_distances_at
-
     import pinocchio as pin
+
+    from wbr.refine.collision import capsule_distances_at
 
     caps = refine_points(talos).capsules
     assert caps is not None

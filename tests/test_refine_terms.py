@@ -23,6 +23,7 @@ from wbr.refine.repair import GroundRows, HullRows
 from wbr.refine.synthetic import synthetic_clip
 from wbr.refine.term import BaseTerm, Linearisation, RowBlock, Term
 from wbr.refine.terms import DEFAULT_TERMS, TERMS, configured_terms, register
+from wbr.refine.terms.clearance import SwingClearance
 from wbr.refine.windows import clip_data, window_problem
 from wbr.robot.kinematics import trajectory_configurations
 from wbr.robot.model import RobotModel
@@ -57,8 +58,8 @@ class Window:
         return linearisation(self.problem, self.pts, qs, self.kin(qs, jacobians=True))
 
 
-def _make_term(name: str) -> Term:
-    return TERMS[name](RefineConfig(terms=TermsConfig(clearance=ClearanceConfig(clearance_m=CLEARANCE_M))))  # type: ignore[call-arg]
+def _make_term(name: str) -> BaseTerm:
+    return TERMS[name](RefineConfig(terms=TermsConfig(clearance=ClearanceConfig(clearance_m=CLEARANCE_M))))
 
 
 @pytest.fixture(scope="module")
@@ -250,7 +251,7 @@ def test_swing_clearance_holds_after_refining_the_shipped_walk(talos: RobotModel
     data = clip_data(talos, pts, q_ref, targets.positions, targets.weights, _enforced_contacts(per_frame, contacts),
                      per_frame.fps, on_cfg, released, foot_heights(talos, q_ref))
     bare = window_problem_like(q_ref, data.contact, per_frame.fps)
-    mid = _make_term("swing_clearance").mid_swing(bare)  # type: ignore[attr-defined]
+    mid = SwingClearance(on_cfg).mid_swing(bare)
     k = pts.num_keypoints
 
     def lowest(cfg: RefineConfig) -> np.ndarray:
@@ -304,5 +305,5 @@ def test_config_groups_validate_and_take_overrides() -> None:
         with pytest.raises(SolverError, match=message):
             RefineConfig().with_overrides(bad)
     with pytest.raises(SolverError, match=r"RefineConfig\.repairs: expected a RepairsConfig"):
-        RefineConfig(repairs=SqpConfig())  # type: ignore[arg-type]
+        RefineConfig(repairs=SqpConfig())  # type: ignore[arg-type]  # the wrong group on purpose
     assert RepairsConfig().rounds == 2

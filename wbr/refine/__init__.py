@@ -11,7 +11,7 @@ checked with the metrics' own geometry (convex hulls, true CoM, every shape's lo
 ``wbr.refine.repair``) and
 re-solved locally where it is worse than the per-frame solution; frames still worse after that
 (or with a contact foot off its pose) fall back to the per-frame solution over a span around
-them (``RefineConfig.fallback``, reported as ``refinement`` relaxations); so do, whatever
+them (``RefineConfig.repairs.fallback``, reported as ``refinement`` relaxations); so do, whatever
 ``fallback``, steps still faster than the velocity limits (and than the per-frame solution's).
 ``method="sqp"`` linearises and solves sparse QPs with OSQP (fast path); ``"nlp"`` solves the same
 problem exactly with casadi + IPOPT (no self-collision rows); ``"none"`` returns the input.
@@ -73,7 +73,7 @@ def _acceleration_exceeded(
 ) -> tuple[Relaxation, ...]:
     """``acceleration_limit`` relaxations of the frames whose acceleration exceeds the limit.
 
-    The refinement never accelerates harder than the per-frame solution (``acc_no_worse``), which
+    The refinement never accelerates harder than the per-frame solution (``RefineConfig.limits.acc_no_worse``), which
     may already exceed the problem file's limit; those frames (middle frame of the second
     difference) are reported, unless a window already reported them.
     """
@@ -132,6 +132,8 @@ def _repair(
         cfg, sqp=dataclasses.replace(cfg.sqp, max_iterations=min(cfg.sqp.max_iterations, cfg.repairs.max_iterations))
     )
     previous: tuple[np.ndarray, ClipData, tuple[Relaxation, ...], int] | None = None
+    none = np.zeros(0, dtype=np.int64)
+    previous_bad = (none, none, none)  # the offending frames when ``previous`` was taken
     # Frames to check: all at first; after a re-solve, the frames it changed and those it was
     # for (the others were found clean and have not moved).
     check: np.ndarray | None = None
@@ -148,14 +150,14 @@ def _repair(
             kin = evaluate_chunked(robot, plain, qs[sel])
             if check is None:
                 kin_all = (qs, kin)
+            assert kin.com is not None
             out = com_outside(robot, kin.com, kin.foot_pos, kin.foot_rot, data.balance_contact[sel])
             bad_bal = sel[out & ~out_ref[sel]]
         bad_ground = np.zeros(0, dtype=np.int64)
         if check_ground:
-            # Rows on the offending frames and ±1/15 s around them (a lower body pushed up at one
-            # frame sinks at the next ones otherwise: 52, 19, then 3 frames on CMU 49_06 at 120 fps
-            # with ±2 frames).
-            spread = max(cfg.repairs.ground_spread_min_frames, int(round(data.fps / cfg.repairs.ground_spread_hz)))
+            # Rows on the offending frames and the frames around them (``ground_spread_hz``): a
+            # body pushed up at one frame would sink at its neighbours in the next round instead.
+            spread = max(cfg.repairs.ground_spread_min_frames, round(data.fps / cfg.repairs.ground_spread_hz))
             rows_g, bad_ground = ground_repairs(robot, data.q_ref, qs, cfg.repairs.depth_m,
                                                 cfg.ground.margin_m, spread=spread, frames=check)
             ground = ground.merged(rows_g)
@@ -254,14 +256,15 @@ def _fall_back(
     The refinement never returns something worse than per-frame on what the repair pass checks:
     where it could not make frames as good (self-collision, balance, a contact foot off its pose),
     a span around them is replaced by the per-frame solution. Each seam is the frame within
-    ``fallback_search_frames`` frames beyond ``fallback_pad_frames`` (``RepairsConfig``) where the jump between the refined and the
-    per-frame configurations is smallest among those within the velocity limits (feet in contact
+    ``fallback_search_frames`` frames beyond ``fallback_pad_frames`` (``RepairsConfig``) where the
+    jump between the refined and the per-frame configurations is smallest among those within the
+    velocity limits (feet in contact
     are at the per-frame poses in both, so a seam does not make them slip). With none, and an
     ``accept`` check (the repair's tests on given frames of a candidate trajectory), the two
     motions are joined by a half-cosine blend over a few frames (``blend_frames``) instead,
     kept if its steps stay within the velocity limits and ``accept`` passes its frames; failing
-    that, the span runs to the clip's end (CMU 49_06 and 61_10 at 30 fps on TALOS kept per-frame
-    frames over 70 and 128 frames to the end, and their jerk was not halved).
+    that, the span runs to the clip's end (which keeps long stretches unrefined: the blend is
+    tried first).
     """
     t_count = len(qs)
     out = qs.copy()
@@ -356,6 +359,7 @@ def _seam_check(robot: RobotModel, plain: RefinePoints, data: ClipData, cfg: Ref
         if cfg.balance.enabled:
             ref = evaluate_chunked(robot, plain, data.q_ref[frames])
             contact = data.balance_contact[frames]
+            assert kin.com is not None and ref.com is not None
             out = com_outside(robot, kin.com, kin.foot_pos, kin.foot_rot, contact)
             out_ref = com_outside(robot, ref.com, ref.foot_pos, ref.foot_rot, contact)
             if np.any(out & ~out_ref):
@@ -477,7 +481,7 @@ def refine(
     data = clip_data(robot, pts, q_ref, y, w, labels, traj.fps, cfg, released, heights)
     if pts.capsules is not None and data.coll_min.shape[1]:
         # Only the capsule pairs that get a row somewhere are evaluated from here on.
-        used = np.isfinite(data.coll_min).any(axis=0)
+        used = np.asarray(np.isfinite(data.coll_min).any(axis=0))
         pts = _capsule_subset(pts, used)
         data = dataclasses.replace(data, coll_min=data.coll_min[:, used])
         log.debug("refine: %d of %d capsule pairs carry rows", int(used.sum()), len(used))

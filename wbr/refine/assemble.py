@@ -21,10 +21,10 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from wbr.errors import SolverError
-from wbr.refine.kinematics import Kinematics, RefinePoints, base_rotations
 from wbr.geometry.rotations import rotation_jacobians
+from wbr.refine.kinematics import Kinematics, RefinePoints, base_rotations
 from wbr.refine.problem import RefineQP, WindowProblem
-from wbr.refine.term import Linearisation, RowBlock, Term, TermRows
+from wbr.refine.term import Linearisation, RowBlock, Term, TermRows, Triplets
 from wbr.refine.terms import default_terms
 
 #: COO part of a stacked matrix: (row within the part, column, value, rows of the part).
@@ -118,7 +118,7 @@ def build_qp(
 
     # Cost: frame blocks (entries added in the terms' order), then the coupled entries.
     blocks = np.zeros((t_count, nv, nv))
-    coupled = []
+    coupled: list[Triplets] = []
     grad: NDArray[np.float64] | None = None
     for term in terms:
         cost = term.cost(lin)

@@ -8,11 +8,14 @@ an unaligned axis; prismatic likewise) and ``model.frames[f].placement``:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
+import casadi as ca
 import numpy as np
 
 from wbr.errors import RobotModelError
 from wbr.refine.kinematics import RefinePoints
+from wbr.refine.protocols import pin_model
 from wbr.robot.model import RobotModel
 
 _AXES = {"X": np.array([1.0, 0.0, 0.0]), "Y": np.array([0.0, 1.0, 0.0]), "Z": np.array([0.0, 0.0, 1.0])}
@@ -33,31 +36,32 @@ class CasadiFK:
         n: number of joints.
     """
 
-    function: object
+    function: ca.Function
     num_points: int
     n: int
 
 
-def _axis_rotation(ca: object, axis: np.ndarray, angle: object) -> object:
+def _axis_rotation(axis: np.ndarray, angle: ca.SX) -> ca.SX:
     """Rodrigues rotation about a fixed unit ``axis`` by a symbolic ``angle``."""
     k = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
-    eye, kd, k2 = ca.DM(np.eye(3)), ca.DM(k), ca.DM(k @ k)  # type: ignore[attr-defined]
-    return eye + ca.sin(angle) * kd + (1.0 - ca.cos(angle)) * k2  # type: ignore[attr-defined]
+    eye, kd, k2 = ca.DM(np.eye(3)), ca.DM(k), ca.DM(k @ k)
+    return eye + ca.sin(angle) * kd + (1.0 - ca.cos(angle)) * k2
 
 
-def _joint_motion(ca: object, shortname: str, joint: object, angle: object) -> tuple[object, object]:
-    """(rotation, translation) of a 1-DoF joint's motion at ``angle``."""
-    zero = ca.DM.zeros(3, 1)  # type: ignore[attr-defined]
+def _joint_motion(shortname: str, joint: Any, angle: ca.SX) -> tuple[ca.SX | ca.DM, ca.SX | ca.DM]:
+    """(rotation, translation) of a 1-DoF joint's motion at ``angle`` (``joint``: a pinocchio
+    ``JointModel``)."""
+    zero = ca.DM.zeros(3, 1)
     if shortname in ("JointModelRX", "JointModelRY", "JointModelRZ"):
-        return _axis_rotation(ca, _AXES[shortname[-1]], angle), zero
+        return _axis_rotation(_AXES[shortname[-1]], angle), zero
     if shortname == "JointModelRevoluteUnaligned":
-        axis = np.asarray(joint.extract().axis, dtype=np.float64)  # type: ignore[attr-defined]
-        return _axis_rotation(ca, axis / np.linalg.norm(axis), angle), zero
+        axis = np.asarray(joint.extract().axis, dtype=np.float64)
+        return _axis_rotation(axis / np.linalg.norm(axis), angle), zero
     if shortname in ("JointModelPX", "JointModelPY", "JointModelPZ"):
-        return ca.DM(np.eye(3)), ca.DM(_AXES[shortname[-1]]) * angle  # type: ignore[attr-defined]
+        return ca.DM(np.eye(3)), ca.DM(_AXES[shortname[-1]]) * angle
     if shortname == "JointModelPrismaticUnaligned":
-        axis = np.asarray(joint.extract().axis, dtype=np.float64)  # type: ignore[attr-defined]
-        return ca.DM(np.eye(3)), ca.DM(axis / np.linalg.norm(axis)) * angle  # type: ignore[attr-defined]
+        axis = np.asarray(joint.extract().axis, dtype=np.float64)
+        return ca.DM(np.eye(3)), ca.DM(axis / np.linalg.norm(axis)) * angle
     raise RobotModelError(
         f"casadi FK: joint type {shortname} is not supported (expected a 1-DoF revolute or prismatic joint)"
     )
@@ -65,31 +69,29 @@ def _joint_motion(ca: object, shortname: str, joint: object, angle: object) -> t
 
 def build_casadi_fk(robot: RobotModel, pts: RefinePoints) -> CasadiFK:
     """Build the casadi forward kinematics of ``robot`` for the refinement points ``pts``."""
-    import casadi as ca
-
-    model = robot.model
+    model = pin_model(robot)
     n = len(robot.joint_names)
     p = ca.SX.sym("p", 3)
     rot = ca.SX.sym("R", 3, 3)
     theta = ca.SX.sym("theta", n)
-    placements: dict[int, tuple[object, object]] = {1: (rot, p)}
-    for j in range(2, model.njoints):  # type: ignore[attr-defined]
-        parent = int(model.parents[j])  # type: ignore[attr-defined]
-        jm = model.joints[j]  # type: ignore[attr-defined]
-        place = model.jointPlacements[j]  # type: ignore[attr-defined]
+    placements: dict[int, tuple[Any, Any]] = {1: (rot, p)}
+    for j in range(2, model.njoints):
+        parent = int(model.parents[j])
+        jm = model.joints[j]
+        place = model.jointPlacements[j]
         r_par, p_par = placements[parent]
-        r_motion, p_motion = _joint_motion(ca, jm.shortname(), jm, theta[jm.idx_q - 7])
+        r_motion, p_motion = _joint_motion(jm.shortname(), jm, theta[jm.idx_q - 7])
         r_fixed = ca.mtimes(r_par, ca.DM(place.rotation))
         p_j = p_par + ca.mtimes(r_par, ca.DM(place.translation)) + ca.mtimes(r_fixed, p_motion)
         placements[j] = (ca.mtimes(r_fixed, r_motion), p_j)
 
-    def frame(fid: int) -> tuple[object, object]:
-        fr = model.frames[fid]  # type: ignore[attr-defined]
+    def frame(fid: int) -> tuple[Any, Any]:
+        fr = model.frames[fid]
         r_i, p_i = placements[int(fr.parentJoint)]
         r_f = ca.mtimes(r_i, ca.DM(fr.placement.rotation))
         return r_f, p_i + ca.mtimes(r_i, ca.DM(fr.placement.translation))
 
-    cache: dict[int, tuple[object, object]] = {}
+    cache: dict[int, tuple[Any, Any]] = {}
     cols = []
     for fid, off in zip(pts.frame_ids, pts.offsets):
         if int(fid) not in cache:
@@ -97,11 +99,11 @@ def build_casadi_fk(robot: RobotModel, pts: RefinePoints) -> CasadiFK:
         r_f, p_f = cache[int(fid)]
         cols.append(p_f + ca.mtimes(r_f, ca.DM(off)))
     feet = [cache.get(int(f)) or frame(int(f)) for f in pts.foot_frame_ids]
-    mass = sum(float(model.inertias[j].mass) for j in range(1, model.njoints))  # type: ignore[attr-defined]
-    inertias = model.inertias  # type: ignore[attr-defined]
+    mass = sum(float(model.inertias[j].mass) for j in range(1, model.njoints))
+    inertias = model.inertias
     com = sum(
         float(inertias[j].mass) * (placements[j][1] + ca.mtimes(placements[j][0], ca.DM(inertias[j].lever)))
-        for j in range(1, model.njoints)  # type: ignore[attr-defined]
+        for j in range(1, model.njoints)
     ) / mass
     fn = ca.Function(
         "fk",

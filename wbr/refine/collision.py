@@ -17,6 +17,7 @@ from numpy.typing import NDArray
 
 from wbr.geometry.capsules import fit_capsule, segment_closest_points
 from wbr.geometry.shapes import geometry_points
+from wbr.refine.protocols import pin_geometry, pin_model
 from wbr.robot.model import RobotModel
 
 #: Pairs closer than this at an iterate get a linearised row in the QP (m).
@@ -146,7 +147,7 @@ def build_capsules(robot: RobotModel) -> CapsuleSet:
     key = id(robot)
     if key in _CACHE:
         return _CACHE[key]
-    model, coll = robot.model, robot.collision_model
+    model, coll = pin_model(robot), pin_geometry(robot)
     problem = robot.problem
     links: list[str] = []
     joints: list[int] = []
@@ -157,8 +158,8 @@ def build_capsules(robot: RobotModel) -> CapsuleSet:
             if link not in links:
                 pts = []
                 joint = -1
-                for go in coll.geometryObjects:  # type: ignore[attr-defined]
-                    if str(model.frames[go.parentFrame].name) != link:  # type: ignore[attr-defined]
+                for go in coll.geometryObjects:
+                    if str(model.frames[go.parentFrame].name) != link:
                         continue
                     joint = int(go.parentJoint)
                     local = geometry_points(go.geometry)

@@ -538,11 +538,13 @@ class RefineConfig:
                 if not isinstance(node, dict):
                     raise SolverError(f"RefineConfig.{key}: {part} is both a value and a group")
             node[parts[-1]] = value
-        return _replaced(self, nested, "")  # type: ignore[return-value]
+        out: RefineConfig = _replaced(self, nested, "")
+        return out
 
 
-def _replaced(group: object, values: Mapping[str, Any], path: str) -> object:
-    names = {f.name for f in fields(group)}  # type: ignore[arg-type]
+def _replaced(group: Any, values: Mapping[str, Any], path: str) -> Any:
+    """``group`` (a config dataclass) with ``values`` replaced, nested tables recursively."""
+    names = {f.name for f in fields(group)}
     changes: dict[str, Any] = {}
     for key, value in values.items():
         where = f"{path}{key}"
@@ -555,7 +557,7 @@ def _replaced(group: object, values: Mapping[str, Any], path: str) -> object:
             changes[key] = _replaced(current, value, f"{where}.")
         else:
             changes[key] = tuple(value) if isinstance(value, list) else value
-    return replace(group, **changes)  # type: ignore[type-var]
+    return replace(group, **changes)
 
 
 #: The groups of ``RefineConfig`` and their types.

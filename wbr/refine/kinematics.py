@@ -10,6 +10,7 @@ point of the robot moves by ``δp + δφ × (x − p)`` under a base increment.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -26,6 +27,7 @@ from wbr.refine.collision import (
     capsule_distances,
     capsule_distances_at,
 )
+from wbr.refine.protocols import PinData, PinGeometry, PinModel, pin_geometry, pin_model
 from wbr.robot.model import RobotModel
 from wbr.skeleton import CANONICAL_JOINTS
 
@@ -63,7 +65,7 @@ class RefinePoints:
     @property
     def num_points(self) -> int:
         """P, keypoints plus sole corners."""
-        return int(len(self.frame_ids))
+        return len(self.frame_ids)
 
 
 @dataclass(frozen=True)
@@ -110,10 +112,10 @@ def sole_plane_z(robot: RobotModel, foot: int) -> float:
 
     Falls back to the sole offset's height when the foot link carries no convex geometry.
     """
-    model, coll = robot.model, robot.collision_model
-    frame = model.frames[model.getFrameId(robot.problem.feet[foot].frame)]  # type: ignore[attr-defined]
+    model, coll = pin_model(robot), pin_geometry(robot)
+    frame = model.frames[model.getFrameId(robot.problem.feet[foot].frame)]
     lowest = float(robot.problem.feet[foot].sole_offset[2])
-    for go in coll.geometryObjects:  # type: ignore[attr-defined]
+    for go in coll.geometryObjects:
         points = getattr(go.geometry, "points", None)
         if go.parentJoint != frame.parentJoint or not callable(points):
             continue
@@ -141,11 +143,11 @@ def sole_corners(robot: RobotModel) -> NDArray[np.float64]:
     return out
 
 
-def _support_mask(model: object, frame_id: int) -> NDArray[np.bool_]:
-    mask = np.zeros(model.nv, dtype=bool)  # type: ignore[attr-defined]
-    joint = int(model.frames[frame_id].parentJoint)  # type: ignore[attr-defined]
-    for j in model.supports[joint]:  # type: ignore[attr-defined]
-        jm = model.joints[j]  # type: ignore[attr-defined]
+def _support_mask(model: PinModel, frame_id: int) -> NDArray[np.bool_]:
+    mask = np.zeros(model.nv, dtype=np.bool_)
+    joint = int(model.frames[frame_id].parentJoint)
+    for j in model.supports[joint]:
+        jm = model.joints[j]
         if jm.nv > 0:
             mask[jm.idx_v : jm.idx_v + jm.nv] = True
     return mask
@@ -166,15 +168,15 @@ def hand_ground_points(robot: RobotModel, keypoint: str) -> NDArray[np.float64]:
     import pinocchio as pin
 
 
-    model, cm = robot.model, robot.collision_model
-    fid = int(model.getFrameId(robot.problem.keypoint(keypoint).frame))  # type: ignore[attr-defined]
-    joint = int(model.frames[fid].parentJoint)  # type: ignore[attr-defined]
-    beyond = set(int(j) for j in model.subtrees[joint])  # type: ignore[attr-defined]
-    data = model.createData()  # type: ignore[attr-defined]
+    model, cm = pin_model(robot), pin_geometry(robot)
+    fid = int(model.getFrameId(robot.problem.keypoint(keypoint).frame))
+    joint = int(model.frames[fid].parentJoint)
+    beyond = {int(j) for j in model.subtrees[joint]}
+    data = model.createData()
     pin.framesForwardKinematics(model, data, robot.q_nominal)
     world_to_frame = data.oMf[fid].inverse()
     pts = []
-    for go in cm.geometryObjects:  # type: ignore[attr-defined]
+    for go in cm.geometryObjects:
         if int(go.parentJoint) not in beyond:
             continue
         placement = world_to_frame * data.oMi[int(go.parentJoint)] * go.placement
@@ -189,26 +191,26 @@ def hand_ground_points(robot: RobotModel, keypoint: str) -> NDArray[np.float64]:
 
 def refine_points(robot: RobotModel, self_collision: bool = True) -> RefinePoints:
     """The keypoints (canonical order), sole corners and hand box corners of ``robot`` (and its capsules)."""
-    model = robot.model
+    model = pin_model(robot)
     kps = [robot.problem.keypoint(name) for name in CANONICAL_JOINTS]
-    frames = [int(model.getFrameId(k.frame)) for k in kps]  # type: ignore[attr-defined]
+    frames = [int(model.getFrameId(k.frame)) for k in kps]
     offsets = [np.asarray(k.offset, dtype=np.float64) for k in kps]
     corners = sole_corners(robot)
-    foot_ids = [int(model.getFrameId(f.frame)) for f in robot.problem.feet]  # type: ignore[attr-defined]
+    foot_ids = [int(model.getFrameId(f.frame)) for f in robot.problem.feet]
     for i in range(2):
         frames += [foot_ids[i]] * 4
         offsets += list(corners[i])
     for name in HAND_KEYPOINTS:  # ground points only (after the sole corners)
         box = hand_ground_points(robot, name)
-        frames += [int(model.getFrameId(robot.problem.keypoint(name).frame))] * len(box)  # type: ignore[attr-defined]
+        frames += [int(model.getFrameId(robot.problem.keypoint(name).frame))] * len(box)
         offsets += list(box)
     caps = build_capsules(robot) if self_collision else None
     cap_masks = None
     if caps is not None:
-        cap_masks = np.zeros((len(caps.joint_ids), int(model.nv)), dtype=bool)  # type: ignore[attr-defined]
+        cap_masks = np.zeros((len(caps.joint_ids), int(model.nv)), dtype=np.bool_)
         for c, joint in enumerate(caps.joint_ids):
-            for j in model.supports[int(joint)]:  # type: ignore[attr-defined]
-                jm = model.joints[j]  # type: ignore[attr-defined]
+            for j in model.supports[int(joint)]:
+                jm = model.joints[j]
                 if jm.nv > 0:
                     cap_masks[c, jm.idx_v : jm.idx_v + jm.nv] = True
     return RefinePoints(
@@ -219,7 +221,7 @@ def refine_points(robot: RobotModel, self_collision: bool = True) -> RefinePoint
         foot_masks=np.array([_support_mask(model, f) for f in foot_ids]),
         sole_centres=np.array([np.asarray(f.sole_offset, dtype=np.float64) for f in robot.problem.feet]),
         num_keypoints=len(kps),
-        nv=int(model.nv),  # type: ignore[attr-defined]
+        nv=int(model.nv),
         capsules=caps,
         capsule_masks=cap_masks,
     )
@@ -262,18 +264,21 @@ def evaluate_chunked(
         values = [getattr(p, name) for p in parts]
         return None if values[0] is None else np.concatenate(values)
 
+    def cat_all(name: str) -> NDArray[np.float64]:
+        return np.concatenate([getattr(p, name) for p in parts])
+
     return Kinematics(
-        cat("points"), cat("foot_pos"), cat("foot_rot"), cat("com"), coll_dist=cat("coll_dist")  # type: ignore[arg-type]
+        cat_all("points"), cat_all("foot_pos"), cat_all("foot_rot"), cat("com"), coll_dist=cat("coll_dist")
     )
 
 
 def _joint_masks(robot: RobotModel) -> NDArray[np.bool_]:
     """(njoints, nv) support mask of every pinocchio joint (velocity columns that move it)."""
-    model = robot.model
-    out = np.zeros((int(model.njoints), int(model.nv)), dtype=bool)  # type: ignore[attr-defined]
-    for joint in range(int(model.njoints)):  # type: ignore[attr-defined]
-        for j in model.supports[joint]:  # type: ignore[attr-defined]
-            jm = model.joints[j]  # type: ignore[attr-defined]
+    model = pin_model(robot)
+    out = np.zeros((int(model.njoints), int(model.nv)), dtype=np.bool_)
+    for joint in range(int(model.njoints)):
+        for j in model.supports[joint]:
+            jm = model.joints[j]
             if jm.nv > 0:
                 out[joint, jm.idx_v : jm.idx_v + jm.nv] = True
     return out
@@ -323,14 +328,14 @@ def _statics(robot: RobotModel) -> _RobotStatics:
     hit = _STATICS.get(id(robot))
     if hit is not None and hit[0] is robot:
         return hit[1]
-    model, coll = robot.model, robot.collision_model
-    geoms = coll.geometryObjects  # type: ignore[attr-defined]
+    model, coll = pin_model(robot), pin_geometry(robot)
+    geoms = coll.geometryObjects
     pair_joints = np.array(
         [[int(geoms[int(cp.first)].parentJoint), int(geoms[int(cp.second)].parentJoint)]
-         for cp in coll.collisionPairs],  # type: ignore[attr-defined]
+         for cp in coll.collisionPairs],
         dtype=np.int64,
     ).reshape(-1, 2)
-    frames = list(model.frames)  # type: ignore[attr-defined]
+    frames = list(model.frames)
     out = _RobotStatics(
         joint_masks=_joint_masks(robot),
         pair_joints=pair_joints,
@@ -345,10 +350,10 @@ def _statics(robot: RobotModel) -> _RobotStatics:
 
 
 #: pinocchio ``Data`` that ``evaluate`` reuses, by (robot, thread): (robot, data).
-_SCRATCH: dict[tuple[int, int], tuple[RobotModel, object]] = {}
+_SCRATCH: dict[tuple[int, int], tuple[RobotModel, PinData]] = {}
 
 
-def _scratch(robot: RobotModel) -> object:
+def _scratch(robot: RobotModel) -> PinData:
     """pinocchio Data of ``robot`` for this thread, created once: each call of ``evaluate``
     overwrites what it reads (creating one cost a twentieth of a window's evaluation). The
     collision data is not reused: coal starts each distance from the last one's witness guess,
@@ -359,7 +364,7 @@ def _scratch(robot: RobotModel) -> object:
     hit = _SCRATCH.get(key)
     if hit is not None and hit[0] is robot:
         return hit[1]
-    data = robot.model.createData()  # type: ignore[attr-defined]
+    data = pin_model(robot).createData()
     if len(_SCRATCH) >= 16:
         _SCRATCH.pop(next(iter(_SCRATCH)))
     _SCRATCH[key] = (robot, data)
@@ -368,10 +373,10 @@ def _scratch(robot: RobotModel) -> object:
 
 #: Per (robot, thread): (robot, a GeometryModel with the robot's collision geometries and only the
 #: collision pairs asked for so far, {index in ``robot.collision_model.collisionPairs``: index in it}).
-_HULL_MODELS: dict[tuple[int, int], tuple[RobotModel, object, dict[int, int]]] = {}
+_HULL_MODELS: dict[tuple[int, int], tuple[RobotModel, PinGeometry, dict[int, int]]] = {}
 
 
-def _hull_model(robot: RobotModel, pairs: list[int]) -> tuple[object, list[int]]:
+def _hull_model(robot: RobotModel, pairs: list[int]) -> tuple[PinGeometry, list[int]]:
     """A collision model for the hull rows' ``pairs`` (indices into the robot's collision pairs)
     and their indices in it.
 
@@ -388,8 +393,8 @@ def _hull_model(robot: RobotModel, pairs: list[int]) -> tuple[object, list[int]]
     key = (id(robot), threading.get_ident())
     hit = _HULL_MODELS.get(key)
     if hit is None or hit[0] is not robot:
-        model = pin.GeometryModel()
-        for go in robot.collision_model.geometryObjects:  # type: ignore[attr-defined]
+        model: PinGeometry = pin.GeometryModel()
+        for go in pin_geometry(robot).geometryObjects:
             model.addGeometryObject(go)
         hit = (robot, model, {})
         if len(_HULL_MODELS) >= 16:
@@ -398,8 +403,8 @@ def _hull_model(robot: RobotModel, pairs: list[int]) -> tuple[object, list[int]]
     _, model, index = hit
     for p in pairs:
         if p not in index:
-            cp = robot.collision_model.collisionPairs[p]  # type: ignore[attr-defined]
-            model.addCollisionPair(pin.CollisionPair(int(cp.first), int(cp.second)))  # type: ignore[attr-defined]
+            cp = pin_geometry(robot).collisionPairs[p]
+            model.addCollisionPair(pin.CollisionPair(int(cp.first), int(cp.second)))
             index[p] = len(index)
     return model, [index[p] for p in pairs]
 
@@ -431,7 +436,7 @@ def evaluate(
     """
     import pinocchio as pin
 
-    model = robot.model
+    model = pin_model(robot)
     data = _scratch(robot)
     st = _statics(robot)
     t_count = qs.shape[0]
@@ -468,17 +473,17 @@ def evaluate(
     h_lo = np.searchsorted(h_frames[h_sort], np.arange(t_count + 1)).tolist()
     coll_model, h_pair_list = _hull_model(robot, h_pairs[h_sort].tolist())
     gdata = pin.GeometryData(coll_model) if len(h_frames) else None
-    o_mi = data.oMi  # type: ignore[attr-defined]
+    o_mi = data.oMi
     # Hull results in the order computed (rows by frame), then put in row order.
     h_out: list[float] = []
     h_p1: list[NDArray[np.float64]] = []
     h_p2: list[NDArray[np.float64]] = []
     h_nn: list[NDArray[np.float64]] = []
     for t in range(t_count):
-        if jacobians:
+        if jw is not None and jc is not None:
             pin.computeJointJacobians(model, data, qs[t])
-            jw[t] = data.J  # type: ignore[index]
-            jc[t] = pin.jacobianCenterOfMass(model, data, True)  # type: ignore[index]
+            jw[t] = data.J
+            jc[t] = pin.jacobianCenterOfMass(model, data, True)
         else:
             pin.centerOfMass(model, data, qs[t], False)  # runs the forward kinematics too
         com[t] = data.com[0]
@@ -508,7 +513,8 @@ def evaluate(
     points = j_pos[:, p_col] + np.einsum("tpij,pj->tpi", j_rot[:, p_col], p_off)
     foot_pos = j_pos[:, f_col] + np.einsum("tpij,pj->tpi", j_rot[:, f_col], st.frame_pos[pts.foot_frame_ids])
     foot_rot = np.matmul(j_rot[:, f_col], st.frame_rot[pts.foot_frame_ids][None])
-    coll = None
+    # (distances, witness points...) of the capsule pairs: ``capsule_distances``' or ``..._at``'s.
+    coll: tuple[Any, ...] | None = None
     if caps is not None:
         c_rot, c_pos = j_rot[:, c_col], j_pos[:, c_col]
         if coll_active is None:
@@ -530,8 +536,8 @@ def evaluate(
             sel = np.flatnonzero(low_shapes == i)
             s = shapes[int(i)]
             rot_j = j_rot[low_frames[sel], l_col[sel]]  # (n, 3, 3)
-            p_joint = s.support(-(rot_j[:, 2, :] @ s.rot)) @ s.rot.T + s.pos
-            low_x[sel] = j_pos[low_frames[sel], l_col[sel]] + np.einsum("nij,nj->ni", rot_j, p_joint)
+            support = s.support(-(rot_j[:, 2, :] @ s.rot)) @ s.rot.T + s.pos
+            low_x[sel] = j_pos[low_frames[sel], l_col[sel]] + np.einsum("nij,nj->ni", rot_j, support)
     low_z = low_x[:, 2].copy() if low is not None else None
     if not jacobians:
         return Kinematics(points, foot_pos, foot_rot, com, coll_dist=None if coll is None else coll[0],
@@ -630,8 +636,8 @@ def foot_heights(robot: RobotModel, qs: NDArray[np.float64]) -> NDArray[np.float
     from wbr.metrics.geometry import robot_geometry
 
     geom = robot_geometry(robot)
-    model = robot.model
-    data = model.createData()  # type: ignore[attr-defined]
+    model = pin_model(robot)
+    data = model.createData()
     joints = sorted({geom.shapes[i].joint for members in geom.feet for i in members})
     rot = np.empty((len(qs), len(joints), 3, 3))
     pos = np.empty((len(qs), len(joints), 3))

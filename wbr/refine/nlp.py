@@ -10,7 +10,9 @@ linearisation; the contact orientation equality is ``vee(skew(R_desᵀ R_foot)) 
 from __future__ import annotations
 
 import logging
+from typing import Any
 
+import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
@@ -27,15 +29,18 @@ from wbr.robot.model import RobotModel
 log = logging.getLogger(__name__)
 
 
-def _cayley(ca: object, a: object) -> object:
-    k = ca.skew(a)  # type: ignore[attr-defined]
-    return ca.DM.eye(3) + 2.0 / (1.0 + ca.dot(a, a)) * (k + ca.mtimes(k, k))  # type: ignore[attr-defined]
+def _cayley(a: ca.SX) -> ca.SX:
+    """(3, 3) Cayley rotation ``I + 2/(1 + aᵀa) ([a]× + [a]×²)`` of a symbolic 3-vector ``a``."""
+    k = ca.skew(a)
+    return ca.DM.eye(3) + 2.0 / (1.0 + ca.dot(a, a)) * (k + ca.mtimes(k, k))
 
 
-def _difference(ca: object, g: object, coef: NDArray[np.float64]) -> object:
+def _difference(g: Any, coef: NDArray[np.float64]) -> Any:
+    """``Σ_j c_j g[:, s + j]`` for every column s of a casadi matrix ``g`` (SX or MX: ``Any``, the
+    stubs type the two apart)."""
     k = len(coef)
-    cols = g.size2() - k + 1  # type: ignore[attr-defined]
-    return sum(float(c) * g[:, j : j + cols] for j, c in enumerate(coef))  # type: ignore[index]
+    cols = g.size2() - k + 1
+    return sum(float(c) * g[:, j : j + cols] for j, c in enumerate(coef))
 
 
 def solve_window_nlp(
@@ -51,8 +56,6 @@ def solve_window_nlp(
     if config.terms.extra:
         raise SolverError(f"RefineConfig.terms.extra: the nlp method supports the default terms only, "
                           f"found {list(config.terms.extra)}")
-    import casadi as ca
-
     fk = build_casadi_fk(robot, pts)
     t_count, nv = problem.num_frames, problem.nv
     n = nv - 6
@@ -65,7 +68,7 @@ def solve_window_nlp(
     p_init, th_init = ca.SX.sym("p0", 3), ca.SX.sym("th0", n)
     r_init = ca.SX.sym("R0", 3, 3)
     p_des, r_des_l, r_des_r = ca.SX.sym("pd", 3, 2), ca.SX.sym("Rl", 3, 3), ca.SX.sym("Rr", 3, 3)
-    rot = ca.mtimes(_cayley(ca, x[3:6]), r_init)
+    rot = ca.mtimes(_cayley(x[3:6]), r_init)
     p = p_init + x[0:3]
     theta = th_init + x[6:]
     points, foot_pos, foot_rot, com = fk.function(p, rot, theta)
@@ -106,17 +109,19 @@ def solve_window_nlp(
     sb = np.sqrt(float(problem.base_smoothing))
     scale = np.concatenate([np.full(3, sb), np.ones(n), np.full(9, sb)])
     g_smooth = g_all * ca.DM(np.repeat(scale[:, None], t_count, axis=1))
-    def weighted(coef: NDArray[np.float64]) -> object:
+    def weighted(coef: NDArray[np.float64]) -> Any:
         # Each difference scaled by the square root of its weight (``difference_weights``).
         dw = np.sqrt(difference_weights(problem.step_weight, t_count, len(coef)))
-        return _difference(ca, g_smooth, coef) * ca.DM(np.repeat(dw[None, :], g_smooth.size1(), axis=0))
+        return _difference(g_smooth, coef) * ca.DM(np.repeat(dw[None, :], g_smooth.size1(), axis=0))
 
     if problem.w_acc > 0.0 and t_count >= 3:
         cost = cost + problem.w_acc * rate**4 * inv_t * ca.sumsqr(weighted(D2))
     if problem.w_jerk > 0.0 and t_count >= 4:
         cost = cost + problem.w_jerk * rate**6 * inv_t * ca.sumsqr(weighted(D3))
 
-    cons, lbg, ubg = [], [], []
+    cons: list[Any] = []  # casadi expressions (MX)
+    lbg: list[NDArray[np.float64]] = []
+    ubg: list[NDArray[np.float64]] = []
     free = ~problem.fixed
     th = g_all[3 : 3 + n, :]
     vel = (th[:, 1:] - th[:, :-1]) * problem.fps
@@ -127,7 +132,7 @@ def solve_window_nlp(
         lbg.append(-bound)
         ubg.append(bound)
     if t_count >= 3:
-        acc = _difference(ca, th, D2) * problem.fps**2
+        acc = _difference(th, D2) * problem.fps**2
         triple = np.flatnonzero(free[2:] | free[1:-1] | free[:-2])
         if len(triple):
             cons.append(ca.vec(acc[:, triple.tolist()]))
@@ -167,7 +172,7 @@ def solve_window_nlp(
     lbx[:, problem.fixed] = 0.0
     ubx[:, problem.fixed] = 0.0
     nlp = {"x": ca.vec(xs), "f": cost, "g": ca.vertcat(*cons)}
-    opts = {
+    opts: dict[str, Any] = {
         "ipopt.print_level": 0,
         "print_time": False,
         "ipopt.tol": config.nlp.tol,

@@ -73,7 +73,7 @@ class Slacks:
     def violation(self) -> float:
         """Sum of all violations over free frames (m or rad; velocity and acceleration scaled per frame)."""
         f = self.free
-        neg = lambda a: float(np.sum(np.maximum(-a, 0.0)))  # noqa: E731
+        neg = lambda a: float(np.sum(np.maximum(-a, 0.0)))
         total = (
             neg(self.lower[f])
             + neg(self.upper[f])
@@ -91,7 +91,7 @@ class Slacks:
     def max_violation(self) -> dict[str, float]:
         """Largest violation of each constraint family (0 when all satisfied)."""
         f = self.free
-        worst = lambda a: float(max(0.0, -np.min(a))) if a.size else 0.0  # noqa: E731
+        worst = lambda a: float(max(0.0, -np.min(a))) if a.size else 0.0
         return {
             "joint_position_rad": max(worst(self.lower[f]), worst(self.upper[f])),
             "velocity_rad_s": worst(self.velocity),
@@ -139,12 +139,12 @@ def slacks(
     ``terms``, ``pts``: the window's terms and refinement points; the slacks of those beyond the
     default families (``Term.slacks`` not None) are ``Slacks.extra``.
     """
-    extra: list[NDArray[np.float64]] = []
+    term_slacks: list[NDArray[np.float64]] = []
     if pts is not None:
         for term in terms:
             values = term.slacks(problem, pts, qs, kin)
             if values is not None and values.size:
-                extra.append(values)
+                term_slacks.append(values)
     theta = qs[:, 7:]
     fps = problem.fps
     free = ~problem.fixed
@@ -158,9 +158,9 @@ def slacks(
         ground[:, cols] = np.where(problem.contact[:, i : i + 1], np.inf, ground[:, cols])
     if kin.low_z is not None and len(problem.low_frames):
         # Ground repair rows count as ground columns (one per row, +inf on the other frames).
-        extra = np.full((problem.num_frames, len(problem.low_frames)), np.inf)
-        extra[problem.low_frames, np.arange(len(problem.low_frames))] = kin.low_z - problem.low_min
-        ground = np.concatenate([ground, extra], axis=1)
+        low = np.full((problem.num_frames, len(problem.low_frames)), np.inf)
+        low[problem.low_frames, np.arange(len(problem.low_frames))] = kin.low_z - problem.low_min
+        ground = np.concatenate([ground, low], axis=1)
     dp, dr = foot_residuals(problem, kin)
     if kin.com is None:
         balance = np.full(problem.poly_b.shape, np.inf)
@@ -172,9 +172,9 @@ def slacks(
         self_coll = kin.coll_dist - problem.coll_min
     if kin.hull_dist is not None and len(problem.hull_frames):
         # Repair rows count as self-collision columns (one per row, +inf on the other frames).
-        extra = np.full((problem.num_frames, len(problem.hull_frames)), np.inf)
-        extra[problem.hull_frames, np.arange(len(problem.hull_frames))] = kin.hull_dist - problem.hull_min
-        self_coll = np.concatenate([self_coll, extra], axis=1)
+        hull = np.full((problem.num_frames, len(problem.hull_frames)), np.inf)
+        hull[problem.hull_frames, np.arange(len(problem.hull_frames))] = kin.hull_dist - problem.hull_min
+        self_coll = np.concatenate([self_coll, hull], axis=1)
     return Slacks(
         lower=theta - problem.lower,
         upper=problem.upper - theta,
@@ -187,5 +187,5 @@ def slacks(
         contact_rot=np.linalg.norm(dr, axis=-1),
         free=free,
         fps=fps,
-        extra=tuple(extra),
+        extra=tuple(term_slacks),
     )

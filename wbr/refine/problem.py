@@ -14,7 +14,7 @@ import logging
 import os
 from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import scipy.sparse as sp
@@ -26,6 +26,7 @@ from wbr.geometry.rotations import log3
 from wbr.io.atomic import atomic_open
 from wbr.qp import new_osqp
 from wbr.refine.kinematics import Kinematics, RefinePoints
+from wbr.refine.protocols import OsqpSolver
 
 if TYPE_CHECKING:
     from wbr.refine.term import TermRows
@@ -65,11 +66,11 @@ class WindowProblem:
         acc_max: (n,) acceleration limits, margin included (rad/s²); per frame when (T, n).
         w_track, w_prox, w_acc, w_jerk: cost weights (see ``RefineConfig``).
         smoothing_fps: the rate whose physical acceleration and jerk the smoothness weights are
-            stated at (``RefineConfig.smoothing_fps``); 0: ``fps``.
+            stated at (``RefineConfig.cost.smoothing_fps``); 0: ``fps``.
         base_smoothing: factor on the smoothness weights of the floating base's coordinates
-            (``RefineConfig.base_smoothing``).
+            (``RefineConfig.cost.base_smoothing``).
         step_weight: (T,) factor on the smoothness of the step from frame t − 1 to t (each
-            difference takes the least over its steps; ``RefineConfig.liftoff_smoothing``); empty:
+            difference takes the least over its steps; ``RefineConfig.cost.liftoff_smoothing``); empty:
             ones.
         ground_margin_m: lowest allowed height of the sole corners and keypoints (m).
         ground_check_height_m: points higher than this get no ground constraint in a QP (m).
@@ -169,7 +170,8 @@ class WindowProblem:
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Write the problem as ``.npz`` (atomically)."""
         with atomic_open(path, "wb") as fh:
-            np.savez_compressed(fh, **{f.name: np.asarray(getattr(self, f.name)) for f in fields(self)})
+            arrays: dict[str, Any] = {f.name: np.asarray(getattr(self, f.name)) for f in fields(self)}
+            np.savez_compressed(fh, **arrays)
         return Path(path)
 
     @staticmethod
@@ -188,7 +190,7 @@ class WindowProblem:
 
 
 def osqp_setup(
-    solver: object,
+    solver: OsqpSolver,
     p_mat: sp.csc_matrix,
     q: NDArray[np.float64],
     a_mat: sp.csc_matrix,
@@ -213,23 +215,24 @@ def osqp_setup(
     """
     hooks = ("_infer_mnpqalu", "_derivative_cache", "ext", "_dtype", "update_settings", "raises_error")
     if "rho" not in settings or not all(hasattr(solver, h) for h in hooks):
-        solver.setup(p_mat, q, a_mat, lower, upper, **settings)  # type: ignore[attr-defined]
+        solver.setup(p_mat, q, a_mat, lower, upper, **settings)
         return
-    s = solver  # type: ignore[assignment]
-    m, n, p_mat, q, a_mat, lower, upper = s._infer_mnpqalu(  # type: ignore[attr-defined]
+    # osqp 1.x's private setup hooks (probed above): untyped.
+    s: Any = solver
+    m, n, p_mat, q, a_mat, lower, upper = s._infer_mnpqalu(
         P=p_mat, q=q, A=a_mat, l=lower, u=upper
     )
-    s._derivative_cache.update(  # type: ignore[attr-defined]
+    s._derivative_cache.update(
         {"P": p_mat, "q": q, "A": a_mat, "l": lower, "u": upper}
     )
-    s.m, s.n = m, n  # type: ignore[attr-defined]
-    ext, dtype = s.ext, s._dtype  # type: ignore[attr-defined]
-    s.settings = ext.OSQPSettings()  # type: ignore[attr-defined]
-    ext.osqp_set_default_settings(s.settings)  # type: ignore[attr-defined]
-    s.update_settings(**settings)  # type: ignore[attr-defined]  # no solver yet: rho goes into the settings
-    s._solver = s.raises_error(  # type: ignore[attr-defined]
+    s.m, s.n = m, n
+    ext, dtype = s.ext, s._dtype
+    s.settings = ext.OSQPSettings()
+    ext.osqp_set_default_settings(s.settings)
+    s.update_settings(**settings)  # no solver yet: rho goes into the settings
+    s._solver = s.raises_error(
         ext.OSQPSolver, ext.CSC(p_mat.astype(dtype)), q.astype(dtype), ext.CSC(a_mat.astype(dtype)),
-        lower.astype(dtype), upper.astype(dtype), m, n, s.settings,  # type: ignore[attr-defined]
+        lower.astype(dtype), upper.astype(dtype), m, n, s.settings,
     )
 
 
@@ -247,7 +250,7 @@ class Factorised:
         P, G, A: the matrices it was set up with (``solve_chord`` checks they are the same).
     """
 
-    solver: object
+    solver: OsqpSolver
     fixed: NDArray[np.bool_]
     rows: NDArray[np.int64]
     box: NDArray[np.int64]
@@ -429,7 +432,7 @@ class RefineQP:
             cons = sp.vstack([a_v, g_v[r], eye], format="csc")
             lower = np.concatenate([b_v, np.full(len(r), -np.inf), np.where(low[box], lb_v[box], -np.inf)])
             upper = np.concatenate([b_v, h_v[r], np.where(high[box], ub_v[box], np.inf)])
-            solver = new_osqp()
+            solver: OsqpSolver = new_osqp()
             extra = {} if rho is None else {"rho": rho}
             osqp_setup(
                 solver, p_vv, q_v, cons, lower, upper, eps_abs=eps,
@@ -492,16 +495,15 @@ class RefineQP:
         setup. The rows and bounds are those the earlier QP ended with; if the solution violates
         any other row or bound (by more than ``eps``), or OSQP fails, (None, None) is returned and
         the caller linearises afresh. ``check_termination``: OSQP checks its termination every
-        this many iterations (``RefineConfig.chord_check_termination``); 0: as the earlier QP.
+        this many iterations (``RefineConfig.sqp.chord_check_termination``); 0: as the earlier QP.
 
         Returns:
             (N,) solution or None, and the hint for the next QP of the window.
         """
         f = hint.factor
         same = f is not None and f.P is self.P and f.G is self.G and f.A is self.A
-        if not same or not np.array_equal(f.fixed, self.lb >= self.ub):  # type: ignore[union-attr]
+        if f is None or not same or not np.array_equal(f.fixed, self.lb >= self.ub):
             return None, None
-        assert f is not None
         fixed = f.fixed
         var = np.flatnonzero(~fixed)
         x_fix = np.where(fixed, 0.5 * (self.lb + self.ub), 0.0)
@@ -513,14 +515,14 @@ class RefineQP:
         lower = np.concatenate([b_v, np.full(len(f.rows), -np.inf), np.where(f.low, lb_v[box], -np.inf)])
         upper = np.concatenate([b_v, h_v[f.rows], np.where(f.high, ub_v[box], np.inf)])
         solver = f.solver
-        solver.update(q=q_v, l=lower, u=upper)  # type: ignore[attr-defined]
+        solver.update(q=q_v, l=lower, u=upper)
         if check_termination > 0:
-            solver.update_settings(check_termination=check_termination)  # type: ignore[attr-defined]
-        solver.warm_start(x=np.zeros(len(var)), y=f.y)  # type: ignore[attr-defined]
+            solver.update_settings(check_termination=check_termination)
+        solver.warm_start(x=np.zeros(len(var)), y=f.y)
         try:
-            res = solver.solve(raise_error=False)  # type: ignore[attr-defined]
+            res = solver.solve(raise_error=False)
         except TypeError:  # osqp < 1.0
-            res = solver.solve()  # type: ignore[attr-defined]
+            res = solver.solve()
         status = str(res.info.status)
         log.debug("chord QP: %d rows, %d bounds: %s after %d iterations", len(f.rows), len(box), status,
                   res.info.iter)
@@ -554,7 +556,7 @@ class RefineQP:
 
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Write the QP as ``.npz`` (atomically), sparse matrices as COO triplets."""
-        arrays: dict[str, NDArray] = {
+        arrays: dict[str, Any] = {
             "nv": np.int64(self.nv), "start": np.int64(self.start), "radius": np.float64(self.radius),
             "linear_rows": np.int64(self.linear_rows),
         }
@@ -694,10 +696,9 @@ def support_halfplanes(
 
     ``free_outside``: a frame whose per-frame CoM is outside the polygon gets no half-planes at
     all (the balance metric counts frames outside, not how far). Such frames are the per-frame
-    solver's relaxed ones at contact switches, where it threw the arms to the velocity limit to
-    pull the CoM toward the new stance foot in one frame (G1: shoulders 1.2 rad out and back over
-    two frames); holding the refined CoM to that frame's CoM made the refinement reproduce the
-    throw against its own smoothing, and its windows stop with centimetres of contact error.
+    solver's relaxed ones at contact switches, where it may throw the arms to the velocity limit to
+    pull the CoM toward the new stance foot in one frame; holding the refined CoM to that frame's
+    CoM would make the refinement reproduce the throw against its own smoothing.
 
     Returns:
         poly_a (T, MAX_EDGES, 2) outward unit normals, poly_b (T, MAX_EDGES) offsets (m; +inf unused).

@@ -19,6 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from wbr.geometry.polygon import point_in_hull
+from wbr.refine.protocols import pin_geometry, pin_model
 from wbr.robot.model import RobotModel
 
 log = logging.getLogger(__name__)
@@ -128,8 +129,8 @@ def shape_heights(
     if len(qs) > CHUNK:
         parts = [shape_heights(robot, qs[c : c + CHUNK], below) for c in range(0, len(qs), CHUNK)]
         return np.concatenate(parts)
-    model = robot.model
-    data = model.createData()  # type: ignore[attr-defined]
+    model = pin_model(robot)
+    data = model.createData()
     joints = sorted({s.joint for s in geom.shapes})
     col = {j: c for c, j in enumerate(joints)}
     placements = np.empty((len(qs), len(joints), 4, 4))
@@ -218,8 +219,8 @@ def touch_repairs(
     ``touch_m``, the metrics' rule) on frames where ``q_ref`` keeps them clear.
 
     A swing foot that touches while it moves counts as slipping. The refinement's swing rows hold
-    the sole corners, and a pitched foot's hull reaches lower than its corners (TALOS in a leap:
-    corners 2 cm up, the hull 7 mm). Each offending (frame, foot) gets rows on the foot's shapes
+    the sole corners, and a pitched foot's hull reaches lower than its corners (the toe or heel
+    of the hull is below the sole rectangle). Each offending (frame, foot) gets rows on the foot's shapes
     at its frame and the ``spread`` frames either side: each shape's lowest point at least 1 mm
     above ``touch_m``, or no lower than in ``q_ref`` where that was lower.
 
@@ -264,8 +265,8 @@ def _pair_distances(
     from wbr.metrics.geometry import robot_geometry
 
     geom = robot_geometry(robot)
-    model, coll = robot.model, robot.collision_model
-    data = model.createData()  # type: ignore[attr-defined]
+    model, coll = pin_model(robot), pin_geometry(robot)
+    data = model.createData()
     gdata = pin.GeometryData(coll)
     frames = np.asarray(frames, dtype=np.int64)
     out: dict[tuple[int, int], float] = {}
@@ -367,21 +368,20 @@ def hull_rows_near(
     pairs (both orders) -> (T,) frames where a capsule row already keeps them apart (capsules
     contain the hulls); those (frame, pair) get no hull row.
 
-    The capsules of some links are much fatter than their hulls (G1's rubber hands: capsules
-    22 mm into the pelvis's while the hulls are 6 mm apart), so the capsule rows leave those
-    pairs free; without these rows smoothing swung the hand 40 mm into the pelvis on G1 walks and
-    the repair pass then spent tens of seconds failing to pull it back out.
+    The capsules of some links are much fatter than their hulls (a hand's capsule may overlap the
+    pelvis's while the hulls are apart), so the capsule rows leave those pairs free, and smoothing
+    could push one hull into the other, deeper than the repair pass can pull it back out.
     """
     from wbr.metrics.geometry import robot_geometry
 
     geom = robot_geometry(robot)
-    coll = robot.collision_model
+    coll = pin_geometry(robot)
     skip = None
     if covered:
         # Covered (frame, pair) are not measured at all.
         skip = np.zeros((len(q_ref), len(geom.pair_index)), dtype=bool)
         for c, p in enumerate(geom.pair_index):
-            cp = coll.collisionPairs[int(p)]  # type: ignore[attr-defined]
+            cp = coll.collisionPairs[int(p)]
             rows = covered.get((geom.shapes[int(cp.first)].link, geom.shapes[int(cp.second)].link))
             if rows is not None:
                 skip[:, c] = rows

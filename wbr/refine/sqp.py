@@ -4,8 +4,8 @@ Each iteration linearises the keypoints and the contact feet (pinocchio Jacobian
 sparse QP of ``build_qp`` with OSQP (called directly, see ``RefineQP.solve``) inside a box trust
 region, and accepts the step when the merit (true cost + penalty × constraint violation,
 recomputed with forward kinematics) decreases, or when the true cost decreases and the violation
-stays inside a small envelope (``RefineConfig.filter_violation``); otherwise the box shrinks.
-After a short accepted step the next iteration is a chord step (``RefineConfig.chord_step``):
+stays inside a small envelope (``RefineConfig.sqp.filter_violation``); otherwise the box shrinks.
+After a short accepted step the next iteration is a chord step (``RefineConfig.sqp.chord_step``):
 the same matrices with the residuals at the new iterate, solved on OSQP's existing
 factorisation. A window that stops before converging returns its lowest-merit iterate. Joint,
 velocity and acceleration limits are linear in the joint angles, so an accepted step keeps them
@@ -21,10 +21,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from wbr.refine.assemble import build_qp, chord_qp, hessian_pattern
 from wbr.refine.config import RefineConfig
 from wbr.refine.kinematics import Kinematics, RefinePoints, evaluate, retract
 from wbr.refine.objective import cost_terms, slacks
-from wbr.refine.assemble import build_qp, chord_qp, hessian_pattern
 from wbr.refine.problem import QPHint, RefineQP, WindowProblem
 from wbr.refine.term import Term
 from wbr.refine.terms import configured_terms
@@ -190,7 +190,7 @@ def solve_window_sqp(
             if any(abs(step - r) <= 0.05 * step for r in rejected):
                 # The same linearisation's QP gave the same step again (the box shrank, its QP
                 # failed, the box grew back): it would go on alternating until the iterations
-                # run out (G1 walks: ~30000 OSQP iterations per failed QP).
+                # run out, each failed QP at OSQP's iteration limit.
                 log.debug("window at %d: the rejected step came back; stopping", problem.start)
                 break
             rejected.append(step)

@@ -47,7 +47,7 @@ def synthetic_clip(
         (trajectory, targets, contacts): T = round(seconds·fps) + 1 frames.
     """
     rng = np.random.default_rng(seed)
-    t_count = int(round(seconds * fps)) + 1
+    t_count = round(seconds * fps) + 1
     time = np.arange(t_count) / fps
     n = len(robot.joint_names)
     q = np.tile(robot.q_nominal, (t_count, 1))

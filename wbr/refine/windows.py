@@ -21,6 +21,7 @@ from wbr.refine.config import LimitsConfig, RefineConfig
 from wbr.refine.kinematics import RefinePoints, evaluate, evaluate_chunked
 from wbr.refine.objective import slacks
 from wbr.refine.problem import WindowProblem, contact_references, support_halfplanes
+from wbr.refine.protocols import pin_model
 from wbr.refine.repair import GroundRows, HullRows
 from wbr.refine.sqp import WindowResult
 from wbr.robot.model import RobotModel
@@ -52,7 +53,7 @@ class ClipData:
         balance_contact: (T, 2) bool, the labelled contacts (released frames included): the
             feet whose soles make the support polygon, as in the balance metric.
         step_weight: (T,) factor on the smoothness of the step from frame t − 1 to t
-            (``RefineConfig.liftoff_smoothing``).
+            (``RefineConfig.cost.liftoff_smoothing``).
         com_ref: (T, 3) centre of mass of ``q_ref`` (m); empty when not computed.
         foot_pos_ref: (T, 2, 3) foot frame positions of ``q_ref`` (m); empty when not computed.
         foot_rot_ref: (T, 2, 3, 3) foot frame orientations of ``q_ref``; empty when not computed.
@@ -80,9 +81,9 @@ class ClipData:
 
 def point_feet(robot: RobotModel, pts: RefinePoints) -> NDArray[np.int64]:
     """(P,) foot each refinement point is rigidly attached to (same parent joint), or -1."""
-    model = robot.model
-    parent = [int(model.frames[int(f)].parentJoint) for f in pts.frame_ids]  # type: ignore[attr-defined]
-    feet = [int(model.frames[int(f)].parentJoint) for f in pts.foot_frame_ids]  # type: ignore[attr-defined]
+    model = pin_model(robot)
+    parent = [int(model.frames[int(f)].parentJoint) for f in pts.frame_ids]
+    feet = [int(model.frames[int(f)].parentJoint) for f in pts.foot_frame_ids]
     return np.array([feet.index(p) if p in feet else -1 for p in parent], dtype=np.int64)
 
 
@@ -129,6 +130,7 @@ def clip_data(
     # Capsule pairs further apart than ``capsule_reach_m`` get no rows: their distances need not be exact.
     reach = config.self_collision.capsule_reach_m
     kin = evaluate_chunked(robot, pts, q, coll_reach=reach)
+    assert kin.com is not None
     pos, rot = contact_references(pts, kin, contact, config.contacts.flat)
     if config.contacts.pose == "per_frame":
         pos[contact] = kin.foot_pos[contact]
@@ -203,7 +205,7 @@ def clip_data(
     # Lift-off steps (a foot down at t - 1, none at t): the per-frame solution, whose base stalled
     # over the stance foot, catches up with the targets there in one frame.
     step_weight = np.ones(len(q))
-    down = full_contact.any(axis=1)
+    down = np.asarray(full_contact.any(axis=1))
     liftoff = np.zeros(len(q), dtype=bool)
     liftoff[1:] = down[:-1] & ~down[1:]
     step_weight[liftoff] = config.cost.liftoff_smoothing
@@ -300,7 +302,7 @@ def _relax_acceleration(
     limits = np.array(problem.acc_limits(), dtype=np.float64)
     over = acc > limits
     limits[over] = acc[over] * limits_cfg.acc_raise_factor + limits_cfg.acc_raise_rad_s2
-    frames = sorted(set(int(problem.start + t) for t in np.flatnonzero(over.any(axis=1))))
+    frames = sorted({int(problem.start + t) for t in np.flatnonzero(over.any(axis=1))})
     return problem.with_acc_max(limits), frames
 
 
@@ -322,7 +324,7 @@ def over_velocity(
     """Steps ``t`` (frame t → t + 1) of ``qs`` (T, nq) faster than the URDF velocity limits.
 
     With ``q_ref`` (T, nq), a step only counts where ``q_ref``'s own step is within the limits.
-    1e-6 relative tolerance: the refinement's rows use ``RefineConfig.limit_margin`` (0.995) of
+    1e-6 relative tolerance: the refinement's rows use ``RefineConfig.limits.limit_margin`` (0.995) of
     the limits, which covers OSQP's tolerance.
     """
     if len(qs) < 2:
@@ -406,10 +408,10 @@ def refine_clip(
             seam = solved_to - 1
             if start + history < solved_to < end and len(over_velocity(robot, q_work[seam:seam + 2], data.fps)):
                 # The starting iterate jumps from the previous window's last frame to the frames
-                # after it (CMU 07_05 on TALOS at 120 fps: a swing hip 0.22 rad from per-frame
-                # at that frame, the foot down at the next, 4.5x the velocity limit; no QP step
-                # from it was accepted and the window returned it): the jump is spread over the
-                # free overlap frames and the window solved again.
+                # after it, faster than the velocity limits (a joint the previous window moved far
+                # from per-frame, next to a frame where a contact pins it): no QP step from such an
+                # iterate may be accepted, so the jump is spread over the free overlap frames and
+                # the window solved again.
                 q_blend = reseamed(q_work, q_from, start + history, solved_to)
                 retry = dataclasses.replace(problem, q_init=q_blend[start:end].copy())
                 log.info("refine: frames %d-%d: starting iterate re-seamed at frame %d", start, end - 1, solved_to)
@@ -426,7 +428,9 @@ def refine_clip(
         if not result.feasible:
             no_collision = dataclasses.replace(problem, coll_min=np.full_like(problem.coll_min, -np.inf))
             no_balance = dataclasses.replace(no_collision, poly_b=np.full_like(problem.poly_b, np.inf))
-            attempts = [("self_collision", no_collision, None), ("balance", no_balance, None)]
+            attempts: list[tuple[str, WindowProblem, list[int] | None]] = [
+                ("self_collision", no_collision, None), ("balance", no_balance, None)
+            ]
             relaxed_acc, acc_frames = _relax_acceleration(attempts[-1][1], problem.q_init, config.limits)
             attempts.append(("acceleration_limit", relaxed_acc, acc_frames))
             done: list[str] = []

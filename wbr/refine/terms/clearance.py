@@ -33,7 +33,7 @@ class SwingClearance(BaseTerm):
 
     def mid_swing(self, problem: WindowProblem) -> NDArray[np.bool_]:
         """(T, 2) bool, free frames where each foot is mid-swing (see the module docstring)."""
-        m = int(round(self.config.terms.clearance.edge_s * problem.fps))
+        m = round(self.config.terms.clearance.edge_s * problem.fps)
         swing = ~problem.contact
         padded = np.concatenate([np.repeat(swing[:1], m, axis=0), swing, np.repeat(swing[-1:], m, axis=0)])
         mid = np.ones_like(swing)

@@ -9,7 +9,7 @@ band read as fractions of the limit at every frame rate ("linear" rows, ``Refine
 
 from __future__ import annotations
 
-from typing import ClassVar
+from typing import ClassVar, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -46,7 +46,7 @@ def difference_rhs(
     if len(s_idx) == 0:
         return s_idx, empty, empty, empty
     n = theta.shape[1]
-    cur = sum(c * theta[s_idx + j] for j, c in enumerate(coef))  # (S, n)
+    cur = cast(NDArray[np.float64], sum(c * theta[s_idx + j] for j, c in enumerate(coef)))  # (S, n)
     bnd = bound[s_idx] if bound.ndim == 2 else np.broadcast_to(bound, (len(s_idx), n))
     inv = 1.0 / bnd.ravel()
     rel = cur.ravel() * inv

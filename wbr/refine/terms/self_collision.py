@@ -39,8 +39,12 @@ class SelfCollision(BaseTerm):
     def bounds(self, lin: Linearisation, blocks: tuple[RowBlock, ...]) -> tuple[NDArray[np.float64], ...]:
         """``d − d_min`` of the same (frame, pair) rows at ``lin`` (m)."""
         out = []
+        dist = lin.kin.coll_dist
         for b in blocks:
-            assert lin.kin.coll_dist is not None or not b.count
+            if not b.count:
+                out.append(np.zeros(0))
+                continue
+            assert dist is not None
             tn, mn = b.ids[:, 0], b.ids[:, 1]
-            out.append(lin.kin.coll_dist[tn, mn] - lin.problem.coll_min[tn, mn] if b.count else np.zeros(0))
+            out.append(dist[tn, mn] - lin.problem.coll_min[tn, mn])
         return tuple(out)

@@ -19,7 +19,7 @@ from wbr.refine.terms.registry import register
 
 @register
 class Smoothness(BaseTerm):
-    """Finite-difference acceleration and jerk of every coordinate (``RefineConfig.w_acc``, ``w_jerk``)."""
+    """Finite-difference acceleration and jerk of every coordinate (``RefineConfig.cost.w_acc``, ``w_jerk``)."""
 
     name: ClassVar[str] = "smoothness"
     needs: ClassVar[tuple[Quantity, ...]] = ()
