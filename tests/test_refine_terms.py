@@ -307,3 +307,20 @@ def test_config_groups_validate_and_take_overrides() -> None:
     with pytest.raises(SolverError, match=r"RefineConfig\.repairs: expected a RepairsConfig"):
         RefineConfig(repairs=SqpConfig())  # type: ignore[arg-type]  # the wrong group on purpose
     assert RepairsConfig().rounds == 2
+
+
+def test_the_window_qp_keeps_linear_rows_first_and_the_nlp_refuses_extra_terms(window: Window) -> None:
+    """``build_qp`` stacks whatever terms it is given, but the linear (limit) rows must come first
+    (``RefineQP.linear_rows``); the nlp method writes the default families only."""
+    from wbr.refine.nlp import solve_window_nlp
+
+    lin = window.lin(window.qs)
+    cost = tuple(_make_term(n) for n in COST_TERMS)
+    qp = build_qp(window.problem, window.pts, window.qs, lin.kin, 0.1, terms=cost + (_make_term("limits"),))
+    assert qp.linear_rows == qp.G.shape[0] > 0 and qp.A.shape[0] == 0
+    with pytest.raises(SolverError, match="linear rows after geometric"):
+        build_qp(window.problem, window.pts, window.qs, lin.kin, 0.1,
+                 terms=cost + (_make_term("ground"), _make_term("limits")))
+    extra = RefineConfig(terms=TermsConfig(extra=("swing_clearance",)))
+    with pytest.raises(SolverError, match=r"RefineConfig\.terms\.extra: the nlp method"):
+        solve_window_nlp(window.robot, window.pts, window.problem, extra)
