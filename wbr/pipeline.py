@@ -14,7 +14,7 @@ from wbr.priors.registry import DEFAULT_PRIOR, get_prior
 from wbr.priors.swing import plant_feet
 from wbr.refine import refine as refine_trajectory
 from wbr.refine.config import METHODS as REFINE_METHODS
-from wbr.refine.config import RefineConfig
+from wbr.refine.config import BalanceConfig, RefineConfig
 from wbr.robot.model import RobotModel, load_robot
 from wbr.skeleton import CANONICAL_JOINTS
 from wbr.solve.config import SolverConfig
@@ -125,7 +125,7 @@ def solve_clip(
         refine_cfg = None
         if solver.config.balance == "zmp":
             # The refined CoM stays on the per-frame solution's, which follows the ZMP plan.
-            refine_cfg = RefineConfig(com_box_m=ZMP_REFINE_BOX_M)
+            refine_cfg = RefineConfig(balance=BalanceConfig(com_box_m=ZMP_REFINE_BOX_M))
         traj = refine_trajectory(traj, model, targets, contacts, method=refine, config=refine_cfg)
     traj = upsample_trajectory(traj, model, k, clip.num_frames)
     stage_done("refine")

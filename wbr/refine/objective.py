@@ -6,13 +6,18 @@ the same definitions.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
-from wbr.refine.kinematics import Kinematics, base_rotations
+from wbr.refine.kinematics import Kinematics, RefinePoints, base_rotations
 from wbr.refine.problem import WindowProblem, foot_residuals, smoothing_matrix
+
+if TYPE_CHECKING:
+    from wbr.refine.term import Term
 
 
 @dataclass(frozen=True)
@@ -48,6 +53,8 @@ class Slacks:
         contact_rot: (T, 2) contact orientation error (rad), 0 where not in contact.
         free: (T,) frames that are not fixed history.
         fps: frame rate (velocity and acceleration violations are weighed per frame: /fps, /fps²).
+        extra: the slacks of the configured terms beyond the default families (``Term.slacks``:
+            free frames only, m or rad), one array per term that has any.
     """
 
     lower: NDArray[np.float64]
@@ -61,12 +68,13 @@ class Slacks:
     contact_rot: NDArray[np.float64]
     free: NDArray[np.bool_]
     fps: float
+    extra: tuple[NDArray[np.float64], ...] = field(default_factory=tuple)
 
     def violation(self) -> float:
         """Sum of all violations over free frames (m or rad; velocity and acceleration scaled per frame)."""
         f = self.free
-        neg = lambda a: float(np.sum(np.maximum(-a, 0.0)))  # noqa: E731
-        return (
+        neg = lambda a: float(np.sum(np.maximum(-a, 0.0)))
+        total = (
             neg(self.lower[f])
             + neg(self.upper[f])
             + neg(self.velocity) / self.fps
@@ -76,11 +84,14 @@ class Slacks:
             + neg(np.where(np.isfinite(self.self_collision), self.self_collision, 0.0)[f])
             + float(np.sum(self.contact_pos) + np.sum(self.contact_rot))
         )
+        for values in self.extra:
+            total += neg(values)
+        return total
 
     def max_violation(self) -> dict[str, float]:
         """Largest violation of each constraint family (0 when all satisfied)."""
         f = self.free
-        worst = lambda a: float(max(0.0, -np.min(a))) if a.size else 0.0  # noqa: E731
+        worst = lambda a: float(max(0.0, -np.min(a))) if a.size else 0.0
         return {
             "joint_position_rad": max(worst(self.lower[f]), worst(self.upper[f])),
             "velocity_rad_s": worst(self.velocity),
@@ -92,6 +103,7 @@ class Slacks:
             ),
             "contact_pos_m": float(np.max(self.contact_pos, initial=0.0)),
             "contact_rot_rad": float(np.max(self.contact_rot, initial=0.0)),
+            "terms": max((worst(values) for values in self.extra), default=0.0),
         }
 
 
@@ -115,8 +127,24 @@ def cost_terms(problem: WindowProblem, qs: NDArray[np.float64], kin: Kinematics)
     return CostTerms(tracking, prox, smooth)
 
 
-def slacks(problem: WindowProblem, qs: NDArray[np.float64], kin: Kinematics) -> Slacks:
-    """Constraint slacks of configurations ``qs`` (T, nq) (``kin`` without Jacobians is enough)."""
+def slacks(
+    problem: WindowProblem,
+    qs: NDArray[np.float64],
+    kin: Kinematics,
+    terms: Sequence[Term] = (),
+    pts: RefinePoints | None = None,
+) -> Slacks:
+    """Constraint slacks of configurations ``qs`` (T, nq) (``kin`` without Jacobians is enough).
+
+    ``terms``, ``pts``: the window's terms and refinement points; the slacks of those beyond the
+    default families (``Term.slacks`` not None) are ``Slacks.extra``.
+    """
+    term_slacks: list[NDArray[np.float64]] = []
+    if pts is not None:
+        for term in terms:
+            values = term.slacks(problem, pts, qs, kin)
+            if values is not None and values.size:
+                term_slacks.append(values)
     theta = qs[:, 7:]
     fps = problem.fps
     free = ~problem.fixed
@@ -130,9 +158,9 @@ def slacks(problem: WindowProblem, qs: NDArray[np.float64], kin: Kinematics) -> 
         ground[:, cols] = np.where(problem.contact[:, i : i + 1], np.inf, ground[:, cols])
     if kin.low_z is not None and len(problem.low_frames):
         # Ground repair rows count as ground columns (one per row, +inf on the other frames).
-        extra = np.full((problem.num_frames, len(problem.low_frames)), np.inf)
-        extra[problem.low_frames, np.arange(len(problem.low_frames))] = kin.low_z - problem.low_min
-        ground = np.concatenate([ground, extra], axis=1)
+        low = np.full((problem.num_frames, len(problem.low_frames)), np.inf)
+        low[problem.low_frames, np.arange(len(problem.low_frames))] = kin.low_z - problem.low_min
+        ground = np.concatenate([ground, low], axis=1)
     dp, dr = foot_residuals(problem, kin)
     if kin.com is None:
         balance = np.full(problem.poly_b.shape, np.inf)
@@ -144,9 +172,9 @@ def slacks(problem: WindowProblem, qs: NDArray[np.float64], kin: Kinematics) -> 
         self_coll = kin.coll_dist - problem.coll_min
     if kin.hull_dist is not None and len(problem.hull_frames):
         # Repair rows count as self-collision columns (one per row, +inf on the other frames).
-        extra = np.full((problem.num_frames, len(problem.hull_frames)), np.inf)
-        extra[problem.hull_frames, np.arange(len(problem.hull_frames))] = kin.hull_dist - problem.hull_min
-        self_coll = np.concatenate([self_coll, extra], axis=1)
+        hull = np.full((problem.num_frames, len(problem.hull_frames)), np.inf)
+        hull[problem.hull_frames, np.arange(len(problem.hull_frames))] = kin.hull_dist - problem.hull_min
+        self_coll = np.concatenate([self_coll, hull], axis=1)
     return Slacks(
         lower=theta - problem.lower,
         upper=problem.upper - theta,
@@ -159,4 +187,5 @@ def slacks(problem: WindowProblem, qs: NDArray[np.float64], kin: Kinematics) -> 
         contact_rot=np.linalg.norm(dr, axis=-1),
         free=free,
         fps=fps,
+        extra=tuple(term_slacks),
     )

@@ -4,8 +4,8 @@ Each iteration linearises the keypoints and the contact feet (pinocchio Jacobian
 sparse QP of ``build_qp`` with OSQP (called directly, see ``RefineQP.solve``) inside a box trust
 region, and accepts the step when the merit (true cost + penalty × constraint violation,
 recomputed with forward kinematics) decreases, or when the true cost decreases and the violation
-stays inside a small envelope (``RefineConfig.filter_violation``); otherwise the box shrinks.
-After a short accepted step the next iteration is a chord step (``RefineConfig.chord_step``):
+stays inside a small envelope (``RefineConfig.sqp.filter_violation``); otherwise the box shrinks.
+After a short accepted step the next iteration is a chord step (``RefineConfig.sqp.chord_step``):
 the same matrices with the residuals at the new iterate, solved on OSQP's existing
 factorisation. A window that stops before converging returns its lowest-merit iterate. Joint,
 velocity and acceleration limits are linear in the joint angles, so an accepted step keeps them
@@ -21,16 +21,16 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from wbr.refine.assemble import build_qp, chord_qp, hessian_pattern
 from wbr.refine.config import RefineConfig
 from wbr.refine.kinematics import Kinematics, RefinePoints, evaluate, retract
 from wbr.refine.objective import cost_terms, slacks
-from wbr.refine.problem import QPHint, RefineQP, WindowProblem, build_qp, chord_qp, hessian_pattern
+from wbr.refine.problem import QPHint, RefineQP, WindowProblem
+from wbr.refine.term import Term
+from wbr.refine.terms import configured_terms
 from wbr.robot.model import RobotModel
 
 log = logging.getLogger(__name__)
-
-#: Chord steps at most on one linearisation (``RefineConfig.chord_step``); then a fresh one.
-MAX_CHORDS = 3
 
 
 @dataclass(frozen=True)
@@ -69,6 +69,7 @@ def _merit(
     pts: RefinePoints,
     mu: float,
     jacobians: bool = False,
+    terms: tuple[Term, ...] = (),
 ) -> tuple[float, float, float, float, Kinematics]:
     """(merit, cost, total violation, largest contact or ground error, kinematics) at ``qs``.
 
@@ -77,10 +78,10 @@ def _merit(
     """
     kin = _evaluate(robot, pts, problem, qs, jacobians)
     cost = cost_terms(problem, qs, kin).total
-    sl = slacks(problem, qs, kin)
+    sl = slacks(problem, qs, kin, terms, pts)
     worst = sl.max_violation()
     nonlinear = max(worst["contact_pos_m"], worst["contact_rot_rad"], worst["ground_m"], worst["balance_m"],
-                    worst["self_collision_m"])
+                    worst["self_collision_m"], worst["terms"])
     viol = sl.violation()
     return cost + mu * viol / problem.num_frames, cost, viol, nonlinear, kin
 
@@ -89,46 +90,47 @@ def solve_window_sqp(
     robot: RobotModel, pts: RefinePoints, problem: WindowProblem, config: RefineConfig
 ) -> WindowResult:
     """Refine one window by sequential quadratic programming (see the module docstring)."""
-    mu = config.merit_penalty
+    mu = config.sqp.merit_penalty
     pattern = hessian_pattern(pts)
+    terms = configured_terms(config)
     qs = problem.q_init.copy()
-    merit, cost, viol, worst_now, kin = _merit(problem, qs, robot, pts, mu, jacobians=True)
-    radius = config.trust_radius
+    merit, cost, viol, worst_now, kin = _merit(problem, qs, robot, pts, mu, jacobians=True, terms=terms)
+    radius = config.sqp.trust_radius
     feasible = converged = False
     x_warm: NDArray[np.float64] | None = None
     hint: QPHint | None = None
     best = (merit, qs, cost, viol)
     rejected: list[float] = []  # lengths of the steps rejected at the current linearisation
     # The last fresh linearisation (its QP, the kinematics with Jacobians it was built with):
-    # chord steps (``chord_qp``) re-use it after short accepted steps, up to MAX_CHORDS in a row.
+    # chord steps (``chord_qp``) re-use it after short accepted steps, up to ``SqpConfig.max_chords`` in a row.
     lin: tuple[RefineQP, Kinematics] | None = None
     chords = 0  # chord steps since ``lin``
     use_chord = False
-    bands = (config.qp_activation_limits, config.qp_activation_geometric)
+    bands = (config.qp.activation_limits, config.qp.activation_geometric)
     it = 0
-    for it in range(1, config.max_iterations + 1):
+    for it in range(1, config.sqp.max_iterations + 1):
         x = new_hint = None
         chorded = False
         if use_chord and lin is not None and hint is not None:
             qp = chord_qp(problem, qs, kin, lin[0], lin[1])
-            x, new_hint = qp.solve_chord(hint, config.osqp_eps, config.osqp_eps_rel,
-                                         config.chord_check_termination)
+            x, new_hint = qp.solve_chord(hint, config.qp.eps, config.qp.eps_rel,
+                                         config.sqp.chord_check_termination)
             chorded = x is not None
         use_chord = False
         if not chorded:
             if kin.point_jac is None:
                 kin = _evaluate(robot, pts, problem, qs, True)
-            qp = build_qp(problem, pts, qs, kin, radius, pattern, bands)
+            qp = build_qp(problem, pts, qs, kin, radius, pattern, bands, terms)
             lin, chords = (qp, kin), 0
             x, new_hint = qp.solve_hinted(
-                config.osqp_eps, initvals=x_warm, activation=config.qp_activation, polish=config.osqp_polish,
-                hint=hint, eps_rel=config.osqp_eps_rel, max_iter=config.osqp_max_iter,
+                config.qp.eps, initvals=x_warm, activation=config.qp.activation, polish=config.qp.polish,
+                hint=hint, eps_rel=config.qp.eps_rel, max_iter=config.qp.max_iter, max_rounds=config.qp.max_rounds,
             )
         if x is None:
-            if radius >= config.max_trust_radius:
+            if radius >= config.sqp.max_trust_radius:
                 log.debug("window at %d: QP infeasible at the largest trust region", problem.start)
                 break
-            radius = min(4.0 * radius, config.max_trust_radius)
+            radius = min(4.0 * radius, config.sqp.max_trust_radius)
             continue
         feasible = True
         dx = x.reshape(problem.num_frames, problem.nv)
@@ -137,11 +139,11 @@ def solve_window_sqp(
         # A step below the step tolerance most likely ends the window: its trial needs no Jacobians
         # (computed afterwards if it does not; 0.56x the cost of an evaluation with them). Nor does
         # the trial of a short step from a fresh linearisation: the next QP re-uses it (chord).
-        final = step < config.step_tolerance
+        final = step < config.sqp.step_tolerance
         chords += int(chorded)
-        chord_next = step <= config.chord_step and chords < MAX_CHORDS
+        chord_next = step <= config.sqp.chord_step and chords < config.sqp.max_chords
         merit_new, cost_new, viol_new, worst, kin_new = _merit(
-            problem, trial, robot, pts, mu, jacobians=not (final or chord_next)
+            problem, trial, robot, pts, mu, jacobians=not (final or chord_next), terms=terms
         )
         predicted = qp.model_decrease(x) + mu * viol / problem.num_frames
         actual = merit - merit_new
@@ -156,10 +158,10 @@ def solve_window_sqp(
         # it a long step (the first one, mostly) is rejected for contact errors under a
         # millimetre per frame and the trust region shrinks for the rest of the window.
         cost_model = qp.model_decrease(x)
-        envelope = config.filter_violation * problem.num_frames
+        envelope = config.sqp.filter_violation * problem.num_frames
         filtered = (
             not decreased and cost_model > 0.0 and cost - cost_new >= 0.1 * cost_model
-            and viol_new <= max(envelope, viol) and worst <= 10.0 * config.filter_violation
+            and viol_new <= max(envelope, viol) and worst <= 10.0 * config.sqp.filter_violation
         )
         if decreased or filtered:
             rejected = []
@@ -167,9 +169,9 @@ def solve_window_sqp(
             if merit < best[0]:
                 best = (merit, qs, cost, viol)
             if decreased and predicted > 0 and actual > 0.75 * predicted and step > 0.9 * radius:
-                radius = min(2.0 * radius, config.max_trust_radius)
-            small = actual <= config.tolerance * max(abs(merit), 1e-12) or step < config.step_tolerance
-            if decreased and small and worst <= config.feasibility_tolerance:
+                radius = min(2.0 * radius, config.sqp.max_trust_radius)
+            small = actual <= config.sqp.tolerance * max(abs(merit), 1e-12) or step < config.sqp.step_tolerance
+            if decreased and small and worst <= config.sqp.feasibility_tolerance:
                 converged = True
                 break
             # The next QP: the last linearisation's matrices with the values at the new iterate.
@@ -182,13 +184,13 @@ def solve_window_sqp(
         else:
             # A rejected small step from a feasible iterate: nothing left to gain (the merit's
             # rise is the linearisation's error, e.g. a hull witness point switching faces).
-            if step < config.step_tolerance and worst_now <= config.feasibility_tolerance:
+            if step < config.sqp.step_tolerance and worst_now <= config.sqp.feasibility_tolerance:
                 converged = True
                 break
             if any(abs(step - r) <= 0.05 * step for r in rejected):
                 # The same linearisation's QP gave the same step again (the box shrank, its QP
                 # failed, the box grew back): it would go on alternating until the iterations
-                # run out (G1 walks: ~30000 OSQP iterations per failed QP).
+                # run out, each failed QP at OSQP's iteration limit.
                 log.debug("window at %d: the rejected step came back; stopping", problem.start)
                 break
             rejected.append(step)
@@ -196,7 +198,7 @@ def solve_window_sqp(
             x_warm = None
             # The same linearisation in a smaller box: every row this QP needed.
             hint = new_hint
-            if radius < 1e-3 * config.step_tolerance:
+            if radius < 1e-3 * config.sqp.step_tolerance:
                 break
     if not converged and best[0] < merit:
         # Stopped right after a filtered step: the best merit seen is the better answer.
