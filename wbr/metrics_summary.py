@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 from collections import Counter
 from pathlib import Path
 
@@ -9,6 +10,8 @@ import numpy as np
 
 from wbr.robot.model import RobotModel
 from wbr.types import RobotTrajectory
+
+log = logging.getLogger(__name__)
 
 
 def summarize(traj: RobotTrajectory, robot: RobotModel, total_s: float, out: Path) -> str:
@@ -42,8 +45,8 @@ def summarize(traj: RobotTrajectory, robot: RobotModel, total_s: float, out: Pat
                 f"{m['root_speed_max_m_s']:.2f} m/s, CoM acceleration up to {m['com_acc_max_g']:.1f} g, "
                 f"torque up to {m['torque_max_ratio']:.2f} x effort limit ({m['torque_over_frac']:.0%} of frames over)"
             )
-    except Exception:  # noqa: BLE001 - the summary must never fail the solve
-        pass
+    except Exception as exc:  # noqa: BLE001 - the summary must never fail the solve
+        log.warning("summary metrics failed: %s: %s", type(exc).__name__, exc)
     if traj.relaxations:
         counts = Counter(r.constraint for r in traj.relaxations)
         notes = {

@@ -119,10 +119,10 @@ def train_cmd(
 
 def evaluate_and_card(out_dir: Path, data: object) -> str:
     """Evaluate the model in ``out_dir`` with its sibling models of the same robot; rewrite their cards."""
+    from wbr.errors import CheckpointError
     from wbr.learn.card import write_card
     from wbr.learn.checkpoint import load_model
     from wbr.learn.evaluate import protocol_table
-    from wbr.errors import CheckpointError
 
     main = load_model(out_dir)
     robot = main.config.robot

@@ -47,7 +47,7 @@ def motion_bodies(robot: RobotModel) -> list[tuple[str, int]]:
 
     model = robot.model
     out = []
-    for fid, frame in enumerate(model.frames):  # type: ignore[attr-defined]
+    for fid, frame in enumerate(model.frames):
         if frame.type == pin.FrameType.BODY and model.frames[frame.parentFrame].type == pin.FrameType.JOINT:  # type: ignore[attr-defined]
             out.append((str(frame.name), fid))
     return out
@@ -58,7 +58,7 @@ def body_poses(robot: RobotModel, qs: NDArray[np.float64]) -> tuple[list[str], N
     import pinocchio as pin
 
     bodies = motion_bodies(robot)
-    data = robot.model.createData()  # type: ignore[attr-defined]
+    data = robot.model.createData()
     pos = np.empty((len(qs), len(bodies), 3))
     rot = np.empty((len(qs), len(bodies), 3, 3))
     for t, q in enumerate(qs):

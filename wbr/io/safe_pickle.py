@@ -89,7 +89,7 @@ def load_data_pickle(
     allowed = _NUMPY_GLOBALS | _SPARSE_GLOBALS if allow_sparse else _NUMPY_GLOBALS
     try:
         with open(path, "rb") as fh:
-            return _DataUnpickler(fh, label, allowed).load()  # type: ignore[arg-type]
+            return _DataUnpickler(fh, label, allowed).load()
     except UnsafePickleError:
         raise
     except FileNotFoundError as exc:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import zipfile
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -18,7 +19,7 @@ REQUIRED_KEYS = ("root_pos", "root_quat_xyzw", "joint_names", "dof_pos", "fps")
 
 def save_trajectory_npz(traj: RobotTrajectory, path: str | os.PathLike[str]) -> Path:
     """Write a trajectory ``.npz`` atomically. Returns the path written."""
-    arrays: dict[str, np.ndarray] = {
+    arrays: dict[str, Any] = {
         "root_pos": traj.root_pos.astype(np.float64),
         "root_quat_xyzw": traj.root_quat_xyzw.astype(np.float64),
         "joint_names": np.array(traj.joint_names),

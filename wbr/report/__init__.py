@@ -85,8 +85,10 @@ def render_markdown(results: Sequence[EvalResult], robot: str, figures: Sequence
     parts = [
         f"# wbr eval: {robot}",
         "",
-        f"{len(clips)} clip(s) × {len(priors)} prior(s): {', '.join(priors)}. Metrics as rows, priors as "
-        "columns; the best value of each row is in **bold** (definitions at the end, and in wbr's docs/metrics.md).",
+        (
+            f"{len(clips)} clip(s) × {len(priors)} prior(s): {', '.join(priors)}. Metrics as rows, priors as "
+            "columns; the best value of each row is in **bold** (definitions at the end, and in wbr's docs/metrics.md)."
+        ),
         "",
         *timing_lines(results),
         "",
