@@ -2,12 +2,15 @@
 
     python examples/fingerprint_trajectories.py -o before.json            # on the old commit
     python examples/fingerprint_trajectories.py -o after.json --compare before.json
+    python examples/fingerprint_trajectories.py -o c.json --bvh $WBR_MOCAP_DIR/cmu/02_01.bvh --fps 30 --seconds 6
 
 Solves each clip of ``examples/clips`` on TALOS and G1 with the static and zmp balance, per frame
 (``--refine none``) and with the default refinement (``--refine sqp``), through ``solve_clip`` (what
 ``wbr solve`` runs), and writes one SHA-256 per run over every array of the trajectory (the solve
 time excepted) and its relaxation reports. ``--compare`` lists the runs whose fingerprint differs
 and exits 1 if any does. The solver is chaotic: a change of the last bit anywhere shows here.
+``--bvh`` fingerprints corpus clips instead (imported with the default presets, resampled to
+``--fps`` and cut to their first ``--seconds``).
 """
 
 from __future__ import annotations
@@ -46,12 +49,24 @@ def fingerprint(traj: object) -> str:
     return h.hexdigest()
 
 
-def _run(job: tuple[str, str, str]) -> dict[str, str]:
-    clip_name, robot, balance = job
+def _run(job: tuple[str, str, str, float, float]) -> dict[str, str]:
+    clip_name, robot, balance, fps, seconds = job
     from wbr.io.load import load_clip
     from wbr.pipeline import solve_clip
 
-    clip = load_clip(str(ROOT / "examples" / "clips" / f"{clip_name}.npz"))
+    if clip_name.endswith(".bvh"):
+        from wbr.io.resample import resample_clip
+
+        clip = load_clip(clip_name)
+        if fps > 0:
+            clip = resample_clip(clip, fps)
+        if seconds > 0 and clip.num_frames > int(seconds * clip.fps):
+            import dataclasses
+
+            clip = dataclasses.replace(clip, positions=clip.positions[: int(seconds * clip.fps)])
+        clip_name = Path(clip_name).stem
+    else:
+        clip = load_clip(str(ROOT / "examples" / "clips" / f"{clip_name}.npz"))
     out = {}
     for refine in REFINES:
         traj = solve_clip(clip, robot, balance=balance, refine=refine)
@@ -65,8 +80,12 @@ def main() -> int:
     parser.add_argument("--compare", type=Path, help="JSON file of earlier fingerprints to compare with")
     parser.add_argument("--jobs", type=int, default=2, help="processes (default 2)")
     parser.add_argument("--clips", nargs="*", default=list(CLIPS), help="shipped clip names")
+    parser.add_argument("--bvh", nargs="*", default=[], help="corpus BVH files instead of the shipped clips")
+    parser.add_argument("--fps", type=float, default=30.0, help="with --bvh: resample to this rate (0: keep)")
+    parser.add_argument("--seconds", type=float, default=6.0, help="with --bvh: first seconds (0: whole)")
     args = parser.parse_args()
-    jobs = [(c, r, b) for c in args.clips for r in ROBOTS for b in BALANCES]
+    clips = [str(Path(p).resolve()) for p in args.bvh] or args.clips
+    jobs = [(c, r, b, args.fps, args.seconds) for c in clips for r in ROBOTS for b in BALANCES]
     prints: dict[str, str] = {}
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
         for result in pool.map(_run, jobs):
