@@ -96,7 +96,7 @@ def test_zmp_mode_walks_without_lurching(name: str) -> None:
 
 
 def test_a_re_plan_starts_where_the_robot_is_and_joins_the_old_plan() -> None:
-    """A re-plan (``FrameSolver._replan``) fixes the first frame at the robot's CoM and the last two
+    """A re-plan (``Balance._replan``) fixes the first frame at the robot's CoM and the last two
     at the plan it replaces (position and velocity), with the ZMP over the support in between."""
     fps, n, h = 30.0, 40, 0.9
     ref = np.zeros((n, 3))

@@ -15,8 +15,14 @@ from wbr.robot.kinematics import rest_keypoints, trajectory_configurations
 from wbr.robot.model import load_robot
 from wbr.skeleton import bone_lengths, leg_length
 from wbr.solve.capsules import fit_capsule
-from wbr.solve.components import FootContacts, _settle
-from wbr.solve.geometry import convex_polygon_clockwise, point_in_convex_polygon, segment_segment_distance, separation
+from wbr.solve.constraints.collision import CollisionAvoidance
+from wbr.solve.constraints.feet import FootContacts, foot_geometry, settle
+from wbr.solve.geometry import (
+    convex_polygon_clockwise,
+    point_in_convex_polygon,
+    segment_segment_distance,
+    separation,
+)
 
 CLIPS = Path(__file__).resolve().parents[1] / "examples" / "clips"
 
@@ -29,6 +35,18 @@ def robot(request: pytest.FixtureRequest):
 @pytest.fixture(scope="module")
 def walk():
     return load_clip_npz(CLIPS / "walk.npz")
+
+
+def _collision(solver) -> CollisionAvoidance:
+    """The collision component of a solver's last stack."""
+    return next(c for c in solver.stack.components if isinstance(c, CollisionAvoidance))
+
+
+def _feet(robot, info=None) -> FootContacts:
+    """A feet component of ``robot`` (clearances and hulls from ``info``, else none)."""
+    if info is None:
+        return FootContacts(robot, foot_geometry(robot, (0.0, 0.0)))
+    return FootContacts(robot, foot_geometry(robot, info.foot_clearance_m, info.foot_points))
 
 
 @pytest.fixture(scope="module")
@@ -108,7 +126,7 @@ def test_broad_phase_bounds_never_exceed_exact_distances(robot, walk) -> None:
     pairs = [(int(r.objA), int(r.objB)) for r in results]
     exact = np.array([r.min_distance for r in results])
     assert len(pairs) > 10
-    selected, bounds = solver._collision.lower_bounds()
+    selected, bounds = _collision(solver).lower_bounds()
     bound = dict(zip(selected, bounds))
     assert all(bound[p] <= d + 1e-9 for p, d in zip(pairs, exact))
     assert np.allclose(solver._exact(np.asarray(placo_robot.state.q), pairs), exact, atol=1e-5)
@@ -123,7 +141,7 @@ def test_placo_gets_every_pair_within_the_trigger_and_few_others(robot, walk) ->
     solver = get_solver(robot.name, SolverConfig())
     _, contacts, targets = prepare(walk, robot, "rotation-copy")
     solver.solve(targets, contacts)
-    shared = solver._collision
+    shared = _collision(solver)
     shared.sync()
     active, _ = shared.lower_bounds()
     exact = solver._exact(np.asarray(solver.placo_robot.state.q), list(active))
@@ -153,7 +171,7 @@ def test_a_tilted_foot_rolls_flat_about_its_lowest_corner() -> None:
         assert np.allclose(point[:2], start[:2], atol=1e-12)  # no horizontal motion of the corner
         corners = [current[:3, :3] @ [sx * hl, sy * hw, 0.0] + current[:3, 3] for sx in (-1, 1) for sy in (-1, 1)]
         assert min(c[2] for c in corners) >= point[2] - 1e-12  # and it stays the lowest
-        current = _settle(current, final, corner, 0.01, 0.1, 0.003)
+        current = settle(current, final, corner, 0.01, 0.1, 0.003)
         steps += 1
     assert 5 < steps < 20
 
@@ -181,7 +199,7 @@ def _foot_distance(robot, poses) -> float:
 
 def test_new_contact_is_moved_clear_of_the_planted_foot(robot) -> None:
     """Two flat feet closer than the collision margin cannot both be held: the new one moves away."""
-    feet = FootContacts(robot, (0.0, 0.0))
+    feet = _feet(robot).state
     right = np.eye(4)
     feet.poses[1] = right
     yaw = np.radians(30.0)  # toes turned in, over the other foot
@@ -294,7 +312,6 @@ def test_solver_shapes_contain_the_hulls(robot) -> None:
     import coal
 
     from wbr.pipeline import get_solver
-    from wbr.solve.config import SolverConfig
     from wbr.solve.collision_model import GROUND_NAME, SWING_FLOOR_NAME, geometry_points
     from wbr.solve.config import SolverConfig
 
@@ -352,13 +369,15 @@ def test_an_undone_frame_returns_to_its_contacts(robot, walk) -> None:
     a first sub-step was then held, hard, from the frame's start, the frame was infeasible and
     the other foot slid)."""
     from wbr.pipeline import prepare
-    from wbr.solve.components import FrameInput
+    from wbr.solve.component import ClipInput, FrameInput
     from wbr.solve.frame_solver import FrameSolver
 
     _, contacts, targets = prepare(walk, robot)
     fs = FrameSolver(robot)
-    _, comps, feet, _ = fs._build(targets.weights, targets.fps)
-    feet.plan(targets.positions, contacts.as_array())
+    _, stack = fs.build(targets.weights, targets.fps)
+    comp = next(c for c in stack.components if isinstance(c, FootContacts))
+    feet = comp.state
+    stack.prepare(ClipInput(targets.positions, contacts.as_array(), targets.fps))
     fs._initial_state(targets.positions[0])
     pr = fs.placo_robot
     q_down = np.array(pr.state.q)
@@ -367,16 +386,15 @@ def test_an_undone_frame_returns_to_its_contacts(robot, walk) -> None:
     frame = FrameInput(0, targets.positions[0], np.ones(2, dtype=bool), targets.fps)
     pr.state.q = q_up
     pr.update_kinematics()
-    for c in comps:
-        c.update(frame, pr)
+    stack.update(frame, pr)
     assert feet.poses == [None, None] and all(feet.pending)
-    fs._feet_state = feet.save_state()
+    fs.step._states = stack.snapshot()
     pr.state.q = q_down  # the attempt brings the feet down and plants them ...
     pr.update_kinematics()
-    feet.update(frame, pr)
+    comp.update(frame, pr)
     assert all(p is not None for p in feet.poses)
     version = feet.version
-    fs._undo(comps, [], [], 0, q_up, frame)  # ... and is undone
+    fs.step.undo([], [], 0, q_up, frame)  # ... and is undone
     assert feet.poses == [None, None] and all(feet.pending)
     assert feet.version > version  # the support polygon is rebuilt
 
@@ -387,19 +405,19 @@ def test_a_settling_foot_is_kept_above_the_ground(robot) -> None:
     from wbr.solve.frame_solver import FrameSolver
 
     info = FrameSolver(robot).collision_info
-    feet = FootContacts(robot, info.foot_clearance_m, foot_points=info.foot_points)
+    feet = _feet(robot, info).state
     pts = info.foot_points[0]
     a = np.radians(-40.0)  # toes down
     pose = np.eye(4)
     pose[:3, :3] = [[np.cos(a), 0.0, np.sin(a)], [0.0, 1.0, 0.0], [-np.sin(a), 0.0, np.cos(a)]]
     pose[2, 3] = -feet.lowest_m(pose, 0)  # the rectangle's lowest corner on the ground
     assert float(np.min(pts @ pose[2, :3]) + pose[2, 3]) < -0.004  # the mesh is below it
-    up = feet._above_ground(pose, 0)
+    up = feet.above_ground(pose, 0)
     assert float(np.min(pts @ up[2, :3]) + up[2, 3]) == pytest.approx(0.0, abs=1e-9)
     assert np.array_equal(up[:3, :3], pose[:3, :3]) and np.array_equal(up[:2, 3], pose[:2, 3])  # only raised
     flat = np.eye(4)
     flat[2, 3] = info.foot_clearance_m[0] + 1e-4  # a planted flat foot: unchanged
-    assert np.array_equal(feet._above_ground(flat, 0), flat)
+    assert np.array_equal(feet.above_ground(flat, 0), flat)
 
 
 def test_every_body_is_kept_above_the_ground(robot) -> None:
@@ -422,21 +440,26 @@ def test_a_single_held_foot_is_corrected_by_moving_the_robot(robot, walk) -> Non
     from wbr.solve.frame_solver import FrameSolver
 
     _, contacts, targets = prepare(walk, robot)
+    from wbr.solve.substeps import FrameStep
+
     fs = FrameSolver(robot)
-    original = fs._correct
+    original = FrameStep.correct
     seen = []
 
-    def correct(solver, feet, fps, q_start):
-        hold = feet.single_hold()
-        residual = feet.residual_m(fs.placo_robot)
+    def correct(step, fps, q_start):
+        hold = step.stack.rigid_anchor()
+        residual = step.stack.residual_m(fs.placo_robot)
         joints = np.array(fs.placo_robot.state.q)[7:]
         qps = fs._qp_count
-        original(solver, feet, fps, q_start)
+        original(step, fps, q_start)
         if hold is not None and 5e-4 < residual <= 3e-3:
-            seen.append((feet.residual_m(fs.placo_robot), fs._qp_count - qps, np.abs(np.array(fs.placo_robot.state.q)[7:] - joints).max()))
+            seen.append((step.stack.residual_m(fs.placo_robot), fs._qp_count - qps, np.abs(np.array(fs.placo_robot.state.q)[7:] - joints).max()))
 
-    fs._correct = correct
-    fs.solve(targets, contacts)
+    FrameStep.correct = correct
+    try:
+        fs.solve(targets, contacts)
+    finally:
+        FrameStep.correct = original
     assert len(seen) > 10  # single support with a linearisation residual: common in a walk
     done = [s for s in seen if s[0] < 1e-9]
     assert len(done) >= 0.9 * len(seen)  # kept unless it would take a body through the ground
@@ -508,33 +531,37 @@ def _feet_in_the_air(robot):
     from wbr.solve.frame_solver import FrameSolver
 
     fs = FrameSolver(robot)
-    info = fs.collision_info
-    feet = FootContacts(robot, info.foot_clearance_m, foot_points=info.foot_points)
+    feet = _feet(robot, fs.collision_info)
     pr = fs.placo_robot
     q = robot.q_nominal.copy()
     q[2] += 0.05  # the feet 5 cm up
     pr.state.q = q
     pr.update_kinematics()
-    feet._robot = pr
     return feet, pr
+
+
+def _sole_poses(pr):
+    from wbr.solve.placo_robot import SOLE_FRAMES
+
+    return [np.array(pr.get_T_world_frame(name)) for name in SOLE_FRAMES]
 
 
 def test_a_settling_foot_pauses_before_the_other_foot_slides(robot, walk) -> None:
     """Relaxing the feet first pauses a foot still settling in the air where it is (nothing
     slides); the low-band hold of the other foot is relaxed only after that."""
-    from wbr.solve.components import SOLE_FRAMES
-
-    feet, pr = _feet_in_the_air(robot)
-    current = np.array(pr.get_T_world_frame(SOLE_FRAMES[0]))
+    comp, pr = _feet_in_the_air(robot)
+    feet = comp.state
+    poses = _sole_poses(pr)
+    current = poses[0]
     below = current.copy()
     below[2, 3] -= 0.01
-    feet._active[0], feet.poses[0], feet._approach[0] = True, below, below  # settling, its target 1 cm lower
-    feet._low_xy[1], feet._low_rot[1] = current[:2, 3], current[:3, :3]  # the other foot held in the band
-    assert feet.relax()
-    assert np.allclose(feet._approach[0], current) and feet._band_hard  # paused where it is
-    assert feet.relax() and not feet._band_hard  # then the band
+    feet.active[0], feet.poses[0], feet.approach[0] = True, below, below  # settling, its target 1 cm lower
+    feet.low_xy[1], feet.low_rot[1] = current[:2, 3], current[:3, :3]  # the other foot held in the band
+    assert feet.relax(poses)
+    assert np.allclose(feet.approach[0], current) and feet.band_hard  # paused where it is
+    assert feet.relax(poses) and not feet.band_hard  # then the band
     feet.tighten()
-    assert feet._band_hard and not feet._paused
+    assert feet.band_hard and not feet.paused
 
 
 def test_early_settling_pauses_only_beside_the_other_foot_and_briefly(robot) -> None:
@@ -542,30 +569,29 @@ def test_early_settling_pauses_only_beside_the_other_foot_and_briefly(robot) -> 
     planted foot (the two feet then conflict), and for at most 0.1 s of a contact: paused on
     every frame, TALOS's feet hovered through a double support; paused in an ordinary stance, the
     refinement could no longer smooth a walk."""
-    from wbr.solve.components import _EARLY_PAUSE_S, SOLE_FRAMES
-
-    feet, pr = _feet_in_the_air(robot)
-    left = np.array(pr.get_T_world_frame(SOLE_FRAMES[0]))
-    right = np.array(pr.get_T_world_frame(SOLE_FRAMES[1]))
+    comp, pr = _feet_in_the_air(robot)
+    feet = comp.state
+    poses = _sole_poses(pr)
+    left, right = poses
     below = left.copy()
     below[2, 3] -= 0.01
-    feet._active[0], feet.poses[0], feet._approach[0] = True, below, below  # settling, its target 1 cm lower
+    feet.active[0], feet.poses[0], feet.approach[0] = True, below, below  # settling, its target 1 cm lower
     planted = right.copy()
     planted[2, 3] = 0.0
-    feet._active[1], feet.poses[1] = True, planted  # the other foot planted where it stands
-    assert not feet.pause_settling(early=True)  # the nominal stance: the feet are well apart
-    assert feet.pause_settling()  # (as a relaxation stage it still pauses)
+    feet.active[1], feet.poses[1] = True, planted  # the other foot planted where it stands
+    assert not feet.pause_settling(poses, early=True)  # the nominal stance: the feet are well apart
+    assert feet.pause_settling(poses)  # (as a relaxation stage it still pauses)
     feet.tighten()
-    gap, axis = separation(feet._footprint(left, 0), feet._footprint(planted, 1))
+    gap, axis = separation(feet.footprint(left, 0), feet.footprint(planted, 1))
     planted[:2, 3] += (gap - 0.01) * axis  # the planted foot 1 cm from the settling one
     feet.poses[1] = planted
-    budget = max(2, int(np.ceil(_EARLY_PAUSE_S * feet._fps)))
+    budget = max(2, int(np.ceil(feet.config.early_pause_s * feet.fps)))
     for _ in range(budget):
-        feet._approach[0] = below
-        assert feet.pause_settling(early=True)
+        feet.approach[0] = below
+        assert feet.pause_settling(poses, early=True)
         feet.tighten()
-    feet._approach[0] = below
-    assert not feet.pause_settling(early=True)  # the contact's early pauses are spent
+    feet.approach[0] = below
+    assert not feet.pause_settling(poses, early=True)  # the contact's early pauses are spent
 
 
 @pytest.mark.parametrize("name", ["talos", "g1"])
@@ -578,7 +604,7 @@ def test_a_heel_is_kept_off_its_own_thigh(name: str) -> None:
     fs = FrameSolver(robot)
     cm, frames = fs.placo_robot.collision_model, fs.placo_robot.model.frames
     group_of = {link: g for g, links in robot.problem.collision_groups.items() for link in links}
-    link = lambda geom: frames[cm.geometryObjects[geom].parentFrame].name  # noqa: E731
+    link = lambda geom: frames[cm.geometryObjects[geom].parentFrame].name
     feet = {robot.model.frames[robot.model.getFrameId(f.frame)].parentJoint for f in robot.problem.feet}
     own_leg = [
         (link(a), link(b))
@@ -592,17 +618,13 @@ def test_the_step_size_counts_the_floating_base_rotation(robot) -> None:
     """A step that turns the floating base is split like one that turns a joint (its linearisation
     is no better): a flight QP that turned TALOS's base by 1 rad, joints nearly still, threw the
     robot 50 cm up for one frame."""
-    from wbr.pipeline import get_solver
-    from wbr.solve.config import SolverConfig
+    from wbr.solve.substeps import joint_step
 
-    solver = get_solver(robot.name, SolverConfig())
     q0 = robot.q_nominal.copy()
     q = q0.copy()
     q[7:] += 0.01
     angle = 0.4
     q[3:7] = [0.0, np.sin(angle / 2.0), 0.0, np.cos(angle / 2.0)]  # pitched by 0.4 rad
-    solver.placo_robot.state.q = q
-    assert solver._joint_step(q0) == pytest.approx(angle, abs=1e-9)
+    assert joint_step(q, q0) == pytest.approx(angle, abs=1e-9)
     q[3:7] = q0[3:7]
-    solver.placo_robot.state.q = q
-    assert solver._joint_step(q0) == pytest.approx(0.01, abs=1e-12)
+    assert joint_step(q, q0) == pytest.approx(0.01, abs=1e-12)

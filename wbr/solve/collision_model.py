@@ -16,15 +16,13 @@ from numpy.typing import NDArray
 
 from wbr.robot.model import RobotModel
 from wbr.solve.capsules import Capsule, fit_capsule
+from wbr.solve.config import FeetConfig
 
 log = logging.getLogger(__name__)
 
 GROUND_NAME = "wbr_ground"
-#: A second ground plane, raised, that swing feet keep above (see ``components.FootContacts``).
+#: A second ground plane, raised, that swing feet keep above (see ``wbr.solve.constraints.feet``).
 SWING_FLOOR_NAME = "wbr_swing_floor"
-#: Height (m) the lowest point of a swing foot keeps above the ground, once it has lifted off:
-#: above the 1 cm band in which a foot counts as touching (and its horizontal speed as slip).
-SWING_FLOOR_M = 0.015
 #: A pair closer than margin + this in the nominal pose is a structural overlap, not checked (m).
 REST_SLACK_M = 0.002
 
@@ -93,7 +91,9 @@ class SolverCollisionInfo:
     foot_points: tuple[NDArray[np.float64], ...] = field(default=(), repr=False)
 
 
-def build_solver_collision_model(robot: RobotModel, placo_robot: object, margin_m: float) -> SolverCollisionInfo:
+def build_solver_collision_model(
+    robot: RobotModel, placo_robot: object, margin_m: float, swing_floor_m: float = FeetConfig().swing_floor_m
+) -> SolverCollisionInfo:
     """Replace ``placo_robot.collision_model`` by capsules, foot hulls and a ground half-space.
 
     Args:
@@ -101,6 +101,8 @@ def build_solver_collision_model(robot: RobotModel, placo_robot: object, margin_
         placo_robot: a placo RobotWrapper of the same URDF (extra fixed frames allowed).
         margin_m: the self-collision margin; the ground plane is placed ``margin_m + 1 mm`` below
             z = 0 so that a body held at z >= 0 satisfies the constraint.
+        swing_floor_m: height of the raised floor a lifted swing foot keeps its lowest point
+            above (``FeetConfig.swing_floor_m``), placed likewise below it.
     """
     import coal
     import pinocchio as pin
@@ -135,7 +137,7 @@ def build_solver_collision_model(robot: RobotModel, placo_robot: object, margin_
 
     use_hull: set[tuple[int, ...]] = set()
     for _ in range(3):  # capsules first; a pair whose capsules overlap at rest but hulls do not -> hulls
-        kept, pruned, ground_ids, n_caps = _populate(robot, dst, pmodel, group_of, foot_joints, use_hull, margin_m)
+        kept, pruned, ground_ids, n_caps = _populate(robot, dst, pmodel, group_of, foot_joints, use_hull, margin_m, swing_floor_m)
         switch = {m for pair in pruned if hull_distance(*pair) > margin_m + REST_SLACK_M for m in pair} - use_hull
         if not switch:
             break
@@ -206,6 +208,7 @@ def _populate(
     foot_joints: set[int],
     use_hull: set[tuple[int, ...]],
     margin_m: float,
+    swing_floor_m: float,
 ) -> tuple[list[tuple[int, int]], list[tuple[tuple[int, ...], tuple[int, ...]]], list[int], int]:
     """Fill ``dst`` with the links' shapes (those in no group for the ground only), a ground plane last,
     and the group pairs.
@@ -295,7 +298,7 @@ def _populate(
     plane = coal.Halfspace(np.array([0.0, 0.0, 1.0]), 0.0)
     ground = pin.GeometryObject(GROUND_NAME, 0, 0, pin.SE3(np.eye(3), np.array([0.0, 0.0, -margin_m - 1e-3])), plane)
     dst.addGeometryObject(ground)  # type: ignore[attr-defined]
-    floor = pin.GeometryObject(SWING_FLOOR_NAME, 0, 0, pin.SE3(np.eye(3), np.array([0.0, 0.0, SWING_FLOOR_M - margin_m - 1e-3])), coal.Halfspace(np.array([0.0, 0.0, 1.0]), 0.0))
+    floor = pin.GeometryObject(SWING_FLOOR_NAME, 0, 0, pin.SE3(np.eye(3), np.array([0.0, 0.0, swing_floor_m - margin_m - 1e-3])), coal.Halfspace(np.array([0.0, 0.0, 1.0]), 0.0))
     dst.addGeometryObject(floor)  # type: ignore[attr-defined]
     return kept, pruned, ground_ids, n_caps
 
@@ -319,13 +322,38 @@ def _bounding_capsule(geometry: object, placement: object) -> tuple[NDArray[np.f
     return cap.a, cap.b, float(cap.radius)
 
 
-def collision_bodies(placo_robot: object, robot: RobotModel | None = None) -> "CollisionBodies":
+@dataclass(frozen=True)
+class CollisionBodies:
+    """The solver's collision pairs and a bounding capsule per shape, for a per-frame broad phase.
+
+    Attributes:
+        self_pairs / ground_pairs: (a, b) geometry indices of limb pairs and body-ground pairs.
+        frames: per geometry, the placo frame its capsule is expressed in ("" for a plane).
+        ends_a, ends_b: (G, 3) capsule segment ends in those frames (metres).
+        radii: (G,) capsule radii (metres); each capsule contains its geometry.
+        plane_z: (G,) height of each plane geometry (the ground, the swing floor; metres).
+        swing_floor: geometry index of the raised swing-foot floor (-1: none).
+        foot_geometries: per foot (``problem.feet`` order), its geometry indices.
+    """
+
+    self_pairs: tuple[tuple[int, int], ...]
+    ground_pairs: tuple[tuple[int, int], ...]
+    frames: tuple[str, ...]
+    ends_a: NDArray[np.float64]
+    ends_b: NDArray[np.float64]
+    radii: NDArray[np.float64]
+    plane_z: NDArray[np.float64]
+    swing_floor: int = -1
+    foot_geometries: tuple[tuple[int, ...], ...] = ()
+
+
+
+
+def collision_bodies(placo_robot: object, robot: RobotModel | None = None) -> CollisionBodies:
     """Pairs and bounding capsules of the solver collision model (read once, before any solve).
 
     With ``robot``, also the geometries of each foot (``problem.feet`` order) and the swing floor.
     """
-    from wbr.solve.components import CollisionBodies
-
     cm = placo_robot.collision_model  # type: ignore[attr-defined]
     model = placo_robot.model  # type: ignore[attr-defined]
     ground = cm.getGeometryId(GROUND_NAME)
@@ -371,7 +399,7 @@ class ExactDistances:
     its own copy of the model with every pair the solver can select, and pinocchio/coal data.
     """
 
-    def __init__(self, placo_robot: object, bodies: "CollisionBodies") -> None:
+    def __init__(self, placo_robot: object, bodies: CollisionBodies) -> None:
         import pinocchio as pin
 
         self._model = placo_robot.model  # type: ignore[attr-defined]

@@ -1,10 +1,162 @@
-"""Configuration of the per-frame whole-body solver."""
+"""Configuration of the per-frame whole-body solver: one frozen, validated dataclass per concern.
+
+Every threshold that changes the solver's behaviour has one named field here (robot-dependent
+ones live in the robot's problem TOML instead, ``wbr.robot.problem``). ``wbr.config`` writes
+these dataclasses to TOML and reads them back.
+"""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field, fields
 
 BALANCE_MODES = ("static", "zmp", "off")
+
+
+def _require(ok: bool, owner: str, name: str, expected: str, found: object) -> None:
+    """Raise ``ValueError`` naming ``owner.name``, what was expected and what was found."""
+    if not ok:
+        raise ValueError(f"{owner}.{name} must be {expected}, found {found!r}")
+
+
+def _check_positive(obj: object, *, allow_zero: tuple[str, ...] = ()) -> None:
+    """Every numeric field of ``obj`` is > 0 (>= 0 for the names in ``allow_zero``)."""
+    owner = type(obj).__name__
+    for f in fields(obj):  # type: ignore[arg-type]  # called on dataclass instances only
+        value = getattr(obj, f.name)
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            continue
+        if f.name in allow_zero:
+            _require(value >= 0, owner, f.name, ">= 0", value)
+        else:
+            _require(value > 0, owner, f.name, "> 0", value)
+
+
+@dataclass(frozen=True)
+class FeetConfig:
+    """The foot-contact state machine (``wbr.solve.constraints.feet``).
+
+    Attributes:
+        lock_s: how long (s) the soft horizontal pull holds a swing foot over its last contact
+            after lift-off, and pulls it over its landing point before touch-down.
+        lock_weight: weight of those pulls, and of the soft vertical pulls (descent, band exit).
+        freeze_height_m: a starting contact is frozen once the foot's lowest point is this low
+            (m); until then it is pending.
+        descent_m_s: speed (m/s) at which a pending foot is pulled down over its landing point.
+        snap_height_m: with no other foot planted, a pending foot this close (m) to the ground
+            is planted at once (the floating base must not jump).
+        settle_m_s / settle_rad_s / settle_xy_m_s: speeds at which a frozen foot settles onto its
+            flat pose: vertically, in rotation, and horizontally (slid clear of the other foot).
+        swing_floor_m: height (m) the lowest point of a lifted swing foot keeps above the ground
+            (the raised floor plane of the collision model).
+        low_band_m: the low band reaches this far (m) above the swing floor: below it a foot's
+            horizontal position and orientation are held hard while it lifts or lands.
+        band_exit_m: a foot held in the band is pulled (soft) to this far (m) above the band.
+        band_hysteresis_m: a foot already held stays held until this far (m) above the band.
+        band_aloft_frames: frames a foot held in the band may begin off the ground before the
+            hold lets it go.
+        replant_height_m: a planted foot is re-planted where it is (a relaxation stage) only if
+            its lowest point is this close (m) to the ground.
+        early_pause_s: longest (s) a settling foot may be paused, per contact, before any other
+            relaxation is tried.
+        early_pause_gap_m: ... and only when its footprint is within this (m) of the other
+            planted foot's.
+        feet_gap_slack_m: two planted feet are kept the collision margin plus this (m) apart.
+        relaxed_weight: weight of a relaxed planted contact (position; orientation is this times
+            the problem's foot orientation weight).
+        band_relaxed_scale: a relaxed low-band hold is soft with ``band_relaxed_scale * lock_weight``.
+    """
+
+    lock_s: float = 0.1
+    lock_weight: float = 1000.0
+    freeze_height_m: float = 0.015
+    descent_m_s: float = 1.0
+    snap_height_m: float = 0.05
+    settle_m_s: float = 0.3
+    settle_rad_s: float = 3.0
+    settle_xy_m_s: float = 0.08
+    swing_floor_m: float = 0.015
+    low_band_m: float = 0.01
+    band_exit_m: float = 0.01
+    band_hysteresis_m: float = 0.005
+    band_aloft_frames: int = 2
+    replant_height_m: float = 0.003
+    early_pause_s: float = 0.1
+    early_pause_gap_m: float = 0.03
+    feet_gap_slack_m: float = 2e-3
+    relaxed_weight: float = 1e5
+    band_relaxed_scale: float = 10.0
+
+    def __post_init__(self) -> None:
+        _check_positive(self, allow_zero=("band_hysteresis_m", "feet_gap_slack_m", "replant_height_m", "band_aloft_frames"))
+        _require(isinstance(self.band_aloft_frames, int), "FeetConfig", "band_aloft_frames", "an integer", self.band_aloft_frames)
+
+
+@dataclass(frozen=True)
+class SubstepConfig:
+    """How a frame's step is split, corrected and redone (``wbr.solve.substeps``).
+
+    Attributes:
+        first_pass: share of a frame's velocity budget given to the main QP step; the rest is
+            for the correction passes.
+        crossing_scales: shares of the budget tried, in turn, when the finest sub-steps still
+            let two bodies cross.
+        redo_residual_m: a held foot further than this (m) from its pose after a frame's step
+            redoes the frame finer (the correction passes take back less).
+        correct_residual_m: a held foot this close (m) to its pose needs no correction pass.
+        correct_passes: most correction passes per frame.
+    """
+
+    first_pass: float = 0.85
+    crossing_scales: tuple[float, ...] = (0.5, 0.25)
+    redo_residual_m: float = 3e-3
+    correct_residual_m: float = 5e-4
+    correct_passes: int = 2
+
+    def __post_init__(self) -> None:
+        _check_positive(self)
+        _require(self.first_pass < 1.0, "SubstepConfig", "first_pass", "< 1", self.first_pass)
+        _require(
+            all(0.0 < s <= 1.0 for s in self.crossing_scales), "SubstepConfig", "crossing_scales", "shares in (0, 1]", self.crossing_scales
+        )
+
+
+@dataclass(frozen=True)
+class FirstFrameConfig:
+    """Convergence onto the first frame from the nominal pose.
+
+    Attributes:
+        plateau_iterations / plateau_m: the convergence stops once the keypoints' mean distance
+            to their targets has come less than ``plateau_m`` (m) closer over the last
+            ``plateau_iterations`` iterations.
+    """
+
+    plateau_iterations: int = 4
+    plateau_m: float = 2e-4
+
+    def __post_init__(self) -> None:
+        _check_positive(self)
+
+
+@dataclass(frozen=True)
+class RelaxConfig:
+    """Weights a hard constraint takes when relaxed, and the balance re-plan threshold.
+
+    Attributes:
+        self_collision_weight: weight of the relaxed (soft) self-collision constraint.
+        balance_weight: weight of the relaxed (soft) CoM polygon.
+        replan_m: in the zmp mode, a frame whose CoM ended further than this (m) from the plan
+            re-plans the next seconds from where the robot is.
+        penetration_slack_m: a body more than the collision margin less this (m) below a plane
+            counts as crossing (the step check).
+    """
+
+    self_collision_weight: float = 1e6
+    balance_weight: float = 1e3
+    replan_m: float = 2e-3
+    penetration_slack_m: float = 1e-3
+
+    def __post_init__(self) -> None:
+        _check_positive(self, allow_zero=("penetration_slack_m",))
 
 
 @dataclass(frozen=True)
@@ -31,11 +183,16 @@ class SolverConfig:
             is only good for short steps), or a held foot still drifted further than the
             correction passes take back.
         max_travel_m: largest keypoint travel of one sub-step before the frame is split (m).
-        swing_floor: a swing foot, once lifted, keeps its lowest point 1.5 cm above the ground
-            until its next contact (hard, part of the ground constraint): a foot skimming the
-            floor would slide on it.
+        swing_floor: a swing foot, once lifted, keeps its lowest point ``feet.swing_floor_m``
+            above the ground until its next contact (hard, part of the ground constraint): a
+            foot skimming the floor would slide on it.
         damping: weight of a regulariser on each QP step (||dq||^2, placo's regularization task),
             which keeps directions no task constrains from chattering between solutions.
+        velocity_safety: share of the URDF velocity limits the solver uses, so that finite
+            differences of the result stay under them.
+        extra_components: names of further components stacked after the default ones
+            (``wbr.solve.constraints.registry``), e.g. ``("foot_clearance",)``.
+        feet, substeps, first_frame, relax: the nested options above.
     """
 
     balance: str = "static"
@@ -53,7 +210,23 @@ class SolverConfig:
     max_travel_m: float = 0.12
     damping: float = 1e-3
     swing_floor: bool = True
+    velocity_safety: float = 0.97
+    extra_components: tuple[str, ...] = ()
+    feet: FeetConfig = field(default_factory=FeetConfig)
+    substeps: SubstepConfig = field(default_factory=SubstepConfig)
+    first_frame: FirstFrameConfig = field(default_factory=FirstFrameConfig)
+    relax: RelaxConfig = field(default_factory=RelaxConfig)
 
     def __post_init__(self) -> None:
-        if self.balance not in BALANCE_MODES:
-            raise ValueError(f"balance must be one of {BALANCE_MODES}, found {self.balance!r}")
+        _require(self.balance in BALANCE_MODES, "SolverConfig", "balance", f"one of {BALANCE_MODES}", self.balance)
+        _check_positive(self, allow_zero=("balance_margin_m", "ground_margin_m", "damping", "zmp_box_m"))
+        _require(0.0 < self.velocity_safety <= 1.0, "SolverConfig", "velocity_safety", "in (0, 1]", self.velocity_safety)
+        _require(
+            self.max_substeps_crossing >= self.max_substeps, "SolverConfig", "max_substeps_crossing", ">= max_substeps", self.max_substeps_crossing
+        )
+        for name, cls in (("feet", FeetConfig), ("substeps", SubstepConfig), ("first_frame", FirstFrameConfig), ("relax", RelaxConfig)):
+            _require(isinstance(getattr(self, name), cls), "SolverConfig", name, f"a {cls.__name__}", getattr(self, name))
+        _require(
+            isinstance(self.extra_components, tuple) and all(isinstance(n, str) for n in self.extra_components),
+            "SolverConfig", "extra_components", "a tuple of component names", self.extra_components,
+        )

@@ -6,10 +6,10 @@ import re
 
 from wbr.errors import RobotModelError
 from wbr.robot.model import RobotModel, resolved_urdf_text
+from wbr.solve.placo_types import PlacoRobot
 
 KEYPOINT_PREFIX = "wbr_kp_"
 SOLE_FRAMES = ("wbr_sole_left", "wbr_sole_right")
-VELOCITY_SAFETY = 0.97
 
 
 def keypoint_frame(name: str) -> str:
@@ -43,14 +43,15 @@ def augmented_urdf(robot: RobotModel) -> str:
     return text[:end] + "\n".join(extra) + "\n" + text[end:]
 
 
-def make_placo_robot(robot: RobotModel) -> object:
-    """A placo RobotWrapper of the augmented URDF, in the nominal configuration."""
+def make_placo_robot(robot: RobotModel, velocity_safety: float = 0.97) -> PlacoRobot:
+    """A placo RobotWrapper of the augmented URDF, in the nominal configuration, its velocity
+    limits ``velocity_safety`` times the URDF's (``SolverConfig.velocity_safety``: a little below,
+    so that finite differences of the result stay under them)."""
     import placo
 
-    wrapper = placo.RobotWrapper(str(robot.urdf_path.parent), placo.Flags.ignore_collisions, augmented_urdf(robot))
-    # 3% below the URDF velocity limits, so finite differences of the result stay under them.
+    wrapper: PlacoRobot = placo.RobotWrapper(str(robot.urdf_path.parent), placo.Flags.ignore_collisions, augmented_urdf(robot))
     for name, v in zip(robot.joint_names, robot.velocity_limit):
-        wrapper.set_velocity_limit(name, VELOCITY_SAFETY * float(v))
+        wrapper.set_velocity_limit(name, velocity_safety * float(v))
     wrapper.state.q = robot.q_nominal.copy()
     wrapper.update_kinematics()
     return wrapper

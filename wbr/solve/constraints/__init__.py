@@ -1,0 +1,1 @@
+"""Hard constraints of the per-frame QP, one module each."""

@@ -1,0 +1,123 @@
+"""Typed views of the placo objects the per-frame solver uses (placo ships no type stubs).
+
+Structural protocols only: they describe the members wbr calls, so mypy checks those calls; the
+objects themselves are placo's (``placo.KinematicsSolver``, ``placo.RobotWrapper``, its tasks and
+constraints), never wrapped at run time (a wrapper would cost a Python call per access in the
+solver's inner loop).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+
+class RobotState(Protocol):
+    """``placo.RobotWrapper.state``: the configuration (nq,) and velocity (nv,)."""
+
+    q: NDArray[np.float64]
+    qd: NDArray[np.float64]
+
+
+class PlacoRobot(Protocol):
+    """``placo.RobotWrapper``: a pinocchio model, its collision model, and forward kinematics."""
+
+    state: RobotState
+    model: Any  # pinocchio.Model (pinocchio ships no stubs either)
+    collision_model: Any  # pinocchio.GeometryModel
+
+    def update_kinematics(self) -> None: ...
+
+    def get_T_world_frame(self, frame: str) -> NDArray[np.float64]: ...
+
+    def com_world(self) -> NDArray[np.float64]: ...
+
+    def set_velocity_limit(self, joint: str, limit: float) -> None: ...
+
+
+class Mask(Protocol):
+    """An axis mask of a position task."""
+
+    def set_axises(self, axises: str, frame: str) -> None: ...
+
+
+class Task(Protocol):
+    """A placo task or constraint: a name, a priority ("hard" / "soft") and weights."""
+
+    def configure(self, name: str, priority: str, weight: float = ..., weight_b: float = ...) -> None: ...
+
+
+class FrameTask(Task, Protocol):
+    """``placo.FrameTask``: a frame's pose."""
+
+    T_world_frame: NDArray[np.float64]
+
+
+class PositionTask(Task, Protocol):
+    """``placo.PositionTask``: a frame's position, possibly masked."""
+
+    target_world: NDArray[np.float64]
+    mask: Mask
+
+
+class OrientationTask(Task, Protocol):
+    """``placo.OrientationTask``: a frame's orientation."""
+
+    R_world_frame: NDArray[np.float64]
+
+
+class JointsTask(Task, Protocol):
+    """``placo.JointsTask``: joint targets."""
+
+    def set_joints(self, joints: dict[str, float]) -> None: ...
+
+
+class CollisionConstraintTask(Task, Protocol):
+    """``placo.AvoidSelfCollisionsKinematicsConstraint``."""
+
+    self_collisions_margin: float
+    self_collisions_trigger: float
+
+
+class ComPolygonConstraint(Task, Protocol):
+    """``placo.CoMPolygonConstraint``: the CoM's ground projection inside a clockwise polygon."""
+
+    polygon: list[NDArray[np.float64]]
+    margin: float
+
+
+class Problem(Protocol):
+    """``placo.Problem`` of a solver."""
+
+    rewrite_equalities: bool
+
+
+class KinematicsSolver(Protocol):
+    """``placo.KinematicsSolver``: stacks tasks and constraints, one QP per ``solve``."""
+
+    dt: float
+    problem: Problem
+
+    def solve(self, apply: bool) -> NDArray[np.float64]: ...
+
+    def enable_joint_limits(self, on: bool) -> None: ...
+
+    def enable_velocity_limits(self, on: bool) -> None: ...
+
+    def add_regularization_task(self, weight: float) -> Task: ...
+
+    def add_frame_task(self, frame: str, T_world_frame: NDArray[np.float64]) -> FrameTask: ...
+
+    def add_position_task(self, frame: str, target_world: NDArray[np.float64]) -> PositionTask: ...
+
+    def add_orientation_task(self, frame: str, R_world_frame: NDArray[np.float64]) -> OrientationTask: ...
+
+    def add_joints_task(self) -> JointsTask: ...
+
+    def add_avoid_self_collisions_constraint(self) -> CollisionConstraintTask: ...
+
+    def add_com_polygon_constraint(self, polygon: list[NDArray[np.float64]], margin: float) -> ComPolygonConstraint: ...
+
+    def dump_status(self) -> None: ...

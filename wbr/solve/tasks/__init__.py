@@ -1,0 +1,1 @@
+"""Soft tasks of the per-frame QP: keypoint tracking, body orientation, posture."""
