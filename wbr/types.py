@@ -106,6 +106,7 @@ class RobotTrajectory:
         prior: name of the prior.
         wall_time_s: solve time, model loading excluded (seconds).
         relaxations: frames where a hard constraint had to be relaxed.
+        config_toml: the per-frame solver's configuration as TOML (``wbr.config``), "" if unknown.
     """
 
     root_pos: NDArray[np.float64]
@@ -121,6 +122,7 @@ class RobotTrajectory:
     prior: str = ""
     wall_time_s: float = 0.0
     relaxations: tuple[Relaxation, ...] = field(default_factory=tuple)
+    config_toml: str = ""
 
     @property
     def num_frames(self) -> int:

@@ -49,6 +49,14 @@ from wbr.cli.common import clip_options, load_clip_from_options, progress_bar
     "(about 4x faster on 120 fps mocap). The interpolated frames keep the joint limits, not the "
     "other constraints (feet slip, bodies dip into the ground). 0: every frame (feasible).",
 )
+@click.option(
+    "--config",
+    "config_path",
+    type=click.Path(exists=True, dir_okay=False, path_type=Path),
+    default=None,
+    help="Per-frame solver configuration (TOML, wbr.solve.config.SolverConfig; missing keys keep their defaults; "
+    "an explicit --balance overrides its balance). The configuration used is recorded in the output npz.",
+)
 @click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path), default=None, help="Output file (default: <clip>_<robot>.npz next to the clip).")
 @click.option("--format", "fmt", type=click.Choice(["npz", "csv"]), default="npz", show_default=True, help="Output format.")
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar and no summary.")
@@ -61,23 +69,37 @@ def solve_cmd(
     balance: str,
     refine: str,
     max_rate: float,
+    config_path: Path | None,
     output: Path | None,
     fmt: str,
     quiet: bool,
     **clip_kw: object,
 ) -> None:
     """Retarget CLIP (a human clip .npz or a .bvh file) to ROBOT and write the trajectory."""
+    import dataclasses
+
+    from wbr.config import ConfigError, from_toml, to_toml
     from wbr.io.trajectory import save_trajectory_csv, save_trajectory_npz
     from wbr.metrics_summary import summarize
     from wbr.pipeline import solve_clip
     from wbr.robot.model import load_robot
+    from wbr.solve.config import SolverConfig
 
+    cfg = SolverConfig(balance=balance)
+    if config_path is not None:
+        try:
+            cfg = from_toml(SolverConfig, config_path.read_text(), str(config_path))
+        except ConfigError as e:
+            raise click.BadParameter(str(e), param_hint="--config") from e
+        if click.get_current_context().get_parameter_source("balance") != click.core.ParameterSource.DEFAULT:
+            cfg = dataclasses.replace(cfg, balance=balance)
     human = load_clip_from_options(clip, clip_kw)
     model = load_robot(robot)
     out = output or clip.with_name(f"{clip.stem}_{model.name}.{fmt}")
     t0 = time.perf_counter()
     with progress_bar(human.num_frames, f"solve {clip.name} → {model.name}", disable=quiet or human.duration_s < 3.0) as bar:
-        traj = solve_clip(human, robot, prior, balance=balance, refine=refine, model_path=model_path, progress=bar.update, max_rate_hz=max_rate)
+        traj = solve_clip(human, robot, prior, refine=refine, model_path=model_path, progress=bar.update, config=cfg, max_rate_hz=max_rate)
+    traj = dataclasses.replace(traj, config_toml=to_toml(cfg))
     (save_trajectory_csv if fmt == "csv" else save_trajectory_npz)(traj, out)
     if not quiet:
         click.echo(summarize(traj, model, time.perf_counter() - t0, out))

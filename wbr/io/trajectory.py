@@ -31,6 +31,7 @@ def save_trajectory_npz(traj: RobotTrajectory, path: str | os.PathLike[str]) -> 
         "keypoint_names": np.array(traj.keypoint_names, dtype=str),
         "relaxed_frames": np.array([r.frame for r in traj.relaxations], dtype=np.int64),
         "relaxed_constraints": np.array([r.constraint for r in traj.relaxations], dtype=str),
+        "config_toml": np.array(traj.config_toml),
     }
     if traj.targets is not None:
         arrays["targets"] = traj.targets.astype(np.float64)
@@ -78,6 +79,7 @@ def load_trajectory_npz(path: str | os.PathLike[str]) -> RobotTrajectory:
             robot = str(d["robot"]) if "robot" in d.files else ""
             prior = str(d["prior"]) if "prior" in d.files else ""
             wall = float(d["wall_time_s"]) if "wall_time_s" in d.files else 0.0
+            config_toml = str(d["config_toml"]) if "config_toml" in d.files else ""
             rel: tuple[Relaxation, ...] = ()
             if "relaxed_frames" in d.files and "relaxed_constraints" in d.files:
                 rel = tuple(
@@ -118,4 +120,5 @@ def load_trajectory_npz(path: str | os.PathLike[str]) -> RobotTrajectory:
         prior=prior,
         wall_time_s=wall,
         relaxations=rel,
+        config_toml=config_toml,
     )

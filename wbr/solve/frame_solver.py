@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from wbr.config import to_toml
 from wbr.robot.kinematics import trajectory_from_configurations
 from wbr.robot.model import RobotModel
 from wbr.skeleton import JOINT_INDEX
@@ -205,6 +206,7 @@ class FrameSolver:
             prior=targets.prior,
             wall_time_s=wall,
             relaxations=tuple(relaxations),
+            config_toml=to_toml(self.config),
         )
 
     def _converge_first(self, solver: KinematicsSolver, stack: Stack, frame: FrameInput) -> None:

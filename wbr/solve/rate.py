@@ -108,6 +108,7 @@ def upsample_trajectory(
         prior=traj.prior,
         wall_time_s=traj.wall_time_s,
         relaxations=relax,
+        config_toml=traj.config_toml,
     )
 
 
