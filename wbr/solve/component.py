@@ -111,7 +111,12 @@ class SwingFeet(Protocol):
 
     @property
     def swing_clear(self) -> tuple[bool, ...]:
-        """Per foot, whether it keeps above the swing floor now (lifted, in mid-swing)."""
+        """Per foot, whether it keeps above the swing floor now (lifted out of the low band)."""
+        ...
+
+    @property
+    def pending(self) -> tuple[bool, ...]:
+        """Per foot, whether its contact has started and it is coming down to it."""
         ...
 
 

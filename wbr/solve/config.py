@@ -192,6 +192,8 @@ class SolverConfig:
             differences of the result stay under them.
         extra_components: names of further components stacked after the default ones
             (``wbr.solve.constraints.registry``), e.g. ``("foot_clearance",)``.
+        foot_clearance_m: with the "foot_clearance" component, the height (m) a swing foot's
+            lowest point keeps above the ground in mid-swing.
         feet, substeps, first_frame, relax: the nested options above.
     """
 
@@ -212,6 +214,7 @@ class SolverConfig:
     swing_floor: bool = True
     velocity_safety: float = 0.97
     extra_components: tuple[str, ...] = ()
+    foot_clearance_m: float = 0.03
     feet: FeetConfig = field(default_factory=FeetConfig)
     substeps: SubstepConfig = field(default_factory=SubstepConfig)
     first_frame: FirstFrameConfig = field(default_factory=FirstFrameConfig)

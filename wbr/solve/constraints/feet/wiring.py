@@ -136,6 +136,11 @@ class FootContacts(ComponentBase):
         """Per foot, whether it keeps above the swing floor now."""
         return tuple(self.state.swing_clear)
 
+    @property
+    def pending(self) -> tuple[bool, ...]:
+        """Per foot, whether its contact has started and it is coming down to it."""
+        return tuple(self.state.pending)
+
     def support_polygon(self) -> list[NDArray[np.float64]]:
         """Clockwise support polygon (ground plane) of the planted feet; [] if none."""
         return self.state.support_polygon()
