@@ -11,14 +11,18 @@ builds the stack (``wbr.solve.stack``), converges onto the first frame, then ste
 from __future__ import annotations
 
 import dataclasses
+import logging
+import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
 
 from wbr.config import to_toml
+from wbr.errors import SolverError
 from wbr.robot.kinematics import trajectory_from_configurations
 from wbr.robot.model import RobotModel
 from wbr.skeleton import JOINT_INDEX
@@ -31,9 +35,12 @@ from wbr.solve.geometry import frame_from_points
 from wbr.solve.placo_robot import keypoint_frame, make_placo_robot
 from wbr.solve.placo_types import KinematicsSolver, PlacoRobot
 from wbr.solve.relaxation import HOLD
+from wbr.solve.replay import DUMP_DIR_ENV, FrameResult, FrameStart, save_frame
 from wbr.solve.stack import Stack, default_components
 from wbr.solve.substeps import FrameStep
 from wbr.types import Contacts, Relaxation, RobotTrajectory, Targets
+
+log = logging.getLogger(__name__)
 
 
 def _rotation(quat_xyzw: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -73,7 +80,7 @@ class FrameSolver:
         config: solver options.
     """
 
-    def __init__(self, robot: RobotModel, config: SolverConfig | None = None) -> None:
+    def __init__(self, robot: RobotModel, config: SolverConfig | None = None, dump_dir: str | os.PathLike[str] | None = None) -> None:
         import placo
 
         import wbr.solve.constraints  # noqa: F401  (registers the optional components)
@@ -94,6 +101,9 @@ class FrameSolver:
         self.stack: Stack | None = None
         self.step: FrameStep | None = None
         self.last_stats: SolveStats | None = None
+        env = os.environ.get(DUMP_DIR_ENV, "")
+        #: Where frames that relax or hold are saved (``wbr.solve.replay``); None: nowhere.
+        self.dump_dir: Path | None = Path(dump_dir) if dump_dir is not None else (Path(env) if env else None)
 
     def build(self, weights: NDArray[np.float64], fps: float) -> tuple[KinematicsSolver, Stack]:
         """A fresh placo solver at ``fps`` with the configured stack attached (``weights``: (K,)
@@ -167,14 +177,11 @@ class FrameSolver:
             if t == 0:
                 self._converge_first(solver, stack, frame)
                 stack.start(robot)
-            stack.update(frame, robot)
-            q_start = np.array(robot.state.q)
-            relaxed = step.main_pass(frame, relaxations)
-            step.correct(targets.fps, q_start)
-            for c in relaxed:
-                c.tighten()
-            if relaxed:
-                stack.update(frame, robot)
+            start = self._frame_start(frame, targets.weights) if self.dump_dir is not None else None
+            mark = len(relaxations)
+            self._step_frame(frame, relaxations)
+            if start is not None and len(relaxations) > mark:
+                self._dump(start, relaxations[mark:])
             q = np.asarray(robot.state.q).copy()
             qs[t] = q
             for k, name in enumerate(kp_frames):
@@ -208,6 +215,61 @@ class FrameSolver:
             relaxations=tuple(relaxations),
             config_toml=to_toml(self.config),
         )
+
+    def _step_frame(self, frame: FrameInput, relaxations: list[Relaxation]) -> None:
+        """Solve one frame from the current state: the main pass, the correction, tightened."""
+        stack, step, robot = self.stack, self.step, self.placo_robot
+        assert stack is not None and step is not None  # built
+        stack.update(frame, robot)
+        q_start = np.array(robot.state.q)
+        relaxed = step.main_pass(frame, relaxations)
+        step.correct(frame.fps, q_start)
+        for c in relaxed:
+            c.tighten()
+        if relaxed:
+            stack.update(frame, robot)
+
+    def _frame_start(self, frame: FrameInput, weights: NDArray[np.float64]) -> FrameStart:
+        """The state the frame starts from (for ``wbr.solve.replay``)."""
+        stack, step, robot = self.stack, self.step, self.placo_robot
+        assert stack is not None and step is not None  # built
+        return FrameStart(
+            robot=self.robot.name,
+            config=self.config,
+            fps=frame.fps,
+            weights=np.asarray(weights, dtype=float),
+            frame=frame,
+            q=np.array(robot.state.q),
+            qd=np.array(robot.state.qd),
+            k_next=step.k_next,
+            names=tuple(c.name for c in stack.components),
+            states=tuple(stack.export_state()),
+        )
+
+    def _dump(self, start: FrameStart, relaxations: list[Relaxation]) -> None:
+        assert self.dump_dir is not None
+        self.dump_dir.mkdir(parents=True, exist_ok=True)
+        path = self.dump_dir / f"frame_{start.frame.index:06d}.npz"
+        save_frame(path, start, FrameResult(np.array(self.placo_robot.state.q), tuple(relaxations)))
+        log.info("frame %d: relaxed %s; its problem saved to %s", start.frame.index, [r.constraint for r in relaxations], path)
+
+    def solve_frame(self, start: FrameStart) -> FrameResult:
+        """Solve one frame from a saved start (``wbr.solve.replay``): a solver built as for its
+        clip, every component in its saved state."""
+        _, stack = self.build(start.weights, start.fps)
+        names = tuple(c.name for c in stack.components)
+        if names != start.names:
+            raise SolverError(f"frame {start.frame.index}: saved with components {start.names}, this configuration stacks {names}")
+        robot = self.placo_robot
+        robot.state.q = np.array(start.q)
+        robot.state.qd = np.array(start.qd)
+        robot.update_kinematics()
+        stack.import_state(list(start.states))
+        assert self.step is not None
+        self.step.k_next = start.k_next
+        relaxations: list[Relaxation] = []
+        self._step_frame(start.frame, relaxations)
+        return FrameResult(np.array(robot.state.q), tuple(relaxations))
 
     def _converge_first(self, solver: KinematicsSolver, stack: Stack, frame: FrameInput) -> None:
         """Converge onto the first frame, the velocity limits a trust region (the clip starts at rest).

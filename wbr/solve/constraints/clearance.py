@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from wbr.solve.component import ClipInput, ComponentBase, FrameInput, SwingFeet
+from wbr.solve.component import ClipInput, ComponentBase, ComponentState, FrameInput, SwingFeet
 from wbr.solve.constraints import registry
 from wbr.solve.placo_types import KinematicsSolver, PlacoRobot
 
@@ -90,6 +90,19 @@ class FootClearance(ComponentBase):
 
     def tighten(self) -> None:
         self._hard = True
+
+    def export_state(self) -> ComponentState:
+        return {
+            "held": np.asarray(sorted(self._held), dtype=np.int64).reshape(-1, 2),
+            "mid": np.array(self._mid, dtype=bool),
+            "hard": np.array(self._hard),
+        }
+
+    def import_state(self, state: ComponentState) -> None:
+        # The pairs themselves are in placo's list, restored by the collision component.
+        self._held = {(int(a), int(b)) for a, b in np.asarray(state["held"]).tolist()}
+        self._mid = tuple(bool(x) for x in state["mid"])  # type: ignore[assignment]
+        self._hard = bool(state["hard"])
 
     def after_frame(self, frame: FrameInput, robot: PlacoRobot) -> None:
         """Record the lowest point of each foot in mid-swing (exact distances to the plane)."""

@@ -286,12 +286,14 @@ class CollisionAvoidance(ComponentBase):
 
     def export_state(self) -> ComponentState:
         """The pairs placo holds, in its order (a replay hands them in the same order: the QP's
-        rows follow it), and the switches."""
+        rows follow it; other components' pairs included), those this component handed, and the
+        switches."""
         assert self._robot is not None  # attached
         held = [(int(p.first), int(p.second)) for p in self._robot.collision_model.collisionPairs] if self._handed is not None else []
         return {
             "pairs": np.asarray(held, dtype=np.int64).reshape(-1, 2),
-            "handed": np.array(self._handed is not None),
+            "handed": np.asarray(sorted(self._handed or ()), dtype=np.int64).reshape(-1, 2),
+            "synced": np.array(self._handed is not None),
             "flags": np.array([self.active["self"], self.active["ground"], self._hard], dtype=bool),
             "swing": np.array(self._swing, dtype=bool),
         }
@@ -305,7 +307,8 @@ class CollisionAvoidance(ComponentBase):
         pairs = [(int(a), int(b)) for a, b in np.asarray(state["pairs"]).tolist()]
         for a, b in pairs:
             cm.addCollisionPair(pin.CollisionPair(a, b))
-        self._handed = set(pairs) if bool(state["handed"]) else None
+        handed = {(int(a), int(b)) for a, b in np.asarray(state["handed"]).tolist()}
+        self._handed = handed if bool(state["synced"]) else None
         on_self, on_ground, hard = (bool(x) for x in state["flags"])
         self.set_active("self", on_self)
         self.set_active("ground", on_ground)
