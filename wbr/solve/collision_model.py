@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -17,6 +18,7 @@ from numpy.typing import NDArray
 from wbr.robot.model import RobotModel
 from wbr.solve.capsules import Capsule, fit_capsule
 from wbr.solve.config import FeetConfig
+from wbr.solve.placo_types import CollisionGeometry, GeometryModel, PinModel, PlacoRobot
 
 log = logging.getLogger(__name__)
 
@@ -27,7 +29,12 @@ SWING_FLOOR_NAME = "wbr_swing_floor"
 REST_SLACK_M = 0.002
 
 
-def geometry_points(geometry: object) -> NDArray[np.float64]:
+def _pin(robot: RobotModel) -> PinModel:
+    """The robot's pinocchio model (typed ``Any``: pinocchio ships no stubs)."""
+    return robot.model
+
+
+def geometry_points(geometry: CollisionGeometry) -> NDArray[np.float64]:
     """(N, 3) points whose convex hull is ``geometry`` (convex, sphere, box, cylinder, capsule)."""
     import coal
 
@@ -52,7 +59,7 @@ def geometry_points(geometry: object) -> NDArray[np.float64]:
     raise TypeError(f"unsupported collision geometry {type(geometry).__name__}")
 
 
-def _capsule_geometry(cap: Capsule) -> tuple[object, object]:
+def _capsule_geometry(cap: Capsule) -> tuple[CollisionGeometry, Any]:
     """coal.Capsule and its placement (pinocchio SE3) for a capsule given by its segment."""
     import coal
     import pinocchio as pin
@@ -68,7 +75,7 @@ def _capsule_geometry(cap: Capsule) -> tuple[object, object]:
     return coal.Capsule(cap.radius, max(length, 1e-6)), pin.SE3(rot, 0.5 * (cap.a + cap.b))
 
 
-def _hull_geometry(points: NDArray[np.float64]) -> object:
+def _hull_geometry(points: NDArray[np.float64]) -> CollisionGeometry:
     """coal convex hull of (N, 3) points."""
     import coal
 
@@ -92,7 +99,7 @@ class SolverCollisionInfo:
 
 
 def build_solver_collision_model(
-    robot: RobotModel, placo_robot: object, margin_m: float, swing_floor_m: float = FeetConfig().swing_floor_m
+    robot: RobotModel, placo_robot: PlacoRobot, margin_m: float, swing_floor_m: float = FeetConfig().swing_floor_m
 ) -> SolverCollisionInfo:
     """Replace ``placo_robot.collision_model`` by capsules, foot hulls and a ground half-space.
 
@@ -108,17 +115,17 @@ def build_solver_collision_model(
     import pinocchio as pin
 
     problem = robot.problem
-    src = robot.collision_model
-    pmodel = placo_robot.model  # type: ignore[attr-defined]
-    dst = placo_robot.collision_model  # type: ignore[attr-defined]
+    src: GeometryModel = robot.collision_model
+    pmodel = placo_robot.model
+    dst = placo_robot.collision_model
     group_of: dict[str, str] = {}
     for gname, links in problem.collision_groups.items():
         for link in links:
             group_of[link] = gname
-    foot_joints = {robot.model.frames[robot.model.getFrameId(f.frame)].parentJoint for f in problem.feet}  # type: ignore[attr-defined]
+    foot_joints = {_pin(robot).frames[_pin(robot).getFrameId(f.frame)].parentJoint for f in problem.feet}
 
     # Hull world placements in the nominal pose, to tell a capsule overlap from a real one.
-    rdata = robot.model.createData()  # type: ignore[attr-defined]
+    rdata = _pin(robot).createData()
     src_gdata = pin.GeometryData(src)
     pin.updateGeometryPlacements(robot.model, rdata, src, src_gdata, robot.q_nominal)
 
@@ -142,7 +149,7 @@ def build_solver_collision_model(
         if not switch:
             break
         use_hull |= switch
-    ground_id = dst.getGeometryId(GROUND_NAME)  # type: ignore[attr-defined]
+    ground_id = dst.getGeometryId(GROUND_NAME)
     for gid in ground_ids:
         dst.addCollisionPair(pin.CollisionPair(gid, ground_id))
 
@@ -151,8 +158,8 @@ def build_solver_collision_model(
     clearance = []
     foot_points = []
     for foot in problem.feet:
-        fid = robot.model.getFrameId(foot.frame)  # type: ignore[attr-defined]
-        frame = robot.model.frames[fid]  # type: ignore[attr-defined]
+        fid = _pin(robot).getFrameId(foot.frame)
+        frame = _pin(robot).frames[fid]
         sole_in_joint = frame.placement * pin.SE3(np.eye(3), np.asarray(foot.sole_offset))
         lowest = 0.0
         points = [np.zeros((0, 3))]
@@ -177,7 +184,7 @@ _GROUND_ONLY = "(ground only)"
 CORNER_RADIUS_M = 0.005
 
 
-def _add_sole_corners(robot: RobotModel, dst: object, pmodel: object, clearance: list[float], ground_id: int) -> None:
+def _add_sole_corners(robot: RobotModel, dst: GeometryModel, pmodel: PinModel, clearance: list[float], ground_id: int) -> None:
     """Four small spheres at each sole's corners, at the hull's lowest level, paired with the ground.
 
     placo's avoidance constraint holds one witness point per pair: a foot hull that pitches or
@@ -188,22 +195,22 @@ def _add_sole_corners(robot: RobotModel, dst: object, pmodel: object, clearance:
     import pinocchio as pin
 
     for foot, drop in zip(robot.problem.feet, clearance):
-        fid = pmodel.getFrameId(foot.frame)  # type: ignore[attr-defined]
-        frame = pmodel.frames[fid]  # type: ignore[attr-defined]
+        fid = pmodel.getFrameId(foot.frame)
+        frame = pmodel.frames[fid]
         sole_in_joint = frame.placement * pin.SE3(np.eye(3), np.asarray(foot.sole_offset))
         for c, (sx, sy) in enumerate(((1, 1), (1, -1), (-1, -1), (-1, 1))):
             local = np.array([sx * foot.half_length, sy * foot.half_width, -drop + CORNER_RADIUS_M])
             placement = pin.SE3(np.eye(3), sole_in_joint.act(local))
-            gid = dst.addGeometryObject(  # type: ignore[attr-defined]
+            gid = dst.addGeometryObject(
                 pin.GeometryObject(f"wbr_corner{c}_{foot.frame}", frame.parentJoint, fid, placement, coal.Sphere(CORNER_RADIUS_M))
             )
-            dst.addCollisionPair(pin.CollisionPair(gid, ground_id))  # type: ignore[attr-defined]
+            dst.addCollisionPair(pin.CollisionPair(gid, ground_id))
 
 
 def _populate(
     robot: RobotModel,
-    dst: object,
-    pmodel: object,
+    dst: GeometryModel,
+    pmodel: PinModel,
     group_of: dict[str, str],
     foot_joints: set[int],
     use_hull: set[tuple[int, ...]],
@@ -222,14 +229,14 @@ def _populate(
     import coal
     import pinocchio as pin
 
-    for name in [str(dst.geometryObjects[i].name) for i in range(dst.ngeoms)]:  # type: ignore[attr-defined]
-        dst.removeGeometryObject(name)  # type: ignore[attr-defined]
-    dst.removeAllCollisionPairs()  # type: ignore[attr-defined]
+    for name in [str(dst.geometryObjects[i].name) for i in range(dst.ngeoms)]:
+        dst.removeGeometryObject(name)
+    dst.removeAllCollisionPairs()
     problem = robot.problem
-    src = robot.collision_model
+    src: GeometryModel = robot.collision_model
     bodies: dict[tuple[int, str], list[int]] = {}
-    for i, go in enumerate(src.geometryObjects):  # type: ignore[attr-defined]
-        link = robot.model.frames[go.parentFrame].name  # type: ignore[attr-defined]
+    for i, go in enumerate(src.geometryObjects):
+        link = _pin(robot).frames[go.parentFrame].name
         # A link in no self-collision group (TALOS's shoulder links, G1's logo) still has to stay
         # above the ground: it becomes a body paired with the ground only.
         bodies.setdefault((int(go.parentJoint), group_of.get(link, _GROUND_ONLY)), []).append(i)
@@ -240,14 +247,14 @@ def _populate(
     for (joint, group), members in bodies.items():
         key = tuple(members)
         gids = []
-        first = src.geometryObjects[members[0]]  # type: ignore[attr-defined]
-        link = robot.model.frames[first.parentFrame].name  # type: ignore[attr-defined]
+        first = src.geometryObjects[members[0]]
+        link = _pin(robot).frames[first.parentFrame].name
         if len(members) == 1 and (joint in foot_joints or key in use_hull):
             geom, placement = first.geometry, first.placement
         else:
             pts = []
             for i in members:
-                go = src.geometryObjects[i]  # type: ignore[attr-defined]
+                go = src.geometryObjects[i]
                 p = geometry_points(go.geometry)
                 pts.append(p @ np.asarray(go.placement.rotation).T + np.asarray(go.placement.translation))
             allpts = np.concatenate(pts)
@@ -256,18 +263,18 @@ def _populate(
             else:
                 geom, placement = _capsule_geometry(fit_capsule(allpts))
                 n_caps += 1
-        gids.append(dst.addGeometryObject(pin.GeometryObject(f"{first.name}_body", joint, pmodel.getFrameId(link), placement, geom)))  # type: ignore[attr-defined]
+        gids.append(dst.addGeometryObject(pin.GeometryObject(f"{first.name}_body", joint, pmodel.getFrameId(link), placement, geom)))
         ids[group].append((key, gids))
         # Every body, the trunk's and the head's too (floor work: lying, rolling, cartwheels).
         ground_ids.extend(gids)
     body_pairs: set[tuple[tuple[int, ...], tuple[int, ...]]] = set()
     gid_of: dict[tuple[int, ...], list[int]] = {}
     joint_of: dict[tuple[int, ...], int] = {}
-    for g, entries in ids.items():
+    for entries in ids.values():
         for key, gids in entries:
             gid_of[key] = gids
-            joint_of[key] = int(src.geometryObjects[key[0]].parentJoint)  # type: ignore[attr-defined]
-    parents = robot.model.parents  # type: ignore[attr-defined]
+            joint_of[key] = int(src.geometryObjects[key[0]].parentJoint)
+    parents = _pin(robot).parents
     for g1, g2 in problem.collision_pairs:
         for ka, _ in ids[g1]:
             for kb, _ in ids[g2]:
@@ -276,34 +283,34 @@ def _populate(
                 # its parent or child, which touch at the joint by construction.
                 if ka != kb and ja != jb and parents[ja] != jb and parents[jb] != ja:
                     body_pairs.add((min(ka, kb), max(ka, kb)))
-    data = pmodel.createData()  # type: ignore[attr-defined]
+    data = pmodel.createData()
     kept: list[tuple[int, int]] = []
     pruned: list[tuple[tuple[int, ...], tuple[int, ...]]] = []
     geom_pairs = {(a, b): [(min(x, y), max(x, y)) for x in gid_of[a] for y in gid_of[b]] for a, b in body_pairs}
     for pairs in geom_pairs.values():
         for x, y in pairs:
-            dst.addCollisionPair(pin.CollisionPair(x, y))  # type: ignore[attr-defined]
+            dst.addCollisionPair(pin.CollisionPair(x, y))
     gdata = pin.GeometryData(dst)
     pin.updateGeometryPlacements(pmodel, data, dst, gdata, robot.q_nominal)
     pin.computeDistances(dst, gdata)
-    dist = {(cp.first, cp.second): res.min_distance for cp, res in zip(dst.collisionPairs, gdata.distanceResults)}  # type: ignore[attr-defined]
+    dist = {(cp.first, cp.second): res.min_distance for cp, res in zip(dst.collisionPairs, gdata.distanceResults)}
     for body_pair, pairs in geom_pairs.items():
         if min(dist[p] for p in pairs) > margin_m + REST_SLACK_M:
             kept.extend(pairs)
         else:
             pruned.append(body_pair)
-    dst.removeAllCollisionPairs()  # type: ignore[attr-defined]
+    dst.removeAllCollisionPairs()
     for a, b in kept:
-        dst.addCollisionPair(pin.CollisionPair(a, b))  # type: ignore[attr-defined]
+        dst.addCollisionPair(pin.CollisionPair(a, b))
     plane = coal.Halfspace(np.array([0.0, 0.0, 1.0]), 0.0)
     ground = pin.GeometryObject(GROUND_NAME, 0, 0, pin.SE3(np.eye(3), np.array([0.0, 0.0, -margin_m - 1e-3])), plane)
-    dst.addGeometryObject(ground)  # type: ignore[attr-defined]
+    dst.addGeometryObject(ground)
     floor = pin.GeometryObject(SWING_FLOOR_NAME, 0, 0, pin.SE3(np.eye(3), np.array([0.0, 0.0, swing_floor_m - margin_m - 1e-3])), coal.Halfspace(np.array([0.0, 0.0, 1.0]), 0.0))
-    dst.addGeometryObject(floor)  # type: ignore[attr-defined]
+    dst.addGeometryObject(floor)
     return kept, pruned, ground_ids, n_caps
 
 
-def _bounding_capsule(geometry: object, placement: object) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
+def _bounding_capsule(geometry: CollisionGeometry, placement: Any) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
     """Segment ends (in the parent joint's frame) and radius of a capsule containing ``geometry``.
 
     Capsules, cylinders and spheres are bounded exactly; convex meshes and boxes by the capsule
@@ -349,13 +356,13 @@ class CollisionBodies:
 
 
 
-def collision_bodies(placo_robot: object, robot: RobotModel | None = None) -> CollisionBodies:
+def collision_bodies(placo_robot: PlacoRobot, robot: RobotModel | None = None) -> CollisionBodies:
     """Pairs and bounding capsules of the solver collision model (read once, before any solve).
 
     With ``robot``, also the geometries of each foot (``problem.feet`` order) and the swing floor.
     """
-    cm = placo_robot.collision_model  # type: ignore[attr-defined]
-    model = placo_robot.model  # type: ignore[attr-defined]
+    cm = placo_robot.collision_model
+    model = placo_robot.model
     ground = cm.getGeometryId(GROUND_NAME)
     floor = cm.getGeometryId(SWING_FLOOR_NAME) if cm.existGeometryName(SWING_FLOOR_NAME) else -1
     feet: list[tuple[int, ...]] = []
@@ -399,12 +406,12 @@ class ExactDistances:
     its own copy of the model with every pair the solver can select, and pinocchio/coal data.
     """
 
-    def __init__(self, placo_robot: object, bodies: CollisionBodies) -> None:
+    def __init__(self, placo_robot: PlacoRobot, bodies: CollisionBodies) -> None:
         import pinocchio as pin
 
-        self._model = placo_robot.model  # type: ignore[attr-defined]
+        self._model = placo_robot.model
         self._data = self._model.createData()
-        geom = placo_robot.collision_model.copy()  # type: ignore[attr-defined]
+        geom = placo_robot.collision_model.copy()
         geom.removeAllCollisionPairs()
         pairs = list(bodies.self_pairs) + list(bodies.ground_pairs)
         if bodies.swing_floor >= 0:

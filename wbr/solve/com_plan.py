@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
@@ -33,6 +34,7 @@ from numpy.typing import NDArray
 
 from wbr.robot.model import RobotModel
 from wbr.skeleton import JOINT_INDEX
+from wbr.solve.placo_types import PinModel
 
 log = logging.getLogger(__name__)
 
@@ -59,6 +61,24 @@ class PlanConfig:
     max_iter: int = 20000
 
 
+#: The algebra ``osqp.OSQP()`` picks (osqp >= 1.0), found once: ``OSQP()`` looks for it on every
+#: call by trying to import the CUDA and MKL modules first (a search of ``sys.path`` each).
+#: None: not looked up yet; "": osqp < 1.0 (no algebras).
+_OSQP_ALGEBRA: str | None = None
+
+
+def new_osqp() -> Any:
+    """A fresh ``osqp.OSQP()`` with the default algebra (looked up once per process). osqp
+    ships no type stubs: the solver is ``Any``."""
+    import osqp
+
+    global _OSQP_ALGEBRA
+    if _OSQP_ALGEBRA is None:
+        finder = getattr(osqp, "default_algebra", None) or getattr(getattr(osqp, "interface", None), "default_algebra", None)
+        _OSQP_ALGEBRA = str(finder()) if callable(finder) else ""
+    return osqp.OSQP(algebra=_OSQP_ALGEBRA) if _OSQP_ALGEBRA else osqp.OSQP()
+
+
 def com_weights(robot: RobotModel) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """The robot's mass lumped onto its 18 keypoints, and what that leaves out.
 
@@ -72,15 +92,15 @@ def com_weights(robot: RobotModel) -> tuple[NDArray[np.float64], NDArray[np.floa
 
     from wbr.robot.kinematics import rest_keypoints
 
-    model = robot.model
-    data = model.createData()  # type: ignore[attr-defined]
+    model: PinModel = robot.model
+    data = model.createData()
     q = robot.q_nominal
     pin.forwardKinematics(model, data, q)
     com = np.asarray(pin.centerOfMass(model, data, q))
     kp = rest_keypoints(robot)
     weights = np.zeros(len(kp))
-    for j in range(1, model.njoints):  # type: ignore[attr-defined]
-        inertia = model.inertias[j]  # type: ignore[attr-defined]
+    for j in range(1, model.njoints):
+        inertia = model.inertias[j]
         if inertia.mass <= 0:
             continue
         c = np.asarray(data.oMi[j].act(inertia.lever))
@@ -161,8 +181,6 @@ def plan_com(
             knee on the ground carries the body): no row at all there. None: every frame with
             no support is a flight.
     """
-    from wbr.refine.problem import new_osqp
-
     cfg = config or PlanConfig()
     n = len(reference)
     head = np.atleast_2d(np.asarray(start, dtype=float))[:, :2]
@@ -221,11 +239,11 @@ def plan_com(
         upper.append(np.zeros(len(sel)))
     a_mat = sp.vstack(rows, format="csc")
     solver = new_osqp()
-    solver.setup(  # type: ignore[attr-defined]
+    solver.setup(
         sp.triu(p_mat, format="csc"), q, a_mat, np.concatenate(lower), np.concatenate(upper),
         verbose=False, max_iter=cfg.max_iter, eps_abs=1e-5, eps_rel=1e-5, polish=True,
     )
-    res = solver.solve()  # type: ignore[attr-defined]
+    res = solver.solve()
     status = str(getattr(res.info, "status", "")).lower()
     if res.x is None or status not in ("solved", "solved inaccurate") or not np.all(np.isfinite(res.x)):
         log.debug("CoM plan over %d frames: OSQP returned %r", n, status)
@@ -281,7 +299,7 @@ class ComPlanner:
         velocity, off the plan, can make the ZMP rows infeasible.
         """
         n = len(plan)
-        lo, hi = t, min(n, t + 1 + int(round(self.replan_s * self._fps)))
+        lo, hi = t, min(n, t + 1 + round(self.replan_s * self._fps))
         if hi - lo < 6:
             return None
         supports = list(self._supports[lo:hi])

@@ -124,9 +124,20 @@ class SwingFeet(Protocol):
 class Component(Protocol):
     """Contract of a task or constraint of the per-frame QP (see the module docstring)."""
 
-    name: str
-    relax_rank: int | None
-    relax_alone: bool
+    @property
+    def name(self) -> str:
+        """Reported in ``Relaxation`` records when it relaxes or pauses."""
+        ...
+
+    @property
+    def relax_rank(self) -> int | None:
+        """Its place in the relaxation order (lower relaxes first); None: never relaxed."""
+        ...
+
+    @property
+    def relax_alone(self) -> bool:
+        """Whether it is first tried relaxed on its own (a culprit found alone is reported alone)."""
+        ...
 
     def attach(self, solver: KinematicsSolver, robot: PlacoRobot) -> None: ...
 
@@ -172,9 +183,9 @@ class Component(Protocol):
 class ComponentBase:
     """Neutral defaults for every ``Component`` method: nothing hard, no state, no checks."""
 
-    name = "component"
+    name: str = "component"
     relax_rank: int | None = None
-    relax_alone = False
+    relax_alone: bool = False
 
     def attach(self, solver: KinematicsSolver, robot: PlacoRobot) -> None:
         """Create the placo tasks/constraints (none)."""

@@ -8,6 +8,10 @@ these dataclasses to TOML and reads them back.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from _typeshed import DataclassInstance
 
 BALANCE_MODES = ("static", "zmp", "off")
 
@@ -18,10 +22,10 @@ def _require(ok: bool, owner: str, name: str, expected: str, found: object) -> N
         raise ValueError(f"{owner}.{name} must be {expected}, found {found!r}")
 
 
-def _check_positive(obj: object, *, allow_zero: tuple[str, ...] = ()) -> None:
-    """Every numeric field of ``obj`` is > 0 (>= 0 for the names in ``allow_zero``)."""
+def _check_positive(obj: DataclassInstance, *, allow_zero: tuple[str, ...] = ()) -> None:
+    """Every numeric field of the dataclass ``obj`` is > 0 (>= 0 for the names in ``allow_zero``)."""
     owner = type(obj).__name__
-    for f in fields(obj):  # type: ignore[arg-type]  # called on dataclass instances only
+    for f in fields(obj):
         value = getattr(obj, f.name)
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             continue

@@ -33,7 +33,7 @@ from wbr.solve.constraints import registry
 from wbr.solve.constraints.feet import FootContacts, foot_geometry
 from wbr.solve.geometry import frame_from_points
 from wbr.solve.placo_robot import keypoint_frame, make_placo_robot
-from wbr.solve.placo_types import KinematicsSolver, PlacoRobot
+from wbr.solve.placo_types import KinematicsSolver, PinModel, PlacoRobot
 from wbr.solve.relaxation import HOLD
 from wbr.solve.replay import DUMP_DIR_ENV, FrameResult, FrameStart, save_frame
 from wbr.solve.stack import Stack, default_components
@@ -86,6 +86,7 @@ class FrameSolver:
         import wbr.solve.constraints  # noqa: F401  (registers the optional components)
 
         self.robot = robot
+        self._pin_model: PinModel = robot.model
         self.config = config or SolverConfig()
         self._placo = placo
         self.placo_robot: PlacoRobot = make_placo_robot(robot, self.config.velocity_safety)
@@ -137,7 +138,7 @@ class FrameSolver:
         q[0:2] = targets[j["pelvis"], :2]
         q[3:7] = [0.0, 0.0, np.sin(yaw / 2.0), np.cos(yaw / 2.0)]
         self.placo_robot.state.q = q
-        self.placo_robot.state.qd = np.zeros(self.robot.model.nv)
+        self.placo_robot.state.qd = np.zeros(self._pin_model.nv)
         self.placo_robot.update_kinematics()
 
     def solve(
@@ -165,7 +166,7 @@ class FrameSolver:
         stack.prepare(ClipInput(pos, cts, targets.fps))
         robot = self.placo_robot
         self._initial_state(pos[0])
-        qs = np.empty((n_frames, self.robot.model.nq))
+        qs = np.empty((n_frames, self._pin_model.nq))
         kps = np.empty_like(pos)
         enforced = np.zeros((n_frames, 2), dtype=bool)
         relaxations: list[Relaxation] = []

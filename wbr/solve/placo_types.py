@@ -13,6 +13,11 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+#: pinocchio ships no type stubs: its models, data and geometry objects are ``Any`` under these names.
+PinModel = Any  # pinocchio.Model
+GeometryModel = Any  # pinocchio.GeometryModel
+CollisionGeometry = Any  # a coal geometry (ConvexBase, Sphere, Box, Cylinder, Capsule, Halfspace)
+
 
 class RobotState(Protocol):
     """``placo.RobotWrapper.state``: the configuration (nq,) and velocity (nv,)."""
@@ -25,8 +30,8 @@ class PlacoRobot(Protocol):
     """``placo.RobotWrapper``: a pinocchio model, its collision model, and forward kinematics."""
 
     state: RobotState
-    model: Any  # pinocchio.Model (pinocchio ships no stubs either)
-    collision_model: Any  # pinocchio.GeometryModel
+    model: PinModel
+    collision_model: GeometryModel
 
     def update_kinematics(self) -> None: ...
 
@@ -35,6 +40,8 @@ class PlacoRobot(Protocol):
     def com_world(self) -> NDArray[np.float64]: ...
 
     def set_velocity_limit(self, joint: str, limit: float) -> None: ...
+
+    def distances(self) -> list[Any]: ...  # placo.Distance: objA, objB, min_distance
 
 
 class Mask(Protocol):

@@ -28,6 +28,7 @@ from numpy.typing import NDArray
 
 from wbr.robot.kinematics import keypoint_positions, trajectory_configurations, trajectory_from_configurations
 from wbr.robot.model import RobotModel
+from wbr.solve.placo_types import PinModel
 from wbr.types import HumanClip, Relaxation, RobotTrajectory
 
 
@@ -35,7 +36,7 @@ def decimation(fps: float, max_rate_hz: float) -> int:
     """Integer step k >= 1 so that ``fps / k <= max_rate_hz`` (1 when the cap is 0 or off)."""
     if max_rate_hz <= 0 or fps <= max_rate_hz:
         return 1
-    return int(math.ceil(fps / max_rate_hz - 1e-9))
+    return math.ceil(fps / max_rate_hz - 1e-9)
 
 
 def decimate_clip(clip: HumanClip, k: int) -> HumanClip:
@@ -46,7 +47,7 @@ def decimate_clip(clip: HumanClip, k: int) -> HumanClip:
     if k <= 1:
         return clip
     n = clip.num_frames
-    m = int(math.ceil((n - 1) / k))
+    m = math.ceil((n - 1) / k)
     idx = np.minimum(np.arange(m + 1) * k, n - 1)
     return dataclasses.replace(clip, positions=clip.positions[idx].copy(), fps=clip.fps / k)
 
@@ -134,9 +135,9 @@ def _pin_contact_feet(
     """Move the interpolated frames of ``out`` (in place) so planted feet keep their solved pose."""
     import pinocchio as pin
 
-    model = robot.model
-    data = model.createData()  # type: ignore[attr-defined]
-    fids = [model.getFrameId(f.frame) for f in robot.problem.feet]  # type: ignore[attr-defined]
+    model: PinModel = robot.model
+    data = model.createData()
+    fids = [model.getFrameId(f.frame) for f in robot.problem.feet]
     poses = []
     for q in knots:
         pin.framesForwardKinematics(model, data, q)

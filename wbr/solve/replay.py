@@ -12,6 +12,7 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -67,7 +68,7 @@ class FrameResult:
 
 def save_frame(path: str | os.PathLike[str], start: FrameStart, result: FrameResult) -> Path:
     """Write a frame's problem and the result it gave as ``.npz`` (atomically)."""
-    arrays: dict[str, NDArray[np.generic]] = {
+    arrays: dict[str, Any] = {
         "format": np.array(_FORMAT),
         "robot": np.array(start.robot),
         "config_toml": np.array(to_toml(start.config)),
@@ -88,7 +89,7 @@ def save_frame(path: str | os.PathLike[str], start: FrameStart, result: FrameRes
         for key, value in state.items():
             arrays[f"c{i}.{key}"] = np.asarray(value)
     with atomic_open(path, "wb") as fh:
-        np.savez_compressed(fh, **arrays)  # type: ignore[arg-type]  # str keys are the array names
+        np.savez_compressed(fh, **arrays)
     return Path(path)
 
 

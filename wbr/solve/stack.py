@@ -50,9 +50,9 @@ class Stack:
 
     def __init__(self, components: list[Component]) -> None:
         self.components = list(components)
-        ranked = [c for c in self.components if c.relax_rank is not None]
+        ranked = [(c.relax_rank, i, c) for i, c in enumerate(self.components) if c.relax_rank is not None]
         #: The relaxable components in relaxation order (rank, then stack order).
-        self.relaxation_order = sorted(ranked, key=lambda c: c.relax_rank)  # type: ignore[arg-type, return-value]  # None filtered out above
+        self.relaxation_order: list[Component] = [c for _, _, c in sorted(ranked, key=lambda x: (x[0], x[1]))]
 
     def attach(self, solver: KinematicsSolver, robot: PlacoRobot) -> None:
         for c in self.components:

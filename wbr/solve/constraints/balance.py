@@ -39,7 +39,7 @@ class Balance(ComponentBase):
     """
 
     name = "com_polygon"
-    relax_rank = 1
+    relax_rank: int | None = 1
     relax_alone = True
 
     def __init__(self, config: SolverConfig, model: RobotModel, feet: SupportFeet) -> None:

@@ -32,7 +32,7 @@ class FootClearance(ComponentBase):
     """
 
     name = "foot_clearance"
-    relax_rank = -1  # relaxed before every other constraint: the least important
+    relax_rank: int | None = -1  # relaxed before every other constraint: the least important
     relax_alone = True
 
     def __init__(self, feet: SwingFeet, foot_geometries: tuple[tuple[int, ...], ...], clearance_m: float, margin_m: float) -> None:
@@ -45,7 +45,7 @@ class FootClearance(ComponentBase):
         self._plane = -1
         self._robot: PlacoRobot | None = None
         self._held: set[tuple[int, int]] = set()
-        self._mid = (False, False)
+        self._mid: tuple[bool, ...] = (False, False)
         self._hard = True
         #: Per solved frame and foot in mid-swing: (frame, foot, lowest point height in m).
         self.heights: list[tuple[int, int, float]] = []
@@ -68,7 +68,7 @@ class FootClearance(ComponentBase):
         self.heights = []
 
     def update(self, frame: FrameInput, robot: PlacoRobot) -> None:
-        self._mid = tuple(s and not p for s, p in zip(self._feet.swing_clear, self._feet.pending))  # type: ignore[assignment]
+        self._mid = tuple(s and not p for s, p in zip(self._feet.swing_clear, self._feet.pending))
 
     def before_qp(self) -> None:
         import pinocchio as pin
@@ -101,7 +101,7 @@ class FootClearance(ComponentBase):
     def import_state(self, state: ComponentState) -> None:
         # The pairs themselves are in placo's list, restored by the collision component.
         self._held = {(int(a), int(b)) for a, b in np.asarray(state["held"]).tolist()}
-        self._mid = tuple(bool(x) for x in state["mid"])  # type: ignore[assignment]
+        self._mid = tuple(bool(x) for x in state["mid"])
         self._hard = bool(state["hard"])
 
     def after_frame(self, frame: FrameInput, robot: PlacoRobot) -> None:

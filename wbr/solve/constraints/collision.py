@@ -349,7 +349,7 @@ class SelfCollision(ComponentBase):
     """
 
     name = SELF_COLLISION
-    relax_rank = 0
+    relax_rank: int | None = 0
     relax_alone = True
 
     def __init__(self, shared: CollisionAvoidance) -> None:
@@ -370,7 +370,7 @@ class Ground(ComponentBase):
     """
 
     name = GROUND
-    relax_rank = 3
+    relax_rank: int | None = 3
 
     def __init__(self, shared: CollisionAvoidance, feet: SwingFeet | None = None) -> None:
         self._shared = shared

@@ -19,7 +19,14 @@ from wbr.solve.config import FeetConfig
 from wbr.solve.constraints.feet.state import HARD, SWING, FeetState, FootCommand, FootGeometry
 from wbr.solve.geometry import convex_polygon_clockwise, sole_corners
 from wbr.solve.placo_robot import SOLE_FRAMES
-from wbr.solve.placo_types import KinematicsSolver, PlacoRobot, Task
+from wbr.solve.placo_types import (
+    FrameTask,
+    KinematicsSolver,
+    OrientationTask,
+    PinModel,
+    PlacoRobot,
+    PositionTask,
+)
 
 
 def _rest_sole_offsets(model: RobotModel) -> tuple[NDArray[np.float64], ...]:
@@ -28,12 +35,13 @@ def _rest_sole_offsets(model: RobotModel) -> tuple[NDArray[np.float64], ...]:
 
     from wbr.robot.kinematics import rest_keypoints
 
-    data = model.model.createData()
-    pin.framesForwardKinematics(model.model, data, model.q_nominal)
+    pm: PinModel = model.model
+    data = pm.createData()
+    pin.framesForwardKinematics(pm, data, model.q_nominal)
     kp = rest_keypoints(model)
     out = []
     for (ankle, toe), foot in zip(((JOINT_INDEX["left_ankle"], JOINT_INDEX["left_toe"]), (JOINT_INDEX["right_ankle"], JOINT_INDEX["right_toe"])), model.problem.feet):
-        sole = data.oMf[model.model.getFrameId(foot.frame)].act(np.asarray(foot.sole_offset))
+        sole = data.oMf[pm.getFrameId(foot.frame)].act(np.asarray(foot.sole_offset))
         heading = kp[toe, :2] - kp[ankle, :2]
         yaw = float(np.arctan2(heading[1], heading[0]))
         c, s_ = np.cos(-yaw), np.sin(-yaw)
@@ -46,7 +54,8 @@ def _footprints(model: RobotModel) -> tuple[NDArray[np.float64], ...]:
     """Per foot, the ground projection (N, 2) of its collision geometry in its sole frame (m)."""
     from wbr.solve.collision_model import geometry_points
 
-    pm, cm = model.model, model.collision_model
+    pm: PinModel = model.model
+    cm: PinModel = model.collision_model
     out = []
     for foot in model.problem.feet:
         fid = pm.getFrameId(foot.frame)
@@ -102,17 +111,17 @@ class FootContacts(ComponentBase):
     """
 
     name = "foot_contact"
-    relax_rank = 2
+    relax_rank: int | None = 2
 
     def __init__(self, model: RobotModel, geometry: FootGeometry, config: FeetConfig | None = None) -> None:
         self.state = FeetState(geometry, config)
         self._weight = model.problem.weights.foot_orientation
         self._relaxed_weight = self.state.config.relaxed_weight
         self._robot: PlacoRobot | None = None
-        self._tasks: list[Task] = []
-        self._locks: list[Task] = []
-        self._drops: list[Task] = []
-        self._turns: list[Task] = []
+        self._tasks: list[FrameTask] = []
+        self._locks: list[PositionTask] = []
+        self._drops: list[PositionTask] = []
+        self._turns: list[OrientationTask] = []
 
     # -- SupportFeet / SwingFeet ---------------------------------------------------------------
 
@@ -210,7 +219,7 @@ class FootContacts(ComponentBase):
         else:
             lock.configure(f"lock_{name}", "soft", cmd.lock_weight)
 
-    def _configure(self, task: Task, name: str, hard: bool) -> None:
+    def _configure(self, task: FrameTask, name: str, hard: bool) -> None:
         if hard:
             task.configure(name, "hard", 1.0, 1.0)
         else:
