@@ -9,12 +9,70 @@ from typing import Any
 
 import click
 
+from wbr.io.writers import FORMAT_SUFFIXES
+from wbr.priors.registry import DEFAULT_PRIOR, PRIOR_NAMES
+from wbr.refine.config import METHODS as REFINE_METHODS
+from wbr.solve.config import BALANCE_MODES
 from wbr.types import HumanClip
 
 
+def input_options(f: Callable[..., Any]) -> Callable[..., Any]:
+    """Importer options for AMASS/SMPL parameter files and keypoint files (wbr.io.load.InputOptions)."""
+    f = click.option(
+        "--body-model",
+        "body_model",
+        default=None,
+        type=click.Path(file_okay=False, path_type=str),
+        help="Body-model directory for AMASS/SMPL files (smplx layout: DIR/smplh/SMPLH_MALE.npz, "
+        "DIR/smplx/SMPLX_NEUTRAL.npz ...); default $WBR_BODY_MODELS.",
+    )(f)
+    f = click.option(
+        "--gender",
+        type=click.Choice(["neutral", "male", "female"]),
+        default=None,
+        help="Body model gender (default: the AMASS file's).",
+    )(f)
+    f = click.option(
+        "--up",
+        "up_axis",
+        type=click.Choice(["z", "y", "y-down"]),
+        default=None,
+        help="Axis convention of an AMASS/SMPL or keypoint file: z (z up: AMASS, Human3.6M world), "
+        "y (y up, OpenGL), y-down (camera: x right, y down, z forward). Default: z for AMASS/SMPL, "
+        "y-down for COCO-17 and Human3.6M-17 keypoints.",
+    )(f)
+    f = click.option(
+        "--min-confidence",
+        "min_confidence",
+        type=click.FloatRange(min=0.0),
+        default=0.3,
+        show_default=True,
+        help="Keypoint samples with a lower confidence are filled over time (linear between confident frames).",
+    )(f)
+    return f
+
+
+def input_options_from(kw: dict[str, Any]) -> Any:
+    """The ``InputOptions`` of the ``input_options`` values in ``kw``."""
+    from wbr.io.load import InputOptions
+
+    return InputOptions(
+        body_model=kw.get("body_model"),
+        gender=kw.get("gender"),
+        up=kw.get("up_axis"),
+        min_confidence=float(kw.get("min_confidence", 0.3)),
+    )
+
+
 def clip_options(f: Callable[..., Any]) -> Callable[..., Any]:
-    """Importer options for commands that read a human clip (BVH or npz)."""
-    f = click.option("--skeleton", default=None, help="Skeleton preset (default: detected from joint names).")(f)
+    """Importer options for commands that read a human clip (BVH, npz, AMASS/SMPL, keypoints)."""
+    f = input_options(f)
+    f = click.option(
+        "--skeleton",
+        default=None,
+        help="Skeleton preset or keypoint layout (smpl24, smpl22, coco17, h36m17); default: detected from "
+        "joint names / joint count.",
+    )(f)
     f = click.option("--units", default=None, help="BVH length unit: auto, m, cm, cmu, inch or a scale factor.")(f)
     f = click.option("--fps", "clip_fps", type=float, default=None, help="Override the clip's frame rate.")(f)
     f = click.option("--keep-tpose", is_flag=True, help="Keep a BVH calibration T-pose in frame 0.")(f)
@@ -24,6 +82,83 @@ def clip_options(f: Callable[..., Any]) -> Callable[..., Any]:
         default=None,
         help="Resample the clip to this frame rate before solving (e.g. 30 for 120 fps mocap).",
     )(f)
+    return f
+
+
+#: Output formats ``wbr solve`` and ``wbr batch`` write (``wbr.io.writers`` is their registry).
+OUTPUT_FORMATS = tuple(FORMAT_SUFFIXES)
+
+
+def solve_options(f: Callable[..., Any]) -> Callable[..., Any]:
+    """How a clip is solved and written: the options ``wbr solve`` and ``wbr batch`` share.
+
+    The prior, its checkpoint, the balance mode, the refinement, the preview rate, the output
+    format and the importer options of ``clip_options``; both commands take them under the same
+    names, so a batch solves each clip exactly as ``wbr solve`` would.
+    """
+    decorators = (
+        click.option(
+            "--prior",
+            type=click.Choice(PRIOR_NAMES),
+            default=DEFAULT_PRIOR,
+            show_default=True,
+            help="How human motion becomes keypoint targets.",
+        ),
+        click.option("--model", "model_path", default=None, help="Learned-prior checkpoint directory (with --prior learned)."),
+        click.option(
+            "--balance",
+            type=click.Choice(BALANCE_MODES),
+            default="static",
+            show_default=True,
+            help="static: the CoM over the support polygon while a foot is down (hard; walks lurch at the "
+            "foot switch). zmp: the CoM follows a whole-clip plan whose zero-moment point stays over the "
+            "planned support and that flies ballistically (smooth walks, runs and jumps). off: no balance.",
+        ),
+        click.option(
+            "--refine",
+            type=click.Choice(REFINE_METHODS),
+            default="sqp",
+            show_default=True,
+            help="Whole-clip refinement after the per-frame QP: sqp smooths the motion under the same hard "
+            "limits plus acceleration limits (jerk 0.02-0.5x per-frame); none is the per-frame solution, "
+            "fastest; nlp is exact and slow (casadi/IPOPT).",
+        ),
+        click.option(
+            "--max-rate",
+            "max_rate",
+            type=click.FloatRange(min=0.0),
+            default=0.0,
+            show_default=True,
+            help="Preview: solve at most this many frames per second and interpolate to the clip's rate "
+            "(about 4x faster on 120 fps mocap). The interpolated frames keep the joint limits, not the "
+            "other constraints (feet slip, bodies dip into the ground). 0: every frame (feasible).",
+        ),
+        click.option(
+            "--format",
+            "fmt",
+            type=click.Choice(OUTPUT_FORMATS),
+            default="npz",
+            show_default=True,
+            help="npz: wbr's trajectory (root_quat_xyzw, dof_pos, targets ...). csv: the same with a header. "
+            "csv-unitree: headerless root xyz, quaternion xyzw, joints in the vendor order (the G1's 36 "
+            "columns of the Unitree LAFAN1 release; BeyondMimic, unitree_rl_lab, mjlab), column names in "
+            "<file>.joints.txt. npz-motion: fps, joint/body names, joint_pos/vel, body_pos_w, body_quat_w "
+            "(wxyz), body_lin_vel_w, body_ang_vel_w from forward kinematics.",
+        ),
+        click.option(
+            "--output-fps",
+            "output_fps",
+            type=click.FloatRange(min=0.0, min_open=True),
+            default=None,
+            help="Resample the written trajectory to this rate (root position and joints linear, root "
+            "orientation slerp), e.g. 50 for BeyondMimic; velocity limits are re-checked (a warning names "
+            "the joints and frames over them). The ground and contacts are not re-solved: --resample "
+            "solves at the new rate instead.",
+        ),
+        clip_options,
+    )
+    for decorator in reversed(decorators):
+        f = decorator(f)
     return f
 
 
@@ -38,6 +173,7 @@ def load_clip_from_options(path: Path, kw: dict[str, Any]) -> HumanClip:
         units=kw.get("units"),
         fps=kw.get("clip_fps"),
         keep_tpose=bool(kw.get("keep_tpose", False)),
+        inputs=input_options_from(kw),
     )
     rate = kw.get("resample")
     return clip if rate is None else resample_clip(clip, float(rate))

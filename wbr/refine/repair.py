@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from wbr.geometry.polygon import COUNTERCLOCKWISE_CORNERS, point_in_hull, sole_rectangle
 from wbr.robot.model import RobotModel
 
 log = logging.getLogger(__name__)
@@ -414,10 +415,9 @@ def support_corners(
     """(T, 2, 4, 2) ground projections of the problem file's sole rectangles at the given foot poses."""
     out = np.empty(foot_pos.shape[:2] + (4, 2))
     for f, foot in enumerate(robot.problem.feet):
-        for c, (sx, sy) in enumerate(((1, 1), (-1, 1), (-1, -1), (1, -1))):
-            corner = np.asarray(foot.sole_offset, dtype=np.float64) + np.array(
-                [sx * foot.half_length, sy * foot.half_width, 0.0]
-            )
+        rectangle = sole_rectangle(foot.half_length, foot.half_width, order=COUNTERCLOCKWISE_CORNERS)
+        for c, offset in enumerate(rectangle):
+            corner = np.asarray(foot.sole_offset, dtype=np.float64) + offset
             out[:, f, c] = (foot_pos[:, f] + foot_rot[:, f] @ corner)[:, :2]
     return out
 
@@ -430,8 +430,6 @@ def com_outside(
     contact: NDArray[np.bool_],
 ) -> NDArray[np.bool_]:
     """(T,) the metrics' balance test: a foot in contact and the CoM outside the support polygon."""
-    from wbr.metrics.feasibility import inside_convex
-
     corners = support_corners(robot, foot_pos, foot_rot)
     out = np.zeros(len(com), dtype=bool)
     for feet in ((True, False), (False, True), (True, True)):
@@ -444,7 +442,7 @@ def com_outside(
         # Within 10 µm of an edge (or a degenerate polygon): the metrics' own test decides.
         for n in np.flatnonzero(~(np.abs(margin) > MARGIN_SURE_M)):
             t = int(frames[n])
-            out[t] = not inside_convex(com[t, :2], corners[t, contact[t]].reshape(-1, 2))
+            out[t] = not point_in_hull(com[t, :2], corners[t, contact[t]].reshape(-1, 2))
     return out
 
 

@@ -26,12 +26,12 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
+from wbr.qp import new_osqp
 from wbr.robot.model import RobotModel
 from wbr.skeleton import JOINT_INDEX
 from wbr.solve.placo_types import PinModel
@@ -59,24 +59,6 @@ class PlanConfig:
     smoothing_weight: float = 0.1
     box_m: float = 1e-5
     max_iter: int = 20000
-
-
-#: The algebra ``osqp.OSQP()`` picks (osqp >= 1.0), found once: ``OSQP()`` looks for it on every
-#: call by trying to import the CUDA and MKL modules first (a search of ``sys.path`` each).
-#: None: not looked up yet; "": osqp < 1.0 (no algebras).
-_OSQP_ALGEBRA: str | None = None
-
-
-def new_osqp() -> Any:
-    """A fresh ``osqp.OSQP()`` with the default algebra (looked up once per process). osqp
-    ships no type stubs: the solver is ``Any``."""
-    import osqp
-
-    global _OSQP_ALGEBRA
-    if _OSQP_ALGEBRA is None:
-        finder = getattr(osqp, "default_algebra", None) or getattr(getattr(osqp, "interface", None), "default_algebra", None)
-        _OSQP_ALGEBRA = str(finder()) if callable(finder) else ""
-    return osqp.OSQP(algebra=_OSQP_ALGEBRA) if _OSQP_ALGEBRA else osqp.OSQP()
 
 
 def com_weights(robot: RobotModel) -> tuple[NDArray[np.float64], NDArray[np.float64]]:

@@ -3,7 +3,8 @@
 Structural protocols only: they describe the members wbr calls, so mypy checks those calls; the
 objects themselves are placo's (``placo.KinematicsSolver``, ``placo.RobotWrapper``, its tasks and
 constraints), never wrapped at run time (a wrapper would cost a Python call per access in the
-solver's inner loop).
+solver's inner loop). The pinocchio views (``PinModel``, ``GeometryModel``) are
+``wbr.robot.typing``'s.
 """
 
 from __future__ import annotations
@@ -13,10 +14,22 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-#: pinocchio ships no type stubs: its models, data and geometry objects are ``Any`` under these names.
-PinModel = Any  # pinocchio.Model
-GeometryModel = Any  # pinocchio.GeometryModel
-CollisionGeometry = Any  # a coal geometry (ConvexBase, Sphere, Box, Cylinder, Capsule, Halfspace)
+from wbr.robot.typing import GeometryModel, PinModel
+
+#: A coal shape (ConvexBase, Sphere, Box, Cylinder, Capsule, Halfspace): passed back to coal only.
+CollisionGeometry = Any
+
+
+class SolverGeometryModel(GeometryModel, Protocol):
+    """The placo robot's collision model, which the solver rebuilds (``collision_model``)."""
+
+    ngeoms: int
+
+    def removeGeometryObject(self, name: str) -> None: ...
+
+    def copy(self) -> SolverGeometryModel: ...
+
+    def createData(self) -> Any: ...  # pinocchio.GeometryData
 
 
 class RobotState(Protocol):
@@ -31,7 +44,7 @@ class PlacoRobot(Protocol):
 
     state: RobotState
     model: PinModel
-    collision_model: GeometryModel
+    collision_model: SolverGeometryModel
 
     def update_kinematics(self) -> None: ...
 

@@ -7,11 +7,11 @@ import logging
 import numpy as np
 from numpy.typing import NDArray
 
+from wbr.geometry.polygon import convex_polygon_clockwise
 from wbr.robot.model import RobotModel
 from wbr.solve.com_plan import ComPlanner, PlanConfig
 from wbr.solve.component import ClipInput, ComponentBase, ComponentState, FrameInput, SupportFeet
 from wbr.solve.config import SolverConfig
-from wbr.solve.geometry import convex_polygon_clockwise
 from wbr.solve.placo_types import ComPolygonConstraint, KinematicsSolver, PlacoRobot
 
 log = logging.getLogger(__name__)

@@ -11,11 +11,11 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from wbr.geometry.capsules import segment_segment_distance
 from wbr.robot.model import RobotModel
 from wbr.solve.collision_model import CollisionBodies, ExactDistances
 from wbr.solve.component import ClipInput, ComponentBase, ComponentState, FrameInput, SupportFeet, SwingFeet
 from wbr.solve.config import RelaxConfig
-from wbr.solve.geometry import segment_segment_distance
 from wbr.solve.placo_types import CollisionConstraintTask, KinematicsSolver, PlacoRobot
 
 #: The relaxation names of the two pair families (``SelfCollision``, ``Ground``).

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from wbr.geometry.rotations import frame_from_points
 from wbr.robot.model import RobotModel
 from wbr.skeleton import JOINT_INDEX
 from wbr.solve.component import ComponentBase, FrameInput
-from wbr.solve.geometry import frame_from_points
 from wbr.solve.placo_types import KinematicsSolver, OrientationTask, PlacoRobot
 
 

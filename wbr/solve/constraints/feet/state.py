@@ -31,10 +31,11 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from wbr.geometry.polygon import convex_polygon_clockwise, separation, sole_corners
+from wbr.geometry.rotations import yaw_rotation
 from wbr.skeleton import JOINT_INDEX
 from wbr.solve.component import FrameInput
 from wbr.solve.config import FeetConfig
-from wbr.solve.geometry import convex_polygon_clockwise, separation, sole_corners, yaw_rotation
 
 #: Per foot, the ankle and toe keypoints whose targets give a landing point and heading.
 _ANKLE_TOE = ((JOINT_INDEX["left_ankle"], JOINT_INDEX["left_toe"]), (JOINT_INDEX["right_ankle"], JOINT_INDEX["right_toe"]))

@@ -12,12 +12,13 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from wbr.geometry.polygon import convex_polygon_clockwise, sole_corners
 from wbr.robot.model import RobotModel
+from wbr.robot.typing import GeometryModel
 from wbr.skeleton import JOINT_INDEX
 from wbr.solve.component import ClipInput, ComponentBase, ComponentState, FrameInput
 from wbr.solve.config import FeetConfig
 from wbr.solve.constraints.feet.state import HARD, SWING, FeetState, FootCommand, FootGeometry
-from wbr.solve.geometry import convex_polygon_clockwise, sole_corners
 from wbr.solve.placo_robot import SOLE_FRAMES
 from wbr.solve.placo_types import (
     FrameTask,
@@ -52,10 +53,10 @@ def _rest_sole_offsets(model: RobotModel) -> tuple[NDArray[np.float64], ...]:
 
 def _footprints(model: RobotModel) -> tuple[NDArray[np.float64], ...]:
     """Per foot, the ground projection (N, 2) of its collision geometry in its sole frame (m)."""
-    from wbr.solve.collision_model import geometry_points
+    from wbr.geometry.shapes import geometry_points
 
     pm: PinModel = model.model
-    cm: PinModel = model.collision_model
+    cm: GeometryModel = model.collision_model
     out = []
     for foot in model.problem.feet:
         fid = pm.getFrameId(foot.frame)
