@@ -213,8 +213,8 @@ def _populate(
     bodies: dict[tuple[int, str], list[int]] = {}
     for i, go in enumerate(src.geometryObjects):
         link = _pin(robot).frames[go.parentFrame].name
-        # A link in no self-collision group (TALOS's shoulder links, G1's logo) still has to stay
-        # above the ground: it becomes a body paired with the ground only.
+        # A link in no self-collision group still has to stay above the ground: it becomes a
+        # body paired with the ground only.
         bodies.setdefault((int(go.parentJoint), group_of.get(link, _GROUND_ONLY)), []).append(i)
     ids: dict[str, list[tuple[tuple[int, ...], list[int]]]] = {g: [] for g in problem.collision_groups}
     ids[_GROUND_ONLY] = []
@@ -377,7 +377,7 @@ def collision_bodies(placo_robot: PlacoRobot, robot: RobotModel | None = None) -
 class ExactDistances:
     """Exact distances of chosen pairs of the solver collision model, at a given configuration.
 
-    placo's ``distances()`` computes every pair it holds (≈0.3 ms for TALOS's 130); checking a
+    placo's ``distances()`` computes every pair it holds (≈0.3 ms for 130 pairs); checking a
     step for interpenetration needs only the few pairs whose bounding capsules overlap. This keeps
     its own copy of the model with every pair the solver can select, and pinocchio/coal data.
     """

@@ -273,9 +273,8 @@ class ComPlanner:
     ) -> NDArray[np.float64] | None:
         """``plan`` (T, 2) re-planned from the robot's CoM ``start`` (2,) at frame ``t``, or None.
 
-        A robot that cannot follow (TALOS crouched on a stance foot whose ankle cannot tilt far
-        enough, its CoM bound relaxed) otherwise falls further behind a plan that moves on, by
-        metres. The next ``replan_s`` seconds are planned again, on ``actual`` (N, 2), the planted
+        A robot that cannot follow (an ankle at its limit, the CoM bound relaxed) would otherwise
+        fall further and further behind a plan that moves on. The next ``replan_s`` seconds are planned again, on ``actual`` (N, 2), the planted
         feet's support polygon, while the current contacts last, joining the old plan at the
         window's end (position and velocity). The start fixes the position only: the robot's
         velocity, off the plan, can make the ZMP rows infeasible.
