@@ -30,13 +30,11 @@ from wbr.skeleton import JOINT_INDEX
 from wbr.solve.collision_model import ExactDistances, build_solver_collision_model, collision_bodies
 from wbr.solve.component import ClipInput, FrameInput
 from wbr.solve.config import SolverConfig
-from wbr.solve.constraints import registry
-from wbr.solve.constraints.feet import FootContacts, foot_geometry
 from wbr.solve.placo_robot import keypoint_frame, make_placo_robot
 from wbr.solve.placo_types import KinematicsSolver, PinModel, PlacoRobot
 from wbr.solve.relaxation import HOLD
 from wbr.solve.replay import DUMP_DIR_ENV, FrameResult, FrameStart, save_frame
-from wbr.solve.stack import Stack, default_components
+from wbr.solve.stack import Stack, build_stack
 from wbr.solve.substeps import FrameStep
 from wbr.types import Contacts, Relaxation, RobotTrajectory, Targets
 
@@ -81,7 +79,6 @@ class FrameSolver:
         self.collision_info = build_solver_collision_model(robot, self.placo_robot, robot.problem.margin_m, self.config.feet.swing_floor_m)
         self.bodies = collision_bodies(self.placo_robot, robot)
         self._exact = ExactDistances(self.placo_robot, self.bodies)
-        self._foot_geometry = foot_geometry(robot, self.collision_info.foot_clearance_m, self.collision_info.foot_points, self.config.feet)
         # The solver's joint speed limits (rad/s): the first frame's trust region, the correction passes' share.
         self._step_limit = np.maximum(self.config.velocity_safety * np.asarray(robot.velocity_limit, dtype=float), 1e-9)
         self._lower, self._upper = robot.lower.copy(), robot.upper.copy()  # (n,) rad, read once
@@ -107,11 +104,7 @@ class FrameSolver:
             # Directions no task sees (a wrist roll under a position-only hand task) would
             # otherwise jump between solutions from one QP to the next.
             solver.add_regularization_task(self.config.damping)
-        feet = FootContacts(self.robot, self._foot_geometry, self.config.feet)
-        context = registry.StackContext(
-            self.robot, self.placo_robot, self.config, self.collision_info, self.bodies, self._exact, weights, feet, feet
-        )
-        stack = Stack(default_components(context, feet))
+        stack = build_stack(self.robot, self.placo_robot, self.config, self.collision_info, self.bodies, self._exact, weights)
         stack.attach(solver, self.placo_robot)
         self.stack = stack
         self.step = FrameStep(self.placo_robot, solver, stack, self.config, lambda: self._try(solver), self._step_limit)

@@ -6,16 +6,36 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from wbr.robot.model import RobotModel
+from wbr.solve.collision_model import CollisionBodies, ExactDistances, SolverCollisionInfo
 from wbr.solve.component import ClipInput, Component, ComponentState, FrameInput
+from wbr.solve.config import SolverConfig
 from wbr.solve.constraints import registry
 from wbr.solve.constraints.balance import Balance
 from wbr.solve.constraints.collision import CollisionAvoidance, Ground, SelfCollision
-from wbr.solve.constraints.feet import FootContacts, FootGeometry
+from wbr.solve.constraints.feet import FootContacts, foot_geometry
 from wbr.solve.constraints.velocity import VelocityLimits
 from wbr.solve.placo_types import KinematicsSolver, PlacoRobot
 from wbr.solve.tasks.keypoints import KeypointTracking
 from wbr.solve.tasks.orientation import BodyOrientation
 from wbr.solve.tasks.posture import Posture
+
+
+def build_stack(
+    robot: RobotModel,
+    placo_robot: PlacoRobot,
+    config: SolverConfig,
+    collision_info: SolverCollisionInfo,
+    bodies: CollisionBodies,
+    exact: ExactDistances,
+    weights: NDArray[np.float64],
+) -> Stack:
+    """The stack ``config`` asks for (``default_components``), its feet shared with the others
+    through ``StackContext``'s typed views; see ``registry.StackContext`` for the arguments."""
+    geometry = foot_geometry(robot, collision_info.foot_clearance_m, collision_info.foot_points, config.feet)
+    feet = FootContacts(robot, geometry, config.feet)
+    context = registry.StackContext(robot, placo_robot, config, collision_info, bodies, exact, weights, feet, feet)
+    return Stack(default_components(context, feet))
 
 
 def default_components(context: registry.StackContext, feet: FootContacts) -> list[Component]:
@@ -135,4 +155,4 @@ class Stack:
         return np.zeros(2, dtype=bool)
 
 
-__all__ = ["FootGeometry", "Stack", "default_components"]
+__all__ = ["Stack", "build_stack", "default_components"]
