@@ -90,3 +90,25 @@ def test_a_trajectory_keeps_its_solver_config(tmp_path) -> None:
     traj = RobotTrajectory(np.zeros((3, 3)), quat, ("j",), np.zeros((3, 1)), 30.0, "talos", config_toml=to_toml(config))
     back = load_trajectory_npz(save_trajectory_npz(traj, tmp_path / "t.npz"))
     assert from_toml(SolverConfig, back.config_toml) == config
+
+
+def test_wbr_solve_reads_a_config_file_and_records_it(tmp_path) -> None:
+    from pathlib import Path
+
+    from click.testing import CliRunner
+
+    from wbr.cli import cli
+    from wbr.io.trajectory import load_trajectory_npz
+
+    clip = Path(__file__).resolve().parents[1] / "examples" / "clips" / "walk.npz"
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[feet]\nlock_s = -1\n")
+    out = tmp_path / "out.npz"
+    res = CliRunner().invoke(cli, ["solve", str(clip), "--refine", "none", "-q", "--config", str(bad), "-o", str(out)])
+    assert res.exit_code == 2 and "FeetConfig.lock_s must be > 0" in res.output and not out.exists()
+    good = tmp_path / "good.toml"
+    good.write_text("balance = 'zmp'\n[feet]\nlock_s = 0.12\n")
+    res = CliRunner().invoke(cli, ["solve", str(clip), "-r", "g1", "--refine", "none", "-q", "--config", str(good), "-o", str(out)])
+    assert res.exit_code == 0, res.output
+    recorded = from_toml(SolverConfig, load_trajectory_npz(out).config_toml)
+    assert recorded == SolverConfig(balance="zmp", feet=FeetConfig(lock_s=0.12))
