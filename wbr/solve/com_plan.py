@@ -34,6 +34,7 @@ from numpy.typing import NDArray
 from wbr.qp import new_osqp
 from wbr.robot.model import RobotModel
 from wbr.skeleton import JOINT_INDEX
+from wbr.solve.placo_types import PinModel
 
 log = logging.getLogger(__name__)
 
@@ -73,15 +74,15 @@ def com_weights(robot: RobotModel) -> tuple[NDArray[np.float64], NDArray[np.floa
 
     from wbr.robot.kinematics import rest_keypoints
 
-    model = robot.model
-    data = model.createData()  # type: ignore[attr-defined]
+    model: PinModel = robot.model
+    data = model.createData()
     q = robot.q_nominal
     pin.forwardKinematics(model, data, q)
     com = np.asarray(pin.centerOfMass(model, data, q))
     kp = rest_keypoints(robot)
     weights = np.zeros(len(kp))
-    for j in range(1, model.njoints):  # type: ignore[attr-defined]
-        inertia = model.inertias[j]  # type: ignore[attr-defined]
+    for j in range(1, model.njoints):
+        inertia = model.inertias[j]
         if inertia.mass <= 0:
             continue
         c = np.asarray(data.oMi[j].act(inertia.lever))
@@ -220,11 +221,11 @@ def plan_com(
         upper.append(np.zeros(len(sel)))
     a_mat = sp.vstack(rows, format="csc")
     solver = new_osqp()
-    solver.setup(  # type: ignore[attr-defined]
+    solver.setup(
         sp.triu(p_mat, format="csc"), q, a_mat, np.concatenate(lower), np.concatenate(upper),
         verbose=False, max_iter=cfg.max_iter, eps_abs=1e-5, eps_rel=1e-5, polish=True,
     )
-    res = solver.solve()  # type: ignore[attr-defined]
+    res = solver.solve()
     status = str(getattr(res.info, "status", "")).lower()
     if res.x is None or status not in ("solved", "solved inaccurate") or not np.all(np.isfinite(res.x)):
         log.debug("CoM plan over %d frames: OSQP returned %r", n, status)
@@ -272,15 +273,14 @@ class ComPlanner:
     ) -> NDArray[np.float64] | None:
         """``plan`` (T, 2) re-planned from the robot's CoM ``start`` (2,) at frame ``t``, or None.
 
-        A robot that cannot follow (TALOS crouched on a stance foot whose ankle cannot tilt far
-        enough, its CoM bound relaxed) otherwise falls further behind a plan that moves on, by
-        metres. The next ``replan_s`` seconds are planned again, on ``actual`` (N, 2), the planted
+        A robot that cannot follow (an ankle at its limit, the CoM bound relaxed) would otherwise
+        fall further and further behind a plan that moves on. The next ``replan_s`` seconds are planned again, on ``actual`` (N, 2), the planted
         feet's support polygon, while the current contacts last, joining the old plan at the
         window's end (position and velocity). The start fixes the position only: the robot's
         velocity, off the plan, can make the ZMP rows infeasible.
         """
         n = len(plan)
-        lo, hi = t, min(n, t + 1 + int(round(self.replan_s * self._fps)))
+        lo, hi = t, min(n, t + 1 + round(self.replan_s * self._fps))
         if hi - lo < 6:
             return None
         supports = list(self._supports[lo:hi])
