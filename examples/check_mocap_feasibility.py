@@ -54,7 +54,7 @@ def run_one(job: tuple[str, Path, float, float, float, float, str]) -> tuple[str
     n = int(seconds * clip.fps / step)
     clip = dataclasses.replace(clip, positions=clip.positions[::step][:n], fps=clip.fps / step)
     clip = add_noise(clip, noise, path.name)
-    traj = solve_clip(clip, robot, "rotation-copy", balance=balance, max_rate_hz=max_rate)
+    traj = solve_clip(clip, robot, "rotation-copy", balance=balance, refine="none", max_rate_hz=max_rate)
     m = evaluate(traj, load_robot(robot), clip)
     relaxed = len({r.frame for r in traj.relaxations})
     values = dict(m.values)

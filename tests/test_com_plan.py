@@ -81,7 +81,7 @@ def test_zmp_mode_walks_without_lurching(name: str) -> None:
     walk = load_clip_npz(CLIPS / "walk.npz")
     out = {}
     for mode in ("static", "zmp"):
-        traj = solve_clip(walk, name, "rotation-copy", balance=mode)
+        traj = solve_clip(walk, name, "rotation-copy", balance=mode, refine="none")
         speed = np.linalg.norm(np.diff(traj.root_pos[:, :2], axis=0), axis=1) * traj.fps
         out[mode] = (float(speed.max()), evaluate(traj, robot, walk))
     pelvis = np.linalg.norm(np.diff(walk.positions[:, 0, :2], axis=0), axis=1).max() * walk.fps

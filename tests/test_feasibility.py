@@ -26,7 +26,7 @@ def robot(request: pytest.FixtureRequest):
 
 def assert_targets_hold(robot, clip) -> None:
     """Solve ``clip`` (rotation-copy) and check every target of the main job on the result."""
-    traj = solve_clip(clip, robot.name, "rotation-copy")
+    traj = solve_clip(clip, robot.name, "rotation-copy", refine="none")
     m = evaluate(traj, robot, clip)
     assert m["joint_limit_max_rad"] <= 1e-3
     assert m["velocity_max_ratio"] <= 1.0
@@ -67,7 +67,7 @@ def test_feasibility_holds_at_mocap_rate(robot) -> None:
 def test_limits_hold_even_where_constraints_are_relaxed(robot) -> None:
     """The dance with the ik-only prior forces relaxations; joint and velocity limits still hold."""
     clip = load_clip_npz(CLIPS / "dance.npz")
-    traj = solve_clip(clip, robot.name, "ik-only")
+    traj = solve_clip(clip, robot.name, "ik-only", refine="none")
     m = evaluate(traj, robot, clip)
     assert m["joint_limit_max_rad"] <= 1e-3
     assert m["velocity_max_ratio"] <= 1.0
@@ -106,7 +106,7 @@ def test_a_stance_wider_than_the_legs_keeps_the_feet_planted() -> None:
     solver: 7% of touching frames slipping, 0.022 m/s)."""
     clip = _widened(load_clip_npz(CLIPS / "gesture.npz"), 25.0)
     robot = load_robot("g1")
-    traj = solve_clip(clip, "g1", "rotation-copy")
+    traj = solve_clip(clip, "g1", "rotation-copy", refine="none")
     m = evaluate(traj, robot, clip)
     assert m["slip_mean_m_s"] < 0.01
     assert m["slip_frac"] < 0.01

@@ -42,7 +42,7 @@ def walk_120():
 @pytest.mark.parametrize("name", ["talos", "g1"])
 def test_interpolated_trajectory_keeps_limits_and_planted_feet(name: str, walk_120, request) -> None:
     robot = request.getfixturevalue(name)
-    traj = solve_clip(walk_120, name, max_rate_hz=30.0)
+    traj = solve_clip(walk_120, name, refine="none", max_rate_hz=30.0)
     assert traj.num_frames == walk_120.num_frames and traj.fps == pytest.approx(120.0)
     m = evaluate(traj, robot, walk_120)
     assert m["joint_limit_max_rad"] <= 1e-3
@@ -56,7 +56,7 @@ def test_interpolated_trajectory_keeps_limits_and_planted_feet(name: str, walk_1
     assert inner.sum() > 100
     assert float(np.median(speed[inner])) < 0.01
     # Every 4th frame is the solve of the 30 fps clip, unchanged.
-    solved = solve_clip(decimate_clip(walk_120, 4), name)
+    solved = solve_clip(decimate_clip(walk_120, 4), name, refine="none")
     q = trajectory_configurations(robot, traj)[::4]
     q30 = trajectory_configurations(robot, solved)[: len(q)]
     np.testing.assert_allclose(q, q30, atol=1e-9)

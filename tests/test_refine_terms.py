@@ -239,7 +239,7 @@ def test_swing_clearance_holds_after_refining_the_shipped_walk(talos: RobotModel
 
     clip = load_clip(str(Path(__file__).resolve().parent.parent / "examples" / "clips" / "walk.npz"))
     _, contacts, targets = prepare(clip, talos)
-    per_frame = solve_clip(clip, "talos")
+    per_frame = solve_clip(clip, "talos", refine="none")
     clearance = CLEARANCE_WALK_M
     on_cfg = RefineConfig(terms=TermsConfig(extra=("swing_clearance",), clearance=ClearanceConfig(clearance_m=clearance)))
     # The contacts the refinement holds (labelled, less released, plus held touching feet), as

@@ -45,7 +45,7 @@ def _feet(robot, info=None) -> FootContacts:
 
 @pytest.fixture(scope="module")
 def solved(robot, walk):
-    return solve_clip(walk, robot.name, "rotation-copy")
+    return solve_clip(walk, robot.name, "rotation-copy", refine="none")
 
 
 def test_broad_phase_bounds_never_exceed_exact_distances(robot, walk) -> None:
@@ -280,7 +280,7 @@ def test_constraints_can_be_switched_off(robot, walk) -> None:
     """The benchmark's baseline: no self-collision, ground or balance; limits still hold."""
     from wbr.solve.config import SolverConfig
 
-    traj = solve_clip(walk, robot.name, "rotation-copy", config=SolverConfig(balance="off", self_collision=False, ground=False))
+    traj = solve_clip(walk, robot.name, "rotation-copy", refine="none", config=SolverConfig(balance="off", self_collision=False, ground=False))
     assert np.all(traj.dof_pos >= robot.lower - 1e-9) and np.all(traj.dof_pos <= robot.upper + 1e-9)
     assert not any(r.constraint in ("self_collision", "ground", "com_polygon") for r in traj.relaxations)
 

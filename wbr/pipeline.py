@@ -13,11 +13,12 @@ from wbr.io.load import to_canonical
 from wbr.priors.registry import DEFAULT_PRIOR, get_prior
 from wbr.priors.swing import plant_feet
 from wbr.refine import refine as refine_trajectory
+from wbr.refine.config import DEFAULT_METHOD as DEFAULT_REFINE
 from wbr.refine.config import METHODS as REFINE_METHODS
 from wbr.refine.config import BalanceConfig, RefineConfig
 from wbr.robot.model import RobotModel, load_robot
 from wbr.skeleton import CANONICAL_JOINTS
-from wbr.solve.config import SolverConfig
+from wbr.solve.config import DEFAULT_BALANCE, SolverConfig
 from wbr.solve.frame_solver import FrameSolver
 from wbr.solve.rate import decimate_clip, decimation, upsample_trajectory
 from wbr.types import Contacts, HumanClip, RobotTrajectory, Targets
@@ -57,8 +58,8 @@ def solve_clip(
     robot: RobotModel | str,
     prior: str = DEFAULT_PRIOR,
     *,
-    balance: str = "static",
-    refine: str = "none",
+    balance: str = DEFAULT_BALANCE,
+    refine: str = DEFAULT_REFINE,
     model_path: str | None = None,
     progress: Callable[[int], None] | None = None,
     config: SolverConfig | None = None,

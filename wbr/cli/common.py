@@ -11,8 +11,9 @@ import click
 
 from wbr.io.writers import FORMAT_SUFFIXES
 from wbr.priors.registry import DEFAULT_PRIOR, PRIOR_NAMES
+from wbr.refine.config import DEFAULT_METHOD as DEFAULT_REFINE
 from wbr.refine.config import METHODS as REFINE_METHODS
-from wbr.solve.config import BALANCE_MODES
+from wbr.solve.config import BALANCE_MODES, DEFAULT_BALANCE
 from wbr.types import HumanClip
 
 
@@ -108,7 +109,7 @@ def solve_options(f: Callable[..., Any]) -> Callable[..., Any]:
         click.option(
             "--balance",
             type=click.Choice(BALANCE_MODES),
-            default="static",
+            default=DEFAULT_BALANCE,
             show_default=True,
             help="static: the CoM over the support polygon while a foot is down (hard; walks lurch at the "
             "foot switch). zmp: the CoM follows a whole-clip plan whose zero-moment point stays over the "
@@ -117,7 +118,7 @@ def solve_options(f: Callable[..., Any]) -> Callable[..., Any]:
         click.option(
             "--refine",
             type=click.Choice(REFINE_METHODS),
-            default="sqp",
+            default=DEFAULT_REFINE,
             show_default=True,
             help="Whole-clip refinement after the per-frame QP: sqp smooths the motion under the same hard "
             "limits plus acceleration limits (jerk 0.02-0.5x per-frame); none is the per-frame solution, "

@@ -8,6 +8,8 @@ from typing import TYPE_CHECKING
 
 import click
 
+from wbr.refine.config import METHODS as REFINE_METHODS
+
 if TYPE_CHECKING:
     import numpy as np
     from numpy.typing import NDArray
@@ -78,7 +80,7 @@ def _finish(
 @click.option("--priors", default="ik-only,rotation-copy", show_default=True,
               help="Comma-separated priors to compare.")
 @click.option("--balance", default=None, help="Balance mode passed to the solver (static, zmp, off).")
-@click.option("--refine", default="none", show_default=True,
+@click.option("--refine", type=click.Choice(REFINE_METHODS), default="none", show_default=True,
               help="Whole-clip refinement (none, sqp, nlp); none compares the priors on the per-frame solver "
               "alone (wbr solve refines with sqp by default).")
 @click.option("--model", "model_path", default=None, help="Learned-prior checkpoint directory.")

@@ -208,7 +208,7 @@ def robot_keypoints_cached(
             positions=p, joint_names=CANONICAL_JOINTS, parents=np.array(CANONICAL_PARENTS), fps=fps,
             skeleton="canonical", source=n,
         )
-        traj = solve_clip(clip, robot, "rotation-copy")
+        traj = solve_clip(clip, robot, "rotation-copy", refine="none")
         out[n] = np.asarray(traj.keypoints, dtype=np.float64)
         log.info("robot windows: %s (%d frames, %s)", n, len(p), source)
     if cache is not None:

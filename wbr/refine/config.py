@@ -17,6 +17,8 @@ from wbr.errors import SolverError
 
 #: Methods accepted by ``refine(..., method=...)``.
 METHODS = ("sqp", "nlp", "none")
+#: The refinement ``wbr solve`` and ``solve_clip`` apply unless told otherwise.
+DEFAULT_METHOD = "sqp"
 
 
 def _check(ok: bool, path: str, expected: str, found: object) -> None:

@@ -14,6 +14,8 @@ if TYPE_CHECKING:
     from _typeshed import DataclassInstance
 
 BALANCE_MODES = ("static", "zmp", "off")
+#: The balance mode ``wbr solve``, ``solve_clip`` and ``SolverConfig`` use unless told otherwise.
+DEFAULT_BALANCE = "static"
 
 
 def _require(ok: bool, owner: str, name: str, expected: str, found: object) -> None:
@@ -201,7 +203,7 @@ class SolverConfig:
         feet, substeps, first_frame, relax: the nested options above.
     """
 
-    balance: str = "static"
+    balance: str = DEFAULT_BALANCE
     self_collision: bool = True
     ground: bool = True
     velocity_limits: bool = True
