@@ -7,12 +7,17 @@ README ("Adding a robot") and in ``problems/talos.toml``.
 from __future__ import annotations
 
 import os
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import tomllib
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # Python 3.10: the same parser, as a package
+    import tomli as tomllib
 
 from wbr.errors import ProblemFileError, UnknownRobotError
 from wbr.skeleton import CANONICAL_JOINTS
