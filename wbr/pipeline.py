@@ -8,6 +8,7 @@ import logging
 import time
 from collections.abc import Callable
 
+from wbr.config import to_toml
 from wbr.contacts import detect_contacts
 from wbr.io.load import to_canonical
 from wbr.priors.registry import DEFAULT_PRIOR, get_prior
@@ -130,4 +131,5 @@ def solve_clip(
         traj = refine_trajectory(traj, model, targets, contacts, method=refine, config=refine_cfg)
     traj = upsample_trajectory(traj, model, k, clip.num_frames)
     stage_done("refine")
-    return dataclasses.replace(traj, wall_time_s=time.perf_counter() - t0)
+    # The options it was solved with travel with the result (saved in the npz, read back by --config).
+    return dataclasses.replace(traj, wall_time_s=time.perf_counter() - t0, config_toml=to_toml(solver.config))

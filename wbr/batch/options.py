@@ -41,6 +41,9 @@ class SolveOptions:
         gender: body-model gender of AMASS/SMPL clips (None: the file's).
         up_axis: axis convention of AMASS/SMPL or keypoint clips (None: the layout's default).
         min_confidence: keypoint samples less confident than this are filled over time.
+        solver_config: the per-frame solver's configuration as TOML text (``wbr.config.to_toml`` of a
+            ``SolverConfig``; from ``--config`` and ``--balance``), or None for ``balance``'s defaults.
+            Its text, not a path, so that a changed file re-solves the clips on a rerun.
     """
 
     prior: str = "rotation-copy"
@@ -59,6 +62,7 @@ class SolveOptions:
     gender: str | None = None
     up_axis: str | None = None
     min_confidence: float = 0.3
+    solver_config: str | None = None
 
     @classmethod
     def from_kwargs(cls, kwargs: Mapping[str, Any]) -> SolveOptions:

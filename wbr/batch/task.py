@@ -252,10 +252,17 @@ def _solve_and_write(
     def on_stage(name: str, seconds: float) -> None:
         timings[name] = seconds
 
+    solver_config = None
+    if opts.solver_config is not None:
+        from wbr.config import from_toml
+        from wbr.solve.config import SolverConfig
+
+        solver_config = from_toml(SolverConfig, opts.solver_config, "the batch's --config")
     traj = solve_clip(
         human,
         task.robot,
         opts.prior,
+        config=solver_config,
         balance=opts.balance,
         refine=opts.refine,
         model_path=opts.model_path,

@@ -107,6 +107,14 @@ def batch_cmd(
 
     if ray_address is not None and executor != "ray":
         raise click.UsageError("--ray-address needs --executor ray")
+    from wbr.cli.common import solver_config_from_options
+    from wbr.config import to_toml
+
+    config_path = solve_kw.pop("config_path", None)
+    if config_path is not None:
+        solver_config = solver_config_from_options(str(solve_kw["balance"]), config_path)
+        solve_kw["balance"] = solver_config.balance  # recorded as it is solved
+        solve_kw["solver_config"] = to_toml(solver_config)
     config = BatchConfig(
         inputs=inputs,
         robots=robots,

@@ -156,11 +156,43 @@ def solve_options(f: Callable[..., Any]) -> Callable[..., Any]:
             "the joints and frames over them). The ground and contacts are not re-solved: --resample "
             "solves at the new rate instead.",
         ),
+        click.option(
+            "--config",
+            "config_path",
+            type=click.Path(exists=True, dir_okay=False, path_type=Path),
+            default=None,
+            help="Per-frame solver configuration (TOML, wbr.solve.config.SolverConfig; missing keys keep their "
+            "defaults; an explicit --balance overrides its balance). The configuration used is recorded in the "
+            "output npz (config_toml).",
+        ),
         clip_options,
     )
     for decorator in reversed(decorators):
         f = decorator(f)
     return f
+
+
+def solver_config_from_options(balance: str, config_path: Path | None) -> Any:
+    """The ``SolverConfig`` of ``--balance`` and ``--config``: the file's, with ``--balance`` applied
+    when it was given explicitly (or the defaults with ``--balance`` when there is no file).
+
+    Raises:
+        click.BadParameter: the file is not a valid configuration (the message names the key).
+    """
+    import dataclasses
+
+    from wbr.config import ConfigError, from_toml
+    from wbr.solve.config import SolverConfig
+
+    if config_path is None:
+        return SolverConfig(balance=balance)
+    try:
+        cfg = from_toml(SolverConfig, Path(config_path).read_text(), str(config_path))
+    except ConfigError as e:
+        raise click.BadParameter(str(e), param_hint="--config") from e
+    if click.get_current_context().get_parameter_source("balance") != click.core.ParameterSource.DEFAULT:
+        cfg = dataclasses.replace(cfg, balance=balance)
+    return cfg
 
 
 def load_clip_from_options(path: Path, kw: dict[str, Any]) -> HumanClip:

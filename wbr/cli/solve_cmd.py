@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from wbr.cli.common import load_clip_from_options, progress_bar, solve_options
+from wbr.cli.common import load_clip_from_options, progress_bar, solve_options, solver_config_from_options
 
 
 @click.command("solve")
@@ -20,14 +20,6 @@ from wbr.cli.common import load_clip_from_options, progress_bar, solve_options
     type=click.Path(dir_okay=False, path_type=Path),
     default=None,
     help="Output file (default: <clip>_<robot>.npz next to the clip; .csv for the CSV formats, _motion.npz for npz-motion).",
-)
-@click.option(
-    "--config",
-    "config_path",
-    type=click.Path(exists=True, dir_okay=False, path_type=Path),
-    default=None,
-    help="Per-frame solver configuration (TOML, wbr.solve.config.SolverConfig; missing keys keep their defaults; "
-    "an explicit --balance overrides its balance). The configuration used is recorded in the output npz.",
 )
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar and no summary.")
 def solve_cmd(
@@ -46,30 +38,18 @@ def solve_cmd(
     **clip_kw: object,
 ) -> None:
     """Retarget CLIP (a human clip .npz or a .bvh file) to ROBOT and write the trajectory."""
-    import dataclasses
-
-    from wbr.config import ConfigError, from_toml, to_toml
     from wbr.io.writers import default_output_name, write_trajectory
     from wbr.metrics_summary import summarize
     from wbr.pipeline import solve_clip
     from wbr.robot.model import load_robot
-    from wbr.solve.config import SolverConfig
 
-    cfg = SolverConfig(balance=balance)
-    if config_path is not None:
-        try:
-            cfg = from_toml(SolverConfig, config_path.read_text(), str(config_path))
-        except ConfigError as e:
-            raise click.BadParameter(str(e), param_hint="--config") from e
-        if click.get_current_context().get_parameter_source("balance") != click.core.ParameterSource.DEFAULT:
-            cfg = dataclasses.replace(cfg, balance=balance)
+    cfg = solver_config_from_options(balance, config_path)
     human = load_clip_from_options(clip, clip_kw)
     model = load_robot(robot)
     out = output or clip.with_name(default_output_name(clip.stem, model.name, fmt))
     t0 = time.perf_counter()
     with progress_bar(human.num_frames, f"solve {clip.name} → {model.name}", disable=quiet or human.duration_s < 3.0) as bar:
         traj = solve_clip(human, robot, prior, refine=refine, model_path=model_path, progress=bar.update, config=cfg, max_rate_hz=max_rate)
-    traj = dataclasses.replace(traj, config_toml=to_toml(cfg))
     written = write_trajectory(traj, model, out, fmt, output_fps=output_fps)
     if not quiet:
         click.echo(summarize(written.trajectory, model, time.perf_counter() - t0, out))
