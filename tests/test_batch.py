@@ -417,6 +417,8 @@ def test_every_solve_option_is_known_to_the_batch() -> None:
         seen.update(kw)
 
     assert CliRunner().invoke(probe, []).exit_code == 0
+    # --config reaches the batch as the configuration's text (SolveOptions.solver_config; batch_cmd).
+    assert seen.pop("config_path") is None
     options = SolveOptions.from_kwargs(seen)
     assert options == SolveOptions()
     assert SolveOptions.from_dict(options.as_dict()).fingerprint() == options.fingerprint()
