@@ -1,8 +1,11 @@
-"""The main job's feasibility targets, measured with wbr.metrics on the shipped clips, both robots.
+"""The main job's feasibility targets, measured with wbr.metrics on the shipped clips, every robot.
 
 Targets (issue "the main job"): no joint beyond its limits (1e-3 rad), no joint faster than its
 URDF limit, nothing more than 5 mm below the ground, foot slip under 0.02 m/s on average with under
 2% of touching frames above 0.1 m/s, no self-collision deeper than 2 mm.
+
+TALOS and G1 run everything in the default suite; iCub and Romeo run the walk and the gesture
+there, the rest under ``slow``.
 """
 
 from __future__ import annotations
@@ -19,9 +22,29 @@ from wbr.robot.model import load_robot
 CLIPS = Path(__file__).resolve().parents[1] / "examples" / "clips"
 
 
-@pytest.fixture(scope="module", params=["talos", "g1"])
+#: Robots every feasibility test runs on in the default suite.
+ROBOTS = ["talos", "g1"]
+#: Robots whose default-suite share is the walk and the gesture (the rest is ``slow``).
+MORE_ROBOTS = ["icub", "romeo"]
+CLIPS_DEFAULT = ("walk", "gesture")
+
+
+def _robot_params() -> list:
+    return ROBOTS + [pytest.param(name, marks=pytest.mark.slow) for name in MORE_ROBOTS]
+
+
+@pytest.fixture(scope="module", params=_robot_params())
 def robot(request: pytest.FixtureRequest):
     return load_robot(request.param)
+
+
+def _cases() -> list:
+    cases = []
+    for name in ROBOTS + MORE_ROBOTS:
+        for clip in ("walk", "gesture", "dance", "leap"):
+            slow = name in MORE_ROBOTS and clip not in CLIPS_DEFAULT
+            cases.append(pytest.param(name, clip, marks=pytest.mark.slow) if slow else pytest.param(name, clip))
+    return cases
 
 
 def assert_targets_hold(robot, clip) -> None:
@@ -51,10 +74,10 @@ def assert_crossings_reported(robot, traj) -> None:
             assert solver._exact(q, pairs).min() >= -1e-4, t
 
 
-@pytest.mark.parametrize("clip_name", ["walk", "gesture", "dance", "leap"])
-def test_feasibility_targets_hold(robot, clip_name: str) -> None:
+@pytest.mark.parametrize(("robot_name", "clip_name"), _cases())
+def test_feasibility_targets_hold(robot_name: str, clip_name: str) -> None:
     """The leap (120 fps) has a flight phase: nothing holds the floating base then."""
-    assert_targets_hold(robot, load_clip_npz(CLIPS / f"{clip_name}.npz"))
+    assert_targets_hold(load_robot(robot_name), load_clip_npz(CLIPS / f"{clip_name}.npz"))
 
 
 def test_feasibility_holds_at_mocap_rate(robot) -> None:

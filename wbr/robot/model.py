@@ -137,21 +137,27 @@ def _link_of_geometry(model: object, go: object) -> str:
 
 
 @functools.lru_cache(maxsize=8)
-def load_robot(robot: str) -> RobotModel:
+def load_robot(robot: str, package_dirs: tuple[str, ...] = ()) -> RobotModel:
     """Load the robot named ``robot`` (or a problem TOML path). Cached per process.
+
+    Args:
+        robot: robot name or problem TOML path.
+        package_dirs: directories searched first for ``package://`` meshes (see ``wbr.robot.urdf``).
 
     Raises:
         UnknownRobotError, ProblemFileError: see ``load_problem``.
-        RobotModelError: the URDF, SRDF or a frame named in the problem file is missing.
+        RobotModelError: the URDF, SRDF, a mesh or a frame named in the problem file is missing.
     """
     import pinocchio as pin
 
+    from wbr.robot.urdf import model_srdf, model_urdf, package_search_path
+
     problem = load_problem(robot)
-    urdf = robots_dir() / problem.urdf
-    if not urdf.is_file():
-        raise RobotModelError(f"{problem.path}: [model] urdf '{problem.urdf}' not found under {robots_dir()}")
-    package_dirs = [str(erd_share_dir())]
+    urdf = model_urdf(problem, package_dirs)
     model = pin.buildModelFromUrdf(str(urdf), pin.JointModelFreeFlyer())
+    if problem.velocity_cap_rad_s is not None:
+        model.velocityLimit[6:] = np.minimum(model.velocityLimit[6:], problem.velocity_cap_rad_s)
+    mesh_dirs = [str(d) for d in package_search_path(problem, package_dirs)]
     for kp in problem.keypoints:
         if not model.existFrame(kp.frame):
             raise RobotModelError(f"{problem.path} [keypoints.{kp.name}]: frame '{kp.frame}' not in {urdf.name}")
@@ -162,9 +168,9 @@ def load_robot(robot: str) -> RobotModel:
         for link in links:
             if not model.existFrame(link):
                 raise RobotModelError(f"{problem.path} [self_collision.groups.{name}]: link '{link}' not in {urdf.name}")
-    coll = pin.buildGeomFromUrdf(model, str(urdf), pin.GeometryType.COLLISION, package_dirs=package_dirs)
+    coll = pin.buildGeomFromUrdf(model, str(urdf), pin.GeometryType.COLLISION, package_dirs=mesh_dirs)
     if problem.collision_from_visual:
-        vis = pin.buildGeomFromUrdf(model, str(urdf), pin.GeometryType.VISUAL, package_dirs=package_dirs)
+        vis = pin.buildGeomFromUrdf(model, str(urdf), pin.GeometryType.VISUAL, package_dirs=mesh_dirs)
         swap = set(problem.collision_from_visual)
         kept = pin.GeometryModel()
         for go in coll.geometryObjects:
@@ -178,9 +184,7 @@ def load_robot(robot: str) -> RobotModel:
         go.geometry = _convex(go.geometry)
 
     q = pin.neutral(model)
-    srdf = robots_dir() / problem.srdf if problem.srdf else None
-    if srdf is not None and not srdf.is_file():
-        raise RobotModelError(f"{problem.path}: [model] srdf '{problem.srdf}' not found under {robots_dir()}")
+    srdf = model_srdf(problem)
     if srdf is not None and problem.nominal_state:
         for jname, vals in _srdf_state(srdf, problem.nominal_state).items():
             if model.existJointName(jname):

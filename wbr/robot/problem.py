@@ -42,6 +42,20 @@ class FootSpec:
 
 
 @dataclass(frozen=True)
+class ExtraFrame:
+    """A fixed frame added to the URDF: ``name`` on link ``parent`` at ``xyz`` (m), turned by ``rpy`` (rad).
+
+    Used where no URDF link has the axes the solver assumes (x forward, y left, z up) for the
+    torso or a sole.
+    """
+
+    name: str
+    parent: str
+    xyz: tuple[float, float, float]
+    rpy: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
 class Weights:
     """Soft task weights of the per-frame QP (dimensionless, relative)."""
 
@@ -60,8 +74,9 @@ class Problem:
         name: robot name (file stem).
         path: the TOML file it came from.
         description: one line.
-        urdf: URDF path relative to example-robot-data's ``robots/`` directory.
-        srdf: SRDF path relative to the same directory, or "" if none.
+        urdf: URDF path: absolute, relative to the TOML file, or relative to example-robot-data's
+            ``robots/`` directory (tried in that order).
+        srdf: SRDF path, found the same way, or "" if none.
         nominal_state: SRDF group_state name for the nominal pose, or "".
         nominal_joints: joint name -> value overrides of the nominal pose (rad).
         collision_from_visual: links whose visual meshes are used as collision shapes.
@@ -75,6 +90,13 @@ class Problem:
         collision_pairs: pairs of group names whose links must not collide.
         trigger_distance_m: self-collision constraint activation distance.
         margin_m: self-collision safety margin.
+        package_dirs: directories ``package://`` URIs resolve against (absolute, or relative to
+            the TOML file), searched before ``ROS_PACKAGE_PATH`` and example-robot-data.
+        base_rpy: orientation (rad) of the URDF's root link in the floating base, whose axes are
+            x forward, y left, z up; non-zero where the URDF's root link has other axes.
+        frames: fixed frames added to the URDF (see ``ExtraFrame``).
+        velocity_cap_rad_s: joint velocity limit (rad/s) where the URDF's is higher (a placeholder
+            such as iCub's 100 rad/s), or None to keep the URDF's.
     """
 
     name: str
@@ -95,6 +117,10 @@ class Problem:
     collision_pairs: tuple[tuple[str, str], ...]
     trigger_distance_m: float
     margin_m: float
+    package_dirs: tuple[str, ...] = ()
+    base_rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    frames: tuple[ExtraFrame, ...] = ()
+    velocity_cap_rad_s: float | None = None
 
     def keypoint(self, name: str) -> Keypoint:
         """The keypoint of canonical joint ``name``."""
@@ -231,4 +257,38 @@ def load_problem(robot: str) -> Problem:
         collision_pairs=tuple(pairs),
         trigger_distance_m=float(_get(coll, "trigger_distance_m", c, (int, float), 0.05)),
         margin_m=float(_get(coll, "margin_m", c, (int, float), 0.005)),
+        **_model_extras(doc, f),
     )
+
+
+def _model_extras(doc: dict[str, Any], f: str) -> dict[str, Any]:
+    """The optional keys for URDFs outside example-robot-data or with other link axes:
+    ``[model] package_dirs``, ``[model] base_rpy``, ``[frames.<name>]``, ``[limits] velocity_cap_rad_s``."""
+    model = doc.get("model", {})
+    m = f"{f} [model]"
+    dirs = _get(model, "package_dirs", m, list, [])
+    if not all(isinstance(d, str) for d in dirs):
+        raise ProblemFileError(f"{m}: 'package_dirs' must be a list of directory strings, found {dirs!r}")
+    frames = []
+    for name, t in _get(doc, "frames", f, dict, {}).items():
+        where = f"{f} [frames.{name}]"
+        if not isinstance(t, dict):
+            raise ProblemFileError(f"{where}: expected a table with 'parent', optional 'xyz' and 'rpy'")
+        frames.append(
+            ExtraFrame(
+                name=str(name),
+                parent=_get(t, "parent", where, str),
+                xyz=_vec3(t.get("xyz", [0.0, 0.0, 0.0]), f"{where} xyz"),
+                rpy=_vec3(t.get("rpy", [0.0, 0.0, 0.0]), f"{where} rpy"),
+            )
+        )
+    limits = _get(doc, "limits", f, dict, {})
+    cap = _get(limits, "velocity_cap_rad_s", f"{f} [limits]", (int, float), None)
+    if cap is not None and not cap > 0:
+        raise ProblemFileError(f"{f} [limits]: 'velocity_cap_rad_s' must be > 0, found {cap!r}")
+    return {
+        "package_dirs": tuple(str(d) for d in dirs),
+        "base_rpy": _vec3(model.get("base_rpy", [0.0, 0.0, 0.0]), f"{m} base_rpy"),
+        "frames": tuple(frames),
+        "velocity_cap_rad_s": None if cap is None else float(cap),
+    }
