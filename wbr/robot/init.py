@@ -238,15 +238,10 @@ def draft_problem(urdf: Path, srdf: Path | None, out: Path, package_dirs: tuple[
     """
     import pinocchio as pin
 
-    from wbr.robot.problem import Problem
-    from wbr.robot.urdf import package_search_path
+    from wbr.robot.urdf import search_path
 
     urdf = urdf.resolve()
-    # A stand-in problem only to reuse the package search order (caller's dirs, ROS, ERD).
-    stub = Problem.__new__(Problem)
-    object.__setattr__(stub, "path", out.resolve())
-    object.__setattr__(stub, "package_dirs", ())
-    search = package_search_path(stub, tuple(str(Path(d).resolve()) for d in package_dirs))
+    search = search_path(tuple(str(Path(d).resolve()) for d in package_dirs))
     undecided: list[str] = []
     notes: dict[str, str] = {}
 
@@ -429,9 +424,7 @@ def draft_problem(urdf: Path, srdf: Path | None, out: Path, package_dirs: tuple[
             err = np.array([rot[0, 2], rot[1, 2]])
             if np.abs(err).max() < 1e-5:
                 break
-            for k, comp in ((pitch_j, 0), (roll_j, 1)):
-                if k is None:
-                    continue
+            for k, comp in ((j_, c_) for j_, c_ in ((pitch_j, 0), (roll_j, 1)) if j_ is not None):
                 trial = q.copy()
                 set_joint(trial, k, get_joint(q, k) + 1e-4)
                 tree.update(trial)
@@ -743,7 +736,6 @@ def _margin_for(tree: _Tree, q: NDArray[np.float64], groups: dict[str, list[str]
     than margin + 2 mm for a structural overlap: the margin keeps such pairs below that.
     """
     import coal
-    import pinocchio as pin
 
     m = tree.model
     links = {link for ls in groups.values() for link in ls}
@@ -770,7 +762,6 @@ def _margin_for(tree: _Tree, q: NDArray[np.float64], groups: dict[str, list[str]
                               coal.DistanceRequest(), res)
             if d >= 1e-3:
                 closest = min(closest, float(d))
-    del pin
     if closest >= 0.0075:
         return 0.005
     return float(max(0.001, np.floor((closest - 0.0022) * 1000.0) / 1000.0))

@@ -71,8 +71,13 @@ def locate_model_file(problem_path: Path, rel: str, key: str) -> Path:
 
 def package_search_path(problem: Problem, extra: tuple[str, ...] = ()) -> tuple[Path, ...]:
     """Directories ``package://`` URIs resolve against, in order (see the module docstring)."""
-    dirs = [Path(d).expanduser() for d in extra]
-    dirs += [(problem.path.parent / Path(d).expanduser()) for d in problem.package_dirs]
+    own = tuple(str(problem.path.parent / Path(d).expanduser()) for d in problem.package_dirs)
+    return search_path(tuple(extra) + own)
+
+
+def search_path(first: tuple[str, ...] = ()) -> tuple[Path, ...]:
+    """``first``, then ``ROS_PACKAGE_PATH``, then example-robot-data's share directory (resolved)."""
+    dirs = [Path(d).expanduser() for d in first]
     dirs += [Path(d) for d in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep) if d]
     erd = _erd_robots_dir()
     if erd is not None:
