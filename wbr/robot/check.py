@@ -327,7 +327,7 @@ def _check_bounding_shapes(rm: Any, out: _Findings) -> None:
 
     placo_robot = make_placo_robot(rm)
     build_solver_collision_model(rm, placo_robot, rm.problem.margin_m)
-    dst = placo_robot.collision_model  # type: ignore[attr-defined]
+    dst = placo_robot.collision_model
     by_joint: dict[int, list[Any]] = {}
     for go in dst.geometryObjects:
         if go.name in (GROUND_NAME, SWING_FLOOR_NAME) or go.name.startswith("wbr_corner"):
