@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+
+from wbr.robot.typing import SE3, GeometryObject
 
 
 def geometry_points(geometry: Any) -> NDArray[np.float64]:
@@ -39,3 +42,16 @@ def geometry_points(geometry: Any) -> NDArray[np.float64]:
             pts += [np.array([[0.0, 0.0, -hl - r], [0.0, 0.0, hl + r]])]
         return np.concatenate(pts)
     raise TypeError(f"unsupported collision geometry {type(geometry).__name__}")
+
+
+def placed_points(geometry: Any, placement: SE3) -> NDArray[np.float64]:
+    """(N, 3) ``geometry_points(geometry)`` in the parent joint's frame (m): ``placement`` is the
+    geometry frame's pose in the joint frame (a ``GeometryObject.placement``)."""
+    rot, trans = np.asarray(placement.rotation), np.asarray(placement.translation)
+    return geometry_points(geometry) @ rot.T + trans
+
+
+def body_points(objects: Iterable[GeometryObject]) -> NDArray[np.float64]:
+    """(N, 3) the points of every geometry in ``objects`` in their (common) parent joint's frame
+    (m), in order: what a body's capsule or hull is fitted to."""
+    return np.concatenate([placed_points(go.geometry, go.placement) for go in objects])

@@ -332,7 +332,7 @@ def _shape_points(shape: Any) -> NDArray[np.float64]:
         local = np.zeros((1, 3))
     else:  # capsule, cylinder
         local = np.array([[0.0, 0.0, shape.half_length], [0.0, 0.0, -shape.half_length]])
-    return np.asarray(local @ shape.rot.T + shape.pos, dtype=np.float64)
+    return np.asarray(shape.to_joint(local), dtype=np.float64)
 
 
 _BODY_CACHE: dict[int, tuple[RobotGeometry, BodyPoints]] = {}

@@ -80,6 +80,18 @@ class Shape:
         radial[:, 2] = 0.0
         return axial + self.radius * _unit(radial)  # cylinder
 
+    def to_joint(self, points: NDArray[np.float64]) -> NDArray[np.float64]:
+        """(..., 3) points of the geometry frame in the parent joint's frame (m)."""
+        return points @ self.rot.T + self.pos
+
+    def lowest_in_joint(self, up: NDArray[np.float64]) -> NDArray[np.float64]:
+        """(T, 3) the shape's lowest points in the parent joint's frame (m).
+
+        Args:
+            up: (T, 3) the world z axis in the joint frame (row 2 of the joint's world rotation).
+        """
+        return self.to_joint(self.support(-(up @ self.rot)))
+
 
 def _unit(d: NDArray[np.float64]) -> NDArray[np.float64]:
     n = np.linalg.norm(d, axis=1, keepdims=True)
@@ -241,10 +253,7 @@ def lowest_points(geom: RobotGeometry, kin: TrajectoryKinematics) -> LowestPoint
     local = np.empty((t, g, 3))
     for i, s in enumerate(geom.shapes):
         r_joint = kin.joint_rot[:, s.joint]  # (T, 3, 3)
-        # World -z expressed in the geometry frame: -(row 2 of R_world_geom).
-        row = r_joint[:, 2, :] @ s.rot  # (T, 3)
-        p_geom = s.support(-row)
-        p_joint = p_geom @ s.rot.T + s.pos
+        p_joint = s.lowest_in_joint(r_joint[:, 2, :])
         local[:, i] = p_joint
         z[:, i] = np.einsum("tj,tj->t", r_joint[:, 2, :], p_joint) + kin.joint_pos[:, s.joint, 2]
     return LowestPoints(z=z, local=local)

@@ -16,8 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from wbr.geometry.capsules import fit_capsule, segment_closest_points
-from wbr.geometry.shapes import geometry_points
-from wbr.refine.protocols import pin_geometry, pin_model
+from wbr.geometry.shapes import body_points
 from wbr.robot.model import RobotModel
 
 #: Pairs closer than this at an iterate get a linearised row in the QP (m).
@@ -147,7 +146,7 @@ def build_capsules(robot: RobotModel) -> CapsuleSet:
     key = id(robot)
     if key in _CACHE:
         return _CACHE[key]
-    model, coll = pin_model(robot), pin_geometry(robot)
+    model, coll = robot.model, robot.collision_model
     problem = robot.problem
     links: list[str] = []
     joints: list[int] = []
@@ -156,19 +155,12 @@ def build_capsules(robot: RobotModel) -> CapsuleSet:
     for group, members in problem.collision_groups.items():
         for link in members:
             if link not in links:
-                pts = []
-                joint = -1
-                for go in coll.geometryObjects:
-                    if str(model.frames[go.parentFrame].name) != link:
-                        continue
-                    joint = int(go.parentJoint)
-                    local = geometry_points(go.geometry)
-                    pts.append(local @ go.placement.rotation.T + go.placement.translation)
-                if not pts:
+                objects = [go for go in coll.geometryObjects if str(model.frames[go.parentFrame].name) == link]
+                if not objects:
                     continue
-                cap = fit_capsule(np.concatenate(pts))
+                cap = fit_capsule(body_points(objects))
                 links.append(link)
-                joints.append(joint)
+                joints.append(int(objects[-1].parentJoint))
                 ends_a.append(cap.a)
                 ends_b.append(cap.b)
                 radii.append(cap.radius)

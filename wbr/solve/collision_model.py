@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from wbr.geometry.capsules import Capsule, fit_capsule
-from wbr.geometry.shapes import geometry_points
+from wbr.geometry.shapes import body_points, placed_points
 from wbr.robot.model import RobotModel
 from wbr.solve.config import FeetConfig
 from wbr.solve.placo_types import CollisionGeometry, GeometryModel, PinModel, PlacoRobot, SolverGeometryModel
@@ -141,7 +141,7 @@ def build_solver_collision_model(
         points = [np.zeros((0, 3))]
         for go in src.geometryObjects:
             if go.parentJoint == frame.parentJoint:
-                pts = geometry_points(go.geometry) @ np.asarray(go.placement.rotation).T + np.asarray(go.placement.translation)
+                pts = placed_points(go.geometry, go.placement)
                 local = (pts - np.asarray(sole_in_joint.translation)) @ np.asarray(sole_in_joint.rotation)
                 lowest = min(lowest, float(local[:, 2].min()))
                 points.append(local)
@@ -228,12 +228,7 @@ def _populate(
         if len(members) == 1 and (joint in foot_joints or key in use_hull):
             geom, placement = first.geometry, first.placement
         else:
-            pts = []
-            for i in members:
-                go = src.geometryObjects[i]
-                p = geometry_points(go.geometry)
-                pts.append(p @ np.asarray(go.placement.rotation).T + np.asarray(go.placement.translation))
-            allpts = np.concatenate(pts)
+            allpts = body_points(src.geometryObjects[i] for i in members)
             if joint in foot_joints or key in use_hull:  # one hull around the body's hulls
                 geom, placement = _hull_geometry(allpts), pin.SE3.Identity()
             else:
@@ -301,7 +296,7 @@ def _bounding_capsule(geometry: CollisionGeometry, placement: Any) -> tuple[NDAr
         return ends[0], ends[1], float(geometry.radius)
     if isinstance(geometry, coal.Sphere):
         return trans.copy(), trans.copy(), float(geometry.radius)
-    cap = fit_capsule(geometry_points(geometry) @ rot.T + trans)
+    cap = fit_capsule(placed_points(geometry, placement))
     return cap.a, cap.b, float(cap.radius)
 
 
