@@ -14,13 +14,14 @@ from __future__ import annotations
 import logging
 from collections.abc import Iterable
 from dataclasses import dataclass
+from typing import Any, Self
 
 import numpy as np
 from numpy.typing import NDArray
 
 from wbr.geometry.polygon import COUNTERCLOCKWISE_CORNERS, point_in_hull, sole_rectangle
-from wbr.refine.protocols import pin_geometry, pin_model
 from wbr.robot.model import RobotModel
+from wbr.robot.typing import PinModel
 
 log = logging.getLogger(__name__)
 
@@ -28,88 +29,89 @@ log = logging.getLogger(__name__)
 CHUNK = 500
 
 
-_Rows = tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64]]
-
-
-def _merge_rows(a: _Rows, b: _Rows) -> _Rows:
-    """(frames, index, bound) rows of ``a`` and ``b`` sorted by (frame, index); a key in both keeps
-    ``b``'s bound."""
-    keys = {(int(f), int(i)): float(v) for f, i, v in zip(*a)}
-    for f, i, v in zip(*b):
-        keys[(int(f), int(i))] = float(v)
-    items = sorted(keys.items())
-    return (
-        np.array([k[0] for k, _ in items], dtype=np.int64),
-        np.array([k[1] for k, _ in items], dtype=np.int64),
-        np.array([v for _, v in items], dtype=float),
-    )
-
-
-def _window_rows(rows: _Rows, start: int, end: int) -> _Rows:
-    """The rows of frames ``[start, end)``, frames relative to ``start``."""
-    frames, index, bound = rows
-    sel = (frames >= start) & (frames < end)
-    return frames[sel] - start, index[sel], bound[sel]
-
-
 @dataclass(frozen=True)
-class HullRows:
-    """Hull-distance rows over a whole clip.
+class ClipRows:
+    """Rows over a whole clip: one (frame, index, bound) triple each (``HullRows``, ``GroundRows``).
 
     Attributes:
-        frames: (H,) clip frame of each row.
-        pairs: (H,) index into ``robot.collision_model.collisionPairs``.
-        d_min: (H,) least signed distance allowed (m).
+        frames: (R,) clip frame of each row.
+        index: (R,) what the row holds (a collision pair, a shape: see the subclass).
+        bound: (R,) the row's bound (m).
     """
 
     frames: NDArray[np.int64]
-    pairs: NDArray[np.int64]
-    d_min: NDArray[np.float64]
+    index: NDArray[np.int64]
+    bound: NDArray[np.float64]
 
-    @staticmethod
-    def empty() -> HullRows:
+    @classmethod
+    def empty(cls) -> Self:
         """No rows."""
-        return HullRows(np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0))
+        return cls(np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0))
 
-    def merged(self, other: HullRows) -> HullRows:
-        """Both sets of rows; a (frame, pair) in both keeps ``other``'s ``d_min``."""
-        return HullRows(*_merge_rows((self.frames, self.pairs, self.d_min), (other.frames, other.pairs, other.d_min)))
+    def merged(self, other: Self) -> Self:
+        """Both sets of rows sorted by (frame, index); a (frame, index) in both keeps ``other``'s bound."""
+        keys = {(int(f), int(i)): float(v) for f, i, v in zip(self.frames, self.index, self.bound)}
+        for f, i, v in zip(other.frames, other.index, other.bound):
+            keys[(int(f), int(i))] = float(v)
+        items = sorted(keys.items())
+        return type(self)(
+            np.array([k[0] for k, _ in items], dtype=np.int64),
+            np.array([k[1] for k, _ in items], dtype=np.int64),
+            np.array([v for _, v in items], dtype=float),
+        )
 
     def window(
         self, start: int, end: int
     ) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64]]:
-        """The rows of frames ``[start, end)``, frames relative to ``start``."""
-        return _window_rows((self.frames, self.pairs, self.d_min), start, end)
+        """(frames, index, bound) of the rows of frames ``[start, end)``, frames relative to ``start``."""
+        sel = (self.frames >= start) & (self.frames < end)
+        return self.frames[sel] - start, self.index[sel], self.bound[sel]
 
 
 @dataclass(frozen=True)
-class GroundRows:
-    """Ground rows over a whole clip: the lowest point of a collision shape kept above a height.
+class HullRows(ClipRows):
+    """Hull-distance rows: ``index`` into ``robot.collision_model.collisionPairs`` (``pairs``),
+    ``bound`` the least signed distance allowed (m, ``d_min``)."""
 
-    Attributes:
-        frames: (G,) clip frame of each row.
-        shapes: (G,) index into ``wbr.metrics.geometry.robot_geometry(robot).shapes``.
-        z_min: (G,) least height allowed for the shape's lowest point (m).
-    """
+    @property
+    def pairs(self) -> NDArray[np.int64]:
+        """(H,) index into ``robot.collision_model.collisionPairs``."""
+        return self.index
 
-    frames: NDArray[np.int64]
-    shapes: NDArray[np.int64]
-    z_min: NDArray[np.float64]
+    @property
+    def d_min(self) -> NDArray[np.float64]:
+        """(H,) least signed distance allowed (m)."""
+        return self.bound
 
-    @staticmethod
-    def empty() -> GroundRows:
-        """No rows."""
-        return GroundRows(np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0))
 
-    def merged(self, other: GroundRows) -> GroundRows:
-        """Both sets of rows; a (frame, shape) in both keeps ``other``'s ``z_min``."""
-        return GroundRows(*_merge_rows((self.frames, self.shapes, self.z_min), (other.frames, other.shapes, other.z_min)))
+@dataclass(frozen=True)
+class GroundRows(ClipRows):
+    """Ground rows: the lowest point of a collision shape (``index`` into
+    ``wbr.metrics.geometry.robot_geometry(robot).shapes``, ``shapes``) kept above a height
+    (``bound``, m, ``z_min``)."""
 
-    def window(
-        self, start: int, end: int
-    ) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64]]:
-        """The rows of frames ``[start, end)``, frames relative to ``start``."""
-        return _window_rows((self.frames, self.shapes, self.z_min), start, end)
+    @property
+    def shapes(self) -> NDArray[np.int64]:
+        """(G,) index into ``wbr.metrics.geometry.robot_geometry(robot).shapes``."""
+        return self.index
+
+    @property
+    def z_min(self) -> NDArray[np.float64]:
+        """(G,) least height allowed for the shape's lowest point (m)."""
+        return self.bound
+
+
+def _joint_placements(model: PinModel, data: Any, qs: NDArray[np.float64], joints: list[int]) -> NDArray[np.float64]:
+    """(F, J, 4, 4) world placements of the joints ``joints`` of ``model`` at each configuration
+    of ``qs`` (F, nq); ``data``: a data of ``model`` (overwritten)."""
+    import pinocchio as pin
+
+    placements = np.empty((len(qs), len(joints), 4, 4))
+    for n, q in enumerate(qs):
+        pin.forwardKinematics(model, data, q)
+        o_list = data.oMi.tolist()  # one call (indexing data.oMi costs one per joint)
+        placements[n] = [o_list[j].homogeneous for j in joints]
+    return placements
 
 
 def shape_heights(
@@ -121,23 +123,16 @@ def shape_heights(
     ``below``: only heights that may be below this are exact; a shape whose bounding sphere is
     higher gets the sphere's lowest height (a lower bound, at least ``below``).
     """
-    import pinocchio as pin
-
     from wbr.metrics.geometry import robot_geometry
 
     geom = robot_geometry(robot)
     if len(qs) > CHUNK:
         parts = [shape_heights(robot, qs[c : c + CHUNK], below) for c in range(0, len(qs), CHUNK)]
         return np.concatenate(parts)
-    model = pin_model(robot)
-    data = model.createData()
     joints = sorted({s.joint for s in geom.shapes})
     col = {j: c for c, j in enumerate(joints)}
-    placements = np.empty((len(qs), len(joints), 4, 4))
-    for t in range(len(qs)):
-        pin.forwardKinematics(model, data, qs[t])
-        o_list = data.oMi.tolist()  # one call (indexing data.oMi costs one per joint)
-        placements[t] = [o_list[j].homogeneous for j in joints]
+    model = robot.model
+    placements = _joint_placements(model, model.createData(), qs, joints)
     which = np.array([col[s.joint] for s in geom.shapes], dtype=np.int64)
     rot_z = placements[:, which, 2, :3]  # (T, S, 3): world z row of each shape's joint rotation
     centre_z = np.einsum("tsj,sj->ts", rot_z, np.stack([s.sphere_center for s in geom.shapes]))
@@ -146,8 +141,7 @@ def shape_heights(
         rows = np.arange(len(qs)) if below is None else np.flatnonzero(z[:, i] < below)
         if not len(rows):
             continue
-        row = rot_z[rows, i] @ s.rot
-        p_joint = s.support(-row) @ s.rot.T + s.pos
+        p_joint = s.lowest_in_joint(rot_z[rows, i])
         z[rows, i] = np.einsum("tj,tj->t", rot_z[rows, i], p_joint) + placements[rows, which[i], 2, 3]
     return z
 
@@ -265,7 +259,7 @@ def _pair_distances(
     from wbr.metrics.geometry import robot_geometry
 
     geom = robot_geometry(robot)
-    model, coll = pin_model(robot), pin_geometry(robot)
+    model, coll = robot.model, robot.collision_model
     data = model.createData()
     gdata = pin.GeometryData(coll)
     frames = np.asarray(frames, dtype=np.int64)
@@ -283,11 +277,7 @@ def _pair_distances(
         todo_of: list[list[int]] = []
         for c0 in range(0, len(frames), CHUNK):
             chunk = frames[c0 : c0 + CHUNK]
-            placements = np.empty((len(chunk), len(joint_list), 4, 4))
-            for n, t in enumerate(chunk):
-                pin.forwardKinematics(model, data, qs[int(t)])
-                o_list = data.oMi.tolist()  # one call (indexing data.oMi costs one per joint)
-                placements[n] = [o_list[j].homogeneous for j in joint_list]
+            placements = _joint_placements(model, data, qs[chunk], joint_list)
             centres = np.einsum("fgij,gj->fgi", placements[:, which, :3], local)  # (F, G, 3)
             # np.linalg.norm's own arithmetic (sqrt of the squares summed in order) on np.take's
             # contiguous gathers: 3x faster than norm(centres[:, a] - centres[:, b]), same values.
@@ -375,7 +365,7 @@ def hull_rows_near(
     from wbr.metrics.geometry import robot_geometry
 
     geom = robot_geometry(robot)
-    coll = pin_geometry(robot)
+    coll = robot.collision_model
     skip = None
     if covered:
         # Covered (frame, pair) are not measured at all.
