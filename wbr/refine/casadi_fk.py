@@ -15,7 +15,6 @@ import numpy as np
 
 from wbr.errors import RobotModelError
 from wbr.refine.kinematics import RefinePoints
-from wbr.refine.protocols import pin_model
 from wbr.robot.model import RobotModel
 
 _AXES = {"X": np.array([1.0, 0.0, 0.0]), "Y": np.array([0.0, 1.0, 0.0]), "Z": np.array([0.0, 0.0, 1.0])}
@@ -69,7 +68,7 @@ def _joint_motion(shortname: str, joint: Any, angle: ca.SX) -> tuple[ca.SX | ca.
 
 def build_casadi_fk(robot: RobotModel, pts: RefinePoints) -> CasadiFK:
     """Build the casadi forward kinematics of ``robot`` for the refinement points ``pts``."""
-    model = pin_model(robot)
+    model = robot.model
     n = len(robot.joint_names)
     p = ca.SX.sym("p", 3)
     rot = ca.SX.sym("R", 3, 3)

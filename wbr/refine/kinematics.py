@@ -27,8 +27,8 @@ from wbr.refine.collision import (
     capsule_distances,
     capsule_distances_at,
 )
-from wbr.refine.protocols import PinData, PinGeometry, PinModel, pin_geometry, pin_model
 from wbr.robot.model import RobotModel
+from wbr.robot.typing import GeometryModel, PinData, PinModel
 from wbr.skeleton import CANONICAL_JOINTS
 
 
@@ -112,7 +112,7 @@ def sole_plane_z(robot: RobotModel, foot: int) -> float:
 
     Falls back to the sole offset's height when the foot link carries no convex geometry.
     """
-    model, coll = pin_model(robot), pin_geometry(robot)
+    model, coll = robot.model, robot.collision_model
     frame = model.frames[model.getFrameId(robot.problem.feet[foot].frame)]
     lowest = float(robot.problem.feet[foot].sole_offset[2])
     for go in coll.geometryObjects:
@@ -168,7 +168,7 @@ def hand_ground_points(robot: RobotModel, keypoint: str) -> NDArray[np.float64]:
     import pinocchio as pin
 
 
-    model, cm = pin_model(robot), pin_geometry(robot)
+    model, cm = robot.model, robot.collision_model
     fid = int(model.getFrameId(robot.problem.keypoint(keypoint).frame))
     joint = int(model.frames[fid].parentJoint)
     beyond = {int(j) for j in model.subtrees[joint]}
@@ -191,7 +191,7 @@ def hand_ground_points(robot: RobotModel, keypoint: str) -> NDArray[np.float64]:
 
 def refine_points(robot: RobotModel, self_collision: bool = True) -> RefinePoints:
     """The keypoints (canonical order), sole corners and hand box corners of ``robot`` (and its capsules)."""
-    model = pin_model(robot)
+    model = robot.model
     kps = [robot.problem.keypoint(name) for name in CANONICAL_JOINTS]
     frames = [int(model.getFrameId(k.frame)) for k in kps]
     offsets = [np.asarray(k.offset, dtype=np.float64) for k in kps]
@@ -274,7 +274,7 @@ def evaluate_chunked(
 
 def _joint_masks(robot: RobotModel) -> NDArray[np.bool_]:
     """(njoints, nv) support mask of every pinocchio joint (velocity columns that move it)."""
-    model = pin_model(robot)
+    model = robot.model
     out = np.zeros((int(model.njoints), int(model.nv)), dtype=np.bool_)
     for joint in range(int(model.njoints)):
         for j in model.supports[joint]:
@@ -328,7 +328,7 @@ def _statics(robot: RobotModel) -> _RobotStatics:
     hit = _STATICS.get(id(robot))
     if hit is not None and hit[0] is robot:
         return hit[1]
-    model, coll = pin_model(robot), pin_geometry(robot)
+    model, coll = robot.model, robot.collision_model
     geoms = coll.geometryObjects
     pair_joints = np.array(
         [[int(geoms[int(cp.first)].parentJoint), int(geoms[int(cp.second)].parentJoint)]
@@ -364,7 +364,7 @@ def _scratch(robot: RobotModel) -> PinData:
     hit = _SCRATCH.get(key)
     if hit is not None and hit[0] is robot:
         return hit[1]
-    data = pin_model(robot).createData()
+    data = robot.model.createData()
     if len(_SCRATCH) >= 16:
         _SCRATCH.pop(next(iter(_SCRATCH)))
     _SCRATCH[key] = (robot, data)
@@ -373,10 +373,10 @@ def _scratch(robot: RobotModel) -> PinData:
 
 #: Per (robot, thread): (robot, a GeometryModel with the robot's collision geometries and only the
 #: collision pairs asked for so far, {index in ``robot.collision_model.collisionPairs``: index in it}).
-_HULL_MODELS: dict[tuple[int, int], tuple[RobotModel, PinGeometry, dict[int, int]]] = {}
+_HULL_MODELS: dict[tuple[int, int], tuple[RobotModel, GeometryModel, dict[int, int]]] = {}
 
 
-def _hull_model(robot: RobotModel, pairs: list[int]) -> tuple[PinGeometry, list[int]]:
+def _hull_model(robot: RobotModel, pairs: list[int]) -> tuple[GeometryModel, list[int]]:
     """A collision model for the hull rows' ``pairs`` (indices into the robot's collision pairs)
     and their indices in it.
 
@@ -393,8 +393,8 @@ def _hull_model(robot: RobotModel, pairs: list[int]) -> tuple[PinGeometry, list[
     key = (id(robot), threading.get_ident())
     hit = _HULL_MODELS.get(key)
     if hit is None or hit[0] is not robot:
-        model: PinGeometry = pin.GeometryModel()
-        for go in pin_geometry(robot).geometryObjects:
+        model: GeometryModel = pin.GeometryModel()
+        for go in robot.collision_model.geometryObjects:
             model.addGeometryObject(go)
         hit = (robot, model, {})
         if len(_HULL_MODELS) >= 16:
@@ -403,7 +403,7 @@ def _hull_model(robot: RobotModel, pairs: list[int]) -> tuple[PinGeometry, list[
     _, model, index = hit
     for p in pairs:
         if p not in index:
-            cp = pin_geometry(robot).collisionPairs[p]
+            cp = robot.collision_model.collisionPairs[p]
             model.addCollisionPair(pin.CollisionPair(int(cp.first), int(cp.second)))
             index[p] = len(index)
     return model, [index[p] for p in pairs]
@@ -436,7 +436,7 @@ def evaluate(
     """
     import pinocchio as pin
 
-    model = pin_model(robot)
+    model = robot.model
     data = _scratch(robot)
     st = _statics(robot)
     t_count = qs.shape[0]
@@ -536,7 +536,7 @@ def evaluate(
             sel = np.flatnonzero(low_shapes == i)
             s = shapes[int(i)]
             rot_j = j_rot[low_frames[sel], l_col[sel]]  # (n, 3, 3)
-            support = s.support(-(rot_j[:, 2, :] @ s.rot)) @ s.rot.T + s.pos
+            support = s.lowest_in_joint(rot_j[:, 2, :])
             low_x[sel] = j_pos[low_frames[sel], l_col[sel]] + np.einsum("nij,nj->ni", rot_j, support)
     low_z = low_x[:, 2].copy() if low is not None else None
     if not jacobians:
@@ -636,7 +636,7 @@ def foot_heights(robot: RobotModel, qs: NDArray[np.float64]) -> NDArray[np.float
     from wbr.metrics.geometry import robot_geometry
 
     geom = robot_geometry(robot)
-    model = pin_model(robot)
+    model = robot.model
     data = model.createData()
     joints = sorted({geom.shapes[i].joint for members in geom.feet for i in members})
     rot = np.empty((len(qs), len(joints), 3, 3))
@@ -653,6 +653,6 @@ def foot_heights(robot: RobotModel, qs: NDArray[np.float64]) -> NDArray[np.float
             s = geom.shapes[i]
             c = joints.index(s.joint)
             row = rot[:, c, 2, :]  # world z in the joint frame
-            p_joint = s.support(-(row @ s.rot)) @ s.rot.T + s.pos
+            p_joint = s.lowest_in_joint(row)
             out[:, f] = np.minimum(out[:, f], np.einsum("tj,tj->t", row, p_joint) + pos[:, c, 2])
     return out

@@ -1,77 +1,14 @@
-"""Typed views of the compiled libraries the refinement calls (pinocchio, osqp), which ship no stubs.
+"""Typed views of OSQP, which ships no stubs: what the refinement reads or calls.
 
-Each Protocol lists what the refinement reads or calls, with numpy types where the library returns
-arrays; nested pinocchio objects (frames, joints, placements, geometry objects) stay ``Any``: they
-are read for a few scalar fields each. ``pin_model`` / ``pin_geometry`` give the robot's models
-these types (``RobotModel`` holds them untyped).
+The pinocchio views (``PinModel``, ``PinData``, ``GeometryModel``) are ``wbr.robot.typing``'s.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from typing import Any, Protocol, cast
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
-
-from wbr.robot.model import RobotModel
-
-
-class PinData(Protocol):
-    """A pinocchio ``Data``: what ``evaluate`` reads after the kinematics calls."""
-
-    J: NDArray[np.float64]  # (6, nv) joint Jacobians (``computeJointJacobians``)
-    com: Sequence[NDArray[np.float64]]  # com[0]: (3,) centre of mass (m)
-    oMi: Any  # joint placements (``SE3`` list, ``tolist()`` gives them all at once)
-    oMf: Any  # frame placements
-
-
-class PinModel(Protocol):
-    """A pinocchio ``Model`` with a free-flyer root."""
-
-    nq: int
-    nv: int
-    njoints: int
-    frames: Sequence[Any]
-    joints: Sequence[Any]
-    supports: Sequence[Sequence[int]]
-    subtrees: Sequence[Sequence[int]]
-    parents: Sequence[int]
-    jointPlacements: Sequence[Any]
-    inertias: Sequence[Any]
-
-    def getFrameId(self, name: str) -> int:
-        """Index of the frame called ``name``."""
-        ...
-
-    def createData(self) -> PinData:
-        """A fresh ``Data`` for this model."""
-        ...
-
-
-class PinGeometry(Protocol):
-    """A pinocchio ``GeometryModel`` (the robot's convex collision hulls and their pairs)."""
-
-    geometryObjects: Sequence[Any]
-    collisionPairs: Sequence[Any]
-
-    def addGeometryObject(self, obj: Any) -> int:
-        """Add a geometry object; its index."""
-        ...
-
-    def addCollisionPair(self, pair: Any) -> None:
-        """Add a collision pair."""
-        ...
-
-
-def pin_model(robot: RobotModel) -> PinModel:
-    """``robot.model`` as a ``PinModel``."""
-    return cast(PinModel, robot.model)
-
-
-def pin_geometry(robot: RobotModel) -> PinGeometry:
-    """``robot.collision_model`` as a ``PinGeometry``."""
-    return cast(PinGeometry, robot.collision_model)
 
 
 class OsqpInfo(Protocol):

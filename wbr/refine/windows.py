@@ -21,7 +21,6 @@ from wbr.refine.config import LimitsConfig, RefineConfig
 from wbr.refine.kinematics import RefinePoints, evaluate, evaluate_chunked
 from wbr.refine.objective import slacks
 from wbr.refine.problem import WindowProblem, contact_references, support_halfplanes
-from wbr.refine.protocols import pin_model
 from wbr.refine.repair import GroundRows, HullRows
 from wbr.refine.sqp import WindowResult
 from wbr.robot.model import RobotModel
@@ -81,7 +80,7 @@ class ClipData:
 
 def point_feet(robot: RobotModel, pts: RefinePoints) -> NDArray[np.int64]:
     """(P,) foot each refinement point is rigidly attached to (same parent joint), or -1."""
-    model = pin_model(robot)
+    model = robot.model
     parent = [int(model.frames[int(f)].parentJoint) for f in pts.frame_ids]
     feet = [int(model.frames[int(f)].parentJoint) for f in pts.foot_frame_ids]
     return np.array([feet.index(p) if p in feet else -1 for p in parent], dtype=np.int64)

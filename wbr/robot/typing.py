@@ -63,6 +63,15 @@ class Inertia(Protocol):
     inertia: NDArray[np.float64]
 
 
+class PinData(Protocol):
+    """A ``pinocchio.Data``: the buffers the kinematics calls fill (read after those calls)."""
+
+    J: NDArray[np.float64]  # (6, nv) joint Jacobians (``computeJointJacobians``)
+    com: Sequence[NDArray[np.float64]]  # com[0]: (3,) centre of mass (m)
+    oMi: Any  # joint placements (``SE3`` list, ``tolist()`` gives them all at once)
+    oMf: Any  # frame placements
+
+
 class PinModel(Protocol):
     """A ``pinocchio.Model`` with a free-flyer root (joint 1; nq = 7 + n, nv = 6 + n)."""
 
