@@ -65,9 +65,9 @@ def test_a_partial_text_keeps_the_defaults() -> None:
     [
         ("bogus = 1\n", "unknown key(s) ['bogus']"),
         ("[feet]\nlock_s = 'slow'\n", "feet.lock_s: expected a number"),
-        ("[feet]\nlock_s = -1.0\n", "FeetConfig.lock_s must be > 0"),
+        ("[feet]\nlock_s = -1.0\n", "FeetConfig.lock_s: expected a value > 0"),
         ("max_substeps = 2.5\n", "max_substeps: expected an integer"),
-        ("balance = 'dance'\n", "SolverConfig.balance must be one of"),
+        ("balance = 'dance'\n", "SolverConfig.balance: expected one of"),
         ("ground = 1\n", "ground: expected true or false"),
         ("[substeps]\ncrossing_scales = 0.5\n", "substeps.crossing_scales: expected an array"),
         ("balance = \n", "not valid TOML"),
@@ -105,7 +105,7 @@ def test_wbr_solve_reads_a_config_file_and_records_it(tmp_path) -> None:
     bad.write_text("[feet]\nlock_s = -1\n")
     out = tmp_path / "out.npz"
     res = CliRunner().invoke(cli, ["solve", str(clip), "--refine", "none", "-q", "--config", str(bad), "-o", str(out)])
-    assert res.exit_code == 2 and "FeetConfig.lock_s must be > 0" in res.output and not out.exists()
+    assert res.exit_code == 2 and "FeetConfig.lock_s: expected a value > 0" in res.output and not out.exists()
     good = tmp_path / "good.toml"
     good.write_text("balance = 'zmp'\n[feet]\nlock_s = 0.12\n")
     res = CliRunner().invoke(cli, ["solve", str(clip), "-r", "g1", "--refine", "none", "-q", "--config", str(good), "-o", str(out)])

@@ -14,17 +14,56 @@ import dataclasses
 import math
 import types
 import typing
-from typing import Any, TypeVar
+from collections.abc import Iterable
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import tomllib
 
 from wbr.errors import WbrError
+
+if TYPE_CHECKING:
+    from _typeshed import DataclassInstance
 
 T = TypeVar("T")
 
 
 class ConfigError(WbrError, ValueError):
     """A configuration text that does not fit its dataclass (the message names the key)."""
+
+
+def require(ok: bool, path: str, expected: str, found: object, error: type[Exception] = ConfigError) -> None:
+    """Raise ``error("<path>: expected <expected>, found <found!r>")`` unless ``ok``: the one form
+    of every configuration check's message (``path`` names the field, ``SolverConfig.feet.lock_s``)."""
+    if not ok:
+        raise error(f"{path}: expected {expected}, found {found!r}")
+
+
+def require_bounds(
+    config: object,
+    path: str,
+    names: Iterable[str],
+    *,
+    allow_zero: bool,
+    finite: bool = True,
+    error: type[Exception] = ConfigError,
+) -> None:
+    """Each field ``names`` of ``config`` is a number > 0 (>= 0 with ``allow_zero``), finite too
+    with ``finite``; ``path``: the prefix of the fields' names in the messages."""
+    op = ">=" if allow_zero else ">"
+    expected = f"a finite value {op} 0" if finite else f"a value {op} 0"
+    for name in names:
+        v = getattr(config, name)
+        ok = isinstance(v, (int, float)) and (not finite or math.isfinite(v)) and (v >= 0 if allow_zero else v > 0)
+        require(ok, f"{path}.{name}", expected, v, error)
+
+
+def numeric_fields(config: DataclassInstance) -> list[str]:
+    """Names of the fields of the dataclass instance ``config`` that hold a number (not a bool), in order."""
+    return [
+        f.name
+        for f in dataclasses.fields(config)
+        if isinstance(getattr(config, f.name), (int, float)) and not isinstance(getattr(config, f.name), bool)
+    ]
 
 
 def _scalar(value: object, where: str) -> str:
@@ -99,11 +138,16 @@ def _convert(value: Any, hint: Any, where: str) -> Any:
             raise ConfigError(f"{where}: expected a table, found {value!r}")
         return _build(hint, value, where)
     if origin is tuple:
-        if not isinstance(value, list):
+        if not isinstance(value, (list, tuple)):
             raise ConfigError(f"{where}: expected an array, found {value!r}")
         args = typing.get_args(hint)
-        item = args[0] if args else Any
-        return tuple(_convert(v, item, f"{where}[{i}]") for i, v in enumerate(value))
+        if not args or (len(args) == 2 and args[1] is Ellipsis):
+            items = [args[0] if args else Any] * len(value)
+        elif len(value) != len(args):
+            raise ConfigError(f"{where}: expected {len(args)} values, found {value!r}")
+        else:
+            items = list(args)
+        return tuple(_convert(v, item, f"{where}[{i}]") for i, (v, item) in enumerate(zip(value, items)))
     if hint is Any:
         return value
     if hint is bool:
@@ -138,6 +182,19 @@ def _build(cls: type[T], data: dict[str, Any], where: str) -> T:
         raise ConfigError(f"{where or cls.__name__}: {e}") from e
 
 
+def from_mapping(cls: type[T], data: dict[str, Any], source: str = "") -> T:
+    """An instance of the configuration dataclass ``cls`` from ``data`` (parsed TOML or JSON: tables
+    as dicts, arrays as lists); missing fields keep their defaults, ``source`` prefixes error messages."""
+    if not (dataclasses.is_dataclass(cls) and isinstance(cls, type)):
+        raise ConfigError(f"from_mapping needs a dataclass type, found {cls!r}")
+    if not isinstance(data, dict):
+        raise ConfigError(f"{source or cls.__name__}: expected a table, found {data!r}")
+    try:
+        return _build(cls, data, "")
+    except ConfigError as e:
+        raise ConfigError(f"{source}: {e}" if source else str(e)) from e
+
+
 def from_toml(cls: type[T], text: str, source: str = "") -> T:
     """An instance of the configuration dataclass ``cls`` from TOML ``text`` (missing fields keep
     their defaults); ``source`` (a file name) prefixes error messages."""
@@ -148,10 +205,7 @@ def from_toml(cls: type[T], text: str, source: str = "") -> T:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"{prefix}not valid TOML: {e}") from e
-    try:
-        return _build(cls, data, "")
-    except ConfigError as e:
-        raise ConfigError(f"{prefix}{e}") from e
+    return from_mapping(cls, data, source)
 
 
-__all__ = ["ConfigError", "from_toml", "to_toml"]
+__all__ = ["ConfigError", "from_mapping", "from_toml", "numeric_fields", "require", "require_bounds", "to_toml"]

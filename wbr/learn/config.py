@@ -7,6 +7,7 @@ import json
 from dataclasses import dataclass
 from typing import Any
 
+from wbr.config import ConfigError, from_mapping, require
 from wbr.errors import CheckpointError
 
 #: The training methods (``LearnConfig.method``; ``wbr train --method`` lists them).
@@ -63,12 +64,9 @@ class LearnConfig:
     log_every: int = 20
 
     def __post_init__(self) -> None:
-        if self.method not in METHODS:
-            raise ValueError(f"method: expected one of {METHODS}, found {self.method!r}")
-        if self.window % 8 != 0 or self.window <= 0:
-            raise ValueError(f"window: expected a positive multiple of 8, found {self.window}")
-        if len(self.channels) != 3:
-            raise ValueError(f"channels: expected 3 values, found {self.channels}")
+        require(self.method in METHODS, "LearnConfig.method", f"one of {METHODS}", self.method)
+        require(self.window % 8 == 0 and self.window > 0, "LearnConfig.window", "a positive multiple of 8", self.window)
+        require(len(self.channels) == 3, "LearnConfig.channels", "3 values", self.channels)
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-serialisable dict of every field."""
@@ -77,31 +75,9 @@ class LearnConfig:
     @classmethod
     def from_dict(cls, data: dict[str, Any], where: str = "config") -> LearnConfig:
         """Build from a dict; unknown or ill-typed fields raise ``CheckpointError`` naming ``where``."""
-        names = {f.name: f for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - set(names))
-        if unknown:
-            raise CheckpointError(f"{where}: unknown config fields {unknown}; expected a subset of {sorted(names)}")
-        kwargs: dict[str, Any] = {}
-        defaults = cls()
-        for key, value in data.items():
-            default = getattr(defaults, key)
-            if isinstance(default, tuple):
-                if not isinstance(value, list | tuple) or len(value) != len(default):
-                    raise CheckpointError(f"{where}: field {key!r} expected {len(default)} values, found {value!r}")
-                value = tuple(type(default[0])(v) for v in value)
-            elif isinstance(default, float):
-                if isinstance(value, bool) or not isinstance(value, int | float):
-                    raise CheckpointError(f"{where}: field {key!r} expected a number, found {value!r}")
-                value = float(value)
-            elif isinstance(default, int):
-                if isinstance(value, bool) or not isinstance(value, int):
-                    raise CheckpointError(f"{where}: field {key!r} expected an integer, found {value!r}")
-            elif not isinstance(value, str):
-                raise CheckpointError(f"{where}: field {key!r} expected a string, found {value!r}")
-            kwargs[key] = value
         try:
-            return cls(**kwargs)
-        except ValueError as exc:
+            return from_mapping(cls, data)
+        except ConfigError as exc:
             raise CheckpointError(f"{where}: {exc}") from exc
 
     def to_json(self) -> str:

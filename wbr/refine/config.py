@@ -13,6 +13,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, is_dataclass, replace
 from typing import Any, Literal
 
+from wbr.config import require, require_bounds
 from wbr.errors import SolverError
 
 #: Methods accepted by ``refine(..., method=...)``.
@@ -20,20 +21,15 @@ METHODS = ("sqp", "nlp", "none")
 
 
 def _check(ok: bool, path: str, expected: str, found: object) -> None:
-    if not ok:
-        raise SolverError(f"RefineConfig.{path}: expected {expected}, found {found!r}")
+    require(ok, f"RefineConfig.{path}", expected, found, SolverError)
 
 
 def _non_negative(group: object, path: str, *names: str) -> None:
-    for name in names:
-        v = getattr(group, name)
-        _check(isinstance(v, (int, float)) and math.isfinite(v) and v >= 0, f"{path}.{name}", "a finite value >= 0", v)
+    require_bounds(group, f"RefineConfig.{path}", names, allow_zero=True, error=SolverError)
 
 
 def _positive(group: object, path: str, *names: str) -> None:
-    for name in names:
-        v = getattr(group, name)
-        _check(isinstance(v, (int, float)) and math.isfinite(v) and v > 0, f"{path}.{name}", "a finite value > 0", v)
+    require_bounds(group, f"RefineConfig.{path}", names, allow_zero=False, error=SolverError)
 
 
 @dataclass(frozen=True)
@@ -463,11 +459,7 @@ class ClearanceConfig:
     edge_s: float = 0.1
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.clearance_m) and self.clearance_m >= 0.0):
-            raise SolverError(f"RefineConfig.terms.clearance.clearance_m: expected a finite value >= 0, "
-                              f"found {self.clearance_m}")
-        if not (math.isfinite(self.edge_s) and self.edge_s >= 0.0):
-            raise SolverError(f"RefineConfig.terms.clearance.edge_s: expected a finite value >= 0, found {self.edge_s}")
+        _non_negative(self, "terms.clearance", "clearance_m", "edge_s")
 
 
 @dataclass(frozen=True)
@@ -484,8 +476,8 @@ class TermsConfig:
     clearance: ClearanceConfig = field(default_factory=ClearanceConfig)
 
     def __post_init__(self) -> None:
-        if not isinstance(self.extra, tuple) or not all(isinstance(n, str) and n for n in self.extra):
-            raise SolverError(f"RefineConfig.terms.extra: expected a tuple of term names, found {self.extra!r}")
+        _check(isinstance(self.extra, tuple) and all(isinstance(n, str) and n for n in self.extra),
+               "terms.extra", "a tuple of term names", self.extra)
 
 
 @dataclass(frozen=True)

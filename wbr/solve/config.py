@@ -7,8 +7,10 @@ these dataclasses to TOML and reads them back.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
+
+from wbr.config import numeric_fields, require, require_bounds
 
 if TYPE_CHECKING:
     from _typeshed import DataclassInstance
@@ -16,23 +18,10 @@ if TYPE_CHECKING:
 BALANCE_MODES = ("static", "zmp", "off")
 
 
-def _require(ok: bool, owner: str, name: str, expected: str, found: object) -> None:
-    """Raise ``ValueError`` naming ``owner.name``, what was expected and what was found."""
-    if not ok:
-        raise ValueError(f"{owner}.{name} must be {expected}, found {found!r}")
-
-
 def _check_positive(obj: DataclassInstance, *, allow_zero: tuple[str, ...] = ()) -> None:
     """Every numeric field of the dataclass ``obj`` is > 0 (>= 0 for the names in ``allow_zero``)."""
-    owner = type(obj).__name__
-    for f in fields(obj):
-        value = getattr(obj, f.name)
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            continue
-        if f.name in allow_zero:
-            _require(value >= 0, owner, f.name, ">= 0", value)
-        else:
-            _require(value > 0, owner, f.name, "> 0", value)
+    for name in numeric_fields(obj):
+        require_bounds(obj, type(obj).__name__, (name,), allow_zero=name in allow_zero, finite=False)
 
 
 @dataclass(frozen=True)
@@ -91,8 +80,8 @@ class FeetConfig:
     band_relaxed_scale: float = 10.0
 
     def __post_init__(self) -> None:
-        _check_positive(self, allow_zero=("band_hysteresis_m", "feet_gap_slack_m", "replant_height_m", "band_aloft_frames"))
-        _require(isinstance(self.band_aloft_frames, int), "FeetConfig", "band_aloft_frames", "an integer", self.band_aloft_frames)
+        _check_positive(self, allow_zero=("band_hysteresis_m", "feet_gap_slack_m.replant_height_m", "band_aloft_frames"))
+        require(isinstance(self.band_aloft_frames, int), "FeetConfig.band_aloft_frames", "an integer", self.band_aloft_frames)
 
 
 @dataclass(frozen=True)
@@ -118,9 +107,9 @@ class SubstepConfig:
 
     def __post_init__(self) -> None:
         _check_positive(self)
-        _require(self.first_pass < 1.0, "SubstepConfig", "first_pass", "< 1", self.first_pass)
-        _require(
-            all(0.0 < s <= 1.0 for s in self.crossing_scales), "SubstepConfig", "crossing_scales", "shares in (0, 1]", self.crossing_scales
+        require(self.first_pass < 1.0, "SubstepConfig.first_pass", "< 1", self.first_pass)
+        require(
+            all(0.0 < s <= 1.0 for s in self.crossing_scales), "SubstepConfig.crossing_scales", "shares in (0, 1]", self.crossing_scales
         )
 
 
@@ -225,15 +214,15 @@ class SolverConfig:
     relax: RelaxConfig = field(default_factory=RelaxConfig)
 
     def __post_init__(self) -> None:
-        _require(self.balance in BALANCE_MODES, "SolverConfig", "balance", f"one of {BALANCE_MODES}", self.balance)
-        _check_positive(self, allow_zero=("balance_margin_m", "ground_margin_m", "damping", "zmp_box_m"))
-        _require(0.0 < self.velocity_safety <= 1.0, "SolverConfig", "velocity_safety", "in (0, 1]", self.velocity_safety)
-        _require(
-            self.max_substeps_crossing >= self.max_substeps, "SolverConfig", "max_substeps_crossing", ">= max_substeps", self.max_substeps_crossing
+        require(self.balance in BALANCE_MODES, "SolverConfig.balance", f"one of {BALANCE_MODES}", self.balance)
+        _check_positive(self, allow_zero=("balance_margin_m", "ground_margin_m.damping", "zmp_box_m"))
+        require(0.0 < self.velocity_safety <= 1.0, "SolverConfig.velocity_safety", "in (0, 1]", self.velocity_safety)
+        require(
+            self.max_substeps_crossing >= self.max_substeps, "SolverConfig.max_substeps_crossing", ">= max_substeps", self.max_substeps_crossing
         )
         for name, cls in (("feet", FeetConfig), ("substeps", SubstepConfig), ("first_frame", FirstFrameConfig), ("relax", RelaxConfig)):
-            _require(isinstance(getattr(self, name), cls), "SolverConfig", name, f"a {cls.__name__}", getattr(self, name))
-        _require(
+            require(isinstance(getattr(self, name), cls), f"SolverConfig.{name}", f"a {cls.__name__}", getattr(self, name))
+        require(
             isinstance(self.extra_components, tuple) and all(isinstance(n, str) for n in self.extra_components),
-            "SolverConfig", "extra_components", "a tuple of component names", self.extra_components,
+            "SolverConfig.extra_components", "a tuple of component names", self.extra_components,
         )
