@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import os
-import zipfile
 from pathlib import Path
 
 import numpy as np
 
 from wbr.errors import ClipFormatError
 from wbr.io.atomic import atomic_open
+from wbr.io.npz import npz_errors, require_keys
 from wbr.types import HumanClip
 
 REQUIRED_KEYS = ("positions", "joint_names", "parents", "fps")
@@ -52,27 +52,16 @@ def load_clip_npz(path: str | os.PathLike[str]) -> HumanClip:
         ClipFormatError: the file is unreadable, misses a key, or has wrong shapes or values.
     """
     where = str(path)
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            missing = [k for k in REQUIRED_KEYS if k not in data.files]
-            if missing:
-                raise ClipFormatError(
-                    f"{where}: missing key(s) {missing}; a clip npz needs {list(REQUIRED_KEYS)}, found {data.files}"
-                )
-            positions = np.asarray(data["positions"], dtype=np.float64)
-            names = tuple(str(n) for n in np.atleast_1d(data["joint_names"]))
-            parents = np.asarray(data["parents"]).astype(np.int64).reshape(-1)
-            fps_arr = np.asarray(data["fps"], dtype=np.float64)
-            if fps_arr.size != 1:
-                raise ClipFormatError(f"{where}: field 'fps' must be a scalar, found shape {fps_arr.shape}")
-            skeleton = str(data["skeleton"]) if "skeleton" in data.files else "unknown"
-            source = str(data["source"]) if "source" in data.files else ""
-    except ClipFormatError:
-        raise
-    except FileNotFoundError as exc:
-        raise ClipFormatError(f"{where}: file not found") from exc
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError, KeyError, TypeError) as exc:
-        raise ClipFormatError(f"{where}: not a readable npz clip ({exc})") from exc
+    with npz_errors(where, ClipFormatError, "npz clip"), np.load(path, allow_pickle=False) as data:
+        require_keys(data, REQUIRED_KEYS, where, ClipFormatError, "a clip npz")
+        positions = np.asarray(data["positions"], dtype=np.float64)
+        names = tuple(str(n) for n in np.atleast_1d(data["joint_names"]))
+        parents = np.asarray(data["parents"]).astype(np.int64).reshape(-1)
+        fps_arr = np.asarray(data["fps"], dtype=np.float64)
+        if fps_arr.size != 1:
+            raise ClipFormatError(f"{where}: field 'fps' must be a scalar, found shape {fps_arr.shape}")
+        skeleton = str(data["skeleton"]) if "skeleton" in data.files else "unknown"
+        source = str(data["source"]) if "source" in data.files else ""
     clip = HumanClip(positions, names, parents, float(fps_arr.reshape(())), skeleton, source)
     return validate_clip(clip, where)
 

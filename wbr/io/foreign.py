@@ -23,7 +23,6 @@ from __future__ import annotations
 import dataclasses
 import logging
 import os
-import zipfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -34,6 +33,7 @@ from numpy.typing import NDArray
 from wbr.errors import TrajectoryFormatError
 from wbr.io.csv_unitree import load_trajectory_csv, vendor_joint_order
 from wbr.io.motion_npz import is_motion_npz
+from wbr.io.npz import npz_errors
 from wbr.io.safe_pickle import load_data_pickle
 from wbr.io.trajectory import load_trajectory_npz
 from wbr.types import RobotTrajectory
@@ -229,7 +229,7 @@ def load_any_trajectory(
         return traj
     if suffix != ".npz":
         raise TrajectoryFormatError(f"{where}: unsupported trajectory format '{suffix}'; expected .npz, .pkl or .csv")
-    try:
+    with npz_errors(where, TrajectoryFormatError, "trajectory npz"):
         with np.load(where, allow_pickle=False) as d:
             files = list(d.files)
         if "root_quat_xyzw" in files:
@@ -240,9 +240,3 @@ def load_any_trajectory(
         return _load_npz_foreign(
             where, files, robot=robot, robot_joints=robot_joints, quat_order=quat_order, fps=fps
         )
-    except TrajectoryFormatError:
-        raise
-    except FileNotFoundError as exc:
-        raise TrajectoryFormatError(f"{where}: file not found") from exc
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError, KeyError, TypeError, IndexError) as exc:
-        raise TrajectoryFormatError(f"{where}: not a readable trajectory npz ({exc})") from exc

@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import logging
 import os
-import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -40,6 +39,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from wbr.errors import ClipFormatError, UnknownJointError
+from wbr.io.npz import npz_errors
 from wbr.io.sanity import check_positions
 from wbr.skeleton import CANONICAL_JOINTS, CANONICAL_PARENTS
 from wbr.types import HumanClip
@@ -378,7 +378,7 @@ def read_keypoint_file(path: str | os.PathLike[str]) -> KeypointFile:
         ClipFormatError: unreadable file, no keypoint array, wrong shapes.
     """
     where = str(path)
-    try:
+    with npz_errors(where, ClipFormatError, "keypoint file"):
         if where.lower().endswith(".npy"):
             arr = np.load(path, allow_pickle=False)
             conf = fps = layout = None
@@ -393,12 +393,6 @@ def read_keypoint_file(path: str | os.PathLike[str]) -> KeypointFile:
                 conf = np.asarray(d["confidence"], dtype=np.float64) if "confidence" in d.files else None
                 fps = float(np.asarray(d["fps"]).reshape(-1)[0]) if "fps" in d.files else None
                 layout = str(np.asarray(d["layout"]).reshape(())) if "layout" in d.files else None
-    except ClipFormatError:
-        raise
-    except FileNotFoundError as exc:
-        raise ClipFormatError(f"{where}: file not found") from exc
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError, KeyError, TypeError, IndexError) as exc:
-        raise ClipFormatError(f"{where}: not a readable keypoint file ({exc})") from exc
     arr = np.asarray(arr, dtype=np.float64)
     if arr.ndim != 3 or arr.shape[2] not in (3, 4):
         raise ClipFormatError(f"{where}: keypoints must have shape (T, J, 3) or (T, J, 4), found {arr.shape}")

@@ -5,7 +5,6 @@ from __future__ import annotations
 import logging
 import math
 import os
-import zipfile
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -23,6 +22,7 @@ from wbr.io.keypoints import (
     layout_for,
     read_keypoint_file,
 )
+from wbr.io.npz import npz_errors
 from wbr.io.presets import resolve_preset
 from wbr.io.sanity import check_positions
 from wbr.io.smpl import is_smpl_npz, read_smpl_clip
@@ -57,13 +57,8 @@ class InputOptions:
 
 def _npz_kind(where: str) -> str:
     """"clip", "smpl" or "keypoints": what an npz holds, from its keys (nothing is unpickled)."""
-    try:
-        with np.load(where, allow_pickle=False) as d:
-            files = list(d.files)
-    except FileNotFoundError as exc:
-        raise ClipFormatError(f"{where}: file not found") from exc
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
-        raise ClipFormatError(f"{where}: not a readable npz ({exc})") from exc
+    with npz_errors(where, ClipFormatError, "npz"), np.load(where, allow_pickle=False) as d:
+        files = list(d.files)
     if is_smpl_npz(files):
         return "smpl"
     if is_keypoint_npz(files):
@@ -93,6 +88,14 @@ class ImportReport:
     dropped_frames: int
     height_m: float
     body_height_m: float
+
+
+def _unit_override(units: str | float | None, where: str) -> tuple[float, str] | None:
+    """(metres per unit, unit name) of an explicit ``units`` for a file already in metres (npz
+    clips, SMPL parameters, keypoints); None for None or "auto" (the file's metres are kept)."""
+    if units is None or (isinstance(units, str) and units.lower() == "auto"):
+        return None
+    return resolve_scale(units, 1.0, where)
 
 
 def _head_height(clip: HumanClip) -> float:
@@ -131,8 +134,9 @@ def import_clip(
     else:
         clip = load_clip_npz(where)
         unit_name = "m"
-        if units is not None and not (isinstance(units, str) and units.lower() == "auto"):
-            scale, unit_name = resolve_scale(units, 1.0, where)
+        override = _unit_override(units, where)
+        if override is not None:
+            scale, unit_name = override
             clip = replace(clip, positions=clip.positions * scale)
         if fps is not None:
             clip = replace(clip, fps=float(fps))
@@ -176,8 +180,9 @@ def _import_computed(
             raise ClipFormatError(f"{where}: SMPL-family parameters have the 'smpl' skeleton, not '{skeleton}'")
         raw = read_smpl_clip(where, body_model_dir=opts.body_model, gender=opts.gender, up=opts.up, fps=fps)
         scale, unit_name = 1.0, "m"
-        if units is not None and not (isinstance(units, str) and units.lower() == "auto"):
-            scale, unit_name = resolve_scale(units, 1.0, where)
+        override = _unit_override(units, where)
+        if override is not None:
+            scale, unit_name = override
             raw = replace(raw, positions=raw.positions * scale)
         check_positions(raw.positions, raw.joint_names, where, raw.parents, field="model joints")
         preset_name = "smpl"
@@ -189,9 +194,7 @@ def _import_computed(
         rate = fps if fps is not None else data.fps
         if rate is None:
             raise ClipFormatError(f"{where}: no frame rate in the file ('fps' key): give --fps")
-        scale, unit_name = 1.0, "m"
-        if units is not None and not (isinstance(units, str) and units.lower() == "auto"):
-            scale, unit_name = resolve_scale(units, 1.0, where)
+        scale, unit_name = _unit_override(units, where) or (1.0, "m")
         clip = keypoints_to_canonical(
             data.positions, layout, rate, where, confidence=data.confidence,
             min_confidence=opts.min_confidence, up=opts.up, scale=scale,

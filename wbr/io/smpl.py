@@ -39,6 +39,7 @@ from numpy.typing import NDArray
 
 from wbr.errors import ClipFormatError
 from wbr.io.keypoints import AXIS_ROTATIONS, SMPL24_JOINTS, SMPL24_PARENTS, UP_AXES
+from wbr.io.npz import npz_errors
 from wbr.io.safe_pickle import UnsafePickleError, load_data_pickle
 from wbr.types import HumanClip
 
@@ -109,58 +110,51 @@ def read_smpl_params(path: str | os.PathLike[str], *, gender: str | None = None)
         ClipFormatError: unreadable file, missing key, wrong shapes.
     """
     where = str(path)
-    try:
-        with np.load(path, allow_pickle=False) as d:
-            files = list(d.files)
+    with npz_errors(where, ClipFormatError, "SMPL/AMASS parameter npz"), np.load(path, allow_pickle=False) as d:
+        files = list(d.files)
 
-            def get(key: str) -> NDArray[np.float64]:
-                return np.asarray(d[key], dtype=np.float64)
+        def get(key: str) -> NDArray[np.float64]:
+            return np.asarray(d[key], dtype=np.float64)
 
-            if "poses" in files:
-                poses = get("poses")
-                if poses.ndim != 2 or poses.shape[1] not in _POSE_LENGTHS:
-                    raise ClipFormatError(
-                        f"{where}: 'poses' must be (T, 72) SMPL, (T, 156) SMPL+H or (T, 165) SMPL-X, "
-                        f"found {poses.shape}"
-                    )
-                model = _POSE_LENGTHS[poses.shape[1]]
-            elif "body_pose" in files and "global_orient" in files:
-                body, root = get("body_pose"), get("global_orient")
-                body = body.reshape(body.shape[0], -1) if body.ndim >= 2 else body
-                root = root.reshape(root.shape[0], -1) if root.ndim >= 2 else root
-                if body.ndim != 2 or body.shape[1] not in (63, 69) or root.shape != (body.shape[0], 3):
-                    raise ClipFormatError(
-                        f"{where}: 'global_orient' must be (T, 3) and 'body_pose' (T, 63) or (T, 69), "
-                        f"found {root.shape} and {body.shape}"
-                    )
-                named = _text(d["model_type"]).lower() if "model_type" in files else ""
-                model = "smpl" if body.shape[1] == 69 else (named if named in ("smplh", "smplx") else "smplx")
-                poses = np.zeros((body.shape[0], 3 * MODEL_JOINTS[model]))
-                poses[:, :3], poses[:, 3 : 3 + body.shape[1]] = root, body
-            else:
+        if "poses" in files:
+            poses = get("poses")
+            if poses.ndim != 2 or poses.shape[1] not in _POSE_LENGTHS:
                 raise ClipFormatError(
-                    f"{where}: no pose parameters: expected 'poses' (AMASS) or 'global_orient' + 'body_pose', "
-                    f"found {files}"
+                    f"{where}: 'poses' must be (T, 72) SMPL, (T, 156) SMPL+H or (T, 165) SMPL-X, "
+                    f"found {poses.shape}"
                 )
-            if "surface_model_type" in files:
-                named = _text(d["surface_model_type"]).lower().replace("+", "").replace("-", "")
-                if named in MODEL_JOINTS and 3 * MODEL_JOINTS[named] == poses.shape[1]:
-                    model = named
-            t = poses.shape[0]
-            key_t = next((k for k in ("trans", "transl") if k in files), None)
-            transl = get(key_t).reshape(t, -1) if key_t else np.zeros((t, 3))
-            betas = get("betas").reshape(-1) if "betas" in files else np.zeros(0)
-            if betas.size and "betas" in files and np.asarray(d["betas"]).ndim == 2:
-                betas = np.asarray(d["betas"], dtype=np.float64)[0]  # one shape per clip
-            fps_key = next((k for k in ("mocap_framerate", "mocap_frame_rate", "fps") if k in files), None)
-            fps = float(np.asarray(d[fps_key]).reshape(-1)[0]) if fps_key else None
-            file_gender = _text(d["gender"]).lower() if "gender" in files else "neutral"
-    except ClipFormatError:
-        raise
-    except FileNotFoundError as exc:
-        raise ClipFormatError(f"{where}: file not found") from exc
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError, KeyError, TypeError, IndexError) as exc:
-        raise ClipFormatError(f"{where}: not a readable SMPL/AMASS parameter npz ({exc})") from exc
+            model = _POSE_LENGTHS[poses.shape[1]]
+        elif "body_pose" in files and "global_orient" in files:
+            body, root = get("body_pose"), get("global_orient")
+            body = body.reshape(body.shape[0], -1) if body.ndim >= 2 else body
+            root = root.reshape(root.shape[0], -1) if root.ndim >= 2 else root
+            if body.ndim != 2 or body.shape[1] not in (63, 69) or root.shape != (body.shape[0], 3):
+                raise ClipFormatError(
+                    f"{where}: 'global_orient' must be (T, 3) and 'body_pose' (T, 63) or (T, 69), "
+                    f"found {root.shape} and {body.shape}"
+                )
+            named = _text(d["model_type"]).lower() if "model_type" in files else ""
+            model = "smpl" if body.shape[1] == 69 else (named if named in ("smplh", "smplx") else "smplx")
+            poses = np.zeros((body.shape[0], 3 * MODEL_JOINTS[model]))
+            poses[:, :3], poses[:, 3 : 3 + body.shape[1]] = root, body
+        else:
+            raise ClipFormatError(
+                f"{where}: no pose parameters: expected 'poses' (AMASS) or 'global_orient' + 'body_pose', "
+                f"found {files}"
+            )
+        if "surface_model_type" in files:
+            named = _text(d["surface_model_type"]).lower().replace("+", "").replace("-", "")
+            if named in MODEL_JOINTS and 3 * MODEL_JOINTS[named] == poses.shape[1]:
+                model = named
+        t = poses.shape[0]
+        key_t = next((k for k in ("trans", "transl") if k in files), None)
+        transl = get(key_t).reshape(t, -1) if key_t else np.zeros((t, 3))
+        betas = get("betas").reshape(-1) if "betas" in files else np.zeros(0)
+        if betas.size and "betas" in files and np.asarray(d["betas"]).ndim == 2:
+            betas = np.asarray(d["betas"], dtype=np.float64)[0]  # one shape per clip
+        fps_key = next((k for k in ("mocap_framerate", "mocap_frame_rate", "fps") if k in files), None)
+        fps = float(np.asarray(d[fps_key]).reshape(-1)[0]) if fps_key else None
+        file_gender = _text(d["gender"]).lower() if "gender" in files else "neutral"
     if poses.shape[0] < 2:
         raise ClipFormatError(f"{where}: 'poses' has {poses.shape[0]} frame(s); a clip needs at least 2 frames")
     if transl.shape != (poses.shape[0], 3):

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -12,6 +11,7 @@ import numpy as np
 from wbr import __version__
 from wbr.errors import TrajectoryFormatError
 from wbr.io.atomic import atomic_open
+from wbr.io.npz import npz_errors, require_keys
 from wbr.types import Relaxation, RobotTrajectory
 
 REQUIRED_KEYS = ("root_pos", "root_quat_xyzw", "joint_names", "dof_pos", "fps")
@@ -62,36 +62,25 @@ def load_trajectory_npz(path: str | os.PathLike[str]) -> RobotTrajectory:
         TrajectoryFormatError: unreadable file, missing key, or inconsistent shapes/values.
     """
     where = str(path)
-    try:
-        with np.load(path, allow_pickle=False) as d:
-            missing = [k for k in REQUIRED_KEYS if k not in d.files]
-            if missing:
-                raise TrajectoryFormatError(
-                    f"{where}: missing key(s) {missing}; a trajectory npz needs {list(REQUIRED_KEYS)}"
-                )
-            root_pos = np.asarray(d["root_pos"], dtype=np.float64)
-            quat = np.asarray(d["root_quat_xyzw"], dtype=np.float64)
-            names = tuple(str(n) for n in np.atleast_1d(d["joint_names"]))
-            dof = np.asarray(d["dof_pos"], dtype=np.float64)
-            fps = float(np.asarray(d["fps"]).reshape(()))
-            get = lambda k: np.asarray(d[k]) if k in d.files else None
-            targets, keypoints, contacts = get("targets"), get("keypoints"), get("contacts")
-            kp_names = tuple(str(n) for n in np.atleast_1d(d["keypoint_names"])) if "keypoint_names" in d.files else ()
-            robot = str(d["robot"]) if "robot" in d.files else ""
-            prior = str(d["prior"]) if "prior" in d.files else ""
-            wall = float(d["wall_time_s"]) if "wall_time_s" in d.files else 0.0
-            config_toml = str(d["config_toml"]) if "config_toml" in d.files else ""
-            rel: tuple[Relaxation, ...] = ()
-            if "relaxed_frames" in d.files and "relaxed_constraints" in d.files:
-                rel = tuple(
-                    Relaxation(int(f), str(c)) for f, c in zip(d["relaxed_frames"], d["relaxed_constraints"])
-                )
-    except TrajectoryFormatError:
-        raise
-    except FileNotFoundError as exc:
-        raise TrajectoryFormatError(f"{where}: file not found") from exc
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError, KeyError, TypeError) as exc:
-        raise TrajectoryFormatError(f"{where}: not a readable trajectory npz ({exc})") from exc
+    with npz_errors(where, TrajectoryFormatError, "trajectory npz"), np.load(path, allow_pickle=False) as d:
+        require_keys(d, REQUIRED_KEYS, where, TrajectoryFormatError, "a trajectory npz")
+        root_pos = np.asarray(d["root_pos"], dtype=np.float64)
+        quat = np.asarray(d["root_quat_xyzw"], dtype=np.float64)
+        names = tuple(str(n) for n in np.atleast_1d(d["joint_names"]))
+        dof = np.asarray(d["dof_pos"], dtype=np.float64)
+        fps = float(np.asarray(d["fps"]).reshape(()))
+        get = lambda k: np.asarray(d[k]) if k in d.files else None
+        targets, keypoints, contacts = get("targets"), get("keypoints"), get("contacts")
+        kp_names = tuple(str(n) for n in np.atleast_1d(d["keypoint_names"])) if "keypoint_names" in d.files else ()
+        robot = str(d["robot"]) if "robot" in d.files else ""
+        prior = str(d["prior"]) if "prior" in d.files else ""
+        wall = float(d["wall_time_s"]) if "wall_time_s" in d.files else 0.0
+        config_toml = str(d["config_toml"]) if "config_toml" in d.files else ""
+        rel: tuple[Relaxation, ...] = ()
+        if "relaxed_frames" in d.files and "relaxed_constraints" in d.files:
+            rel = tuple(
+                Relaxation(int(f), str(c)) for f, c in zip(d["relaxed_frames"], d["relaxed_constraints"])
+            )
     t = dof.shape[0] if dof.ndim == 2 else -1
     if dof.ndim != 2 or dof.shape[1] != len(names):
         raise TrajectoryFormatError(f"{where}: 'dof_pos' must be (T, {len(names)}), found {dof.shape}")
