@@ -9,6 +9,9 @@ from typing import Any
 
 import click
 
+from wbr.io.bvh import UNIT_SCALES
+from wbr.io.keypoints import LAYOUT_NAMES
+from wbr.io.presets import PRESET_NAMES
 from wbr.io.writers import FORMAT_SUFFIXES
 from wbr.priors.registry import DEFAULT_PRIOR, PRIOR_NAMES
 from wbr.refine.config import METHODS as REFINE_METHODS
@@ -64,18 +67,56 @@ def input_options_from(kw: dict[str, Any]) -> Any:
     )
 
 
-def clip_options(f: Callable[..., Any]) -> Callable[..., Any]:
-    """Importer options for commands that read a human clip (BVH, npz, AMASS/SMPL, keypoints)."""
+_UNITS_HELP = (
+    "Length unit of the file: auto (detected from the body height; the default), "
+    + ", ".join(f"{name} ({scale:g} m)" for name, scale in UNIT_SCALES.items())
+    + ", or metres per file unit as a number. cmu is the CMU ASF unit; daz-scaled the DAZ figure / 128. "
+    "npz, AMASS/SMPL and keypoint files are in metres: only an explicit unit rescales them."
+)
+
+
+def importer_options(f: Callable[..., Any]) -> Callable[..., Any]:
+    """How a human clip file is read (``wbr.io.load.import_clip``'s arguments): skeleton, units,
+    frame rate, calibration frames, and ``input_options``; the same for every command that reads one."""
     f = input_options(f)
     f = click.option(
         "--skeleton",
+        type=click.Choice(PRESET_NAMES + LAYOUT_NAMES, case_sensitive=False),
         default=None,
-        help="Skeleton preset or keypoint layout (smpl24, smpl22, coco17, h36m17); default: detected from "
-        "joint names / joint count.",
+        help="Skeleton preset of the input, or keypoint layout of a keypoint file; detected from the "
+        "joint names (joint count for keypoints) when omitted.",
     )(f)
-    f = click.option("--units", default=None, help="BVH length unit: auto, m, cm, cmu, inch or a scale factor.")(f)
-    f = click.option("--fps", "clip_fps", type=float, default=None, help="Override the clip's frame rate.")(f)
-    f = click.option("--keep-tpose", is_flag=True, help="Keep a BVH calibration T-pose in frame 0.")(f)
+    f = click.option("--units", default=None, help=_UNITS_HELP)(f)
+    f = click.option(
+        "--fps",
+        "clip_fps",
+        type=float,
+        default=None,
+        help="Frame rate override (file headers can be wrong; never guessed).",
+    )(f)
+    f = click.option(
+        "--keep-tpose",
+        is_flag=True,
+        help="Keep a BVH's leading calibration frame(s) (T-pose, zero frame, root-reset frame).",
+    )(f)
+    return f
+
+
+def importer_arguments(kw: dict[str, Any]) -> dict[str, Any]:
+    """The keyword arguments of ``wbr.io.load.import_clip`` / ``load_clip`` from the
+    ``importer_options`` values in ``kw``."""
+    return {
+        "skeleton": kw.get("skeleton"),
+        "units": kw.get("units"),
+        "fps": kw.get("clip_fps"),
+        "keep_tpose": bool(kw.get("keep_tpose", False)),
+        "inputs": input_options_from(kw),
+    }
+
+
+def clip_options(f: Callable[..., Any]) -> Callable[..., Any]:
+    """Importer options for commands that solve a human clip: ``importer_options`` and ``--resample``."""
+    f = importer_options(f)
     f = click.option(
         "--resample",
         type=float,
@@ -167,14 +208,7 @@ def load_clip_from_options(path: Path, kw: dict[str, Any]) -> HumanClip:
     from wbr.io.load import load_clip
     from wbr.io.resample import resample_clip
 
-    clip = load_clip(
-        path,
-        skeleton=kw.get("skeleton"),
-        units=kw.get("units"),
-        fps=kw.get("clip_fps"),
-        keep_tpose=bool(kw.get("keep_tpose", False)),
-        inputs=input_options_from(kw),
-    )
+    clip = load_clip(path, **importer_arguments(kw))
     rate = kw.get("resample")
     return clip if rate is None else resample_clip(clip, float(rate))
 
