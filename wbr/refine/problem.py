@@ -26,7 +26,7 @@ from wbr.geometry.rotations import log3
 from wbr.io.atomic import atomic_open
 from wbr.qp import new_osqp
 from wbr.refine.kinematics import Kinematics, RefinePoints
-from wbr.refine.protocols import OsqpSolver
+from wbr.refine.protocols import OsqpResult, OsqpSolver
 
 if TYPE_CHECKING:
     from wbr.refine.term import TermRows
@@ -445,15 +445,10 @@ class RefineQP:
                     x=x0 if x0 is not None else np.zeros(nvar),
                     y=np.concatenate([y_eq, y_rows[r], y_box[box]]),
                 )
-            try:
-                res = solver.solve(raise_error=False)
-            except TypeError:  # osqp < 1.0: no raise_error, never raises
-                res = solver.solve()
-            status = str(res.info.status)
+            res = _osqp_solve(solver)
             log.debug("QP round %d: %d rows, %d bounds: %s after %d iterations",
-                      rnd, len(r), len(box), status, res.info.iter)
-            solved = status in ("solved", "solved inaccurate")
-            if not solved or res.x is None or not np.all(np.isfinite(res.x)):
+                      rnd, len(r), len(box), res.info.status, res.info.iter)
+            if not _solved(res):
                 return None, None
             rho = float(getattr(res.info, "rho_estimate", 0.0)) or None
             xv = np.asarray(res.x)
@@ -468,10 +463,7 @@ class RefineQP:
             if not (new_rows.any() or new_low.any() or new_high.any()):
                 x = x_fix.copy()
                 x[var] = np.clip(xv, lb_v, ub_v)
-                full_low, full_high = np.zeros(len(fixed), dtype=bool), np.zeros(len(fixed), dtype=bool)
-                full_low[var], full_high[var] = low, high
-                full_y = np.zeros(len(fixed))
-                full_y[var] = y_box
+                full_low, full_high, full_y = _on_all_variables(len(fixed), var, low, high, y_box)
                 factor = Factorised(solver, fixed, r, box, low[box], high[box], y.copy(),
                                     self.P, self.G, self.A)
                 nxt = QPHint(rows[:nl].copy(), y_rows[:nl].copy(), full_low, full_high, full_y, y_eq.copy(),
@@ -519,14 +511,10 @@ class RefineQP:
         if check_termination > 0:
             solver.update_settings(check_termination=check_termination)
         solver.warm_start(x=np.zeros(len(var)), y=f.y)
-        try:
-            res = solver.solve(raise_error=False)
-        except TypeError:  # osqp < 1.0
-            res = solver.solve()
-        status = str(res.info.status)
-        log.debug("chord QP: %d rows, %d bounds: %s after %d iterations", len(f.rows), len(box), status,
+        res = _osqp_solve(solver)
+        log.debug("chord QP: %d rows, %d bounds: %s after %d iterations", len(f.rows), len(box), res.info.status,
                   res.info.iter)
-        if status not in ("solved", "solved inaccurate") or res.x is None or not np.all(np.isfinite(res.x)):
+        if not _solved(res):
             return None, None
         xv, y = np.asarray(res.x), np.asarray(res.y)
         rows = np.zeros(len(h_v), dtype=bool)
@@ -544,12 +532,9 @@ class RefineQP:
         ne, nl = len(b_v), self.linear_rows
         y_rows = np.zeros(len(h_v))
         y_rows[f.rows] = y[ne : ne + len(f.rows)]
-        full_low, full_high = np.zeros(len(fixed), dtype=bool), np.zeros(len(fixed), dtype=bool)
-        full_low[var], full_high[var] = low, high
         y_box = np.zeros(len(var))
         y_box[box] = y[ne + len(f.rows) :]
-        full_y = np.zeros(len(fixed))
-        full_y[var] = y_box
+        full_low, full_high, full_y = _on_all_variables(len(fixed), var, low, high, y_box)
         rho = float(getattr(res.info, "rho_estimate", 0.0)) or hint.rho
         factor = Factorised(solver, fixed, f.rows, box, f.low, f.high, y.copy(), self.P, self.G, self.A)
         return x, QPHint(rows[:nl], y_rows[:nl], full_low, full_high, full_y, y[:ne].copy(), rho, factor)
@@ -585,6 +570,33 @@ class RefineQP:
                 **mats, **vecs, nv=int(z["nv"]), start=int(z["start"]), radius=float(z["radius"]),
                 linear_rows=int(z["linear_rows"]) if "linear_rows" in z else 0,
             )
+
+
+def _osqp_solve(solver: OsqpSolver) -> OsqpResult:
+    """``solver.solve()``, returning (not raising) a failed status."""
+    try:
+        return solver.solve(raise_error=False)
+    except TypeError:  # osqp < 1.0: no raise_error, never raises
+        return solver.solve()
+
+
+def _solved(res: OsqpResult) -> bool:
+    """Whether OSQP solved the QP (inaccurately counts) with a finite solution."""
+    return str(res.info.status) in ("solved", "solved inaccurate") and res.x is not None and bool(
+        np.all(np.isfinite(res.x))
+    )
+
+
+def _on_all_variables(
+    n: int, var: NDArray[np.int64], low: NDArray[np.bool_], high: NDArray[np.bool_], y_box: NDArray[np.float64]
+) -> tuple[NDArray[np.bool_], NDArray[np.bool_], NDArray[np.float64]]:
+    """The bound flags and bound duals of the free variables ``var`` spread over all ``n``
+    variables (False and 0 on the fixed ones): (low, high, y)."""
+    full_low, full_high = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
+    full_low[var], full_high[var] = low, high
+    full_y = np.zeros(n)
+    full_y[var] = y_box
+    return full_low, full_high, full_y
 
 
 def difference_weights(step_weight: NDArray[np.float64], t_count: int, k: int) -> NDArray[np.float64]:
