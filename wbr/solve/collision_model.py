@@ -18,8 +18,9 @@ from numpy.typing import NDArray
 from wbr.geometry.capsules import Capsule, fit_capsule
 from wbr.geometry.shapes import body_points, placed_points
 from wbr.robot.model import RobotModel
+from wbr.robot.typing import GeometryModel, PinModel
 from wbr.solve.config import FeetConfig
-from wbr.solve.placo_types import CollisionGeometry, GeometryModel, PinModel, PlacoRobot, SolverGeometryModel
+from wbr.solve.placo_types import CollisionGeometry, PlacoRobot, SolverGeometryModel
 
 log = logging.getLogger(__name__)
 

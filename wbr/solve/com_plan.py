@@ -33,8 +33,8 @@ from numpy.typing import NDArray
 
 from wbr.qp import new_osqp
 from wbr.robot.model import RobotModel
+from wbr.robot.typing import PinModel
 from wbr.skeleton import JOINT_INDEX
-from wbr.solve.placo_types import PinModel
 
 log = logging.getLogger(__name__)
 

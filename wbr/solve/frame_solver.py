@@ -26,12 +26,13 @@ from wbr.errors import SolverError
 from wbr.geometry.rotations import frame_from_points, quat_xyzw_to_matrix
 from wbr.robot.kinematics import trajectory_from_configurations
 from wbr.robot.model import RobotModel
+from wbr.robot.typing import PinModel
 from wbr.skeleton import JOINT_INDEX
 from wbr.solve.collision_model import ExactDistances, build_solver_collision_model, collision_bodies
 from wbr.solve.component import ClipInput, FrameInput
 from wbr.solve.config import SolverConfig
 from wbr.solve.placo_robot import keypoint_frame, make_placo_robot
-from wbr.solve.placo_types import KinematicsSolver, PinModel, PlacoRobot
+from wbr.solve.placo_types import KinematicsSolver, PlacoRobot
 from wbr.solve.relaxation import HOLD
 from wbr.solve.replay import DUMP_DIR_ENV, FrameResult, FrameStart, save_frame
 from wbr.solve.stack import Stack, build_stack

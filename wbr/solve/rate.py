@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 
 from wbr.robot.kinematics import keypoint_positions, trajectory_configurations, trajectory_from_configurations
 from wbr.robot.model import RobotModel
-from wbr.solve.placo_types import PinModel
+from wbr.robot.typing import PinModel
 from wbr.types import HumanClip, Relaxation, RobotTrajectory
 
 
