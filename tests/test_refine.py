@@ -879,9 +879,9 @@ def test_touch_repairs_find_swing_feet_brought_down_to_touching(talos: RobotMode
     rows, frames = touch_repairs(talos, lifted, q, 0.01, spread=1)
     np.testing.assert_array_equal(frames, np.arange(6))
     feet = sorted(s for members in robot_geometry(talos).feet for s in members)
-    assert sorted(set(rows.shapes.tolist())) == feet
-    z_ref = shape_heights(talos, lifted)[rows.frames, rows.shapes]
-    np.testing.assert_allclose(rows.z_min, np.minimum(0.011, z_ref))
+    assert sorted(set(rows.index.tolist())) == feet
+    z_ref = shape_heights(talos, lifted)[rows.frames, rows.index]
+    np.testing.assert_allclose(rows.bound, np.minimum(0.011, z_ref))
     # Nothing to repair where the per-frame solution touched too, or where the refined one is clear.
     assert len(touch_repairs(talos, q, q, 0.01)[1]) == 0
     assert len(touch_repairs(talos, lifted, lifted, 0.01)[1]) == 0

@@ -70,35 +70,14 @@ class ClipRows:
 
 @dataclass(frozen=True)
 class HullRows(ClipRows):
-    """Hull-distance rows: ``index`` into ``robot.collision_model.collisionPairs`` (``pairs``),
-    ``bound`` the least signed distance allowed (m, ``d_min``)."""
-
-    @property
-    def pairs(self) -> NDArray[np.int64]:
-        """(H,) index into ``robot.collision_model.collisionPairs``."""
-        return self.index
-
-    @property
-    def d_min(self) -> NDArray[np.float64]:
-        """(H,) least signed distance allowed (m)."""
-        return self.bound
+    """Hull-distance rows: ``index`` into ``robot.collision_model.collisionPairs``, ``bound`` the
+    least signed distance allowed between the pair's hulls (m)."""
 
 
 @dataclass(frozen=True)
 class GroundRows(ClipRows):
-    """Ground rows: the lowest point of a collision shape (``index`` into
-    ``wbr.metrics.geometry.robot_geometry(robot).shapes``, ``shapes``) kept above a height
-    (``bound``, m, ``z_min``)."""
-
-    @property
-    def shapes(self) -> NDArray[np.int64]:
-        """(G,) index into ``wbr.metrics.geometry.robot_geometry(robot).shapes``."""
-        return self.index
-
-    @property
-    def z_min(self) -> NDArray[np.float64]:
-        """(G,) least height allowed for the shape's lowest point (m)."""
-        return self.bound
+    """Ground rows: ``index`` into ``wbr.metrics.geometry.robot_geometry(robot).shapes``, ``bound``
+    the least height allowed for the shape's lowest point (m)."""
 
 
 def _joint_placements(model: PinModel, data: Any, qs: NDArray[np.float64], joints: list[int]) -> NDArray[np.float64]:
@@ -186,16 +165,24 @@ def ground_repairs(
     return GroundRows(kf, ks, np.minimum(margin_m, z_ref)), bad
 
 
+def _spread_keys(hits: Iterable[tuple[int, int]], spread: int, t_count: int) -> list[tuple[int, int]]:
+    """Each (frame, index) of ``hits`` and the ``spread`` frames either side of it (within the
+    clip's ``t_count`` frames), sorted, without repeats."""
+    return sorted({(f, int(i)) for t, i in hits
+                   for f in range(max(0, int(t) - spread), min(t_count, int(t) + spread + 1))})
+
+
+def _key_arrays(keys: list[tuple[int, int]]) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """(frames, index) int64 arrays of (frame, index) keys."""
+    return np.array([k[0] for k in keys], dtype=np.int64), np.array([k[1] for k in keys], dtype=np.int64)
+
+
 def _spread_rows(
     robot: RobotModel, q_ref: NDArray[np.float64], hits: Iterable[tuple[int, int]], spread: int
 ) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64]]:
     """Each (frame, shape) of ``hits`` and the ``spread`` frames either side of it: (frames, shapes,
     the shape's lowest-point height in ``q_ref`` there), sorted, without repeats."""
-    t_count = len(q_ref)
-    keys = sorted({(f, int(shape)) for t, shape in hits
-                   for f in range(max(0, int(t) - spread), min(t_count, int(t) + spread + 1))})
-    kf = np.array([k[0] for k in keys], dtype=np.int64)
-    ks = np.array([k[1] for k in keys], dtype=np.int64)
+    kf, ks = _key_arrays(_spread_keys(hits, spread, len(q_ref)))
     spread_frames = np.unique(kf)
     z_ref = shape_heights(robot, q_ref[spread_frames])[np.searchsorted(spread_frames, kf), ks]
     return kf, ks, z_ref
@@ -330,16 +317,14 @@ def hull_repairs(
     bad = [(t, p) for t, p in deep if now[(t, p)] < ref[(t, p)] - 5e-4]
     if not bad:
         return HullRows.empty(), np.zeros(0, dtype=np.int64)
-    keys = sorted({(s, p) for t, p in bad for s in range(max(0, t - spread), min(t_count, t + spread + 1))})
+    keys = _spread_keys(bad, spread, t_count)
     frames = np.array(sorted({s for s, _ in keys}))
     pair_ids = np.array(sorted({p for _, p in keys}))
     ref_all = _pair_distances(robot, q_ref, frames, pair_ids)
     d_min = np.array([min(ref_all[k], clearance_m) for k in keys])
     log.info("refine: %d frames penetrate the collision hulls more than the per-frame solution; re-solving",
              len({t for t, _ in bad}))
-    rows = HullRows(
-        np.array([k[0] for k in keys], dtype=np.int64), np.array([k[1] for k in keys], dtype=np.int64), d_min
-    )
+    rows = HullRows(*_key_arrays(keys), d_min)
     return rows, np.array(sorted({t for t, _ in bad}), dtype=np.int64)
 
 
@@ -385,10 +370,7 @@ def hull_rows_near(
         d_min.append(min(d, clearance_m))
     if not keys:
         return HullRows.empty()
-    return HullRows(
-        np.array([k[0] for k in keys], dtype=np.int64), np.array([k[1] for k in keys], dtype=np.int64),
-        np.array(d_min),
-    )
+    return HullRows(*_key_arrays(keys), np.array(d_min))
 
 
 def hull_depths(robot: RobotModel, qs: NDArray[np.float64]) -> NDArray[np.float64]:
