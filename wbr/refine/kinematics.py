@@ -234,11 +234,18 @@ def base_rotations(qs: NDArray[np.float64]) -> NDArray[np.float64]:
 
 def retract(qs: NDArray[np.float64], dx: NDArray[np.float64]) -> NDArray[np.float64]:
     """Apply increments (T, nv) to configurations (T, nq); see the module docstring."""
+    return moved_configurations(qs, dx, Rotation.from_rotvec(dx[:, 3:6]) * Rotation.from_quat(qs[:, 3:7]))
+
+
+def moved_configurations(qs: NDArray[np.float64], dx: NDArray[np.float64], rot: Rotation) -> NDArray[np.float64]:
+    """(T, nq) configurations ``qs`` moved by the increments ``dx`` (T, nv): the base position by
+    ``dx[:, 0:3]`` (m), the base rotation set to ``rot`` (T rotations), the joints by ``dx[:, 6:]``.
+
+    The quaternion keeps the hemisphere of ``qs``'s, so consecutive frames stay continuous.
+    """
     out = qs.copy()
     out[:, 0:3] += dx[:, 0:3]
-    rot = Rotation.from_rotvec(dx[:, 3:6]) * Rotation.from_quat(qs[:, 3:7])
     quat = rot.as_quat()
-    # Keep the quaternion hemisphere of the input so consecutive frames stay continuous.
     flip = np.sum(quat * qs[:, 3:7], axis=1) < 0.0
     quat[flip] *= -1.0
     out[:, 3:7] = quat

@@ -20,7 +20,7 @@ from scipy.spatial.transform import Rotation
 from wbr.errors import SolverError
 from wbr.refine.casadi_fk import build_casadi_fk
 from wbr.refine.config import RefineConfig
-from wbr.refine.kinematics import RefinePoints, base_rotations, evaluate
+from wbr.refine.kinematics import RefinePoints, base_rotations, evaluate, moved_configurations
 from wbr.refine.objective import cost_terms, slacks
 from wbr.refine.problem import D2, D3, WindowProblem, difference_weights
 from wbr.refine.sqp import WindowResult
@@ -211,12 +211,4 @@ def _retract_cayley(q0: NDArray[np.float64], dx: NDArray[np.float64]) -> NDArray
     k[:, 0, 1], k[:, 0, 2], k[:, 1, 2] = -a[:, 2], a[:, 1], -a[:, 0]
     k = k - np.swapaxes(k, 1, 2)
     cay = np.eye(3) + 2.0 / (1.0 + np.sum(a * a, axis=1))[:, None, None] * (k + k @ k)
-    rot = Rotation.from_matrix(cay @ base_rotations(q0))
-    out = q0.copy()
-    out[:, 0:3] += dx[:, 0:3]
-    quat = rot.as_quat()
-    flip = np.sum(quat * q0[:, 3:7], axis=1) < 0.0
-    quat[flip] *= -1.0
-    out[:, 3:7] = quat
-    out[:, 7:] += dx[:, 6:]
-    return out
+    return moved_configurations(q0, dx, Rotation.from_matrix(cay @ base_rotations(q0)))
