@@ -189,10 +189,12 @@ def from_mapping(cls: type[T], data: dict[str, Any], source: str = "") -> T:
         raise ConfigError(f"from_mapping needs a dataclass type, found {cls!r}")
     if not isinstance(data, dict):
         raise ConfigError(f"{source or cls.__name__}: expected a table, found {data!r}")
+    if not source:
+        return _build(cls, data, "")
     try:
         return _build(cls, data, "")
     except ConfigError as e:
-        raise ConfigError(f"{source}: {e}" if source else str(e)) from e
+        raise ConfigError(f"{source}: {e}") from e
 
 
 def from_toml(cls: type[T], text: str, source: str = "") -> T:

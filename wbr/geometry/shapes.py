@@ -8,8 +8,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from wbr.robot.typing import SE3, GeometryObject
-
 
 def geometry_points(geometry: Any) -> NDArray[np.float64]:
     """(N, 3) points whose convex hull is ``geometry`` (m, in the geometry's frame).
@@ -44,14 +42,16 @@ def geometry_points(geometry: Any) -> NDArray[np.float64]:
     raise TypeError(f"unsupported collision geometry {type(geometry).__name__}")
 
 
-def placed_points(geometry: Any, placement: SE3) -> NDArray[np.float64]:
+def placed_points(geometry: Any, placement: Any) -> NDArray[np.float64]:
     """(N, 3) ``geometry_points(geometry)`` in the parent joint's frame (m): ``placement`` is the
-    geometry frame's pose in the joint frame (a ``GeometryObject.placement``)."""
+    geometry frame's pose in the joint frame (a pinocchio ``SE3``: ``rotation``, ``translation``;
+    typed ``Any`` since this module imports no other wbr module)."""
     rot, trans = np.asarray(placement.rotation), np.asarray(placement.translation)
     return geometry_points(geometry) @ rot.T + trans
 
 
-def body_points(objects: Iterable[GeometryObject]) -> NDArray[np.float64]:
-    """(N, 3) the points of every geometry in ``objects`` in their (common) parent joint's frame
-    (m), in order: what a body's capsule or hull is fitted to."""
+def body_points(objects: Iterable[Any]) -> NDArray[np.float64]:
+    """(N, 3) the points of every geometry in ``objects`` (pinocchio ``GeometryObject``s: ``geometry``,
+    ``placement``) in their common parent joint's frame (m), in order: what a body's capsule or
+    hull is fitted to."""
     return np.concatenate([placed_points(go.geometry, go.placement) for go in objects])
