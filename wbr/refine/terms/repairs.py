@@ -13,7 +13,7 @@ Each on free frames only; the ids are the indices of the problem's rows.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, ClassVar
+from typing import ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -21,50 +21,41 @@ from numpy.typing import NDArray
 from wbr.refine.term import BaseTerm, Linearisation, Quantity, RowBlock, frame_block
 from wbr.refine.terms.registry import register
 
-if TYPE_CHECKING:
-    from wbr.refine.problem import WindowProblem
+#: (frames, minima, value, Jacobian) of one kind of repair rows: (M,) window frames, (M,) least
+#: values allowed (m), the (M,) values and (M, nv) Jacobians at the linearisation (None when not
+#: evaluated).
+_Parts = tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64] | None, NDArray[np.float64] | None]
 
 
 class _RepairRows(BaseTerm):
     """Rows ``−J δ ≤ v − v_min`` on the free frames of one kind of the problem's repair rows; a
-    subclass names the rows' frames and minima, the value ``v`` and its Jacobian ``J``."""
+    subclass names them (``_parts``)."""
 
-    def _frames(self, problem: WindowProblem) -> NDArray[np.int64]:
-        raise NotImplementedError
-
-    def _minimum(self, problem: WindowProblem) -> NDArray[np.float64]:
-        raise NotImplementedError
-
-    def _value(self, lin: Linearisation) -> NDArray[np.float64] | None:
-        raise NotImplementedError
-
-    def _jacobian(self, lin: Linearisation) -> NDArray[np.float64] | None:
+    def _parts(self, lin: Linearisation) -> _Parts:
         raise NotImplementedError
 
     def rows(self, lin: Linearisation) -> tuple[RowBlock, ...]:
         """One block; ids: (M, 1) index into the problem's rows of this kind."""
-        problem = lin.problem
-        if not lin.has(self.needs) or not len(self._frames(problem)):
+        frames, minimum, value, jac = self._parts(lin)
+        if not lin.has(self.needs) or not len(frames):
             return ()
-        value, jac = self._value(lin), self._jacobian(lin)
         assert value is not None and jac is not None
-        frames = self._frames(problem)
         keep = lin.free[frames]
-        bound = value[keep] - self._minimum(problem)[keep]
-        return (frame_block(frames[keep], -jac[keep], bound, problem.nv, np.flatnonzero(keep)[:, None]),)
+        bound = value[keep] - minimum[keep]
+        return (frame_block(frames[keep], -jac[keep], bound, lin.problem.nv, np.flatnonzero(keep)[:, None]),)
 
     def bounds(self, lin: Linearisation, blocks: tuple[RowBlock, ...]) -> tuple[NDArray[np.float64], ...]:
         """``v − v_min`` of the same rows at ``lin``."""
+        frames, minimum, value, _ = self._parts(lin)
         out = []
         for b in blocks:
-            keep = np.zeros(len(self._frames(lin.problem)), dtype=bool)
+            keep = np.zeros(len(frames), dtype=bool)
             keep[b.ids[:, 0]] = True
             if not keep.any():
                 out.append(np.zeros(0))
                 continue
-            value = self._value(lin)
             assert value is not None
-            out.append(value[keep] - self._minimum(lin.problem)[keep])
+            out.append(value[keep] - minimum[keep])
         return tuple(out)
 
 
@@ -75,17 +66,8 @@ class HullRepair(_RepairRows):
     name: ClassVar[str] = "hull_repair"
     needs: ClassVar[tuple[Quantity, ...]] = ("hull_dist", "hull_jac")
 
-    def _frames(self, problem: WindowProblem) -> NDArray[np.int64]:
-        return problem.hull_frames
-
-    def _minimum(self, problem: WindowProblem) -> NDArray[np.float64]:
-        return problem.hull_min
-
-    def _value(self, lin: Linearisation) -> NDArray[np.float64] | None:
-        return lin.kin.hull_dist
-
-    def _jacobian(self, lin: Linearisation) -> NDArray[np.float64] | None:
-        return lin.jac.hull_jac
+    def _parts(self, lin: Linearisation) -> _Parts:
+        return lin.problem.hull_frames, lin.problem.hull_min, lin.kin.hull_dist, lin.jac.hull_jac
 
 
 @register
@@ -95,14 +77,5 @@ class GroundRepair(_RepairRows):
     name: ClassVar[str] = "ground_repair"
     needs: ClassVar[tuple[Quantity, ...]] = ("low_z", "low_jac")
 
-    def _frames(self, problem: WindowProblem) -> NDArray[np.int64]:
-        return problem.low_frames
-
-    def _minimum(self, problem: WindowProblem) -> NDArray[np.float64]:
-        return problem.low_min
-
-    def _value(self, lin: Linearisation) -> NDArray[np.float64] | None:
-        return lin.kin.low_z
-
-    def _jacobian(self, lin: Linearisation) -> NDArray[np.float64] | None:
-        return lin.jac.low_jac
+    def _parts(self, lin: Linearisation) -> _Parts:
+        return lin.problem.low_frames, lin.problem.low_min, lin.kin.low_z, lin.jac.low_jac
