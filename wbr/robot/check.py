@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from wbr.errors import ProblemFileError, RobotModelError, UnknownRobotError
+from wbr.geometry.shapes import placed_points
 from wbr.skeleton import CANONICAL_JOINTS
 
 log = logging.getLogger(__name__)
@@ -225,9 +226,7 @@ def _check_nominal(rm: Any, out: _Findings) -> float:
     feet = {i for members in geom.feet for i in members}
     top = -np.inf
     for i, go in enumerate(rm.collision_model.geometryObjects):
-        from wbr.solve.collision_model import geometry_points
-
-        pts = geometry_points(go.geometry) @ np.asarray(gdata.oMg[i].rotation).T + np.asarray(gdata.oMg[i].translation)
+        pts = placed_points(go.geometry, gdata.oMg[i])
         low = float(pts[:, 2].min())
         top = max(top, float(pts[:, 2].max()))
         link = str(m.frames[go.parentFrame].name)
@@ -317,12 +316,7 @@ def _check_bounding_shapes(rm: Any, out: _Findings) -> None:
     """Every collision hull lies inside the solver's shapes on its joint (capsules contain hulls)."""
     import coal
 
-    from wbr.solve.collision_model import (
-        GROUND_NAME,
-        SWING_FLOOR_NAME,
-        build_solver_collision_model,
-        geometry_points,
-    )
+    from wbr.solve.collision_model import GROUND_NAME, SWING_FLOOR_NAME, build_solver_collision_model
     from wbr.solve.placo_robot import make_placo_robot
 
     placo_robot = make_placo_robot(rm)
@@ -336,7 +330,7 @@ def _check_bounding_shapes(rm: Any, out: _Findings) -> None:
     m = rm.model
     for go in rm.collision_model.geometryObjects:
         # Joint indices agree: the placo model has the same joints (only fixed frames added).
-        pts = geometry_points(go.geometry) @ np.asarray(go.placement.rotation).T + np.asarray(go.placement.translation)
+        pts = placed_points(go.geometry, go.placement)
         inside = np.zeros(len(pts), dtype=bool)
         for shape in by_joint.get(int(go.parentJoint), []):
             local = (pts - np.asarray(shape.placement.translation)) @ np.asarray(shape.placement.rotation)

@@ -166,7 +166,7 @@ class _Tree:
 
     def points(self, joint: int, visual: bool = False) -> NDArray[np.float64]:
         """(N, 3) world points of the geometry on ``joint`` (collision, or visual)."""
-        from wbr.solve.collision_model import geometry_points
+        from wbr.geometry.shapes import geometry_points
 
         gm = self.vis if visual else self.coll
         pts = [np.zeros((0, 3))]
