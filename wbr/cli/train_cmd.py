@@ -83,7 +83,7 @@ def train_cmd(
         overrides["channels"] = _channels(channels)
     if lr is not None:
         overrides["lr"] = lr
-    cfg = dataclasses.replace(cfg, **overrides)  # type: ignore[arg-type]
+    cfg = dataclasses.replace(cfg, **overrides)  # type: ignore[arg-type]  # the overrides are LearnConfig fields, validated by it
     if evaluate_only:
         from wbr.learn.checkpoint import load_model
 
@@ -141,8 +141,8 @@ def evaluate_and_card(out_dir: Path, data: object) -> str:
     if main not in models.values():
         models[{"unit": "UNIT", "cyclegan": "CycleGAN"}[main.config.method]] = main
     table = protocol_table(
-        {k: v.model for k, v in models.items()}, data.train_positions, data.heldout,  # type: ignore[attr-defined]
-        data.robot_lengths_m, robot, window=main.config.window, fps=main.config.fps,  # type: ignore[attr-defined]
+        {k: v.model for k, v in models.items()}, data.train_positions, data.heldout,  # type: ignore[attr-defined]  # a Dataset, or a cached one of the same fields
+        data.robot_lengths_m, robot, window=main.config.window, fps=main.config.fps,  # type: ignore[attr-defined]  # likewise
         bone_scale=main.config.bone_scale,
     )
     md = table.to_markdown()

@@ -48,7 +48,7 @@ def motion_bodies(robot: RobotModel) -> list[tuple[str, int]]:
     model = robot.model
     out = []
     for fid, frame in enumerate(model.frames):
-        if frame.type == pin.FrameType.BODY and model.frames[frame.parentFrame].type == pin.FrameType.JOINT:  # type: ignore[attr-defined]
+        if frame.type == pin.FrameType.BODY and model.frames[frame.parentFrame].type == pin.FrameType.JOINT:  # type: ignore[attr-defined]  # pinocchio has no stubs for FrameType
             out.append((str(frame.name), fid))
     return out
 
@@ -132,7 +132,7 @@ def save_motion_npz(traj: RobotTrajectory, robot: RobotModel, path: str | os.Pat
     """Write the motion ``.npz`` of ``traj`` atomically. Returns the path written."""
     arrays = motion_arrays(traj, robot)
     with atomic_open(path, "wb") as fh:
-        np.savez_compressed(fh, **arrays)  # type: ignore[arg-type]
+        np.savez_compressed(fh, **arrays)  # type: ignore[arg-type]  # numpy types **kwds as the allow_pickle flag's type
     return Path(path)
 
 

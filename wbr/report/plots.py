@@ -32,9 +32,9 @@ def _pyplot() -> Any:
     return plt
 
 
-def _save(fig: object, path: str | os.PathLike[str]) -> Path:
+def _save(fig: Any, path: str | os.PathLike[str]) -> Path:
     with atomic_open(path, "wb") as fh:
-        fig.savefig(fh, format="png", dpi=80)  # type: ignore[attr-defined]
+        fig.savefig(fh, format="png", dpi=80)
     _pyplot().close(fig)
     return Path(path)
 

@@ -133,7 +133,7 @@ def write_viewer(
     **kwargs: object,
 ) -> Path:
     """Write ``viewer_html(...)`` to ``path`` atomically; returns the path."""
-    page = viewer_html(traj, robot, clip, **kwargs)  # type: ignore[arg-type]
+    page = viewer_html(traj, robot, clip, **kwargs)  # type: ignore[arg-type]  # viewer_html's keyword options, passed through
     with atomic_open(path, "w") as fh:
         fh.write(page)
     return Path(path)
