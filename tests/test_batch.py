@@ -279,8 +279,10 @@ def test_rerun_skips_done_clips_and_resolves_changed_ones(tmp_path: Path) -> Non
 
 
 def test_a_worker_killed_mid_clip_is_recorded_and_replaced(tmp_path: Path) -> None:
-    for i, name in enumerate(["walk", "dance", "gesture"]):
-        cut_clip(name, tmp_path / "in" / f"{i}_{name}.npz")
+    # The dance is the longest clip, so it is handed out first (longest first) and the other two
+    # run after the kill, on the replacement.
+    for i, (name, frames) in enumerate([("walk", 30), ("dance", 45), ("gesture", 30)]):
+        cut_clip(name, tmp_path / "in" / f"{i}_{name}.npz", frames)
 
     class KillOnDance:
         """Kills the worker that starts the dance clip, as the out-of-memory killer would."""
@@ -313,6 +315,7 @@ def test_a_worker_killed_mid_clip_is_recorded_and_replaced(tmp_path: Path) -> No
     assert records["0_walk.npz"].status == OK and records["2_gesture.npz"].status == OK
     # The replacement is a fresh process.
     assert str(observer.killed[0]) not in records["2_gesture.npz"].worker
+    assert str(observer.killed[0]) not in records["0_walk.npz"].worker
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="--memory-limit-mb caps RLIMIT_DATA (Linux semantics)")

@@ -279,6 +279,10 @@ def run_batch(
                     ClipTask(robot, name, str(clip.path), str(clip.rel), str(out_dir / rel), str(rel), opts, run_id)
                 )
         manifest.append_many(records)  # the skipped ones, with one fsync
+        # Longest first (file size stands for the clip's length): the last clips to finish are
+        # then short ones, so the workers run out of work together instead of one finishing a
+        # long clip alone (the order of the outputs does not change what each one is).
+        tasks.sort(key=lambda task: -_size(task.input))
         if tasks and pool is None:
             pool = _make_pool(config, list(names), opts, len(tasks))
         workers = pool.size if tasks and pool is not None else 0
@@ -299,6 +303,14 @@ def run_batch(
                 # stopped now and OUTDIR is still locked.
                 remove_stale_temporaries(out_dir)
     return BatchResult(run_id, out_dir, tuple(records), time.perf_counter() - t0, workers)
+
+
+def _size(path: str) -> int:
+    """Bytes of ``path`` (0 if it cannot be read: the task then fails and is recorded as usual)."""
+    try:
+        return os.path.getsize(path)
+    except OSError:
+        return 0
 
 
 def _make_pool(config: BatchConfig, robots: list[str], options: dict, n_tasks: int) -> WorkerPool:
