@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -42,3 +43,13 @@ def g1() -> RobotModel:
 def standing(robot: RobotModel, frames: int = 30, fps: float = 30.0, **fields: object) -> RobotTrajectory:
     """The robot standing still in its nominal pose for ``frames`` frames."""
     return trajectory_from_configurations(robot, np.tile(robot.q_nominal, (frames, 1)), fps, **fields)
+
+
+def assert_main_job_targets(m: Mapping[str, float]) -> None:
+    """The main job's hard targets (docs/metrics.md, "The hard targets") on metrics ``m``."""
+    assert m["joint_limit_max_rad"] <= 1e-3
+    assert m["velocity_max_ratio"] <= 1.0
+    assert m["penetration_max_m"] <= 0.005
+    assert m["slip_mean_m_s"] < 0.02
+    assert m["slip_frac"] < 0.02
+    assert m["self_collision_max_m"] <= 0.002

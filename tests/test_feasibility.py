@@ -13,6 +13,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from conftest import assert_main_job_targets
 
 from wbr.io.clip_npz import load_clip_npz
 from wbr.metrics import evaluate
@@ -51,12 +52,7 @@ def assert_targets_hold(robot, clip) -> None:
     """Solve ``clip`` (rotation-copy) and check every target of the main job on the result."""
     traj = solve_clip(clip, robot.name, "rotation-copy", refine="none")
     m = evaluate(traj, robot, clip)
-    assert m["joint_limit_max_rad"] <= 1e-3
-    assert m["velocity_max_ratio"] <= 1.0
-    assert m["penetration_max_m"] <= 0.005
-    assert m["slip_mean_m_s"] < 0.02
-    assert m["slip_frac"] < 0.02
-    assert m["self_collision_max_m"] <= 0.002
+    assert_main_job_targets(m)
     assert_crossings_reported(robot, traj)
 
 

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
+from conftest import assert_main_job_targets
 
 from wbr.cli import cli
 from wbr.errors import RobotModelError
@@ -39,12 +40,7 @@ def _assert_hard_targets(problem_file: Path) -> None:
     clip = _walk_cut()
     traj = solve_clip(clip, str(problem_file), "rotation-copy")
     m = evaluate(traj, load_robot(str(problem_file)), clip)
-    assert m["joint_limit_max_rad"] <= 1e-3
-    assert m["velocity_max_ratio"] <= 1.0
-    assert m["penetration_max_m"] <= 0.005
-    assert m["slip_mean_m_s"] < 0.02
-    assert m["slip_frac"] < 0.02
-    assert m["self_collision_max_m"] <= 0.002
+    assert_main_job_targets(m)
 
 
 def _init(args: list[str]) -> None:
