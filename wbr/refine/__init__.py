@@ -106,7 +106,7 @@ def _repair(
     ground penetration) is deeper than ``cfg.repairs.depth_m`` under the ground and lower than in
     the per-frame solution get ground rows on those shapes (``ground_repairs``; the refinement's
     own ground rows cover only the keypoints, sole corners and hand boxes).
-    What is still found after the last round (for the ground: only frames past the metrics' 5 mm
+    What is still found after the final repair pass (for the ground: only frames past the metrics' 5 mm
     penetration tolerance and per-frame's depth) is returned (the fourth value: those frames), for
     ``_fall_back``; with ``cfg.repairs.fallback`` False it is reported instead (``self_collision`` /
     ``balance`` / ``ground`` relaxations). ``hulls`` False (the nlp method, which has neither

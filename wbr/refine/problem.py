@@ -440,7 +440,7 @@ class RefineQP:
                 max_iter=max_iter, verbose=False, **{polish_key: polish}, **extra,
             )
             if x0 is not None or rnd or usable:
-                # The previous round's (or QP's) duals on the rows it had, zero on the new ones.
+                # The duals of the previous pass (or QP) on the rows it had, zero on the new ones.
                 solver.warm_start(
                     x=x0 if x0 is not None else np.zeros(nvar),
                     y=np.concatenate([y_eq, y_rows[r], y_box[box]]),
