@@ -51,3 +51,49 @@ def test_contacts_survive_jitter(clip: str, sigma_m: float) -> None:
 def test_clean_clips_are_not_filtered(clip: str) -> None:
     c = load_clip_npz(CLIPS / f"{clip}.npz")
     assert np.array_equal(detect_contacts(c).as_array(), detect_contacts(c, ContactConfig(noise_m_s=np.inf)).as_array())
+
+
+def _mask(spans: list[tuple[int, int]], n: int = 30) -> np.ndarray:
+    m = np.zeros(n, dtype=bool)
+    for a, b in spans:
+        m[a:b] = True
+    return m
+
+
+def test_double_support_starts_a_low_landing_early_and_leaves_flights() -> None:
+    """At 30 fps with 0.1 s (3 frames) of double support: a landing that overlaps the other foot's
+    contact by one frame starts 3 frames before that contact ends, over frames where the foot is
+    already low and slow (heel strike); a foot still high or swinging is not landed early; a 4-frame gap is a flight
+    and stays; with ``double_support_s`` 0 nothing changes."""
+    from wbr.contacts import with_double_support
+
+    cfg = ContactConfig(double_support_s=0.1)
+    right = _mask([(0, 15)])
+    left = _mask([(14, 30)])
+    low = np.ones(30, dtype=bool)
+    left_out, right_out = with_double_support(left, right, low, low, 30.0, cfg)
+    np.testing.assert_array_equal(left_out, _mask([(12, 30)]))
+    np.testing.assert_array_equal(right_out, right)
+    high = np.zeros(30, dtype=bool)
+    high[13] = True  # low and slow only on the frame before the detected landing
+    left_out, _ = with_double_support(left, right, high, low, 30.0, cfg)
+    np.testing.assert_array_equal(left_out, _mask([(13, 30)]))
+    flight = _mask([(19, 30)])
+    left_out, right_out = with_double_support(flight, right, low, low, 30.0, cfg)
+    np.testing.assert_array_equal(left_out, flight)
+    off = with_double_support(left, right, low, low, 30.0, ContactConfig())
+    np.testing.assert_array_equal(off[0], left)
+
+
+def test_the_shipped_walk_gets_double_support_at_every_step() -> None:
+    """On the shipped walk the detector alone gives at most one frame with both feet down at a
+    step; with the centroidal mode's contacts every step has at least two."""
+    from wbr.pipeline import CENTROIDAL_CONTACTS, canonical
+
+    human = canonical(load_clip_npz(CLIPS / "walk.npz"))
+    for cfg, least in ((None, 0), (CENTROIDAL_CONTACTS, 2)):
+        c = detect_contacts(human, cfg).as_array()
+        both = c.all(axis=1)
+        steps = np.flatnonzero(np.diff(c[:, 0].astype(int)) == 1) + 1  # left landings
+        runs = [int(both[s - 4 : s + 4].sum()) for s in steps if 4 <= s < len(c) - 4]
+        assert runs and (min(runs) >= least if least else min(runs) <= 1), (cfg, runs)

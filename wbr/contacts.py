@@ -35,6 +35,14 @@ class ContactConfig:
             jitter too, are filtered but keep their unfiltered detection (``detect_contacts``).
             A filtered clip's standing level is a low percentile over the window, not its minimum.
         smoothing_s: standard deviation (s) of that filter's Gaussian kernel.
+        double_support_s: a contact that starts at most ``landing_gap_s`` after the other
+            foot's ends, or less than this before it ends, is started this long (s) before it
+            ends: a human's heel strikes while the toe is still moving (the speed thresholds
+            miss it), and a robot whose landing foot is not down before the other lifts has
+            nothing under it for a frame. 0: off (the default; the centroidal balance mode
+            turns it on).
+        landing_gap_s: the longest gap (s) between two feet's contacts closed that way; longer
+            gaps are flights and stay.
     """
 
     height_on_m: float = 0.03
@@ -46,6 +54,8 @@ class ContactConfig:
     floor_window_s: float = 1.5
     noise_m_s: float = 0.15
     smoothing_s: float = 0.05
+    double_support_s: float = 0.0
+    landing_gap_s: float = 0.035
 
 
 def jitter_m(z: NDArray[np.float64]) -> float:
@@ -84,8 +94,10 @@ def _remove_short(mask: NDArray[np.bool_], min_len: int) -> NDArray[np.bool_]:
     return m
 
 
-def _foot_contacts(pts: NDArray[np.float64], fps: float, cfg: ContactConfig, filtered: bool) -> NDArray[np.bool_]:
-    """(T,) contacts of one foot from its (T, 2, 3) ankle and toe positions."""
+def _foot_contacts(pts: NDArray[np.float64], fps: float, cfg: ContactConfig, filtered: bool) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    """(T,) contacts of one foot from its (T, 2, 3) ankle and toe positions, and (T,) the frames
+    where it may be landing: under ``height_on_m`` above its standing level and slower than
+    ``speed_off_m_s`` (a heel strike the contact's speed threshold does not take yet)."""
     if filtered:
         pts = gaussian_filter1d(pts, sigma=max(1.0, cfg.smoothing_s * fps), axis=0, mode="nearest")
     # Standing level of each joint: its lowest height within ±floor_window_s/2 (recorded
@@ -106,7 +118,50 @@ def _foot_contacts(pts: NDArray[np.float64], fps: float, cfg: ContactConfig, fil
     speed = np.linalg.norm(vel[rows, low], axis=1)
     on = (height < cfg.height_on_m) & (speed < cfg.speed_on_m_s)
     off = (height > cfg.height_off_m) | (speed > cfg.speed_off_m_s)
-    return _remove_short(_hysteresis(on, off), max(1, round(cfg.min_duration_s * fps)))
+    # Where the foot could be landing: low, and slower than a swing (its heel strike).
+    landing = (height < cfg.height_on_m) & (speed < cfg.speed_off_m_s)
+    return _remove_short(_hysteresis(on, off), max(1, round(cfg.min_duration_s * fps))), landing
+
+
+def _runs(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
+    """[start, end) of every run of True in a (T,) mask."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], mask.astype(np.int8), [0]])))
+    return [(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2])]
+
+
+def with_double_support(
+    left: NDArray[np.bool_],
+    right: NDArray[np.bool_],
+    left_landing: NDArray[np.bool_],
+    right_landing: NDArray[np.bool_],
+    fps: float,
+    config: ContactConfig,
+) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    """The (T,) contacts with each landing started up to ``double_support_s`` before the other
+    foot's contact ends (``ContactConfig.double_support_s``; unchanged when it is 0).
+
+    A landing is moved earlier only over frames where that foot may be landing (``*_landing``
+    (T,) bool: low and slow, ``_foot_contacts``): the heel strike the speed threshold misses,
+    never a foot still in the air or swinging through (a run's flight stays a flight).
+    """
+    if config.double_support_s <= 0.0:
+        return left, right
+    overlap = max(1, round(config.double_support_s * fps))
+    gap = round(config.landing_gap_s * fps)
+    out = [left.copy(), right.copy()]
+    landing = (left_landing, right_landing)
+    for a in (0, 1):
+        b = 1 - a
+        for _, end_a in _runs(out[a].copy()):
+            for start_b, end_b in _runs(out[b].copy()):
+                # b lands shortly after a lifts, or shortly before, and outlasts it.
+                if not (end_a - overlap < start_b <= end_a + gap and end_b > end_a):
+                    continue
+                t = start_b
+                while t > max(0, end_a - overlap) and landing[b][t - 1]:
+                    t -= 1
+                out[b][t:start_b] = True
+    return out[0], out[1]
 
 
 def detect_contacts(clip: HumanClip, config: ContactConfig | None = None) -> Contacts:
@@ -121,13 +176,15 @@ def detect_contacts(clip: HumanClip, config: ContactConfig | None = None) -> Con
         Contacts with (T,) bool arrays for the left and right foot.
     """
     cfg = config or ContactConfig()
-    out = []
+    out, landings = [], []
     for foot in (LEFT_FOOT, RIGHT_FOOT):
         pts = clip.positions[:, list(foot), :]  # (T, 2, 3): ankle, toe
-        mask = _foot_contacts(pts, clip.fps, cfg, filtered=False)
+        mask, landing = _foot_contacts(pts, clip.fps, cfg, filtered=False)
         if max(jitter_m(pts[:, 0, 2]), jitter_m(pts[:, 1, 2])) * clip.fps > cfg.noise_m_s:
-            smooth = _foot_contacts(pts, clip.fps, cfg, filtered=True)
+            smooth, smooth_landing = _foot_contacts(pts, clip.fps, cfg, filtered=True)
             if smooth.sum() > 1.5 * mask.sum():
-                mask = smooth
+                mask, landing = smooth, smooth_landing
         out.append(mask)
-    return Contacts(out[0], out[1])
+        landings.append(landing)
+    left, right = with_double_support(out[0], out[1], landings[0], landings[1], clip.fps, cfg)
+    return Contacts(left, right)
