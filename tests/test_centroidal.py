@@ -1,0 +1,148 @@
+"""The centroidal plan (``wbr.centroidal``): hand-built supports, checked against the dynamics metric.
+
+The plan's promise is the metric's condition: on every planned frame, the wrench the CoM path
+needs (with the limbs' momentum rate) is one the touching points can produce. Each case builds
+the support by hand and judges the plan with ``centroidal_residual``, the check ``wbr eval``
+runs, at the plan's own rate.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from wbr.centroidal import CentroidalConfig, plan_centroidal
+from wbr.centroidal.plan import GRAVITY, plan_heights
+from wbr.errors import WbrError
+from wbr.geometry.polygon import convex_hull_ccw
+from wbr.metrics.dynamics import centroidal_residual
+
+FPS = 30.0
+MASS = 50.0
+#: A 20 cm x 10 cm sole centred at the origin.
+CLIPS = Path(__file__).resolve().parents[1] / "examples" / "clips"
+
+SOLE = np.array([[-0.1, -0.05], [0.1, -0.05], [0.1, 0.05], [-0.1, 0.05]])
+
+
+def _residuals(plan: np.ndarray, points: list[np.ndarray | None], ldot: np.ndarray, fps: float = FPS) -> np.ndarray:
+    """The metric's residual of every inner frame of ``plan`` (T, 3) on the given ground points."""
+    out = []
+    for t in range(1, len(plan) - 1):
+        cdd = (plan[t + 1] - 2.0 * plan[t] + plan[t - 1]) * fps**2
+        pts = np.zeros((0, 3)) if points[t] is None else points[t]
+        out.append(centroidal_residual(pts, plan[t], MASS * (cdd + [0.0, 0.0, GRAVITY]), ldot[t], MASS))
+    return np.array(out)
+
+
+def _ground(poly: np.ndarray) -> np.ndarray:
+    return np.column_stack([poly, np.zeros(len(poly))])
+
+
+def test_a_sideways_shake_over_one_foot_becomes_a_consistent_plan() -> None:
+    """Reference: 2 Hz, 10 cm sideways shake at 0.9 m over one sole (the metric's 'not consistent'
+    case). The plan keeps its CoP in the sole, so every frame is consistent, and stays smooth."""
+    n = 60
+    t = np.arange(n) / FPS
+    ref = np.column_stack([np.zeros(n), 0.1 * np.sin(2 * np.pi * 2.0 * t), np.full(n, 0.9)])
+    poly = convex_hull_ccw(SOLE)
+    supports = [poly] * n
+    ldot = np.zeros((n, 3))
+    raw = _residuals(ref, [_ground(SOLE)] * n, ldot)
+    assert np.mean(raw > 0.1) > 0.3  # the reference itself is not consistent
+    plan = plan_centroidal(ref, supports, np.ones(n, bool), np.zeros(n), ldot, MASS, FPS)
+    assert plan is not None
+    assert np.max(_residuals(plan, [_ground(SOLE)] * n, ldot)) <= 0.1
+    np.testing.assert_allclose(plan[:, 2], 0.9, atol=1e-6)  # nothing to change in height
+
+
+def test_flight_is_ballistic_and_take_off_and_landing_match() -> None:
+    """A hop: support, 0.3 s of flight, support. In flight the planned CoM falls at g and moves at
+    constant horizontal velocity (no residual with nothing touching); around it, the height path
+    is one curve (take-off and landing velocities are those of the arc)."""
+    n = 45
+    touching = np.ones(n, bool)
+    touching[15:24] = False
+    ref = np.column_stack([np.linspace(0.0, 0.5, n), np.zeros(n), np.full(n, 0.9)])
+    z = plan_heights(ref[:, 2], touching, FPS)
+    assert z is not None
+    zdd = (z[2:] - 2 * z[1:-1] + z[:-2]) * FPS**2
+    np.testing.assert_allclose(zdd[14:23], -GRAVITY, atol=1e-4)
+    assert np.all(zdd[touching[1:-1]] >= -0.9 * GRAVITY - 1e-4)
+    polys = [None if not touching[t] else convex_hull_ccw(SOLE + ref[t, :2]) for t in range(n)]
+    pts = [None if p is None else _ground(SOLE + ref[t, :2]) for t, p in enumerate(polys)]
+    plan = plan_centroidal(ref, polys, touching, np.zeros(n), np.zeros((n, 3)), MASS, FPS)
+    assert plan is not None
+    res = _residuals(plan, pts, np.zeros((n, 3)))
+    assert np.max(res[14:23]) <= 1e-3  # flight frames: F = 0 exactly
+    assert np.max(res) <= 0.1
+
+
+def _cop_y(plan: np.ndarray, ldot: np.ndarray) -> np.ndarray:
+    """(T − 2,) the y of the centre of pressure of the module docstring of ``wbr.centroidal.plan``."""
+    cdd = (plan[2:] - 2.0 * plan[1:-1] + plan[:-2]) * FPS**2
+    gz = GRAVITY + cdd[:, 2]
+    return plan[1:-1, 1] - plan[1:-1, 2] * cdd[:, 1] / gz + ldot[1:-1, 0] / (MASS * gz)
+
+
+def test_the_limbs_momentum_moves_the_centre_of_pressure() -> None:
+    """A constant angular momentum rate about x (limbs swinging) shifts the CoP sideways by
+    L̇_x / (m g), 4 cm here, twice the half-width of a narrow support: the plan leans the CoM so that
+    the CoP including it stays inside (less the margin); planned without it, the CoP leaves."""
+    n = 40
+    ref = np.column_stack([np.zeros(n), np.zeros(n), np.full(n, 0.9)])
+    ldot = np.zeros((n, 3))
+    ldot[10:30, 0] = 0.04 * MASS * GRAVITY
+    narrow = np.array([[-0.1, -0.02], [0.1, -0.02], [0.1, 0.02], [-0.1, 0.02]])
+    poly = convex_hull_ccw(narrow)
+    cfg = CentroidalConfig(margin_m=0.005)
+    with_l = plan_centroidal(ref, [poly] * n, np.ones(n, bool), np.zeros(n), ldot, MASS, FPS, cfg)
+    without = plan_centroidal(ref, [poly] * n, np.ones(n, bool), np.zeros(n), np.zeros((n, 3)), MASS, FPS, cfg)
+    assert with_l is not None and without is not None
+    assert np.max(np.abs(_cop_y(with_l, ldot))) <= 0.02 - 0.005 + 1e-4
+    assert np.max(np.abs(_cop_y(without, ldot))) > 0.03
+    assert np.max(_residuals(with_l, [_ground(narrow)] * n, ldot)) <= 0.1
+
+
+def test_a_fast_clip_is_planned_at_the_checks_rate() -> None:
+    """At 120 fps the plan is made on every 4th frame and interpolated; the metric, which strides
+    to 30 fps, finds it consistent (the shake of the first test, at 120 fps)."""
+    fps, n = 120.0, 240
+    t = np.arange(n) / fps
+    ref = np.column_stack([np.zeros(n), 0.1 * np.sin(2 * np.pi * 2.0 * t), np.full(n, 0.9)])
+    plan = plan_centroidal(ref, [convex_hull_ccw(SOLE)] * n, np.ones(n, bool), np.zeros(n), np.zeros((n, 3)), MASS, fps)
+    assert plan is not None and plan.shape == (n, 3)
+    strided = plan[::4]
+    assert np.max(_residuals(strided, [_ground(SOLE)] * len(strided), np.zeros((len(strided), 3)), fps / 4)) <= 0.1
+
+
+@pytest.mark.parametrize(("field", "value"), [("friction", 0.0), ("load_min", 1.0), ("rate_hz", 0.0), ("box_m", -1.0)])
+def test_config_validation_names_the_field(field: str, value: float) -> None:
+    with pytest.raises(WbrError, match=rf"CentroidalConfig\.{field}"):
+        CentroidalConfig(**{field: value})
+
+
+@pytest.mark.parametrize("robot", ["talos", "g1"])
+def test_the_centroidal_mode_makes_the_shipped_walk_dynamically_consistent(robot: str, request: pytest.FixtureRequest) -> None:
+    """The shipped walk through ``solve_clip`` (sqp refinement): the zmp mode leaves 8–12 % of
+    the frames inconsistent at the foot switches (the landing foot not down yet, the pelvis
+    pitching); the centroidal mode keeps at least 95 % consistent, the floating base within the
+    human pelvis's top speed + 0.5 m/s, and every hard target of the main job."""
+    from conftest import assert_main_job_targets
+
+    from wbr.io.clip_npz import load_clip_npz
+    from wbr.metrics import evaluate
+    from wbr.pipeline import canonical, solve_clip
+
+    model = request.getfixturevalue(robot)
+    clip = load_clip_npz(CLIPS / "walk.npz")
+    human = canonical(clip)
+    zmp = evaluate(solve_clip(clip, model, balance="zmp"), model, human).values
+    cen = evaluate(solve_clip(clip, model, balance="centroidal"), model, human).values
+    assert cen["dyn_consistent_frac"] >= 0.95 > zmp["dyn_consistent_frac"]
+    pelvis = human.positions[:, 0, :2]
+    top = float(np.max(np.linalg.norm(pelvis[2:] - pelvis[:-2], axis=1)) * human.fps / 2.0)
+    assert cen["root_speed_max_m_s"] <= top + 0.5
+    assert_main_job_targets(cen)
