@@ -30,7 +30,7 @@ from wbr.robot.model import RobotModel
 
 #: The terms with rows, and those with a cost.
 ROW_TERMS = ("limits", "ground", "balance", "self_collision", "hull_repair", "ground_repair", "contacts",
-             "swing_clearance")
+             "swing_clearance", "com_height")
 COST_TERMS = ("tracking", "proximity", "smoothness")
 
 #: Clearance of the tests' swing clearance term (m): above the synthetic clip's mid-swing soles.
@@ -82,6 +82,8 @@ def make_window(talos: RobotModel) -> Window:
     ground = GroundRows(np.repeat(frames, len(shapes)), np.tile(shapes, len(frames)),
                         np.full(len(frames) * len(shapes), -1.0))
     problem = window_problem(talos, pts, data, data.q_ref, 0, traj.num_frames, 0, cfg, hull, 0, ground)
+    # A CoM height plan (the com_height term's rows): the per-frame solution's heights.
+    problem = dataclasses.replace(problem, com_height=data.com_ref[:, 2].copy())
     # An iterate off the per-frame solution (base turned, joints moved: no support point tie with
     # the ground, no contact error of exactly zero).
     rng = np.random.default_rng(1)
@@ -193,6 +195,10 @@ def _tightened(window: Window, name: str) -> WindowProblem:
         return dataclasses.replace(p, low_min=kin.low_z + 0.003)
     if name == "contacts":
         return dataclasses.replace(p, foot_pos_des=p.foot_pos_des + np.array([0.003, -0.002, 0.001]))
+    if name == "com_height":
+        # The planned height 3 mm above the iterate's, the box 0 (the tests' config).
+        assert kin.com is not None
+        return dataclasses.replace(p, com_height=kin.com[:, 2] + 0.003)
     return p  # swing_clearance: CLEARANCE_M is above the mid-swing soles already
 
 

@@ -25,6 +25,7 @@ import time
 from collections.abc import Callable
 
 import numpy as np
+from numpy.typing import NDArray
 
 from wbr.errors import SolverError
 from wbr.refine.config import METHODS, RefineConfig, RepairsConfig
@@ -432,6 +433,7 @@ def refine(
     contacts: Contacts,
     method: str = "sqp",
     config: RefineConfig | None = None,
+    com_plan: NDArray[np.float64] | None = None,
 ) -> RobotTrajectory:
     """Refine a per-frame solution over the whole clip.
 
@@ -445,6 +447,10 @@ def refine(
             is used instead.
         method: "sqp" (OSQP, fast), "nlp" (casadi + IPOPT, exact FK) or "none".
         config: weights and solver settings (defaults: ``RefineConfig()``).
+        com_plan: (T, 3) a CoM plan (m, ``wbr.centroidal``) to keep the CoM within
+            ``config.balance.com_box_m`` of, instead of the per-frame solution's CoM (which needs
+            ``com_box_m`` set); its height is kept by the ``com_height`` term where the
+            configuration names it in ``terms.extra``. None: no plan.
 
     Returns:
         A new trajectory: same joint names, fps and contacts (``traj.contacts``); keypoints
@@ -478,7 +484,12 @@ def refine(
             released[r.frame] = True
     heights = foot_heights(robot, q_ref) if cfg.contacts.hold_touching else None
     labels = _enforced_contacts(traj, contacts)
-    data = clip_data(robot, pts, q_ref, y, w, labels, traj.fps, cfg, released, heights)
+    if com_plan is not None:
+        if cfg.balance.com_box_m is None:
+            raise SolverError("refine: a CoM plan needs RefineConfig.balance.com_box_m (the box kept around it)")
+        if np.shape(com_plan) != (t_count, 3):
+            raise SolverError(f"refine: the CoM plan must be ({t_count}, 3), found {np.shape(com_plan)}")
+    data = clip_data(robot, pts, q_ref, y, w, labels, traj.fps, cfg, released, heights, com_plan)
     if pts.capsules is not None and data.coll_min.shape[1]:
         # Only the capsule pairs that get a row somewhere are evaluated from here on.
         used = np.asarray(np.isfinite(data.coll_min).any(axis=0))

@@ -81,6 +81,8 @@ class WindowProblem:
             the per-frame solution had them lower; empty: ``ground_margin_m`` everywhere.
         hull_frames, hull_pairs, hull_min: repair rows on convex-hull distances (frame in the
             window, collision pair, least distance, m; ``wbr.refine.repair.HullRows``).
+        com_height: (T,) planned CoM height of each frame (m; NaN: none; empty: no plan), kept
+            within ``com_box_m`` by the ``com_height`` term.
         low_frames, low_shapes, low_min: ground repair rows: the lowest point of collision shape
             ``low_shapes`` (index into the metrics' ``robot_geometry(robot).shapes``) at frame
             ``low_frames`` no lower than ``low_min`` (m; ``wbr.refine.repair.GroundRows``).
@@ -120,6 +122,7 @@ class WindowProblem:
     low_frames: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     low_shapes: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     low_min: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    com_height: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
 
     @property
     def smoothing_rate(self) -> float:

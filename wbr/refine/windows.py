@@ -56,6 +56,7 @@ class ClipData:
         com_ref: (T, 3) centre of mass of ``q_ref`` (m); empty when not computed.
         foot_pos_ref: (T, 2, 3) foot frame positions of ``q_ref`` (m); empty when not computed.
         foot_rot_ref: (T, 2, 3, 3) foot frame orientations of ``q_ref``; empty when not computed.
+        com_height: (T,) planned CoM height (m; ``WindowProblem.com_height``); empty: no plan.
     """
 
     q_ref: NDArray[np.float64]
@@ -76,6 +77,7 @@ class ClipData:
     com_ref: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 3)))
     foot_pos_ref: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2, 3)))
     foot_rot_ref: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2, 3, 3)))
+    com_height: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
 
 
 def point_feet(robot: RobotModel, pts: RefinePoints) -> NDArray[np.int64]:
@@ -97,6 +99,7 @@ def clip_data(
     config: RefineConfig,
     released: NDArray[np.bool_] | None = None,
     foot_height: NDArray[np.float64] | None = None,
+    com_plan: NDArray[np.float64] | None = None,
 ) -> ClipData:
     """Clamp the per-frame solution into the limits and compute the contact poses.
 
@@ -116,6 +119,9 @@ def clip_data(
             solution (m; ``foot_heights``); with ``config.contacts.hold_touching``, feet touching by the
             metrics' rule outside labelled contacts (and the frames next to them) are held at
             the per-frame pose. None: no such holds.
+        com_plan: (T, 3) a CoM plan (m; ``wbr.centroidal``): with ``config.balance.com_box_m``, the
+            CoM is kept within that box of the plan instead of the per-frame solution's CoM, its
+            height too (``com_height``). None: no plan.
     """
     full_contact = contact.astype(bool)
     if released is not None:
@@ -165,7 +171,8 @@ def clip_data(
         poly_a = np.zeros_like(poly_a)
         poly_b = np.full_like(poly_b, np.inf)
         poly_a[:, :4] = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
-        poly_b[:, :4] = np.einsum("ei,ti->te", poly_a[0, :4], kin.com[:, :2]) + config.balance.com_box_m
+        centre = kin.com[:, :2] if com_plan is None else np.asarray(com_plan, dtype=float)[:, :2]
+        poly_b[:, :4] = np.einsum("ei,ti->te", poly_a[0, :4], centre) + config.balance.com_box_m
     if not config.balance.enabled:
         poly_b[:] = np.inf
     if kin.coll_dist is None:
@@ -210,7 +217,8 @@ def clip_data(
     step_weight[liftoff] = config.cost.liftoff_smoothing
     assert kin.com is not None
     return ClipData(q, targets, w, (contact | held).astype(bool), pos, rot, poly_a, poly_b, coll_min, fps,
-                    ground_min, acc_max, held, full_contact, step_weight, kin.com, kin.foot_pos, kin.foot_rot)
+                    ground_min, acc_max, held, full_contact, step_weight, kin.com, kin.foot_pos, kin.foot_rot,
+                    np.zeros(0) if com_plan is None else np.asarray(com_plan, dtype=float)[:, 2].copy())
 
 
 def window_problem(
@@ -275,6 +283,7 @@ def window_problem(
         low_frames=g_frames,
         low_shapes=g_shapes,
         low_min=g_min,
+        com_height=data.com_height[sl] if len(data.com_height) else data.com_height,
     )
 
 
