@@ -8,18 +8,19 @@ import logging
 import time
 from collections.abc import Callable
 
+from wbr.centroidal import DEFAULT_CENTROIDAL, plan_trajectory
 from wbr.config import to_toml
-from wbr.contacts import detect_contacts
+from wbr.contacts import ContactConfig, detect_contacts
 from wbr.io.load import to_canonical
 from wbr.priors.registry import DEFAULT_PRIOR, get_prior
 from wbr.priors.swing import plant_feet
 from wbr.refine import refine as refine_trajectory
 from wbr.refine.config import DEFAULT_METHOD as DEFAULT_REFINE
 from wbr.refine.config import METHODS as REFINE_METHODS
-from wbr.refine.config import BalanceConfig, RefineConfig
+from wbr.refine.config import BalanceConfig, CostConfig, RefineConfig
 from wbr.robot.model import RobotModel, load_robot
 from wbr.skeleton import CANONICAL_JOINTS
-from wbr.solve.config import DEFAULT_BALANCE, SolverConfig
+from wbr.solve.config import DEFAULT_BALANCE, PLANNED_BALANCE, SolverConfig
 from wbr.solve.frame_solver import FrameSolver
 from wbr.solve.rate import decimate_clip, decimation, upsample_trajectory
 from wbr.types import Contacts, HumanClip, RobotTrajectory, Targets
@@ -29,6 +30,15 @@ log = logging.getLogger(__name__)
 #: With ``balance="zmp"``, the refinement keeps each frame's CoM within this distance (m, per axis)
 #: of the per-frame solution's, which follows the ZMP plan (``RefineConfig.com_box_m``).
 ZMP_REFINE_BOX_M = 5e-5
+
+#: The centroidal mode's contacts: a landing foot is down 0.1 s before the other lifts (the
+#: per-frame solver needs a frame or two to settle it; until then it carries nothing).
+CENTROIDAL_CONTACTS = ContactConfig(double_support_s=0.1)
+
+#: The centroidal mode's refinement: the CoM on the per-frame solution's (on the plan), and the
+#: floating base's accelerations weighted 1000 times the joints': the pelvis pitching back and
+#: forth as the legs swing is what makes most of the angular momentum rate no support can carry.
+CENTROIDAL_REFINE = RefineConfig(balance=BalanceConfig(com_box_m=ZMP_REFINE_BOX_M), cost=CostConfig(base_smoothing=1000.0))
 
 
 @functools.lru_cache(maxsize=4)
@@ -45,11 +55,15 @@ def canonical(clip: HumanClip) -> HumanClip:
 
 
 def prepare(
-    clip: HumanClip, robot: RobotModel, prior: str = DEFAULT_PRIOR, model_path: str | None = None
+    clip: HumanClip,
+    robot: RobotModel,
+    prior: str = DEFAULT_PRIOR,
+    model_path: str | None = None,
+    contact_config: ContactConfig | None = None,
 ) -> tuple[HumanClip, Contacts, Targets]:
     """The stages before the solver: canonical clip, detected contacts, planted prior targets."""
     human = canonical(clip)
-    contacts = detect_contacts(human)
+    contacts = detect_contacts(human, contact_config)
     targets = plant_feet(get_prior(prior, model_path)(human, robot, contacts), contacts, robot)
     return human, contacts, targets
 
@@ -119,15 +133,24 @@ def solve_clip(
             on_stage(name, now - stage_t0)
         stage_t0 = now
 
-    _, contacts, targets = prepare(work, model, prior, model_path)
+    centroidal = cfg.balance == "centroidal"
+    _, contacts, targets = prepare(work, model, prior, model_path, CENTROIDAL_CONTACTS if centroidal else None)
     stage_done("prior")
     traj = solver.solve(targets, contacts, progress=step)
+    if centroidal:
+        # Plan again on the support the solution has (a foot landing a frame late carries
+        # nothing on that frame) and solve again on that plan.
+        plan = plan_trajectory(model, traj, DEFAULT_CENTROIDAL)
+        if plan is not None:
+            traj = solver.solve(targets, contacts, com_plan=plan)
     stage_done("solve")
     if refine != "none":
         refine_cfg = None
-        if solver.config.balance == "zmp":
-            # The refined CoM stays on the per-frame solution's, which follows the ZMP plan.
+        if solver.config.balance in PLANNED_BALANCE:
+            # The refined CoM stays on the per-frame solution's, which follows the plan.
             refine_cfg = RefineConfig(balance=BalanceConfig(com_box_m=ZMP_REFINE_BOX_M))
+        if centroidal:
+            refine_cfg = CENTROIDAL_REFINE
         traj = refine_trajectory(traj, model, targets, contacts, method=refine, config=refine_cfg)
     traj = upsample_trajectory(traj, model, k, clip.num_frames)
     stage_done("refine")

@@ -27,7 +27,7 @@ class SolveOptions:
     Attributes:
         prior: "ik-only", "rotation-copy" or "learned".
         model_path: learned-prior checkpoint directory (None: the shipped one).
-        balance: "static", "zmp" or "off".
+        balance: one of ``wbr.solve.config.BALANCE_MODES``.
         refine: "none", "sqp" or "nlp".
         max_rate: solve at most this many frames per second (Hz) and interpolate; 0: every frame.
         fmt: output format (a key of ``wbr.io.writers.FORMAT_SUFFIXES``, which gives the file's suffix).

@@ -79,7 +79,7 @@ def _finish(
               help="Robot name or problem TOML (default for --trajectory: the file's robot).")
 @click.option("--priors", default="ik-only,rotation-copy", show_default=True,
               help="Comma-separated priors to compare.")
-@click.option("--balance", default=None, help="Balance mode passed to the solver (static, zmp, off).")
+@click.option("--balance", default=None, help="Balance mode passed to the solver (static, zmp, centroidal, off).")
 @click.option("--refine", type=click.Choice(REFINE_METHODS), default="none", show_default=True,
               help="Whole-clip refinement (none, sqp, nlp); none compares the priors on the per-frame solver "
               "alone (wbr solve refines with sqp by default).")

@@ -68,11 +68,14 @@ class ClipInput:
         targets: (T, K, 3) keypoint targets (metres).
         contacts: (T, 2) bool, left and right foot contacts.
         fps: frame rate (frames per second).
+        com_plan: (T, 3) a CoM plan given by the caller (m; ``wbr.centroidal``), which a planned
+            balance mode follows instead of planning its own; None: none given.
     """
 
     targets: NDArray[np.float64]
     contacts: NDArray[np.bool_]
     fps: float
+    com_plan: NDArray[np.float64] | None = None
 
 
 class SupportFeet(Protocol):

@@ -15,7 +15,10 @@ from wbr.config import numeric_fields, require, require_bounds
 if TYPE_CHECKING:
     from _typeshed import DataclassInstance
 
-BALANCE_MODES = ("static", "zmp", "off")
+BALANCE_MODES = ("static", "zmp", "centroidal", "off")
+#: The modes whose per-frame CoM follows a whole-clip plan (``wbr.solve.com_plan``); ``centroidal``
+#: then plans again on the support the per-frame solution has, for the refinement (``wbr.centroidal``).
+PLANNED_BALANCE = ("zmp", "centroidal")
 #: The balance mode ``wbr solve``, ``solve_clip`` and ``SolverConfig`` use unless told otherwise.
 DEFAULT_BALANCE = "static"
 
@@ -160,7 +163,9 @@ class SolverConfig:
 
     Attributes:
         balance: "static" (CoM over the support polygon), "zmp" (the CoM near a whole-clip plan
-            whose zero-moment point stays over the planned support, ``wbr.solve.com_plan``) or "off".
+            whose zero-moment point stays over the planned support, ``wbr.solve.com_plan``),
+            "centroidal" (per frame as zmp; the refinement then keeps the CoM on a centroidal plan
+            made on the support the per-frame solution has: ``wbr.centroidal``) or "off".
         self_collision: enforce self-collision avoidance (capsules fitted around the hulls).
         ground: keep every collision body above the ground (z = 0).
         velocity_limits: enforce URDF joint velocity limits at the clip's frame rate.

@@ -128,6 +128,7 @@ class FrameSolver:
         targets: Targets,
         contacts: Contacts,
         progress: Callable[[int], None] | None = None,
+        com_plan: NDArray[np.float64] | None = None,
     ) -> RobotTrajectory:
         """Solve every frame of ``targets``.
 
@@ -135,6 +136,8 @@ class FrameSolver:
             targets: (T, 18, 3) keypoint targets from a prior.
             contacts: (T,) left/right foot contacts.
             progress: called with the number of frames done since the last call.
+            com_plan: (T, 3) a CoM plan to follow (m; ``wbr.centroidal``) in a planned balance
+                mode, instead of the mode's own plan; None: the mode's own.
 
         Returns:
             The trajectory, with ``keypoints`` reached, ``contacts`` enforced and ``relaxations``.
@@ -145,7 +148,7 @@ class FrameSolver:
         solver, stack = self.build(targets.weights, targets.fps)
         step = self.step
         assert step is not None
-        stack.prepare(ClipInput(pos, cts, targets.fps))
+        stack.prepare(ClipInput(pos, cts, targets.fps, com_plan))
         robot = self.placo_robot
         self._initial_state(pos[0])
         qs = np.empty((n_frames, self._pin_model.nq))

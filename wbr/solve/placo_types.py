@@ -108,6 +108,13 @@ class ComPolygonConstraint(Task, Protocol):
     margin: float
 
 
+class CoMTask(Task, Protocol):
+    """``placo.CoMTask``: the centre of mass's position, possibly masked."""
+
+    target_world: NDArray[np.float64]
+    mask: Mask
+
+
 class Problem(Protocol):
     """``placo.Problem`` of a solver."""
 
@@ -139,5 +146,7 @@ class KinematicsSolver(Protocol):
     def add_avoid_self_collisions_constraint(self) -> CollisionConstraintTask: ...
 
     def add_com_polygon_constraint(self, polygon: list[NDArray[np.float64]], margin: float) -> ComPolygonConstraint: ...
+
+    def add_com_task(self, target_world: NDArray[np.float64]) -> CoMTask: ...
 
     def dump_status(self) -> None: ...

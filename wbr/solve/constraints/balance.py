@@ -11,8 +11,8 @@ from wbr.geometry.polygon import convex_polygon_clockwise
 from wbr.robot.model import RobotModel
 from wbr.solve.com_plan import ComPlanner, PlanConfig
 from wbr.solve.component import ClipInput, ComponentBase, ComponentState, FrameInput, SupportFeet
-from wbr.solve.config import SolverConfig
-from wbr.solve.placo_types import ComPolygonConstraint, KinematicsSolver, PlacoRobot
+from wbr.solve.config import PLANNED_BALANCE, SolverConfig
+from wbr.solve.placo_types import CoMTask, ComPolygonConstraint, KinematicsSolver, PlacoRobot
 
 log = logging.getLogger(__name__)
 
@@ -31,6 +31,9 @@ class Balance(ComponentBase):
     the margin (hard while the contacts are). zmp: the CoM within ``zmp_box_m`` of the plan of
     ``wbr.solve.com_plan`` at every frame, flight included (hard likewise), re-planned from the
     robot's CoM when a frame ends further than ``relax.replan_m`` off it; without a plan, static.
+    centroidal: as zmp, and a plan given with heights (``ClipInput.com_plan``) is followed in
+    height too (hard; soft with the relaxed weight when relaxed): the vertical acceleration is
+    part of what makes the plan's contact wrench feasible.
 
     Args:
         config: the solver's options (mode, margins, relaxed weight).
@@ -60,6 +63,8 @@ class Balance(ComponentBase):
         self._planner: ComPlanner | None = None
         self._planned_from_start = False  # the zmp mode found a plan at the clip's start
         self._configured_hard = True  # how the placo constraint was last configured
+        self._height_task: CoMTask | None = None
+        self._height: NDArray[np.float64] | None = None  # the given plan's heights (T,)
 
     def attach(self, solver: KinematicsSolver, robot: PlacoRobot) -> None:
         # Always attached and hard; with no foot in contact its polygon is a 200 m square, i.e.
@@ -68,18 +73,28 @@ class Balance(ComponentBase):
         c = solver.add_com_polygon_constraint(_FREE_POLYGON, 0.0)
         c.configure("com_polygon", "hard", 1.0)
         self._constraint = c
+        if self._mode == "centroidal":
+            # Attached in this mode only (another task would change every other mode's QPs);
+            # weightless until a plan with heights is given.
+            task = solver.add_com_task(np.zeros(3))
+            task.mask.set_axises("z", "world")
+            task.configure("com_height", "soft", 0.0)
+            self._height_task = task
 
     def prepare(self, clip: ClipInput) -> None:
         self._clip = clip
 
     def start(self, robot: PlacoRobot) -> None:
         """The zmp mode's CoM plan (``wbr.solve.com_plan``), from the CoM reached at frame 0."""
-        if self._mode != "zmp":
+        if self._mode not in PLANNED_BALANCE:
             return
         assert self._clip is not None  # prepared
         feet = self._feet
         self._planner = ComPlanner(self._model, self._clip.targets, feet.planned_supports(), feet.plan_contacts(), self._clip.fps, self._plan_config)
-        plan = self._planner.plan(np.asarray(robot.com_world())[:2])
+        given = self._clip.com_plan
+        plan = self._planner.plan(np.asarray(robot.com_world())[:2]) if given is None else np.asarray(given, dtype=float)[:, :2]
+        if given is not None and self._height_task is not None:
+            self._height = np.asarray(given, dtype=float)[:, 2].copy()
         if plan is None:
             log.warning("no CoM plan found (OSQP); balance falls back to static")
         self.set_plan(plan, self._plan_config.box_m)
@@ -109,7 +124,7 @@ class Balance(ComponentBase):
     @property
     def planned(self) -> bool:
         """Whether the CoM follows a plan (the zmp mode with a plan)."""
-        return self._mode == "zmp" and self._plan is not None
+        return self._mode in PLANNED_BALANCE and self._plan is not None
 
     def allows_rigid_shift(self) -> bool:
         # A translation of the whole robot would move the CoM off its plan, by the residual.
@@ -144,6 +159,11 @@ class Balance(ComponentBase):
             self._constraint.configure("com_polygon", "hard", 1.0)
         else:
             self._constraint.configure("com_polygon", "soft", self._soft_weight)
+        if self._height_task is not None and self._height is not None:
+            if hard:
+                self._height_task.configure("com_height", "hard", 1.0)
+            else:
+                self._height_task.configure("com_height", "soft", self._soft_weight)
 
     def update(self, frame: FrameInput, robot: PlacoRobot) -> None:
         c = self._constraint
@@ -151,6 +171,9 @@ class Balance(ComponentBase):
         # A support polygon is only as firm as the contacts that make it: with the contacts
         # relaxed, a hard CoM bound would drag the whole robot (feet included) over it.
         hard = self._hard and self._feet.contacts_hard
+        if self._height_task is not None and self._height is not None:
+            z = float(self._height[min(frame.index, len(self._height) - 1)])
+            self._height_task.target_world = np.array([0.0, 0.0, z])
         if self._plan is not None and self.planned:
             centre = self._plan[min(frame.index, len(self._plan) - 1)]
             b = self._box
@@ -196,6 +219,8 @@ class Balance(ComponentBase):
         }
         if self._plan is not None:
             out["plan"] = self._plan.copy()
+        if self._height is not None:
+            out["height"] = self._height.copy()
         return out
 
     def import_state(self, state: ComponentState) -> None:
@@ -203,6 +228,7 @@ class Balance(ComponentBase):
         # The polygon is rebuilt at the next update (the feet's version counter is this
         # solver's); the placo constraint is configured as it was.
         self._cached_version = -1
+        self._height = np.array(state["height"], dtype=float) if "height" in state else None
         self._configure(bool(state["configured_hard"]))
         self._box = float(state["box"])
         self._planned_from_start = bool(state["planned_from_start"])
