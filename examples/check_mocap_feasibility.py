@@ -73,7 +73,7 @@ def main() -> int:
     parser.add_argument("--jobs", type=int, default=1, help="clips solved in parallel")
     parser.add_argument("--glob", default="*.bvh")
     parser.add_argument("--noise", type=float, default=0.0, help="add white noise of this standard deviation (m) to every joint position")
-    parser.add_argument("--balance", default="static", help="balance mode (static, zmp, off)")
+    parser.add_argument("--balance", default="static", help="balance mode (static, zmp, centroidal, off)")
     parser.add_argument("--max-rate", type=float, default=0.0, help="solve at most this many frames/s, interpolate the rest (wbr solve --max-rate)")
     args = parser.parse_args()
     directory = mocap_dir(args.directory, "cmu")
