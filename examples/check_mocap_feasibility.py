@@ -6,13 +6,16 @@
 DIRECTORY defaults to ``$WBR_MOCAP_DIR/cmu``. Each clip is resampled to about ``--fps`` frames per second (0: its own rate) and cut to its first
 ``--seconds``; the table lists, per clip and robot, the metrics of the main job's targets (limits,
 velocity, ground, slip, self-collision), the frames on which a hard constraint had to be relaxed and
-the solve rate; the last lines count, per target, the runs that meet it.
+the solve rate; the last lines count, per target, the runs that meet it. A target whose metric is NaN
+does not apply to the run (slip, when no foot ever touches the ground): it is listed as 'n/a' and
+counted as met, as ``sweep_refine.py`` skips it.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import sys
 import zlib
 from concurrent.futures import ProcessPoolExecutor
@@ -22,6 +25,17 @@ from mocap_corpus import mocap_dir
 
 KEYS = ("joint_limit_max_rad", "velocity_max_ratio", "penetration_max_m", "slip_mean_m_s", "slip_frac", "self_collision_max_m", "balance_frac", "tracking_mm", "zmp_frac", "root_speed_max_m_s")
 LIMITS = {"joint_limit_max_rad": 1e-3, "velocity_max_ratio": 1.0, "penetration_max_m": 0.005, "slip_mean_m_s": 0.02, "slip_frac": 0.02, "self_collision_max_m": 0.002}
+
+
+def meets(value: float, limit: float) -> bool:
+    """Whether a metric meets its target; NaN (the target does not apply, e.g. slip on a clip
+    where no foot ever touches) counts as met."""
+    return math.isnan(value) or value <= limit
+
+
+def cell(key: str, value: float) -> str:
+    """A table cell: the value, or 'n/a' for a target that does not apply (NaN)."""
+    return "n/a" if key in LIMITS and math.isnan(value) else f"{value:.4g}"
 
 
 def add_noise(clip, noise: float, name: str):  # type: ignore[no-untyped-def]
@@ -90,12 +104,12 @@ def main() -> int:
             if isinstance(m, str):
                 print(f"{robot} | {name} | {m}")
                 continue
-            ok = all(m[k] <= v for k, v in LIMITS.items())
+            ok = all(meets(m[k], v) for k, v in LIMITS.items())
             for k, v in LIMITS.items():
-                met[k] += m[k] <= v
+                met[k] += meets(m[k], v)
             passed += ok
             total += 1
-            print(f"{robot} | {name} | " + " | ".join(f"{m[k]:.4g}" for k in KEYS) + f" | {relaxed}/{frames} | {rate:.0f} | {'yes' if ok else 'no'}", flush=True)
+            print(f"{robot} | {name} | " + " | ".join(cell(k, m[k]) for k in KEYS) + f" | {relaxed}/{frames} | {rate:.0f} | {'yes' if ok else 'no'}", flush=True)
     print("runs meeting each target: " + ", ".join(f"{k} {v}/{total}" for k, v in met.items()))
     print(f"{passed}/{total} clip x robot runs meet every target")
     return 0
