@@ -21,6 +21,10 @@ from wbr.solve.placo_types import CollisionConstraintTask, KinematicsSolver, Pla
 #: The relaxation names of the two pair families (``SelfCollision``, ``Ground``).
 SELF_COLLISION, GROUND = "self_collision", "ground"
 
+#: placo's trigger distance (m) while every body-plane pair is handed to it (``CollisionAvoidance``:
+#: a frame whose step crossed a plane with a pair left out): beyond any body's height.
+WIDE_TRIGGER_M = 1e3
+
 
 class CollisionAvoidance(ComponentBase):
     """placo's hard avoidance constraint over the solver's collision pairs (limbs and ground).
@@ -32,6 +36,15 @@ class CollisionAvoidance(ComponentBase):
     (``sync``) it is handed only the pairs whose bounding capsules are within the trigger at the
     current pose: the capsules contain the bodies, so every pair left out is beyond the trigger
     and would get no row; the QP is the same, with a third of the distances.
+
+    That holds while no body moves further than the trigger in one QP. The joints are
+    velocity-limited (a finer split shortens their steps), the floating base is not: with no
+    foot planted, a full Newton step on the tracking can translate the whole robot by decimetres
+    in one QP, at any split, and a body beyond the trigger before it sinks through a plane with
+    no row to stop it. A frame whose step crosses a plane with a pair that was left out of the
+    QP (``check_step``) is therefore solved on, redone included, with every active body-plane
+    pair handed to placo and its trigger beyond any body's height: the ground's rows then hold
+    for the base's translation exactly. Every other frame hands the pairs as above.
 
     Never relaxed itself (its faces are); it is stacked before every task, so its rows come
     first in the QP.
@@ -70,6 +83,9 @@ class CollisionAvoidance(ComponentBase):
         self._hard = True
         self._attached = False
         self._handed: set[tuple[int, int]] | None = None  # the pairs placo holds (``sync``)
+        self._frame = -1  # the frame being solved (``update``)
+        self._wide_frame = -2  # the frame whose QPs hold every body-plane pair (``check_step``)
+        self._placo_trigger = self.trigger  # placo's trigger distance now (m)
         self._swing: tuple[bool, ...] = ()
         # Every pair the solver can use: limb pairs, body-ground pairs, and each foot geometry
         # against the swing floor. Which of them are active depends on the switches and on which
@@ -223,12 +239,20 @@ class CollisionAvoidance(ComponentBase):
     def sync(self) -> None:
         """Hand placo, for the coming QP, the active pairs that can be within the trigger distance."""
         pairs, bounds = self.lower_bounds()
-        assert self._robot is not None  # attached
+        assert self._robot is not None and self._constraint is not None  # attached
         cm = self._robot.collision_model
         if self._handed is None:
             cm.removeAllCollisionPairs()
             self._handed = set()
-        new = {pairs[i] for i in np.flatnonzero(bounds < self.trigger).tolist()}
+        near = bounds < self.trigger
+        wide = self._wide_frame == self._frame
+        if wide:
+            near |= ~self._live[self.selected_array()[:, 1]]  # every body-plane pair
+        trigger = WIDE_TRIGGER_M if wide else self.trigger
+        if trigger != self._placo_trigger:
+            self._constraint.self_collisions_trigger = trigger
+            self._placo_trigger = trigger
+        new = {pairs[i] for i in np.flatnonzero(near).tolist()}
         old = self._handed
         if new == old:
             return
@@ -247,6 +271,10 @@ class CollisionAvoidance(ComponentBase):
 
     def prepare(self, clip: ClipInput) -> None:
         self.reset()
+        self._frame, self._wide_frame = -1, -2
+
+    def update(self, frame: FrameInput, robot: PlacoRobot) -> None:
+        self._frame = frame.index
 
     def before_qp(self) -> None:
         self.sync()
@@ -282,7 +310,11 @@ class CollisionAvoidance(ComponentBase):
         hit = exact < limits[idx]
         if not hit.any():
             return None
-        return SELF_COLLISION if bool(np.any(~plane[idx][hit])) else GROUND
+        handed = self._handed or set()
+        crossed = idx[hit]
+        if any(plane[i] and (int(pairs[i, 0]), int(pairs[i, 1])) not in handed for i in crossed.tolist()):
+            self._wide_frame = self._frame  # a body sank through a plane with no row: see the class docstring
+        return SELF_COLLISION if bool(np.any(~plane[crossed])) else GROUND
 
     def export_state(self) -> ComponentState:
         """The pairs placo holds, in its order (a replay hands them in the same order: the QP's
