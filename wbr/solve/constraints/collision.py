@@ -38,13 +38,13 @@ class CollisionAvoidance(ComponentBase):
     and would get no row; the QP is the same, with a third of the distances.
 
     That holds while no body moves further than the trigger in one QP. The joints are
-    velocity-limited (a finer split shortens their steps), the floating base is not: with no
-    foot planted, a full Newton step on the tracking can translate the whole robot by decimetres
-    in one QP, at any split, and a body beyond the trigger before it sinks through a plane with
-    no row to stop it. A frame whose step crosses a plane with a pair that was left out of the
-    QP (``check_step``) is therefore solved on, redone included, with every active body-plane
-    pair handed to placo and its trigger beyond any body's height: the ground's rows then hold
-    for the base's translation exactly. Every other frame hands the pairs as above.
+    velocity-limited (a finer split shortens their steps), the floating base is not: with no foot
+    planted hard, a full Newton step on the tracking can translate the whole robot by decimetres in
+    one QP, at any split, and a body beyond the trigger before it sinks through a plane with no row
+    to stop it. A frame whose step crosses a plane, no foot planted hard, with a pair that was left
+    out of the QP (``check_step``) is therefore solved on, redone included, with every active
+    body-plane pair handed to placo and its trigger beyond any body's height: the ground's rows then
+    hold for the base's translation exactly. Every other frame hands the pairs as above.
 
     Never relaxed itself (its faces are); it is stacked before every task, so its rows come
     first in the QP.
@@ -312,7 +312,8 @@ class CollisionAvoidance(ComponentBase):
             return None
         handed = self._handed or set()
         crossed = idx[hit]
-        if any(plane[i] and (int(pairs[i, 0]), int(pairs[i, 1])) not in handed for i in crossed.tolist()):
+        free = feet is None or not feet.contacts_hard or not any(feet.planted)  # nothing holds the base
+        if free and any(plane[i] and (int(pairs[i, 0]), int(pairs[i, 1])) not in handed for i in crossed.tolist()):
             self._wide_frame = self._frame  # a body sank through a plane with no row: see the class docstring
         return SELF_COLLISION if bool(np.any(~plane[crossed])) else GROUND
 
