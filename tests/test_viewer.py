@@ -140,3 +140,23 @@ def test_chromium_renders_the_robot(renderer: str, talos: RobotModel, tmp_path: 
     right = view[:, 460:]
     orange = (right[..., 0] > 0.7) & (right[..., 1] < 0.55) & (right[..., 2] < 0.35)
     assert orange.sum() > 20
+
+
+def test_the_page_shows_the_dynamics_check(meshes, talos: RobotModel) -> None:  # type: ignore[no-untyped-def]
+    """Standing still is consistent on every checked frame, floating still 10 cm up on none: the
+    legend gives the fraction and the page carries the per-frame residuals the clock shows."""
+    from conftest import standing
+
+    def payload(traj: RobotTrajectory) -> tuple[str, dict]:  # type: ignore[type-arg]
+        page = viewer_html(traj, talos, meshes=meshes)
+        data = json.loads(re.search(r'<script id="wbr-data" type="application/json">(.*?)</script>', page, re.S).group(1))
+        return page, data["dynamics"]
+
+    still = standing(talos, frames=12)
+    page, dyn = payload(still)
+    assert "100% of frames consistent" in page
+    assert dyn["frames"] and max(dyn["residual"]) <= dyn["threshold"]
+    floating = standing(talos, frames=12)
+    floating = RobotTrajectory(**{**floating.__dict__, "root_pos": floating.root_pos + np.array([0.0, 0.0, 0.1])})
+    page, dyn = payload(floating)
+    assert "0% of frames consistent" in page and min(dyn["residual"]) > dyn["threshold"]

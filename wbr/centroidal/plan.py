@@ -52,7 +52,11 @@ class CentroidalConfig:
         height_smoothing_weight: the same for the height.
         load_min: on supported frames the ground carries at least this fraction of the body's
             weight (c̈_z ≥ −(1 − load_min) g): contact stays unilateral with room to spare.
-        rise_max_g: largest upward CoM acceleration on supported frames (in g).
+        rise_max_g: largest upward CoM acceleration on supported frames (in g). A jump's push-off
+            needs 2–3 g: with this bound its plan leaves the solution's CoM by more than
+            ``max_height_shift_m`` and is not used; raised to 3 g on CMU 01_01 (forward jumps) the
+            plan is 8 cm off instead of 39 cm, and the robot, which cannot hold a ballistic CoM
+            to the millimetre in flight, was no more consistent (75 % against 76 %).
         moment_cap_m: the limbs' angular momentum rate shifts the centre of pressure by o_t; the
             plan accounts for at most this much of it (m): the momentum is measured on a motion
             the plan then changes, and a spike of it (a lurch the plan removes) must not push the
@@ -159,8 +163,8 @@ def plan_centroidal(
 
     Args:
         reference: (T, 3) the reference CoM r (m).
-        supports: per frame, the (N, 2) support polygon (N ≥ 3, counter-clockwise, ``convex_hull_ccw``), or None where the
-            touching bodies span no area.
+        supports: per frame, the (N, 2) support polygon (N ≥ 3, counter-clockwise,
+            ``convex_hull_ccw``), or None where the touching bodies span no area.
         touching: (T,) bool, some body touches the ground (False: flight).
         ground: (T,) height of the touching points (m; unused in flight).
         ldot: (T, 3) L̇, the rate of the angular momentum about the CoM (N m).
@@ -173,18 +177,16 @@ def plan_centroidal(
         # Planned on every k-th frame (the check's rate) and interpolated: at the capture's own
         # 120 fps the CoP rows' coefficients (k fps²) are 16 times larger and OSQP converges
         # poorly, for no gain the check can see.
+        # The last (k − 1) frames past the last knot take the spline's extrapolation.
         knots = np.arange(0, len(ref), k)
-        if knots[-1] != len(ref) - 1:
-            knots = np.append(knots, len(ref) - 1)
         coarse = _plan(ref[knots], [supports[t] for t in knots], np.asarray(touching)[knots],
-                       np.asarray(ground)[knots], np.asarray(ldot)[knots], mass, knots, fps, config)
+                       np.asarray(ground)[knots], np.asarray(ldot)[knots], mass, fps / k, config)
         if coarse is None:
             return None
         from scipy.interpolate import CubicSpline
 
         return np.asarray(CubicSpline(knots, coarse, axis=0)(np.arange(len(ref))), dtype=float)
-    return _plan(ref, supports, np.asarray(touching), np.asarray(ground), np.asarray(ldot), mass,
-                 np.arange(len(ref)), fps, config)
+    return _plan(ref, supports, np.asarray(touching), np.asarray(ground), np.asarray(ldot), mass, fps, config)
 
 
 def _plan(
@@ -194,17 +196,13 @@ def _plan(
     ground: NDArray[np.float64],
     ldot: NDArray[np.float64],
     mass: float,
-    frames: NDArray[np.int64],
     fps: float,
     config: CentroidalConfig,
 ) -> NDArray[np.float64] | None:
-    """``plan_centroidal`` on the given frames (indices into the clip at ``fps``): equally spaced
-    but for the last step, which may be shorter (its second difference is then approximate)."""
+    """``plan_centroidal`` on equally spaced frames at ``fps``."""
     n = len(ref)
     if n < 3:
         return ref.copy()
-    if len(frames) > 1:
-        fps = fps / float(frames[1] - frames[0])
     z = plan_heights(ref[:, 2], touching, fps, config)
     if z is None:
         return None

@@ -10,6 +10,7 @@ from __future__ import annotations
 import base64
 import html
 import json
+import math
 import os
 from importlib import resources
 from pathlib import Path
@@ -19,7 +20,9 @@ from numpy.typing import NDArray
 
 from wbr.io.atomic import atomic_open
 from wbr.metrics.fidelity import check_aligned
-from wbr.metrics.kinematics import compute_kinematics
+from wbr.metrics.dynamics import analyse_dynamics, dynamics_metrics
+from wbr.metrics.geometry import lowest_points, robot_geometry
+from wbr.metrics.kinematics import TrajectoryKinematics, compute_kinematics
 from wbr.robot.model import RobotModel
 from wbr.skeleton import BONES, JOINT_INDEX, canonical_positions, leg_length
 from wbr.types import HumanClip, RobotTrajectory
@@ -47,6 +50,26 @@ def skeleton_beside(clip: HumanClip, robot: RobotModel, root_xy: NDArray[np.floa
     pelvis0 = p[0, JOINT_INDEX["pelvis"], :2]
     shift = np.array([root_xy[0] - pelvis0[0], root_xy[1] - pelvis0[1] + SKELETON_OFFSET_M, 0.0])
     return (p + shift).astype(np.float32)
+
+
+def _dynamics(traj: RobotTrajectory, robot: RobotModel, kin: TrajectoryKinematics, data: dict[str, object]) -> str:
+    """Adds the dynamics check's per-frame residual to the viewer's ``data`` (the clock shows
+    the current frame's) and returns the clip's dynamics summary for the legend."""
+    geom = robot_geometry(robot)
+    dyn = analyse_dynamics(robot, geom, kin, lowest_points(geom, kin))
+    ev = dyn.evaluated
+    data["dynamics"] = {
+        "frames": [int(f) for f in dyn.frames[ev]],
+        "residual": [round(float(r), 3) for r in dyn.residual[ev]],
+        "threshold": dyn.config.consistent_residual,
+    }
+    m = dynamics_metrics(dyn)
+    if not ev.any():
+        return "dynamics: too short to check"
+    torque = m["torque_max_ratio"]
+    return (f"dynamics: {m['dyn_consistent_frac']:.0%} of frames consistent, root up to "
+            f"{m['root_speed_max_m_s']:.2f} m/s, CoM acceleration up to {m['com_acc_max_g']:.2f} g"
+            + ("" if math.isnan(torque) else f", torque up to {torque:.2f}x its limit"))
 
 
 def viewer_html(
@@ -113,10 +136,12 @@ def viewer_html(
     what = traj.prior or "trajectory"
     label = title or f"{robot.name}: {what}, {kin.num_frames} frames at {traj.fps:g} fps"
     script = resources.files("wbr.viz").joinpath("static/viewer.js").read_text(encoding="utf-8")
+    summary = _dynamics(traj, robot, kin, data)
     payload = json.dumps(data, separators=(",", ":")).replace("</", "<\\/")
     legend = "robot (meshes)"
     if clip is not None:
         legend += ", human skeleton scaled to the robot's leg length (orange), beside it"
+    legend += "; " + summary
     return _TEMPLATE.format(
         title=html.escape(label),
         legend=html.escape(legend),
@@ -150,7 +175,7 @@ _TEMPLATE = """<!DOCTYPE html>
   #view {{ flex: 1; width: 100%; min-height: 0; display: block; cursor: grab; }}
   #bar {{ display: flex; gap: 8px; align-items: center; padding: 6px 10px; background: #dde3ea; }}
   #time {{ flex: 1; }}
-  #clock {{ min-width: 190px; font-variant-numeric: tabular-nums; }}
+  #clock {{ min-width: 330px; font-variant-numeric: tabular-nums; }}
 </style>
 </head>
 <body>

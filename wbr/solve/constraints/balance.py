@@ -1,4 +1,4 @@
-"""Balance: the CoM over the support polygon (static), or near a whole-clip plan (zmp)."""
+"""Balance: the CoM over the support polygon (static), or near a whole-clip plan (zmp, centroidal)."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from wbr.robot.model import RobotModel
 from wbr.solve.com_plan import ComPlanner, PlanConfig
 from wbr.solve.component import ClipInput, ComponentBase, ComponentState, FrameInput, SupportFeet
 from wbr.solve.config import PLANNED_BALANCE, SolverConfig
-from wbr.solve.placo_types import CoMTask, ComPolygonConstraint, KinematicsSolver, PlacoRobot
+from wbr.solve.placo_types import ComPolygonConstraint, CoMTask, KinematicsSolver, PlacoRobot
 
 log = logging.getLogger(__name__)
 

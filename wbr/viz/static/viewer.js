@@ -230,7 +230,16 @@
     body.setAttribute("data-frames-drawn", String(drawn));
     body.setAttribute("data-triangles", String(n));
     slider.value = String(frame);
-    label.textContent = (frame / D.fps).toFixed(2) + " s / " + ((T - 1) / D.fps).toFixed(2) + " s  (frame " + frame + ")";
+    label.textContent = (frame / D.fps).toFixed(2) + " s / " + ((T - 1) / D.fps).toFixed(2) + " s  (frame " + frame + ")" + dynamicsText(frame);
+  }
+  // The dynamics check's residual at the checked frame nearest below this one (it strides to ~30 fps).
+  function dynamicsText(f) {
+    var dyn = D.dynamics;
+    if (!dyn || !dyn.frames.length || f < dyn.frames[0] || f > dyn.frames[dyn.frames.length - 1]) { return ""; }
+    var lo = 0, hi = dyn.frames.length - 1;
+    while (lo < hi) { var mid = (lo + hi + 1) >> 1; if (dyn.frames[mid] <= f) { lo = mid; } else { hi = mid - 1; } }
+    var r = dyn.residual[lo];
+    return "  residual " + r.toFixed(2) + (r <= dyn.threshold ? " (consistent)" : " (not consistent)");
   }
   function tick(now) {
     if (playing && last !== null) {
