@@ -19,8 +19,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from wbr.io.atomic import atomic_open
-from wbr.metrics.fidelity import check_aligned
 from wbr.metrics.dynamics import analyse_dynamics, dynamics_metrics
+from wbr.metrics.fidelity import check_aligned
 from wbr.metrics.geometry import lowest_points, robot_geometry
 from wbr.metrics.kinematics import TrajectoryKinematics, compute_kinematics
 from wbr.robot.model import RobotModel
