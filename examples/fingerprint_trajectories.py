@@ -4,7 +4,7 @@
     python examples/fingerprint_trajectories.py -o after.json --compare before.json
     python examples/fingerprint_trajectories.py -o c.json --bvh $WBR_MOCAP_DIR/cmu/02_01.bvh --fps 30 --seconds 6
 
-Solves each clip of ``examples/clips`` on TALOS and G1 with the static and zmp balance, per frame
+Solves each clip of ``examples/clips`` on TALOS and G1 with the static, zmp and centroidal balance, per frame
 (``--refine none``) and with the default refinement (``--refine sqp``), through ``solve_clip`` (what
 ``wbr solve`` runs), and writes one SHA-256 per run over every array of the trajectory (the solve
 time excepted) and its relaxation reports. ``--compare`` lists the runs whose fingerprint differs
@@ -32,7 +32,7 @@ import numpy as np  # noqa: E402
 ROOT = Path(__file__).resolve().parent.parent
 CLIPS = ("walk", "gesture", "dance", "leap")
 ROBOTS = ("talos", "g1")
-BALANCES = ("static", "zmp")
+BALANCES = ("static", "zmp", "centroidal")
 REFINES = ("none", "sqp")
 
 

@@ -12,6 +12,7 @@ from wbr.io.clip_npz import load_clip_npz
 from wbr.pipeline import prepare
 from wbr.robot.kinematics import trajectory_configurations
 from wbr.robot.model import load_robot
+from wbr.solve.config import SolverConfig
 from wbr.solve.frame_solver import FrameSolver
 from wbr.solve.replay import load_frame, replay
 
@@ -21,7 +22,8 @@ CLIPS = Path(__file__).resolve().parents[1] / "examples" / "clips"
 def test_a_relaxed_frame_replays_to_the_same_bits(tmp_path: Path) -> None:
     robot = load_robot("talos")
     _, contacts, targets = prepare(load_clip_npz(CLIPS / "walk.npz"), robot)
-    traj = FrameSolver(robot, dump_dir=tmp_path).solve(targets, contacts)
+    # Static balance: its walk relaxes frames at the foot switches (the centroidal default's does not).
+    traj = FrameSolver(robot, SolverConfig(balance="static"), dump_dir=tmp_path).solve(targets, contacts)
     dumps = sorted(tmp_path.glob("frame_*.npz"))
     relaxed_frames = sorted({r.frame for r in traj.relaxations})
     assert relaxed_frames and [int(p.stem[6:]) for p in dumps] == relaxed_frames  # one file per relaxed frame

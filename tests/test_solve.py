@@ -216,9 +216,10 @@ def test_tracking_is_close_on_a_walk(solved, walk, robot) -> None:
     assert err < 0.25 * leg_length(rest_keypoints(robot))
 
 
-def test_static_balance_keeps_com_over_support(robot, solved) -> None:
+def test_static_balance_keeps_com_over_support(robot, walk) -> None:
     import pinocchio as pin
 
+    solved = solve_clip(walk, robot.name, "rotation-copy", balance="static", refine="none")
 
     relaxed = {r.frame for r in solved.relaxations}
     qs = trajectory_configurations(robot, solved)
@@ -378,7 +379,10 @@ def test_a_single_held_foot_is_corrected_by_moving_the_robot(robot, walk) -> Non
     _, contacts, targets = prepare(walk, robot)
     from wbr.solve.substeps import FrameStep
 
-    fs = FrameSolver(robot)
+    from wbr.solve.config import SolverConfig
+
+    # Static balance: a planned CoM (zmp, centroidal) forbids moving the whole robot.
+    fs = FrameSolver(robot, SolverConfig(balance="static"))
     original = FrameStep.correct
     seen = []
 

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from wbr.errors import WbrError
+from wbr.solve.config import DEFAULT_BALANCE
 
 
 class BatchOptionsError(WbrError):
@@ -48,7 +49,7 @@ class SolveOptions:
 
     prior: str = "rotation-copy"
     model_path: str | None = None
-    balance: str = "static"
+    balance: str = DEFAULT_BALANCE
     refine: str = "sqp"
     max_rate: float = 0.0
     fmt: str = "npz"

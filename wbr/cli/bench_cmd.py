@@ -20,7 +20,8 @@ def bench_cmd(clip: Path, robots: str, repeat: int) -> None:
 
     The baseline is the same QP with self-collision, ground and balance off (joint and velocity
     limits and contacts kept), so the ratio shows what the feasibility constraints cost; the
-    default (static balance) and the zmp mode (CoM plan included) follow.
+    static balance and the zmp mode (CoM plan included) follow (the centroidal default is the zmp
+    per-frame pass twice, with a plan between).
     Single-threaded BLAS is forced (one core). The last columns say what dominates: placo QP solves
     per frame (sub-steps, corrections and relaxation retries included), milliseconds per QP, and
     the share of the time spent inside placo's solve (the rest is Python around it).

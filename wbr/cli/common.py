@@ -154,7 +154,10 @@ def solve_options(f: Callable[..., Any]) -> Callable[..., Any]:
             show_default=True,
             help="static: the CoM over the support polygon while a foot is down (hard; walks lurch at the "
             "foot switch). zmp: the CoM follows a whole-clip plan whose zero-moment point stays over the "
-            "planned support and that flies ballistically (smooth walks, runs and jumps). off: no balance.",
+            "planned support and that flies ballistically (smooth walks, runs and jumps). centroidal: as zmp, "
+            "then planned again on the support the robot has (landings down before the other foot lifts, "
+            "the CoM's height and the limbs' momentum in the plan) and solved again on that plan "
+            "(dynamically consistent walks; about twice zmp's time). off: no balance.",
         ),
         click.option(
             "--refine",

@@ -20,7 +20,7 @@ BALANCE_MODES = ("static", "zmp", "centroidal", "off")
 #: then plans again on the support the per-frame solution has, for the refinement (``wbr.centroidal``).
 PLANNED_BALANCE = ("zmp", "centroidal")
 #: The balance mode ``wbr solve``, ``solve_clip`` and ``SolverConfig`` use unless told otherwise.
-DEFAULT_BALANCE = "static"
+DEFAULT_BALANCE = "centroidal"
 
 
 def _check_positive(obj: DataclassInstance, *, allow_zero: tuple[str, ...] = ()) -> None:
