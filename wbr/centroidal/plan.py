@@ -115,8 +115,10 @@ def _second_difference(n: int, fps: float) -> sp.csr_matrix:
 def _solve(p_mat: sp.spmatrix, q: NDArray[np.float64], a_mat: sp.spmatrix, lower: NDArray[np.float64],
            upper: NDArray[np.float64], max_iter: int) -> NDArray[np.float64] | None:
     solver = new_osqp()
+    # 1e-5: on the G1 walk the ground-projection QP takes 1,275 iterations (0.4 s) instead of
+    # 8,700 at 1e-6, for a plan 28 µm different (0.03 m/s² in its second difference).
     solver.setup(sp.triu(p_mat, format="csc"), q, sp.csc_matrix(a_mat), lower, upper, verbose=False,
-                 max_iter=max_iter, eps_abs=1e-6, eps_rel=1e-6, polish=True)
+                 max_iter=max_iter, eps_abs=1e-5, eps_rel=1e-5, polish=True)
     res = solver.solve()
     status = str(getattr(res.info, "status", "")).lower()
     if res.x is None or status not in ("solved", "solved inaccurate") or not np.all(np.isfinite(res.x)):

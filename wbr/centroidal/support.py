@@ -50,6 +50,20 @@ class Support:
     mass: float
 
 
+def _extreme_points(xy: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The vertices of the convex hull of (N, 2) points (Qhull), or the points themselves when
+    they span no area: the same hull, from the few points ``convex_hull_ccw`` then orders (a G1
+    foot has 1,235 hull vertices, and that chain is Python)."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    if len(xy) <= 8:
+        return xy
+    try:
+        return xy[ConvexHull(xy).vertices]
+    except QhullError:  # collinear or coincident points
+        return xy
+
+
 def trajectory_support(robot: RobotModel, traj: RobotTrajectory, height_m: float = SUPPORT_HEIGHT_M) -> Support:
     """The ``Support`` of ``traj`` on ``robot`` (bodies touching at most ``height_m`` high)."""
     import pinocchio as pin
@@ -68,7 +82,7 @@ def trajectory_support(robot: RobotModel, traj: RobotTrajectory, height_m: float
             polygons.append(None)
             continue
         ground[t] = float(pts[:, 2].min())
-        hull = convex_hull_ccw(pts[:, :2])
+        hull = convex_hull_ccw(_extreme_points(pts[:, :2]))
         polygons.append(hull if len(hull) >= 3 else None)
     model = robot.model
     data = model.createData()
