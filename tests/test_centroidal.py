@@ -15,6 +15,7 @@ import pytest
 
 from wbr.centroidal import CentroidalConfig, plan_centroidal
 from wbr.centroidal.plan import GRAVITY, plan_heights
+from wbr.centroidal.support import Support
 from wbr.errors import WbrError
 from wbr.geometry.polygon import convex_hull_ccw
 from wbr.metrics.dynamics import centroidal_residual
@@ -37,6 +38,11 @@ def _residuals(plan: np.ndarray, points: list[np.ndarray | None], ldot: np.ndarr
     return np.array(out)
 
 
+def _support(ref: np.ndarray, polys: list, touching: np.ndarray, ldot: np.ndarray) -> Support:
+    """A hand-built ``Support``: reference CoM (T, 3), polygons, touching (T,), L̇ (T, 3); ground at 0."""
+    return Support(ref, touching, tuple(polys), np.zeros(len(ref)), ldot, MASS)
+
+
 def _ground(poly: np.ndarray) -> np.ndarray:
     return np.column_stack([poly, np.zeros(len(poly))])
 
@@ -52,7 +58,7 @@ def test_a_sideways_shake_over_one_foot_becomes_a_consistent_plan() -> None:
     ldot = np.zeros((n, 3))
     raw = _residuals(ref, [_ground(SOLE)] * n, ldot)
     assert np.mean(raw > 0.1) > 0.3  # the reference itself is not consistent
-    plan = plan_centroidal(ref, supports, np.ones(n, bool), np.zeros(n), ldot, MASS, FPS)
+    plan = plan_centroidal(_support(ref, supports, np.ones(n, bool), ldot), FPS)
     assert plan is not None
     assert np.max(_residuals(plan, [_ground(SOLE)] * n, ldot)) <= 0.1
     np.testing.assert_allclose(plan[:, 2], 0.9, atol=1e-6)  # nothing to change in height
@@ -73,7 +79,7 @@ def test_flight_is_ballistic_and_take_off_and_landing_match() -> None:
     assert np.all(zdd[touching[1:-1]] >= -0.9 * GRAVITY - 1e-4)
     polys = [None if not touching[t] else convex_hull_ccw(SOLE + ref[t, :2]) for t in range(n)]
     pts = [None if p is None else _ground(SOLE + ref[t, :2]) for t, p in enumerate(polys)]
-    plan = plan_centroidal(ref, polys, touching, np.zeros(n), np.zeros((n, 3)), MASS, FPS)
+    plan = plan_centroidal(_support(ref, polys, touching, np.zeros((n, 3))), FPS)
     assert plan is not None
     res = _residuals(plan, pts, np.zeros((n, 3)))
     assert np.max(res[14:23]) <= 1e-3  # flight frames: F = 0 exactly
@@ -98,8 +104,8 @@ def test_the_limbs_momentum_moves_the_centre_of_pressure() -> None:
     narrow = np.array([[-0.1, -0.02], [0.1, -0.02], [0.1, 0.02], [-0.1, 0.02]])
     poly = convex_hull_ccw(narrow)
     cfg = CentroidalConfig(margin_m=0.005)
-    with_l = plan_centroidal(ref, [poly] * n, np.ones(n, bool), np.zeros(n), ldot, MASS, FPS, cfg)
-    without = plan_centroidal(ref, [poly] * n, np.ones(n, bool), np.zeros(n), np.zeros((n, 3)), MASS, FPS, cfg)
+    with_l = plan_centroidal(_support(ref, [poly] * n, np.ones(n, bool), ldot), FPS, cfg)
+    without = plan_centroidal(_support(ref, [poly] * n, np.ones(n, bool), np.zeros((n, 3))), FPS, cfg)
     assert with_l is not None and without is not None
     assert np.max(np.abs(_cop_y(with_l, ldot))) <= 0.02 - 0.005 + 1e-4
     assert np.max(np.abs(_cop_y(without, ldot))) > 0.03
@@ -112,7 +118,7 @@ def test_a_fast_clip_is_planned_at_the_checks_rate() -> None:
     fps, n = 120.0, 240
     t = np.arange(n) / fps
     ref = np.column_stack([np.zeros(n), 0.1 * np.sin(2 * np.pi * 2.0 * t), np.full(n, 0.9)])
-    plan = plan_centroidal(ref, [convex_hull_ccw(SOLE)] * n, np.ones(n, bool), np.zeros(n), np.zeros((n, 3)), MASS, fps)
+    plan = plan_centroidal(_support(ref, [convex_hull_ccw(SOLE)] * n, np.ones(n, bool), np.zeros((n, 3))), fps)
     assert plan is not None and plan.shape == (n, 3)
     strided = plan[::4]
     assert np.max(_residuals(strided, [_ground(SOLE)] * len(strided), np.zeros((len(strided), 3)), fps / 4)) <= 0.1

@@ -29,8 +29,7 @@ def plan_trajectory(
     """(T, 3) the centroidal plan (m) on the support ``traj`` has, its own CoM the reference; None
     if no plan was found."""
     support = trajectory_support(robot, traj)
-    plan = plan_centroidal(support.com, support.polygons, support.touching, support.ground, support.ldot,
-                           support.mass, traj.fps, config)
+    plan = plan_centroidal(support, traj.fps, config)
     if plan is None:
         log.warning("no centroidal plan found (OSQP); the CoM is kept where the per-frame solution has it")
         return None

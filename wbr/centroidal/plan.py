@@ -25,7 +25,6 @@ hand alone) get the friction and unilateral rows but no CoP rows.
 from __future__ import annotations
 
 import logging
-from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -34,6 +33,7 @@ from numpy.typing import NDArray
 
 from wbr.config import require
 from wbr.geometry.polygon import halfplanes
+from wbr.centroidal.support import Support
 from wbr.qp import new_osqp
 
 log = logging.getLogger(__name__)
@@ -151,57 +151,36 @@ def plan_heights(
                   np.concatenate([[z0], lower]), np.concatenate([[z0], upper]), config.max_iter)
 
 
-def plan_centroidal(
-    reference: NDArray[np.float64],
-    supports: Sequence[NDArray[np.float64] | None],
-    touching: NDArray[np.bool_],
-    ground: NDArray[np.float64],
-    ldot: NDArray[np.float64],
-    mass: float,
-    fps: float,
-    config: CentroidalConfig = DEFAULT_CENTROIDAL,
-) -> NDArray[np.float64] | None:
-    """(T, 3) the CoM plan of the module docstring, or None if either QP has no solution.
+def plan_centroidal(support: Support, fps: float, config: CentroidalConfig = DEFAULT_CENTROIDAL) -> NDArray[np.float64] | None:
+    """(T, 3) the CoM plan of the module docstring on ``support`` (its CoM the reference r), or
+    None if either QP has no solution.
 
     Args:
-        reference: (T, 3) the reference CoM r (m).
-        supports: per frame, the (N, 2) support polygon (N ≥ 3, counter-clockwise,
-            ``convex_hull_ccw``), or None where the touching bodies span no area.
-        touching: (T,) bool, some body touches the ground (False: flight).
-        ground: (T,) height of the touching points (m; unused in flight).
-        ldot: (T, 3) L̇, the rate of the angular momentum about the CoM (N m).
-        mass: m (kg).
+        support: the frames' support (``wbr.centroidal.support.Support``): the reference CoM,
+            which frames touch, their polygons (None where the touching bodies span no area),
+            the touching points' height, L̇ and the mass.
         fps: frame rate (frames per second).
     """
-    ref = np.asarray(reference, dtype=float)
     k = max(1, int(np.floor(fps / config.rate_hz + 0.5)))
-    if k > 1 and len(ref) > 3 * k:
+    if k > 1 and len(support.com) > 3 * k:
         # Planned on every k-th frame (the check's rate) and interpolated: at the capture's own
         # 120 fps the CoP rows' coefficients (k fps²) are 16 times larger and OSQP converges
-        # poorly, for no gain the check can see.
-        # The last (k − 1) frames past the last knot take the spline's extrapolation.
-        knots = np.arange(0, len(ref), k)
-        coarse = _plan(ref[knots], [supports[t] for t in knots], np.asarray(touching)[knots],
-                       np.asarray(ground)[knots], np.asarray(ldot)[knots], mass, fps / k, config)
+        # poorly, for no gain the check can see. The last (k − 1) frames past the last knot take
+        # the spline's extrapolation.
+        knots = np.arange(0, len(support.com), k)
+        coarse = _plan(support.frames(knots), fps / k, config)
         if coarse is None:
             return None
         from scipy.interpolate import CubicSpline
 
-        return np.asarray(CubicSpline(knots, coarse, axis=0)(np.arange(len(ref))), dtype=float)
-    return _plan(ref, supports, np.asarray(touching), np.asarray(ground), np.asarray(ldot), mass, fps, config)
+        return np.asarray(CubicSpline(knots, coarse, axis=0)(np.arange(len(support.com))), dtype=float)
+    return _plan(support, fps, config)
 
 
-def _plan(
-    ref: NDArray[np.float64],
-    supports: Sequence[NDArray[np.float64] | None],
-    touching: NDArray[np.bool_],
-    ground: NDArray[np.float64],
-    ldot: NDArray[np.float64],
-    mass: float,
-    fps: float,
-    config: CentroidalConfig,
-) -> NDArray[np.float64] | None:
+def _plan(support: Support, fps: float, config: CentroidalConfig) -> NDArray[np.float64] | None:
     """``plan_centroidal`` on equally spaced frames at ``fps``."""
+    ref = np.asarray(support.com, dtype=float)
+    supports, touching, ground, ldot, mass = support.polygons, support.touching, support.ground, support.ldot, support.mass
     n = len(ref)
     if n < 3:
         return ref.copy()

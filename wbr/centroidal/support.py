@@ -49,6 +49,11 @@ class Support:
     ldot: NDArray[np.float64]
     mass: float
 
+    def frames(self, index: NDArray[np.int64]) -> Support:
+        """The same support on the frames ``index`` (a sub-sampled clip)."""
+        return Support(self.com[index], self.touching[index], tuple(self.polygons[int(t)] for t in index),
+                       self.ground[index], self.ldot[index], self.mass)
+
 
 def _extreme_points(xy: NDArray[np.float64]) -> NDArray[np.float64]:
     """The vertices of the convex hull of (N, 2) points (Qhull), or the points themselves when
