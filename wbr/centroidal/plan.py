@@ -31,9 +31,9 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
+from wbr.centroidal.support import Support
 from wbr.config import require
 from wbr.geometry.polygon import halfplanes
-from wbr.centroidal.support import Support
 from wbr.qp import new_osqp
 
 log = logging.getLogger(__name__)
