@@ -38,7 +38,8 @@ CENTROIDAL_CONTACTS = ContactConfig(double_support_s=0.1)
 #: The centroidal mode's refinement: the CoM on the per-frame solution's (on the plan), and the
 #: floating base's accelerations weighted 1000 times the joints': the pelvis pitching back and
 #: forth as the legs swing is what makes most of the angular momentum rate no support can carry.
-CENTROIDAL_REFINE = RefineConfig(balance=BalanceConfig(com_box_m=ZMP_REFINE_BOX_M), cost=CostConfig(base_smoothing=1000.0))
+CENTROIDAL_REFINE = RefineConfig(balance=BalanceConfig(com_box_m=ZMP_REFINE_BOX_M, box_free_start=True),
+                                 cost=CostConfig(base_smoothing=1000.0))
 
 
 @functools.lru_cache(maxsize=4)

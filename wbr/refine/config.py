@@ -189,12 +189,17 @@ class BalanceConfig:
             mode, whose per-frame CoM follows a plan with its ZMP over the support: a CoM free to
             wander by millimetres moves the ZMP, its second derivative, by decimetres). None: the
             support polygon.
+        box_free_start: with ``com_box_m``, the first frame's CoM is not boxed (it has no
+            acceleration, and the dynamics check starts at the third frame): a first frame the
+            per-frame solver left penetrating (a hand against the torso at the clip's start) can
+            be repaired without moving the rest of the body to hold the CoM.
     """
 
     enabled: bool = True
     free_outside: bool = True
     margin_m: float = 1e-3
     com_box_m: float | None = None
+    box_free_start: bool = False
 
     def __post_init__(self) -> None:
         _non_negative(self, "balance", "margin_m")

@@ -173,6 +173,8 @@ def clip_data(
         poly_a[:, :4] = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
         centre = kin.com[:, :2] if com_plan is None else np.asarray(com_plan, dtype=float)[:, :2]
         poly_b[:, :4] = np.einsum("ei,ti->te", poly_a[0, :4], centre) + config.balance.com_box_m
+        if config.balance.box_free_start:
+            poly_b[0, :4] = np.inf
     if not config.balance.enabled:
         poly_b[:] = np.inf
     if kin.coll_dist is None:
