@@ -12,6 +12,7 @@ from wbr.centroidal import DEFAULT_CENTROIDAL, plan_trajectory
 from wbr.config import to_toml
 from wbr.contacts import ContactConfig, detect_contacts
 from wbr.io.load import to_canonical
+from wbr.metrics.targets import hard_target_misses, hard_target_values
 from wbr.priors.registry import DEFAULT_PRIOR, get_prior
 from wbr.priors.swing import plant_feet
 from wbr.refine import refine as refine_trajectory
@@ -155,5 +156,20 @@ def solve_clip(
         traj = refine_trajectory(traj, model, targets, contacts, method=refine, config=refine_cfg)
     traj = upsample_trajectory(traj, model, k, clip.num_frames)
     stage_done("refine")
+    if centroidal:
+        # The planned per-frame pass can fail where static balance does not (a sideways walk on
+        # G1 whose CoM box drags the robot through the floor): a result that misses a hard target
+        # is solved again with static balance, and the better of the two kept.
+        misses = hard_target_misses(hard_target_values(traj, model))
+        if misses:
+            static_cfg = dataclasses.replace(cfg, balance="static")
+            other = solve_clip(clip, model, prior, refine=refine, model_path=model_path, config=static_cfg,
+                               max_rate_hz=max_rate_hz)
+            other_misses = hard_target_misses(hard_target_values(other, model))
+            log.warning("the centroidal balance misses %s; static balance %s: keeping %s", ", ".join(misses),
+                        "misses " + ", ".join(other_misses) if other_misses else "meets every hard target",
+                        "static" if len(other_misses) < len(misses) else "centroidal")
+            if len(other_misses) < len(misses):
+                return dataclasses.replace(other, wall_time_s=time.perf_counter() - t0)
     # The options it was solved with travel with the result (saved in the npz, read back by --config).
     return dataclasses.replace(traj, wall_time_s=time.perf_counter() - t0, config_toml=to_toml(solver.config))
