@@ -24,10 +24,10 @@ from pathlib import Path
 import numpy as np
 from mocap_corpus import mocap_dir
 
-HARD = {"joint_limit_max_rad": 1e-3, "velocity_max_ratio": 1.0, "penetration_max_m": 0.005, "slip_mean_m_s": 0.02,
-        "slip_frac": 0.02, "self_collision_max_m": 0.002}
+from wbr.metrics.targets import HARD_TARGETS, hard_target_misses
+
 KEYS = ("dyn_consistent_frac", "root_speed_max_m_s", "com_acc_max_g", "torque_over_frac", "tracking_mm", "bone_cosine",
-        *HARD)
+        *HARD_TARGETS)
 
 
 def run_one(job: tuple[str, str, Path, float, float]) -> dict[str, object]:
@@ -53,7 +53,7 @@ def run_one(job: tuple[str, str, Path, float, float]) -> dict[str, object]:
     row: dict[str, object] = {"robot": robot, "mode": mode, "clip": path.name, "seconds": wall,
                               "pelvis_max_m_s": float(speed.max(initial=0.0))}
     row.update({k: float(values.get(k, float("nan"))) for k in KEYS})
-    row["hard_ok"] = all(float(values.get(k, np.inf)) <= v for k, v in HARD.items())
+    row["hard_ok"] = not hard_target_misses(values)
     return row
 
 

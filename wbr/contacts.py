@@ -123,7 +123,7 @@ def _foot_contacts(pts: NDArray[np.float64], fps: float, cfg: ContactConfig, fil
     return _remove_short(_hysteresis(on, off), max(1, round(cfg.min_duration_s * fps))), landing
 
 
-def _runs(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
+def runs(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
     """[start, end) of every run of True in a (T,) mask."""
     edges = np.flatnonzero(np.diff(np.concatenate([[0], mask.astype(np.int8), [0]])))
     return [(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2])]
@@ -152,8 +152,8 @@ def with_double_support(
     landing = (left_landing, right_landing)
     for a in (0, 1):
         b = 1 - a
-        for _, end_a in _runs(out[a].copy()):
-            for start_b, end_b in _runs(out[b].copy()):
+        for _, end_a in runs(out[a]):
+            for start_b, end_b in runs(out[b]):
                 # b lands shortly after a lifts, or shortly before, and outlasts it.
                 if not (end_a - overlap < start_b <= end_a + gap and end_b > end_a):
                     continue

@@ -21,7 +21,7 @@ from wbr.refine.config import METHODS as REFINE_METHODS
 from wbr.refine.config import BalanceConfig, CostConfig, RefineConfig
 from wbr.robot.model import RobotModel, load_robot
 from wbr.skeleton import CANONICAL_JOINTS
-from wbr.solve.config import DEFAULT_BALANCE, PLANNED_BALANCE, SolverConfig
+from wbr.solve.config import DEFAULT_BALANCE, SolverConfig
 from wbr.solve.frame_solver import FrameSolver
 from wbr.solve.rate import decimate_clip, decimation, upsample_trajectory
 from wbr.types import Contacts, HumanClip, RobotTrajectory, Targets
@@ -31,6 +31,9 @@ log = logging.getLogger(__name__)
 #: With ``balance="zmp"``, the refinement keeps each frame's CoM within this distance (m, per axis)
 #: of the per-frame solution's, which follows the ZMP plan (``RefineConfig.com_box_m``).
 ZMP_REFINE_BOX_M = 5e-5
+
+#: The zmp mode's refinement: the CoM on the per-frame solution's, which follows the ZMP plan.
+ZMP_REFINE = RefineConfig(balance=BalanceConfig(com_box_m=ZMP_REFINE_BOX_M))
 
 #: The centroidal mode's contacts: a landing foot is down 0.1 s before the other lifts (the
 #: per-frame solver needs a frame or two to settle it; until then it carries nothing).
@@ -147,12 +150,7 @@ def solve_clip(
             traj = solver.solve(targets, contacts, com_plan=plan)
     stage_done("solve")
     if refine != "none":
-        refine_cfg = None
-        if solver.config.balance in PLANNED_BALANCE:
-            # The refined CoM stays on the per-frame solution's, which follows the plan.
-            refine_cfg = RefineConfig(balance=BalanceConfig(com_box_m=ZMP_REFINE_BOX_M))
-        if centroidal:
-            refine_cfg = CENTROIDAL_REFINE
+        refine_cfg = CENTROIDAL_REFINE if centroidal else ZMP_REFINE if cfg.balance == "zmp" else None
         traj = refine_trajectory(traj, model, targets, contacts, method=refine, config=refine_cfg)
     traj = upsample_trajectory(traj, model, k, clip.num_frames)
     stage_done("refine")

@@ -16,7 +16,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from wbr.geometry.polygon import convex_hull_ccw
-from wbr.metrics.dynamics import body_points, contact_points, touching_bodies
+from wbr.metrics.dynamics import (
+    angular_momentum_rate,
+    body_points,
+    centroidal_velocities,
+    contact_points,
+    touching_bodies,
+)
 from wbr.metrics.geometry import lowest_points, robot_geometry
 from wbr.metrics.kinematics import compute_kinematics
 from wbr.robot.model import RobotModel
@@ -89,15 +95,7 @@ def trajectory_support(robot: RobotModel, traj: RobotTrajectory, height_m: float
         ground[t] = float(pts[:, 2].min())
         hull = convex_hull_ccw(_extreme_points(pts[:, :2]))
         polygons.append(hull if len(hull) >= 3 else None)
-    model = robot.model
-    data = model.createData()
-    f = kin.fps
-    ang = np.zeros((n, 3))
-    for t in range(1, n - 1):
-        v = pin.difference(model, kin.qs[t - 1], kin.qs[t + 1]) * (f / 2.0)
-        ang[t] = np.asarray(pin.computeCentroidalMomentum(model, data, kin.qs[t], v).angular)
-    ldot = np.zeros((n, 3))
-    if n >= 5:
-        ldot[2:-2] = (ang[3:-1] - ang[1:-3]) * (f / 2.0)
+    _, ang = centroidal_velocities(robot, kin.qs, kin.fps)
+    ldot = angular_momentum_rate(ang, kin.fps)
     return Support(np.asarray(kin.com, dtype=float), np.asarray(touch.any(axis=1), dtype=bool), tuple(polygons), ground, ldot,
-                   float(pin.computeTotalMass(model)))
+                   float(pin.computeTotalMass(robot.model)))

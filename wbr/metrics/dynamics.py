@@ -68,8 +68,10 @@ __all__ = [
     "DynamicsConfig",
     "JointOverLimit",
     "analyse_dynamics",
+    "angular_momentum_rate",
     "body_points",
     "centroidal_residual",
+    "centroidal_velocities",
     "contact_points",
     "dynamics_metrics",
     "friction_edges",
@@ -533,6 +535,38 @@ def _least_norm_forces(
     return np.asarray(y[:3] + _cross(y[3:], arm), dtype=np.float64)
 
 
+def centroidal_velocities(
+    robot: RobotModel, qs: NDArray[np.float64], fps: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Step 2's v[t] = difference(q[t-1], q[t+1])·f/2 (T, nv) and L[t] (T, 3), the angular part of
+    pinocchio's centroidal momentum about the CoM (N m s), on frames 1 .. T-2 (zeros at the ends).
+
+    Args:
+        robot: the robot.
+        qs: (T, nq) configurations at ``fps`` frames per second.
+    """
+    import pinocchio as pin
+
+    model: Any = robot.model
+    data = model.createData()
+    n = len(qs)
+    vel = np.zeros((n, model.nv))
+    ang = np.zeros((n, 3))
+    for t in range(1, n - 1):
+        vel[t] = pin.difference(model, qs[t - 1], qs[t + 1]) * (fps / 2.0)
+        ang[t] = np.asarray(pin.computeCentroidalMomentum(model, data, qs[t], vel[t]).angular)
+    return vel, ang
+
+
+def angular_momentum_rate(ang: NDArray[np.float64], fps: float) -> NDArray[np.float64]:
+    """τ = L̇[t] = (L[t+1] − L[t-1])·f/2 (T, 3) (N m) from ``centroidal_velocities``' L, on frames
+    2 .. T-3 (zeros elsewhere: their L has no neighbour on one side)."""
+    out = np.zeros_like(ang)
+    if len(ang) >= 5:
+        out[2:-2] = (ang[3:-1] - ang[1:-3]) * (fps / 2.0)
+    return out
+
+
 def analyse_dynamics(
     robot: RobotModel,
     geom: RobotGeometry,
@@ -578,18 +612,15 @@ def analyse_dynamics(
                                 torque, ratio, robot.joint_names, config, base)
 
     # v and L on frames 1 .. n-2; a on the same frames (the torque check uses 2 .. n-3).
-    vel = np.zeros((n, model.nv))
+    vel, ang = centroidal_velocities(robot, qs, f)
     acc = np.zeros((n, model.nv))
-    ang = np.zeros((n, 3))
     for t in range(1, n - 1):
-        vel[t] = pin.difference(model, qs[t - 1], qs[t + 1]) * (f / 2.0)
         # Both tangents at q[t], so the floating base's second difference is taken in one frame.
         acc[t] = (pin.difference(model, qs[t], qs[t + 1]) + pin.difference(model, qs[t], qs[t - 1])) * f**2
-        ang[t] = np.asarray(pin.computeCentroidalMomentum(model, data, qs[t], vel[t]).angular)
 
     inner = np.arange(2, n - 2)
     cdd = (com[inner + 1] - 2.0 * com[inner] + com[inner - 1]) * f**2
-    tau_c = (ang[inner + 1] - ang[inner - 1]) * (f / 2.0)
+    tau_c = angular_momentum_rate(ang, f)[inner]
     force = mass * (cdd + np.array([0.0, 0.0, g]))
     com_acc[inner] = np.linalg.norm(cdd, axis=1) / g
     root_speed[inner] = np.linalg.norm(qs[inner + 1, :2] - qs[inner - 1, :2], axis=1) * (f / 2.0)

@@ -16,16 +16,11 @@ import dataclasses
 import numpy as np
 from numpy.typing import NDArray
 
+from wbr.contacts import runs as contact_runs
 from wbr.robot.kinematics import rest_keypoints
 from wbr.robot.model import RobotModel
 from wbr.skeleton import LEFT_FOOT, RIGHT_FOOT
 from wbr.types import Contacts, Targets
-
-
-def _runs(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
-    """(start, end) inclusive index ranges of the True runs of ``mask``."""
-    edges = np.flatnonzero(np.diff(np.r_[0, mask.astype(np.int8), 0]))
-    return [(int(s), int(e) - 1) for s, e in zip(edges[::2], edges[1::2])]
 
 
 def _smooth(x: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -50,7 +45,7 @@ def plant_feet(
     ramp = max(1.0, ramp_s * targets.fps)
     lock = max(1.0, lock_s * targets.fps)
     for foot, mask in ((LEFT_FOOT, contacts.left), (RIGHT_FOOT, contacts.right)):
-        runs = _runs(np.asarray(mask, dtype=bool))
+        runs = [(s, e - 1) for s, e in contact_runs(np.asarray(mask, dtype=bool))]  # inclusive ends
         if not runs:
             continue
         # For each frame: the previous contact run's last frame and the next run's first frame.
