@@ -7,6 +7,7 @@ import functools
 import logging
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 
 from wbr.centroidal import DEFAULT_CENTROIDAL, plan_trajectory
 from wbr.config import to_toml
@@ -19,10 +20,11 @@ from wbr.refine import refine as refine_trajectory
 from wbr.refine.config import DEFAULT_METHOD as DEFAULT_REFINE
 from wbr.refine.config import METHODS as REFINE_METHODS
 from wbr.refine.config import BalanceConfig, CostConfig, RefineConfig
+from wbr.refine.stats import RefineStats
 from wbr.robot.model import RobotModel, load_robot
 from wbr.skeleton import CANONICAL_JOINTS
 from wbr.solve.config import DEFAULT_BALANCE, SolverConfig
-from wbr.solve.frame_solver import FrameSolver
+from wbr.solve.frame_solver import FrameSolver, SolveStats
 from wbr.solve.rate import decimate_clip, decimation, upsample_trajectory
 from wbr.types import Contacts, HumanClip, RobotTrajectory, Targets
 
@@ -46,6 +48,31 @@ CENTROIDAL_REFINE = RefineConfig(balance=BalanceConfig(com_box_m=ZMP_REFINE_BOX_
                                  cost=CostConfig(base_smoothing=1000.0))
 
 
+#: The steps ``solve_clip`` reports to ``on_step``, in order (each only when it runs): the prior's
+#: canonical mapping, contact detection and targets (the coarse "prior" stage); the per-frame
+#: pass, the centroidal plan and the pass on it ("solve"); the refinement and the interpolation
+#: back to the clip's rate ("refine"); the hard-target check of a centroidal result, and the whole
+#: static-balance re-solve when it misses one (its own steps follow, prefixed "fallback.").
+STEPS = ("prior.canonical", "prior.contacts", "prior.targets", "solve.first", "solve.plan", "solve.second",
+         "refine.refine", "refine.upsample", "check", "fallback")
+
+
+@dataclass(frozen=True)
+class Step:
+    """One step of ``solve_clip`` as it ends (``on_step``).
+
+    Attributes:
+        name: one of ``STEPS`` ("fallback." + a step for the static re-solve's own).
+        seconds: its wall time (s).
+        stats: the per-frame solver's ``SolveStats`` (the "solve.first" and "solve.second"
+            passes), the refinement's ``RefineStats`` ("refine.refine"), else None.
+    """
+
+    name: str
+    seconds: float
+    stats: SolveStats | RefineStats | None = None
+
+
 @functools.lru_cache(maxsize=4)
 def get_solver(robot: str, config: SolverConfig) -> FrameSolver:
     """A per-frame solver for ``robot``, built once per process and configuration."""
@@ -65,12 +92,46 @@ def prepare(
     prior: str = DEFAULT_PRIOR,
     model_path: str | None = None,
     contact_config: ContactConfig | None = None,
+    on_step: Callable[[Step], None] | None = None,
 ) -> tuple[HumanClip, Contacts, Targets]:
-    """The stages before the solver: canonical clip, detected contacts, planted prior targets."""
+    """The stages before the solver: canonical clip, detected contacts, planted prior targets.
+
+    ``on_step``: called as each of the three ends ("prior.canonical", "prior.contacts",
+    "prior.targets"; ``Step``).
+    """
+    clock = _Clock(on_step)
     human = canonical(clip)
+    clock.done("prior.canonical")
     contacts = detect_contacts(human, contact_config)
+    clock.done("prior.contacts")
     targets = plant_feet(get_prior(prior, model_path)(human, robot, contacts), contacts, robot)
+    clock.done("prior.targets")
     return human, contacts, targets
+
+
+class _Clock:
+    """Reports the time since the last report (or ``restart``) to ``on_step``, if any."""
+
+    def __init__(self, on_step: Callable[[Step], None] | None) -> None:
+        self.on_step = on_step
+        self.t0 = time.perf_counter()
+
+    def restart(self) -> None:
+        self.t0 = time.perf_counter()
+
+    def done(self, name: str, stats: SolveStats | RefineStats | None = None) -> None:
+        now = time.perf_counter()
+        if self.on_step is not None:
+            self.on_step(Step(name, now - self.t0, stats))
+        self.t0 = now
+
+
+def _prefixed(on_step: Callable[[Step], None] | None, prefix: str) -> Callable[[Step], None] | None:
+    """``on_step`` with ``prefix`` before every step's name (None stays None)."""
+    if on_step is None:
+        return None
+    report = on_step
+    return lambda st: report(dataclasses.replace(st, name=prefix + st.name))
 
 
 def solve_clip(
@@ -85,6 +146,7 @@ def solve_clip(
     config: SolverConfig | None = None,
     max_rate_hz: float = 0.0,
     on_stage: Callable[[str, float], None] | None = None,
+    on_step: Callable[[Step], None] | None = None,
 ) -> RobotTrajectory:
     """Retarget a human clip to a robot.
 
@@ -104,6 +166,9 @@ def solve_clip(
         on_stage: called as each stage ends with its name and wall time in seconds: "prior"
             (canonical mapping, contacts, prior targets), "solve" (per-frame QP), "refine"
             (refinement and interpolation back to the clip's rate; 0 s when neither runs).
+        on_step: called as each finer step ends (``Step``: the steps of ``STEPS``, with the
+            per-frame solver's and the refinement's counts); each coarse stage's time covers its
+            steps' ("check" and "fallback" come after the stages: ``wall_time_s`` covers them).
 
     Returns:
         The robot trajectory (``wall_time_s`` covers the prior, the solve and the refinement).
@@ -139,31 +204,45 @@ def solve_clip(
         stage_t0 = now
 
     centroidal = cfg.balance == "centroidal"
-    _, contacts, targets = prepare(work, model, prior, model_path, CENTROIDAL_CONTACTS if centroidal else None)
+    clock = _Clock(on_step)
+    _, contacts, targets = prepare(work, model, prior, model_path, CENTROIDAL_CONTACTS if centroidal else None,
+                                   on_step=on_step)
     stage_done("prior")
+    clock.restart()
     traj = solver.solve(targets, contacts, progress=step)
+    clock.done("solve.first", solver.last_stats)
     if centroidal:
         # Plan again on the support the solution has (a foot landing a frame late carries
         # nothing on that frame) and solve again on that plan.
         plan = plan_trajectory(model, traj, DEFAULT_CENTROIDAL)
+        clock.done("solve.plan")
         if plan is not None:
             traj = solver.solve(targets, contacts, com_plan=plan)
+            clock.done("solve.second", solver.last_stats)
     stage_done("solve")
+    clock.restart()
     if refine != "none":
         refine_cfg = CENTROIDAL_REFINE if centroidal else ZMP_REFINE if cfg.balance == "zmp" else None
-        traj = refine_trajectory(traj, model, targets, contacts, method=refine, config=refine_cfg)
+        refined: list[RefineStats] = []
+        traj = refine_trajectory(traj, model, targets, contacts, method=refine, config=refine_cfg,
+                                 on_stats=None if on_step is None else refined.append)
+        clock.done("refine.refine", refined[0] if refined else None)
     traj = upsample_trajectory(traj, model, k, clip.num_frames)
+    clock.done("refine.upsample")
     stage_done("refine")
     if centroidal:
         # The planned per-frame pass can fail where static balance does not (a sideways walk on
         # G1 whose CoM box drags the robot through the floor): a result that misses a hard target
         # is solved again with static balance, and the better of the two kept.
+        clock.restart()
         misses = hard_target_misses(hard_target_values(traj, model))
+        clock.done("check")
         if misses:
             static_cfg = dataclasses.replace(cfg, balance="static")
             other = solve_clip(clip, model, prior, refine=refine, model_path=model_path, config=static_cfg,
-                               max_rate_hz=max_rate_hz)
+                               max_rate_hz=max_rate_hz, on_step=_prefixed(on_step, "fallback."))
             other_misses = hard_target_misses(hard_target_values(other, model))
+            clock.done("fallback")
             log.warning("the centroidal balance misses %s; static balance %s: keeping %s", ", ".join(misses),
                         "misses " + ", ".join(other_misses) if other_misses else "meets every hard target",
                         "static" if len(other_misses) < len(misses) else "centroidal")

@@ -1,68 +1,80 @@
-"""``wbr bench``: per-frame solver throughput (frames/s on one core), per robot, with a baseline."""
+"""``wbr bench``: the default path timed stage by stage on real clips, on one core (``wbr.bench``)."""
 
 from __future__ import annotations
 
-import os
-import platform
 from pathlib import Path
 
 import click
 
-EXAMPLE_WALK = Path(__file__).resolve().parents[2] / "examples" / "clips" / "walk.npz"
+from wbr.priors.registry import DEFAULT_PRIOR
+from wbr.refine.config import DEFAULT_METHOD as DEFAULT_REFINE
+from wbr.solve.config import DEFAULT_BALANCE
+
+
+def _names(value: str) -> tuple[str, ...]:
+    return tuple(v.strip() for v in value.split(",") if v.strip())
 
 
 @click.command("bench")
-@click.option("--clip", type=click.Path(dir_okay=False, path_type=Path), default=EXAMPLE_WALK, show_default=True)
+@click.argument("inputs", nargs=-1, type=str)
 @click.option("--robots", default="talos,g1", show_default=True, help="Comma-separated robots.")
-@click.option("--repeat", type=int, default=3, show_default=True, help="Timed repetitions (best is reported).")
-def bench_cmd(clip: Path, robots: str, repeat: int) -> None:
-    """Time the per-frame solver on CLIP: every constraint on, against a baseline in the same run.
+@click.option("--priors", default=DEFAULT_PRIOR, show_default=True, help="Comma-separated priors (a row each).")
+@click.option("--balance", "balances", default=DEFAULT_BALANCE, show_default=True,
+              help="Comma-separated balance modes (a row each).")
+@click.option("--refine", "refines", default=DEFAULT_REFINE, show_default=True,
+              help="Comma-separated refinement methods (a row each).")
+@click.option("--repeat", type=click.IntRange(min=1), default=1, show_default=True,
+              help="Repetitions of each run: the fastest is reported, every one is in the JSON.")
+@click.option("--fps", type=click.FloatRange(min=0.0), default=0.0, show_default=True,
+              help="Resample BVH clips to this rate before solving (0: their own rate).")
+@click.option("--seconds", type=click.FloatRange(min=0.0), default=0.0, show_default=True,
+              help="Cut each clip to its first SECONDS (0: whole clips).")
+@click.option("--synthetic/--no-synthetic", default=True, show_default=True,
+              help="Add the synthetic refinement row (a smooth clip with 0.01 rad jitter) per robot.")
+@click.option("--per-frame", "per_frame", is_flag=True,
+              help="Time the per-frame solver alone instead: a baseline (self-collision, ground and balance "
+              "off), static and zmp, on each clip (default: the shipped walk).")
+@click.option("--no-outputs", "no_outputs", is_flag=True, help="Do not time writing and metrics.")
+@click.option("--json", "json_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Also write every number to this JSON file (atomically).")
+def bench_cmd(
+    inputs: tuple[str, ...],
+    robots: str,
+    priors: str,
+    balances: str,
+    refines: str,
+    repeat: int,
+    fps: float,
+    seconds: float,
+    synthetic: bool,
+    per_frame: bool,
+    no_outputs: bool,
+    json_path: Path | None,
+) -> None:
+    """Time the default path on INPUTS (clip files and directories; default: the shipped clips).
 
-    The baseline is the same QP with self-collision, ground and balance off (joint and velocity
-    limits and contacts kept), so the ratio shows what the feasibility constraints cost; the
-    static balance and the zmp mode (CoM plan included) follow (the centroidal default is the zmp
-    per-frame pass twice, with a plan between).
-    Single-threaded BLAS is forced (one core). The last columns say what dominates: placo QP solves
-    per frame (sub-steps, corrections and relaxation retries included), milliseconds per QP, and
-    the share of the time spent inside placo's solve (the rest is Python around it).
+    Each clip × robot × configuration runs through ``solve_clip`` as ``wbr solve`` does, on one
+    core (one BLAS/OpenMP thread, pinned even where numpy was loaded first): start-up (robot
+    loading, solver construction, once per robot), the prior, the per-frame passes (QPs, QPs per
+    frame, ms per QP, share inside placo), the refinement by phase (SQP iterations, OSQP set-ups
+    and solves, repair passes, fallback frames), the hard-target check, writing and metrics,
+    each as frames per second. See docs/benchmarks.md ("wbr bench") for every column.
     """
-    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ.setdefault(var, "1")
-    import time
+    from wbr.bench import BenchOptions, run_bench, text, write_json
+    from wbr.bench.clips import SHIPPED_CLIPS
 
-    from wbr.io.load import load_clip
-    from wbr.pipeline import get_solver, prepare
-    from wbr.robot.model import load_robot
-    from wbr.solve.config import SolverConfig
-
-    human = load_clip(clip)
-    click.echo(f"machine: {platform.machine()} {platform.processor() or ''} {os.cpu_count()} cores, python {platform.python_version()}")
-    click.echo(f"clip: {clip.name}, {human.num_frames} frames at {human.fps:g} fps")
-    click.echo(f"{'robot':<8} {'config':<26} {'frames/s':>9} {'ms/frame':>9} {'ratio':>6} {'QPs/frame':>9} {'ms/QP':>6} {'in QP':>6}")
-    for name in robots.split(","):
-        model = load_robot(name)
-        _, contacts, targets = prepare(human, model, "rotation-copy")
-        results = {}
-        for label, cfg in (
-            ("baseline (limits+contacts)", SolverConfig(balance="off", self_collision=False, ground=False)),
-            ("all constraints (static)", SolverConfig(balance="static")),
-            ("all constraints (zmp)", SolverConfig(balance="zmp")),
-        ):
-            solver = get_solver(name, cfg)
-            best, stats = float("inf"), None
-            for _ in range(repeat):
-                t0 = time.perf_counter()
-                solver.solve(targets, contacts)
-                elapsed = time.perf_counter() - t0
-                if elapsed < best:
-                    best, stats = elapsed, solver.last_stats
-            results[label] = (human.num_frames / best, stats)
-        base = results["baseline (limits+contacts)"][0]
-        for label, (fps, st) in results.items():
-            qps = st.qp_solves / st.frames if st else float("nan")
-            ms_qp = 1000.0 * st.qp_s / max(st.qp_solves, 1) if st else float("nan")
-            share = st.qp_s / st.wall_s if st else float("nan")
-            click.echo(f"{name:<8} {label:<26} {fps:>9.0f} {1000.0 / fps:>9.3f} {fps / base:>6.2f} {qps:>9.2f} {ms_qp:>6.3f} {share:>6.0%}")
+    if per_frame and not inputs:
+        inputs = (str(SHIPPED_CLIPS / "walk.npz"),)
+    options = BenchOptions(
+        inputs=inputs, robots=_names(robots), priors=_names(priors), balances=_names(balances),
+        refines=_names(refines), repeat=repeat, fps=fps, seconds=seconds, synthetic=synthetic,
+        per_frame=per_frame, outputs=not no_outputs,
+    )
+    report = run_bench(options, progress=lambda line: click.echo(line, err=True))
+    click.echo(text(report))
+    if json_path is not None:
+        write_json(report, json_path)
+        click.echo(f"wrote {json_path}", err=True)
 
 
 COMMANDS = [bench_cmd]

@@ -40,13 +40,14 @@ from wbr.refine.repair import (
     touch_repairs,
 )
 from wbr.refine.sqp import solve_window_sqp
-from wbr.refine.windows import ClipData, WindowSolver, clip_data, over_velocity, refine_clip
+from wbr.refine.stats import RefineStats, counting, enter_phase, note_fallback, note_repair_pass, note_windows
+from wbr.refine.windows import ClipData, WindowSolver, clip_data, over_velocity, refine_clip, window_bounds
 from wbr.robot.kinematics import trajectory_configurations
 from wbr.robot.model import RobotModel
 from wbr.skeleton import CANONICAL_JOINTS
 from wbr.types import Contacts, Relaxation, RobotTrajectory, Targets
 
-__all__ = ["METHODS", "RefineConfig", "refine"]
+__all__ = ["METHODS", "RefineConfig", "RefineStats", "refine"]
 
 log = logging.getLogger(__name__)
 
@@ -210,6 +211,7 @@ def _repair(
             )
             data = dataclasses.replace(data, poly_b=poly_b)
         frames = np.union1d(np.union1d(bad_hull, bad_bal), bad_ground)
+        note_repair_pass(len(frames))
         q_before = qs
         qs, more = refine_clip(robot, pts, data, cfg_repair, solver, q_start=qs, hull=hull, only=frames,
                                ground=ground)
@@ -335,6 +337,7 @@ def _fall_back(
         out[first : first + len(rows)] = rows
         relaxations += [Relaxation(f, "refinement") for f in range(first, first + len(rows))]
         log.info("refine: frames %d-%d blend the refined and per-frame motions", first, first + len(rows) - 1)
+    note_fallback(len({r.frame for r in relaxations}))
     return out, tuple(relaxations)
 
 
@@ -434,6 +437,7 @@ def refine(
     method: str = "sqp",
     config: RefineConfig | None = None,
     com_plan: NDArray[np.float64] | None = None,
+    on_stats: Callable[[RefineStats], None] | None = None,
 ) -> RobotTrajectory:
     """Refine a per-frame solution over the whole clip.
 
@@ -451,6 +455,9 @@ def refine(
             ``config.balance.com_box_m`` of, instead of the per-frame solution's CoM (which needs
             ``com_box_m`` set); its height is kept by the ``com_height`` term where the
             configuration names it in ``terms.extra``. None: no plan.
+        on_stats: called with where the time went (``wbr.refine.stats.RefineStats``: phases,
+            window solves, SQP iterations, OSQP set-ups and solves, repairs, fallbacks) when the
+            clip was refined (not for "none" or clips under 4 frames). Counting changes no result.
 
     Returns:
         A new trajectory: same joint names, fps and contacts (``traj.contacts``); keypoints
@@ -475,6 +482,26 @@ def refine(
         )
     if t_count < 4:
         return traj
+    if on_stats is None:
+        return _refine_clip(traj, robot, targets, contacts, method, cfg, com_plan, t0)
+    with counting(method, t_count) as counters:
+        out = _refine_clip(traj, robot, targets, contacts, method, cfg, com_plan, t0)
+    on_stats(counters.frozen())
+    return out
+
+
+def _refine_clip(
+    traj: RobotTrajectory,
+    robot: RobotModel,
+    targets: Targets,
+    contacts: Contacts,
+    method: str,
+    cfg: RefineConfig,
+    com_plan: NDArray[np.float64] | None,
+    t0: float,
+) -> RobotTrajectory:
+    """``refine`` of a clip of at least 4 frames whose inputs were checked (``t0``: its start)."""
+    t_count = traj.num_frames
     y, w = _targets_canonical(targets, t_count)
     pts = refine_points(robot, cfg.self_collision.enabled and cfg.self_collision.capsule_rows != "none" and method == "sqp")
     q_ref = trajectory_configurations(robot, traj)
@@ -506,9 +533,13 @@ def refine(
                 covered[(a, b)] = covered[(b, a)] = np.isfinite(data.coll_min[:, m])
         hull = hull_rows_near(robot, data.q_ref, cfg.self_collision.hull_reach_m, covered)
         log.debug("refine: %d hull rows from the per-frame solution", len(hull.frames))
+    enter_phase("windows")
+    note_windows(sum(1 for _ in window_bounds(t_count, cfg)))
     qs, relaxations = refine_clip(robot, pts, data, cfg, solver, hull=hull)
+    enter_phase("repair")
     qs, data, relaxations, unresolved, kin_checked = _repair(robot, pts, data, cfg, solver, qs, relaxations,
                                                              hulls=method == "sqp", hull=hull)
+    enter_phase("fallback")
     plain = dataclasses.replace(pts, capsules=None, capsule_masks=None)
     kin = kin_checked if kin_checked is not None else evaluate_chunked(robot, plain, qs)
     if cfg.repairs.fallback:
@@ -526,6 +557,7 @@ def refine(
         qs, more = _fall_back(robot, data, qs, np.union1d(over, over + 1), cfg)
         relaxations += more
         kin = evaluate_chunked(robot, plain, qs)
+    enter_phase("finish")
     relaxations += _acceleration_exceeded(robot, qs, traj.fps, relaxations)
     index = {name: k for k, name in enumerate(robot.joint_names)}
     dof = np.array(traj.dof_pos, dtype=np.float64, copy=True)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import logging
 import os
+import time
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -27,6 +28,7 @@ from wbr.io.atomic import atomic_open
 from wbr.qp import new_osqp
 from wbr.refine.kinematics import Kinematics, RefinePoints
 from wbr.refine.protocols import OsqpResult, OsqpSolver
+from wbr.refine.stats import note_osqp
 
 if TYPE_CHECKING:
     from wbr.refine.term import TermRows
@@ -435,6 +437,7 @@ class RefineQP:
             cons = sp.vstack([a_v, g_v[r], eye], format="csc")
             lower = np.concatenate([b_v, np.full(len(r), -np.inf), np.where(low[box], lb_v[box], -np.inf)])
             upper = np.concatenate([b_v, h_v[r], np.where(high[box], ub_v[box], np.inf)])
+            t_osqp = time.perf_counter()
             solver: OsqpSolver = new_osqp()
             extra = {} if rho is None else {"rho": rho}
             osqp_setup(
@@ -449,6 +452,7 @@ class RefineQP:
                     y=np.concatenate([y_eq, y_rows[r], y_box[box]]),
                 )
             res = _osqp_solve(solver)
+            note_osqp(time.perf_counter() - t_osqp, setups=1)
             log.debug("QP round %d: %d rows, %d bounds: %s after %d iterations",
                       rnd, len(r), len(box), res.info.status, res.info.iter)
             if not _solved(res):
@@ -510,11 +514,13 @@ class RefineQP:
         lower = np.concatenate([b_v, np.full(len(f.rows), -np.inf), np.where(f.low, lb_v[box], -np.inf)])
         upper = np.concatenate([b_v, h_v[f.rows], np.where(f.high, ub_v[box], np.inf)])
         solver = f.solver
+        t_osqp = time.perf_counter()
         solver.update(q=q_v, l=lower, u=upper)
         if check_termination > 0:
             solver.update_settings(check_termination=check_termination)
         solver.warm_start(x=np.zeros(len(var)), y=f.y)
         res = _osqp_solve(solver)
+        note_osqp(time.perf_counter() - t_osqp, setups=0)
         log.debug("chord QP: %d rows, %d bounds: %s after %d iterations", len(f.rows), len(box), res.info.status,
                   res.info.iter)
         if not _solved(res):

@@ -26,6 +26,7 @@ from wbr.refine.config import RefineConfig
 from wbr.refine.kinematics import Kinematics, RefinePoints, evaluate, retract
 from wbr.refine.objective import cost_terms, slacks
 from wbr.refine.problem import QPHint, RefineQP, WindowProblem
+from wbr.refine.stats import note_chord, note_linearisation
 from wbr.refine.term import Term
 from wbr.refine.terms import configured_terms
 from wbr.robot.model import RobotModel
@@ -116,12 +117,15 @@ def solve_window_sqp(
             x, new_hint = qp.solve_chord(hint, config.qp.eps, config.qp.eps_rel,
                                          config.sqp.chord_check_termination)
             chorded = x is not None
+            if chorded:
+                note_chord()
         use_chord = False
         if not chorded:
             if kin.point_jac is None:
                 kin = _evaluate(robot, pts, problem, qs, True)
             qp = build_qp(problem, pts, qs, kin, radius, pattern, bands, terms)
             lin, chords = (qp, kin), 0
+            note_linearisation()
             x, new_hint = qp.solve_hinted(
                 config.qp.eps, initvals=x_warm, activation=config.qp.activation, polish=config.qp.polish,
                 hint=hint, eps_rel=config.qp.eps_rel, max_iter=config.qp.max_iter, max_rounds=config.qp.max_rounds,

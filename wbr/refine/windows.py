@@ -23,6 +23,7 @@ from wbr.refine.objective import slacks
 from wbr.refine.problem import WindowProblem, contact_references, support_halfplanes
 from wbr.refine.repair import GroundRows, HullRows
 from wbr.refine.sqp import WindowResult
+from wbr.refine.stats import note_relaxed_window, note_window
 from wbr.robot.model import RobotModel
 from wbr.types import Relaxation
 
@@ -409,11 +410,16 @@ def refine_clip(
         # starting iterate, when no step was accepted) has not solved its problem.
         return bool(len(over_velocity(robot, res.qs, data.fps, prob.q_ref)))
 
+    def solve(prob: WindowProblem) -> WindowResult:
+        res = solver(robot, pts, prob, config)
+        note_window(res.iterations)
+        return res
+
     q_from = q_work.copy()
     solved_to = 0  # end of the last window solved (frames from it on still hold ``q_from``)
     for start, end, history, commit, tail in bounds:
         problem = window_problem(robot, pts, data, q_work, start, end, history, config, hull, tail, ground)
-        result = solver(robot, pts, problem, config)
+        result = solve(problem)
         if not result.feasible or violates(result, problem):
             seam = solved_to - 1
             if start + history < solved_to < end and len(over_velocity(robot, q_work[seam:seam + 2], data.fps)):
@@ -425,7 +431,7 @@ def refine_clip(
                 q_blend = reseamed(q_work, q_from, start + history, solved_to)
                 retry = dataclasses.replace(problem, q_init=q_blend[start:end].copy())
                 log.info("refine: frames %d-%d: starting iterate re-seamed at frame %d", start, end - 1, solved_to)
-                result_b = solver(robot, pts, retry, config)
+                result_b = solve(retry)
                 problem = retry
                 if result_b.feasible or not result.feasible:
                     result = result_b
@@ -436,6 +442,7 @@ def refine_clip(
         # then the acceleration limits; as a last resort the window keeps its starting iterate.
         # Every relaxed frame is reported.
         if not result.feasible:
+            note_relaxed_window()
             no_collision = dataclasses.replace(problem, coll_min=np.full_like(problem.coll_min, -np.inf))
             no_balance = dataclasses.replace(no_collision, poly_b=np.full_like(problem.poly_b, np.inf))
             attempts: list[tuple[str, WindowProblem, list[int] | None]] = [
@@ -446,7 +453,7 @@ def refine_clip(
             done: list[str] = []
             for name, candidate, frames in attempts:
                 done.append(name)
-                result = solver(robot, pts, candidate, config)
+                result = solve(candidate)
                 if result.feasible and violates(result, candidate):
                     result = dataclasses.replace(result, feasible=False, qs=problem.q_init)
                 if result.feasible:
