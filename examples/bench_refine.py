@@ -7,6 +7,8 @@
     python examples/bench_refine.py --no-memory --methods sqp --config '{"self_collision.capsule_rows": "none"}'
     python examples/bench_refine.py --no-memory --methods sqp --repeat 5   # also min/median of 5 runs
 
+``wbr bench`` times the refinement of real clips by phase (and this synthetic clip as one row);
+this script adds nlp, jerk and tracking before and after, and the peak memory of a long clip.
 The synthetic per-frame solution is ``wbr.refine.synthetic.synthetic_clip`` (smooth upper-body
 motion and a foot lift, plus 0.01 rad white jitter); ``--clip`` runs the real per-frame solver on a
 clip first (its time is not counted). BLAS/OpenMP are pinned to one thread before numpy loads.

@@ -85,9 +85,13 @@ class BenchOptions:
         return self
 
 
-def _cold_imports() -> tuple[float, tuple[str, ...]]:
-    """Seconds to import those of ``_COLD_IMPORTS`` not loaded yet, and their names."""
-    missing = tuple(name for name in _COLD_IMPORTS if name not in sys.modules)
+def _cold_imports(priors: tuple[str, ...]) -> tuple[float, tuple[str, ...]]:
+    """Seconds to import those of ``_COLD_IMPORTS`` not loaded yet (and the learned prior's
+    module, torch with it, when ``priors`` name it), and their names."""
+    from wbr.priors.registry import LEARNED
+
+    wanted = _COLD_IMPORTS + (("wbr.priors.learned",) if LEARNED in priors else ())
+    missing = tuple(name for name in wanted if name not in sys.modules)
     t0 = time.perf_counter()
     for name in missing:
         importlib.import_module(name)
@@ -112,7 +116,7 @@ def _run(opts: BenchOptions, pools: tuple[ThreadPool, ...], say: Callable[[str],
     """``run_bench`` inside the one-thread block."""
     clips = [load_bench_clip(name, path, opts.fps, opts.seconds) for name, path in clip_files(list(opts.inputs))]
     machine = this_machine(pools)
-    imports_s, imported = _cold_imports()
+    imports_s, imported = _cold_imports(opts.priors)
     startups: list[Startup] = []
     runs: list[Run] = []
     per_frame: list[PerFrameRow] = []
