@@ -40,13 +40,13 @@ class Config:
         return f"{self.prior}/{self.balance}/{self.refine}"
 
 
-def _cache_grew(cached: Callable[..., object], call: Callable[[], object]) -> tuple[float, bool]:
-    """(seconds of ``call()``, whether the lru cache ``cached`` gained an entry: a cold call)."""
-    size = cached.cache_info().currsize  # type: ignore[attr-defined]
+def _timed_cached(cached: Callable[..., object], call: Callable[[], object]) -> tuple[float, bool]:
+    """(seconds of ``call()``, whether the lru cache ``cached`` missed: a cold call)."""
+    misses = cached.cache_info().misses  # type: ignore[attr-defined]
     t0 = time.perf_counter()
     call()
     seconds = time.perf_counter() - t0
-    return seconds, cached.cache_info().currsize > size  # type: ignore[attr-defined]
+    return seconds, cached.cache_info().misses > misses  # type: ignore[attr-defined]
 
 
 def startup(robot: str, balances: tuple[str, ...]) -> list[Startup]:
@@ -55,11 +55,11 @@ def startup(robot: str, balances: tuple[str, ...]) -> list[Startup]:
     from wbr.robot.model import load_robot
     from wbr.solve.config import SolverConfig
 
-    load_s, load_cold = _cache_grew(load_robot, lambda: load_robot(robot))
+    load_s, load_cold = _timed_cached(load_robot, lambda: load_robot(robot))
     out = []
     for balance in balances:
         config = SolverConfig(balance=balance)
-        solver_s, solver_cold = _cache_grew(get_solver, functools.partial(get_solver, robot, config))
+        solver_s, solver_cold = _timed_cached(get_solver, functools.partial(get_solver, robot, config))
         out.append(Startup(robot, balance, load_s, solver_s, load_cold, solver_cold))
     return out
 
