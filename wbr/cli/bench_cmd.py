@@ -18,7 +18,8 @@ def _names(value: str) -> tuple[str, ...]:
 @click.command("bench")
 @click.argument("inputs", nargs=-1, type=str)
 @click.option("--robots", default="talos,g1", show_default=True, help="Comma-separated robots.")
-@click.option("--priors", default=DEFAULT_PRIOR, show_default=True, help="Comma-separated priors (a row each).")
+@click.option("--priors", "--prior", "priors", default=DEFAULT_PRIOR, show_default=True,
+              help="Comma-separated priors (a row each).")
 @click.option("--balance", "balances", default=DEFAULT_BALANCE, show_default=True,
               help="Comma-separated balance modes (a row each).")
 @click.option("--refine", "refines", default=DEFAULT_REFINE, show_default=True,
