@@ -51,6 +51,25 @@ def _human_contacts(clip: HumanClip) -> NDArray[np.bool_] | None:
     return detect_contacts(clip).as_array()
 
 
+def parse_corrupt(ctx: click.Context | None, param: click.Parameter | None, value: str | None) -> tuple[str, ...]:
+    """``--corrupt``'s comma-separated presets, each one of ``wbr.corrupt.PRESET_NAMES`` (no repeats)."""
+    from wbr.corrupt import PRESET_NAMES
+
+    if value is None:
+        return ()
+    names = [v.strip() for v in value.split(",")]
+    if not all(names):
+        raise click.BadParameter(f"expected comma-separated presets among {', '.join(PRESET_NAMES)}; found "
+                                 f"an empty name in {value!r}", ctx, param)
+    unknown = [n for n in names if n not in PRESET_NAMES]
+    if unknown:
+        raise click.BadParameter(f"unknown corruption preset(s) {', '.join(map(repr, unknown))}; expected "
+                                 f"comma-separated presets among {', '.join(PRESET_NAMES)}", ctx, param)
+    if len(set(names)) != len(names):
+        raise click.BadParameter(f"a preset is named twice in {value!r}", ctx, param)
+    return tuple(names)
+
+
 def _finish(
     results: Sequence[EvalResult],
     robot: RobotModel,
@@ -60,7 +79,7 @@ def _finish(
 ) -> None:
     """Write the report files and print the tables."""
     from wbr.report import write_report
-    from wbr.report.tables import aggregate_table, clip_tables
+    from wbr.report.tables import aggregate_table, clip_tables, corruption_table, has_corrupted
 
     known = {k: v for k, v in (contacts or {}).items() if v is not None}
     files = write_report(results, robot, out, human_contacts=known, plots=plots)
@@ -69,6 +88,9 @@ def _finish(
     clips = {r.clip for r in results}
     if len(clips) > 1:
         click.echo(f"\nmean over {len(clips)} clips ({robot.name})\n{aggregate_table(results)}")
+    if has_corrupted(results):
+        click.echo(f"\nclean and corrupted input, fidelity against the clean clip (mean over {len(clips)} clip(s), "
+                   f"{robot.name})\n{corruption_table(results)}")
     click.echo(f"\nwrote {files.report_md}, {files.metrics_csv.name}, {files.metrics_json.name}"
                f" and {len(files.figures)} figure(s) in {Path(out)}")
 
@@ -98,6 +120,13 @@ def _finish(
               "holosoma files); overrides the file's.")
 @click.option("--clip", "clip_path", default=None, type=click.Path(exists=True, dir_okay=False),
               help="With --trajectory: the human clip it was made from (enables fidelity metrics).")
+@click.option("--corrupt", "corrupt", default=None, callback=parse_corrupt, metavar="PRESET[,PRESET...]",
+              help="Also solve each clip from corrupted copies of it, one per preset (jitter-1cm, jitter-2.5cm, "
+              "missing-5%, swap, occlude-arm, pose-estimator; see docs/learned-prior.md): every prior reads the "
+              "corrupted clip, fidelity is measured against the clean one; the report adds a table with one row "
+              "per input and prior, the clean input first.")
+@click.option("--corrupt-seed", "corrupt_seed", type=click.IntRange(min=0), default=0, show_default=True,
+              help="Seed of the --corrupt draws (the same for every clip).")
 @click.option("-o", "--out", default=None,
               help="Output directory (default: wbr_eval; for a batch directory, OUTDIR/report).")
 @click.option("--plots/--no-plots", default=True, show_default=True, help="Write the PNG figures.")
@@ -116,6 +145,8 @@ def eval_cmd(
     quat_order: str | None,
     trajectory_fps: float | None,
     clip_path: str | None,
+    corrupt: tuple[str, ...],
+    corrupt_seed: int,
     out: str | None,
     plots: bool,
     save_trajectories: bool,
@@ -124,11 +155,15 @@ def eval_cmd(
 
     Writes OUT/report.md (a table per clip and a mean table; metrics as rows, priors as columns,
     best value in bold), metrics.csv, metrics.json and PNG plots. With --trajectory, evaluates
-    existing trajectories without solving. Given the OUTDIR of `wbr batch` (a directory with a
+    existing trajectories without solving. With --corrupt, each prior also reads pose-estimation-like
+    corrupted copies of each clip and is judged against the clean clip. Given the OUTDIR of `wbr batch` (a directory with a
     manifest.jsonl), writes its dataset report from the manifest, solving nothing.
     """
     from wbr.report.dataset import is_batch_dir
 
+    if corrupt and (trajectories or (len(clips) == 1 and is_batch_dir(clips[0]))):
+        raise click.UsageError("--corrupt corrupts the CLIPS it solves; it does not apply to --trajectory files "
+                               "or a batch directory")
     if len(clips) == 1 and not trajectories and is_batch_dir(clips[0]):
         _eval_batch(clips[0], robot, out, plots)
         return
@@ -147,7 +182,7 @@ def eval_cmd(
     if not prior_list:
         raise click.UsageError("--priors is empty")
     _eval_clips(expand_clips(clips), robot, prior_list, balance, refine, model_path, skeleton, units, out,
-                plots, save_trajectories)
+                plots, save_trajectories, corrupt=corrupt, corrupt_seed=corrupt_seed)
 
 
 def _eval_batch(batch_dir: str, robot: str | None, out: str | None, plots: bool) -> None:
@@ -171,12 +206,20 @@ def _eval_clips(
     out: str,
     plots: bool,
     save_trajectories: bool,
+    *,
+    corrupt: Sequence[str] = (),
+    corrupt_seed: int = 0,
 ) -> None:
-    """Solve every clip with every prior on the same solver, evaluate, report."""
+    """Solve every clip with every prior on the same solver, evaluate, report.
+
+    With ``corrupt`` presets, every prior also reads each clip corrupted by each preset
+    (``wbr.corrupt``); every trajectory is evaluated against the clean clip.
+    """
     import time
 
     from tqdm import tqdm
 
+    from wbr.corrupt import CLEAN, corrupt_clip, get_preset
     from wbr.io.trajectory import save_trajectory_npz
     from wbr.metrics import evaluate
     from wbr.pipeline import solve_clip
@@ -185,26 +228,40 @@ def _eval_clips(
 
     robot = load_robot(robot_name)
     loaded = [(p.stem, _load_clip(p, skeleton, units)) for p in paths]
+    # Every corrupted input is made before anything is solved: a clip too short for a preset
+    # stops the command before it writes anything.
+    inputs: list[tuple[str, HumanClip, list[tuple[str, HumanClip]]]] = []
+    for path, (name, clip) in zip(paths, loaded):
+        variants = [(CLEAN, clip)]
+        for preset in corrupt:
+            try:
+                variants.append((preset, corrupt_clip(clip, get_preset(preset, corrupt_seed), str(path)).clip))
+            except ValueError as exc:
+                raise click.BadParameter(f"preset {preset!r}: {exc}", param_hint="--corrupt") from exc
+        inputs.append((name, clip, variants))
     results: list[EvalResult] = []
     contacts: dict[str, NDArray[np.bool_] | None] = {}
-    with tqdm(total=len(loaded) * len(prior_list), desc="clips × priors", unit="solve", leave=False) as bar:
-        for name, clip in loaded:
-            contacts[name] = _human_contacts(clip)
-            for prior in prior_list:
-                bar.set_postfix_str(f"{name} / {prior}")
-                t0 = time.perf_counter()
-                if balance is None:  # the solver's default mode
-                    traj = solve_clip(clip, robot_name, prior, refine=refine, model_path=model_path)
-                else:
-                    traj = solve_clip(
-                        clip, robot_name, prior, balance=balance, refine=refine, model_path=model_path
-                    )
-                elapsed = time.perf_counter() - t0
-                if save_trajectories:
-                    save_trajectory_npz(traj, Path(out) / "trajectories" / f"{slug(name)}_{slug(prior)}.npz")
-                metrics = evaluate(traj, robot, clip)
-                results.append(EvalResult(name, prior, metrics, traj, traj.wall_time_s or elapsed))
-                bar.update(1)
+    total = len(loaded) * len(prior_list) * (1 + len(corrupt))
+    with tqdm(total=total, desc="clips × inputs × priors", unit="solve", leave=False) as bar:
+        for name, clean, variants in inputs:
+            contacts[name] = _human_contacts(clean)
+            for inp, clip in variants:
+                for prior in prior_list:
+                    bar.set_postfix_str(f"{name} / {inp} / {prior}")
+                    t0 = time.perf_counter()
+                    if balance is None:  # the solver's default mode
+                        traj = solve_clip(clip, robot_name, prior, refine=refine, model_path=model_path)
+                    else:
+                        traj = solve_clip(
+                            clip, robot_name, prior, balance=balance, refine=refine, model_path=model_path
+                        )
+                    elapsed = time.perf_counter() - t0
+                    result = EvalResult(name, prior, evaluate(traj, robot, clean), traj,
+                                        traj.wall_time_s or elapsed, input=inp)
+                    if save_trajectories:
+                        save_trajectory_npz(traj, Path(out) / "trajectories" / f"{slug(name)}_{slug(result.label)}.npz")
+                    results.append(result)
+                    bar.update(1)
     _finish(results, robot, out, plots, contacts)
 
 

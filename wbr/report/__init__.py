@@ -22,6 +22,8 @@ from wbr.report.tables import (
     aggregate,
     aggregate_table,
     clip_tables,
+    corruption_table,
+    has_corrupted,
     metrics_csv,
     metrics_json,
     timing_lines,
@@ -65,10 +67,10 @@ def trajectory_plots(
     from wbr.report.plots import plot_dynamics, plot_foot_heights, plot_joint_limits
 
     if result.trajectory is None:
-        raise ValueError(f"result {result.clip}/{result.prior} has no trajectory to plot")
+        raise ValueError(f"result {result.clip}/{result.label} has no trajectory to plot")
     an = analyse(result.trajectory, robot)
-    stem = f"{slug(result.clip)}_{slug(result.prior)}"
-    label = f"{result.clip}, {result.prior}, {robot.name}"
+    stem = f"{slug(result.clip)}_{slug(result.label)}"
+    label = f"{result.clip}, {result.label}, {robot.name}"
     d = Path(out_dir)
     joints = plot_joint_limits(
         an, robot, d / f"joints_{stem}.png", f"joint angles against URDF limits: {label}"
@@ -81,7 +83,7 @@ def trajectory_plots(
 def render_markdown(results: Sequence[EvalResult], robot: str, figures: Sequence[Path] = ()) -> str:
     """The whole report.md text."""
     clips = unique([r.clip for r in results])
-    priors = unique([r.prior for r in results])
+    priors = unique([r.label for r in results])
     parts = [
         f"# wbr eval: {robot}",
         "",
@@ -97,6 +99,20 @@ def render_markdown(results: Sequence[EvalResult], robot: str, figures: Sequence
         aggregate_table(results),
         "",
     ]
+    if has_corrupted(results):
+        parts += [
+            f"## Clean and corrupted input (mean over {len(clips)} clip(s))",
+            "",
+            (
+                "Each prior read the input named in the first column (`wbr eval --corrupt`, presets in "
+                "wbr's docs/learned-prior.md); bone direction, hands/feet and contact F1 are measured "
+                "against the clean clip, tracking against the prior's own targets. The best prior of "
+                "each input is in **bold**."
+            ),
+            "",
+            corruption_table(results),
+            "",
+        ]
     for clip, table in clip_tables(results).items():
         parts += [f"## Clip: {clip}", "", table, ""]
     if figures:

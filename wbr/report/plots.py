@@ -40,13 +40,13 @@ def _save(fig: Any, path: str | os.PathLike[str]) -> Path:
 
 
 def plot_metric_bars(results: Sequence[EvalResult], path: str | os.PathLike[str]) -> Path:
-    """One panel per metric: a bar per prior (mean over clips), one dot per clip.
+    """One panel per metric: a bar per label (prior, and input when corrupted; mean over clips), one dot per clip.
 
     Returns:
         The PNG path written.
     """
     plt = _pyplot()
-    priors = unique([r.prior for r in results])
+    priors = unique([r.label for r in results])
     clips = unique([r.clip for r in results])
     ncol = 5
     nrow = math.ceil(len(METRIC_SPECS) / ncol)
@@ -55,12 +55,12 @@ def plot_metric_bars(results: Sequence[EvalResult], path: str | os.PathLike[str]
     markers = "ovs^Dp*hx+"
     for ax, spec in zip(axes.flat, METRIC_SPECS):
         for i, prior in enumerate(priors):
-            vals = np.array([r.metrics.values[spec.name] for r in results if r.prior == prior], dtype=float)
+            vals = np.array([r.metrics.values[spec.name] for r in results if r.label == prior], dtype=float)
             finite = vals[~np.isnan(vals)]
             if finite.size:
                 ax.bar(i, finite.mean(), color=colours[i % len(colours)], alpha=0.7)
             for r in results:
-                if r.prior == prior and not math.isnan(r.metrics.values[spec.name]):
+                if r.label == prior and not math.isnan(r.metrics.values[spec.name]):
                     ax.plot(i, r.metrics.values[spec.name], markers[clips.index(r.clip) % len(markers)],
                             color="k", ms=4)
         ax.set_xticks(range(len(priors)), priors, fontsize=7)
