@@ -261,6 +261,10 @@ def hold_hidden(obs: NDArray[np.float64], hidden: NDArray[np.bool_], where: str 
     cols = np.arange(obs.shape[1])[None, :]
     root = obs[source[:, _PELVIS], _PELVIS]
     rel = obs - obs[:, [_PELVIS]]
-    out = rel[source, cols] + root[:, None, :]
-    out[:, _PELVIS] = root
+    filled = rel[source, cols] + root[:, None, :]
+    filled[:, _PELVIS] = root
+    # Only samples that are hidden or sit on a hidden pelvis move (observed ones stay bit-exact).
+    moved = hidden | hidden[:, [_PELVIS]]
+    out = obs.copy()
+    out[moved] = filled[moved]
     return out
