@@ -156,8 +156,9 @@ def eval_cmd(
     Writes OUT/report.md (a table per clip and a mean table; metrics as rows, priors as columns,
     best value in bold), metrics.csv, metrics.json and PNG plots. With --trajectory, evaluates
     existing trajectories without solving. With --corrupt, each prior also reads pose-estimation-like
-    corrupted copies of each clip and is judged against the clean clip. Given the OUTDIR of `wbr batch` (a directory with a
-    manifest.jsonl), writes its dataset report from the manifest, solving nothing.
+    corrupted copies of each clip and is judged against the clean clip. Given the OUTDIR of
+    `wbr batch` (a directory with a manifest.jsonl), writes its dataset report from the manifest,
+    solving nothing.
     """
     from wbr.report.dataset import is_batch_dir
 
