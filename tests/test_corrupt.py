@@ -197,10 +197,12 @@ def test_eval_corrupt_table_and_fidelity_against_the_clean_clip(
     doc = json.loads((out / "metrics.json").read_text())
     got = {(r["prior"], r["input"]): r["values"] for r in doc["results"]}
     assert set(got) == {(p, i) for p in ("ik-only", "rotation-copy") for i in ("clean", "pose-estimator")}
-    for prior in ("ik-only", "rotation-copy"):
-        clean, noisy = got[(prior, "clean")], got[(prior, "pose-estimator")]
-        assert noisy["bone_cosine"] < clean["bone_cosine"], prior
-        assert noisy["end_effector_err"] > clean["end_effector_err"], prior
+    # Rotation copy lays the input's bone directions on the robot: jittered and swapped directions
+    # are further from the clean ones. (Not asserted for ik-only, nor for hands/feet: noise
+    # inflates the clip's bone lengths, hence ik-only's scale, and changes the detected contacts,
+    # which can move the robot either way.)
+    clean, noisy = got[("rotation-copy", "clean")], got[("rotation-copy", "pose-estimator")]
+    assert noisy["bone_cosine"] < clean["bone_cosine"] - 0.01
     # The corrupted run is judged against the clean clip, not the clip it was solved from.
     traj = load_trajectory_npz(out / "trajectories" / "walk1s_rotation-copy_pose-estimator.npz")
     assert evaluate(traj, talos, walk).as_dict()["bone_cosine"] == pytest.approx(
