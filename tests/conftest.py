@@ -1,17 +1,31 @@
-"""Shared fixtures: each robot is loaded once per test session; a standing-still trajectory; the mocap corpus."""
+"""Shared fixtures: each robot is loaded once per test session; a standing-still trajectory; the mocap corpus.
+
+The robot cache (``wbr.robot.cache``) is a temporary directory of the session: the tests never
+read or write the user's cache.
+"""
 
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from wbr.robot.cache import CACHE_ENV
 from wbr.robot.kinematics import trajectory_from_configurations
 from wbr.robot.model import RobotModel, load_robot
 from wbr.types import RobotTrajectory
+
+
+@pytest.fixture(scope="session", autouse=True)
+def robot_cache_dir(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
+    """The session's robot cache directory (``WBR_CACHE_DIR``), fresh and temporary."""
+    with pytest.MonkeyPatch.context() as mp:
+        path = tmp_path_factory.mktemp("wbr-cache")
+        mp.setenv(CACHE_ENV, str(path))
+        yield path
 
 
 @pytest.fixture(scope="session")

@@ -169,23 +169,21 @@ def load_robot(robot: str, package_dirs: tuple[str, ...] = ()) -> RobotModel:
         for link in links:
             if not model.existFrame(link):
                 raise RobotModelError(f"{problem.path} [self_collision.groups.{name}]: link '{link}' not in {urdf.name}")
-    coll = pin.buildGeomFromUrdf(model, str(urdf), pin.GeometryType.COLLISION, package_dirs=mesh_dirs)
-    if problem.collision_from_visual:
-        vis = pin.buildGeomFromUrdf(model, str(urdf), pin.GeometryType.VISUAL, package_dirs=mesh_dirs)
-        swap = set(problem.collision_from_visual)
-        kept = pin.GeometryModel()
-        for go in coll.geometryObjects:
-            if _link_of_geometry(model, go) not in swap:
-                kept.addGeometryObject(go)
-        for go in vis.geometryObjects:
-            if _link_of_geometry(model, go) in swap:
-                kept.addGeometryObject(go)
-        coll = kept
-    for go in coll.geometryObjects:
-        go.geometry = _convex(go.geometry)
+    srdf = model_srdf(problem)
+    q = _nominal_configuration(problem, urdf, model, srdf)
+    coll = _collision_model(problem, urdf, model, q, srdf, mesh_dirs)
+    joint_names = tuple(model.names[j] for j in range(2, model.njoints))
+    if any(model.joints[j].nq != 1 for j in range(2, model.njoints)):
+        raise RobotModelError(f"{urdf}: only 1-DoF actuated joints are supported")
+    log.info("loaded %s: %d joints, %d collision pairs", problem.name, len(joint_names), len(coll.collisionPairs))
+    return RobotModel(problem, urdf, model, coll, joint_names, q)
+
+
+def _nominal_configuration(problem: Problem, urdf: Path, model: PinModel, srdf: Path | None) -> NDArray[np.float64]:
+    """(nq,) the problem's nominal pose (SRDF state, then ``[nominal]``), soles on z = 0."""
+    import pinocchio as pin
 
     q = pin.neutral(model)
-    srdf = model_srdf(problem)
     if srdf is not None and problem.nominal_state:
         for jname, vals in _srdf_state(srdf, problem.nominal_state).items():
             if model.existJointName(jname):
@@ -202,13 +200,97 @@ def load_robot(robot: str, package_dirs: tuple[str, ...] = ()) -> RobotModel:
     pin.framesForwardKinematics(model, data, q)
     sole_z = [data.oMf[model.getFrameId(f.frame)].act(np.asarray(f.sole_offset))[2] for f in problem.feet]
     q[2] -= float(np.mean(sole_z))
+    return q
 
+
+#: The cache entries of ``_collision_model`` (a directory of the cache, ``wbr.robot.cache``).
+COLLISION_CACHE = "collision"
+
+
+def _mesh_elements(urdf: Path, visual: bool) -> list[str]:
+    """The mesh URIs of every link's ``<collision>`` (and ``<visual>``, with ``visual``), in order."""
+    root = ET.parse(urdf).getroot()
+    kinds = ("collision", "visual") if visual else ("collision",)
+    return [str(m.get("filename", "")) for link in root.iter("link") for kind in kinds for el in link.iter(kind) for m in el.iter("mesh")]
+
+
+def _collision_key(problem: Problem, urdf: Path, srdf: Path | None, mesh_dirs: list[str]) -> tuple[str, set[Path]]:
+    """The cache key of the collision model (everything ``_build_collision_model`` reads) and the
+    mesh files it covers."""
+    import coal
+    import pinocchio as pin
+
+    from wbr.robot.cache import digest
+    from wbr.robot.urdf import resolve_mesh_uri
+
+    parts: list[tuple[str, bytes]] = [
+        ("libraries", f"pinocchio {pin.__version__} coal {coal.__version__}".encode()),
+        ("problem", problem.path.read_bytes()),
+        ("urdf", urdf.read_bytes()),
+        ("srdf", srdf.read_bytes() if srdf is not None else b""),
+        ("mesh_dirs", "\n".join(mesh_dirs).encode()),
+    ]
+    search = tuple(Path(d) for d in mesh_dirs)
+    meshes: set[Path] = set()
+    for uri in _mesh_elements(urdf, visual=bool(problem.collision_from_visual)):
+        found = resolve_mesh_uri(uri, urdf.parent, search)
+        parts.append(("mesh " + uri, str(found).encode() + b"\0" + (found.read_bytes() if found is not None else b"")))
+        if found is not None:
+            meshes.add(found.resolve())
+    return digest(parts), meshes
+
+
+def _collision_model(
+    problem: Problem, urdf: Path, model: PinModel, q: NDArray[np.float64], srdf: Path | None, mesh_dirs: list[str]
+) -> GeometryModel:
+    """The convex-hull collision model with its pairs: from the cache (``wbr.robot.cache``) when
+    it holds one built from the same inputs, else built and stored."""
+    from wbr.robot.cache import cache_dir, load_geometry, save_geometry
+
+    if cache_dir() is None:
+        return _build_collision_model(problem, urdf, model, q, srdf, mesh_dirs)[0]
+    key, hashed = _collision_key(problem, urdf, srdf, mesh_dirs)
+    cached = load_geometry(COLLISION_CACHE, problem.name, key)
+    if cached is not None:
+        return cached
+    coll, read = _build_collision_model(problem, urdf, model, q, srdf, mesh_dirs)
+    # The key must cover every file the build read: one it did not (resolved some other way
+    # than ``resolve_mesh_uri``) could change without changing the key, so nothing is stored.
+    unkeyed = read - hashed
+    if unkeyed:
+        log.warning("collision model of %s not cached: meshes outside its key: %s", problem.name, sorted(map(str, unkeyed)))
+    else:
+        save_geometry(COLLISION_CACHE, problem.name, key, coll)
+    return coll
+
+
+def _build_collision_model(
+    problem: Problem, urdf: Path, model: PinModel, q: NDArray[np.float64], srdf: Path | None, mesh_dirs: list[str]
+) -> tuple[GeometryModel, set[Path]]:
+    """The collision model (see ``RobotModel.collision_model``) and the mesh files it read."""
+    import pinocchio as pin
+
+    def files(geom: GeometryModel) -> set[Path]:
+        return {Path(go.meshPath).resolve() for go in geom.geometryObjects if Path(go.meshPath).is_file()}
+
+    coll = pin.buildGeomFromUrdf(model, str(urdf), pin.GeometryType.COLLISION, package_dirs=mesh_dirs)
+    read = files(coll)
+    if problem.collision_from_visual:
+        vis = pin.buildGeomFromUrdf(model, str(urdf), pin.GeometryType.VISUAL, package_dirs=mesh_dirs)
+        read |= files(vis)
+        swap = set(problem.collision_from_visual)
+        kept = pin.GeometryModel()
+        for go in coll.geometryObjects:
+            if _link_of_geometry(model, go) not in swap:
+                kept.addGeometryObject(go)
+        for go in vis.geometryObjects:
+            if _link_of_geometry(model, go) in swap:
+                kept.addGeometryObject(go)
+        coll = kept
+    for go in coll.geometryObjects:
+        go.geometry = _convex(go.geometry)
     _set_collision_pairs(model, coll, q, srdf)
-    joint_names = tuple(model.names[j] for j in range(2, model.njoints))
-    if any(model.joints[j].nq != 1 for j in range(2, model.njoints)):
-        raise RobotModelError(f"{urdf}: only 1-DoF actuated joints are supported")
-    log.info("loaded %s: %d joints, %d collision pairs", problem.name, len(joint_names), len(coll.collisionPairs))
-    return RobotModel(problem, urdf, model, coll, joint_names, q)
+    return coll, read
 
 
 def _set_collision_pairs(model: PinModel, coll: GeometryModel, q: NDArray[np.float64], srdf: Path | None) -> None:

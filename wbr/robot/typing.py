@@ -119,6 +119,7 @@ class GeometryObject(Protocol):
     parentFrame: int
     placement: SE3
     geometry: Any  # a coal shape (ConvexBase, Box, Sphere, Capsule, Cylinder, Halfspace, BVH...)
+    meshPath: str  # the mesh file it was loaded from (a shape's name for a primitive)
 
 
 class CollisionPair(Protocol):
@@ -156,4 +157,8 @@ class GeometryModel(Protocol):
 
     def existGeometryName(self, name: str) -> bool:
         """Whether a geometry is called ``name``."""
+        ...
+
+    def saveToBinary(self, filename: str) -> None:
+        """Write this model to ``filename`` (pinocchio's exact binary serialisation)."""
         ...

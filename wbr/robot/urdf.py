@@ -237,8 +237,15 @@ def _add_fixed(
 
 
 def _cache_dir() -> Path:
-    env = os.environ.get("WBR_CACHE_DIR")
-    return Path(env) / "urdf" if env else Path(tempfile.gettempdir()) / f"wbr-{os.getuid()}" / "urdf"
+    """Where rewritten URDFs go: ``$WBR_CACHE_DIR/urdf``, else a per-user temporary directory.
+
+    Every consumer reads the rewritten file, so it is written even when the cache is disabled
+    (``WBR_CACHE_DIR=off``, see ``wbr.robot.cache``): then to the temporary directory.
+    """
+    from wbr.robot.cache import CACHE_ENV, cache_dir
+
+    root = cache_dir() if os.environ.get(CACHE_ENV) else None
+    return root / "urdf" if root is not None else Path(tempfile.gettempdir()) / f"wbr-{os.getuid()}" / "urdf"
 
 
 def _cached(stem: str, text: str) -> Path:
