@@ -1,8 +1,9 @@
-"""Start-up: the disk cache of the robot's collision model (``wbr.robot.cache``) and placo's
-robot built without meshes (``wbr.solve.placo_robot``).
+"""Start-up: the disk cache of the robot's and the solver's collision models (``wbr.robot.cache``)
+and placo's robot built without meshes (``wbr.solve.placo_robot``).
 
 A cache hit must give the collision model a cold build gives (every geometry, every hull vertex
-bit for bit, every pair); a damaged entry is rebuilt with a warning; a changed input (URDF text,
+bit for bit, every pair), and the solver's collision model (capsules, hulls, ground) with its
+counts, clearances and broad-phase capsules the same; a damaged entry is rebuilt with a warning; a changed input (URDF text,
 mesh bytes) misses; ``WBR_CACHE_DIR=off`` writes nothing. placo's model without the meshes must be
 the model with them. Each test uses its own cache directory; ``load_robot.__wrapped__`` skips the
 per-process memo so that every call loads from disk.
@@ -23,6 +24,8 @@ import pytest
 
 from wbr.robot.cache import CACHE_ENV, DISABLED, cache_dir
 from wbr.robot.model import COLLISION_CACHE, RobotModel, load_robot, robots_dir
+from wbr.solve.collision_model import SOLVER_CACHE, build_solver_collision_model, collision_bodies
+from wbr.solve.placo_robot import augmented_urdf, make_placo_robot
 
 ROOT = Path(__file__).resolve().parents[1]
 ROBOTS = ("talos", "g1")
@@ -47,7 +50,8 @@ def _signature(geom: Any) -> tuple[list[tuple[Any, ...]], list[tuple[int, int]]]
         shape = go.geometry
         hull: tuple[bytes, bytes] = (b"", b"")
         if isinstance(shape, coal.ConvexBase):
-            polygons = np.array([[shape.polygons(i)[k] for k in range(3)] for i in range(shape.num_polygons)], dtype=np.int64)
+            count = getattr(shape, "num_polygons", 0)  # a bare ConvexBase (coal's convexHull) has none
+            polygons = np.array([[shape.polygons(i)[k] for k in range(3)] for i in range(count)], dtype=np.int64)
             hull = (np.asarray(shape.points()).tobytes(), polygons.tobytes())
         objects.append((go.name, type(shape).__name__, int(go.parentJoint), int(go.parentFrame),
                         np.asarray(go.placement.homogeneous).tobytes(), hull))
@@ -79,6 +83,31 @@ def test_a_cache_hit_gives_the_cold_build(robot: str, tmp_path: Path, monkeypatc
     assert _signature(warm.collision_model) == _signature(session.collision_model)
     assert warm.q_nominal.tobytes() == cold.q_nominal.tobytes()
     assert len(warm.collision_model.collisionPairs) > 100
+
+
+@pytest.mark.parametrize("robot", ROBOTS)
+def test_the_cached_solver_collision_model_is_the_built_one(robot: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                            caplog: pytest.LogCaptureFixture) -> None:
+    monkeypatch.setenv(CACHE_ENV, str(tmp_path))
+    rm = _load(robot)
+    assert rm.collision_key
+    built: Any = make_placo_robot(rm)
+    cached: Any = make_placo_robot(rm)
+    info_built = build_solver_collision_model(rm, built, rm.problem.margin_m)
+    assert len(list((tmp_path / SOLVER_CACHE).glob("*.npz"))) == 1
+    with caplog.at_level(logging.DEBUG, logger="wbr.robot.cache"):
+        info_cached = build_solver_collision_model(rm, cached, rm.problem.margin_m)
+    assert "cache hit" in caplog.text
+    assert cached.collision_model == built.collision_model
+    assert _signature(cached.collision_model) == _signature(built.collision_model)
+    assert repr(info_cached) == repr(info_built)
+    assert info_cached.foot_clearance_m == info_built.foot_clearance_m
+    assert [p.tobytes() for p in info_cached.foot_points] == [p.tobytes() for p in info_built.foot_points]
+    a, b = collision_bodies(cached, rm), collision_bodies(built, rm)
+    assert (a.self_pairs, a.ground_pairs, a.frames, a.swing_floor, a.foot_geometries) == \
+        (b.self_pairs, b.ground_pairs, b.frames, b.swing_floor, b.foot_geometries)
+    for name in ("ends_a", "ends_b", "radii", "plane_z"):
+        assert getattr(a, name).tobytes() == getattr(b, name).tobytes()
 
 
 def _garbage(entry: Path) -> None:
@@ -153,7 +182,9 @@ def test_the_cache_can_be_disabled(tmp_path: Path, monkeypatch: pytest.MonkeyPat
     monkeypatch.chdir(tmp_path)
     assert cache_dir() is None
     built = _load("talos")
+    assert built.collision_key == ""
     assert _signature(built.collision_model) == _signature(talos.collision_model)
+    build_solver_collision_model(built, make_placo_robot(built), built.problem.margin_m)
     assert list(tmp_path.iterdir()) == []  # nothing written (no directory named "off" either)
 
 
@@ -172,8 +203,6 @@ def test_the_cache_directory(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) ->
 @pytest.mark.parametrize("robot", ROBOTS)
 def test_placo_without_meshes_has_the_same_model(robot: str, request: pytest.FixtureRequest) -> None:
     import placo
-
-    from wbr.solve.placo_robot import augmented_urdf, make_placo_robot
 
     rm: RobotModel = request.getfixturevalue(robot)
     lean: Any = make_placo_robot(rm)

@@ -8,11 +8,9 @@ import logging
 import time
 from collections.abc import Callable
 
-from wbr.centroidal import DEFAULT_CENTROIDAL, plan_trajectory
 from wbr.config import to_toml
 from wbr.contacts import ContactConfig, detect_contacts
 from wbr.io.load import to_canonical
-from wbr.metrics.targets import hard_target_misses, hard_target_values
 from wbr.priors.registry import DEFAULT_PRIOR, get_prior
 from wbr.priors.swing import plant_feet
 from wbr.refine import refine as refine_trajectory
@@ -143,6 +141,9 @@ def solve_clip(
     stage_done("prior")
     traj = solver.solve(targets, contacts, progress=step)
     if centroidal:
+        # Imported here, not at start-up: nothing before the first frame needs it.
+        from wbr.centroidal import DEFAULT_CENTROIDAL, plan_trajectory
+
         # Plan again on the support the solution has (a foot landing a frame late carries
         # nothing on that frame) and solve again on that plan.
         plan = plan_trajectory(model, traj, DEFAULT_CENTROIDAL)
@@ -158,6 +159,8 @@ def solve_clip(
         # The planned per-frame pass can fail where static balance does not (a sideways walk on
         # G1 whose CoM box drags the robot through the floor): a result that misses a hard target
         # is solved again with static balance, and the better of the two kept.
+        from wbr.metrics.targets import hard_target_misses, hard_target_values
+
         misses = hard_target_misses(hard_target_values(traj, model))
         if misses:
             static_cfg = dataclasses.replace(cfg, balance="static")

@@ -23,28 +23,24 @@ import dataclasses
 import logging
 import time
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 from wbr.errors import SolverError
 from wbr.refine.config import METHODS, RefineConfig, RepairsConfig
-from wbr.refine.kinematics import Kinematics, RefinePoints, evaluate_chunked, foot_heights, refine_points
-from wbr.refine.repair import (
-    GroundRows,
-    HullRows,
-    com_outside,
-    ground_repairs,
-    hull_repairs,
-    hull_rows_near,
-    touch_repairs,
-)
-from wbr.refine.sqp import solve_window_sqp
-from wbr.refine.windows import ClipData, WindowSolver, clip_data, over_velocity, refine_clip
 from wbr.robot.kinematics import trajectory_configurations
 from wbr.robot.model import RobotModel
 from wbr.skeleton import CANONICAL_JOINTS
 from wbr.types import Contacts, Relaxation, RobotTrajectory, Targets
+
+# The refinement's modules are imported where used: ``wbr solve`` imports this package (its
+# configuration) at start-up and refines only after the per-frame solve.
+if TYPE_CHECKING:
+    from wbr.refine.kinematics import Kinematics, RefinePoints
+    from wbr.refine.repair import HullRows
+    from wbr.refine.windows import ClipData, WindowSolver
 
 __all__ = ["METHODS", "RefineConfig", "refine"]
 
@@ -116,6 +112,17 @@ def _repair(
     capsules) of the returned configurations at every frame when the balance check computed them
     for those, else None.
     """
+    from wbr.refine.kinematics import evaluate_chunked
+    from wbr.refine.repair import (
+        GroundRows,
+        HullRows,
+        com_outside,
+        ground_repairs,
+        hull_repairs,
+        touch_repairs,
+    )
+    from wbr.refine.windows import refine_clip
+
     hull = hull or HullRows.empty()
     plain = dataclasses.replace(pts, capsules=None, capsule_masks=None)
     if len(data.com_ref) == len(data.q_ref):
@@ -343,6 +350,8 @@ def _seam_check(robot: RobotModel, plain: RefinePoints, data: ClipData, cfg: Ref
     pair deeper than per-frame, no CoM outside the support where per-frame's is inside, no body
     under the ground past the metrics' tolerance and per-frame, every held foot on its pose."""
     from wbr.metrics.spec import PENETRATION_TOLERANCE_M
+    from wbr.refine.kinematics import evaluate_chunked
+    from wbr.refine.repair import com_outside, ground_repairs, hull_repairs
 
     def accept(qs: np.ndarray, frames: np.ndarray) -> bool:
         frames = np.asarray(frames, dtype=np.int64)
@@ -420,6 +429,8 @@ def _enforced_contacts(traj: RobotTrajectory, contacts: Contacts) -> np.ndarray:
 
 def _solver(method: str) -> WindowSolver:
     if method == "sqp":
+        from wbr.refine.sqp import solve_window_sqp
+
         return solve_window_sqp
     from wbr.refine.nlp import solve_window_nlp
 
@@ -461,6 +472,10 @@ def refine(
     Raises:
         SolverError: unknown method, or inputs whose shapes do not match the trajectory.
     """
+    from wbr.refine.kinematics import evaluate_chunked, foot_heights, refine_points
+    from wbr.refine.repair import HullRows, hull_rows_near
+    from wbr.refine.windows import clip_data, over_velocity, refine_clip
+
     if method not in METHODS:
         raise SolverError(f"refine: unknown method '{method}', expected one of {', '.join(METHODS)}")
     if method == "none":

@@ -10,11 +10,10 @@ point of the robot moves by ``δp + δφ × (x − p)`` under a base increment.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial.transform import Rotation
 
 from wbr.geometry.polygon import sole_rectangle
 from wbr.geometry.rotations import skew
@@ -30,6 +29,9 @@ from wbr.refine.collision import (
 from wbr.robot.model import RobotModel
 from wbr.robot.typing import GeometryModel, PinData, PinModel
 from wbr.skeleton import CANONICAL_JOINTS
+
+if TYPE_CHECKING:  # scipy.spatial costs a second to import: imported where used
+    from scipy.spatial.transform import Rotation
 
 
 @dataclass(frozen=True)
@@ -229,11 +231,15 @@ def refine_points(robot: RobotModel, self_collision: bool = True) -> RefinePoint
 
 def base_rotations(qs: NDArray[np.float64]) -> NDArray[np.float64]:
     """(T, 3, 3) base rotation matrices of (T, nq) configurations (quaternion xyzw at 3:7)."""
+    from scipy.spatial.transform import Rotation
+
     return Rotation.from_quat(qs[:, 3:7]).as_matrix()
 
 
 def retract(qs: NDArray[np.float64], dx: NDArray[np.float64]) -> NDArray[np.float64]:
     """Apply increments (T, nv) to configurations (T, nq); see the module docstring."""
+    from scipy.spatial.transform import Rotation
+
     return moved_configurations(qs, dx, Rotation.from_rotvec(dx[:, 3:6]) * Rotation.from_quat(qs[:, 3:7]))
 
 

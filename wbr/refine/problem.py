@@ -19,7 +19,6 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
-from scipy.spatial.transform import Rotation
 
 from wbr.geometry.polygon import convex_hull_ccw, halfplanes
 from wbr.geometry.rotations import log3
@@ -667,6 +666,8 @@ def contact_references(
     Returns:
         foot_pos_des (T, 2, 3) and foot_rot_des (T, 2, 3, 3); identity/zero outside contacts.
     """
+    from scipy.spatial.transform import Rotation  # here: scipy.spatial costs a second to import
+
     t_count = contact.shape[0]
     pos = np.zeros((t_count, 2, 3))
     rot = np.tile(np.eye(3), (t_count, 2, 1, 1))

@@ -4,8 +4,10 @@ Building the convex-hull collision model (``wbr.robot.model.load_robot``) reads 
 mesh (and the visual meshes of ``collision_from_visual`` links), takes their convex hulls and
 tests every link pair in the nominal pose: seconds on G1, the same result every time for the
 same inputs. An entry is keyed by a SHA-256 over everything the result derives from (the
-caller lists it: file contents, not names or times), so a changed input is a miss, never a
-stale hit.
+caller lists it: file contents, not names or times, and the source of the modules that derive
+it, ``source_parts``), so a changed input or a changed algorithm is a miss, never a stale hit.
+The solver's own collision model (capsules, body hulls, ground; ``wbr.solve.collision_model``)
+is cached the same way, keyed on the robot's collision-model key and its own inputs.
 
 Where: ``$WBR_CACHE_DIR``, else ``$XDG_CACHE_HOME/wbr``, else ``~/.cache/wbr``;
 ``WBR_CACHE_DIR=off`` disables the cache (every model is built). Clearing it is deleting that
@@ -26,8 +28,11 @@ import os
 import tempfile
 from collections.abc import Iterable, Iterator
 from pathlib import Path
+from types import ModuleType
+from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from wbr.robot.typing import GeometryModel
 
@@ -39,6 +44,8 @@ CACHE_ENV = "WBR_CACHE_DIR"
 DISABLED = "off"
 #: Bumped whenever what an entry holds, or how it is derived, changes: older entries then miss.
 FORMAT_VERSION = 1
+#: Prefix of the caller's arrays in an entry (beside ``meta`` and ``payload``).
+_ARRAY = "array_"
 
 
 def cache_dir() -> Path | None:
@@ -63,6 +70,15 @@ def digest(parts: Iterable[tuple[str, bytes]]) -> str:
     return h.hexdigest()
 
 
+def source_parts(*modules: ModuleType) -> list[tuple[str, bytes]]:
+    """Key parts for the source code of ``modules`` (what derives an entry): editing one misses."""
+    parts = []
+    for module in modules:
+        path = Path(str(module.__file__))
+        parts.append(("source " + module.__name__, path.read_bytes()))
+    return parts
+
+
 def entry_path(kind: str, name: str, key: str) -> Path | None:
     """Where the entry ``kind``/``name`` with ``key`` lives (None: the cache is disabled)."""
     root = cache_dir()
@@ -71,6 +87,18 @@ def entry_path(kind: str, name: str, key: str) -> Path | None:
 
 def load_geometry(kind: str, name: str, key: str) -> GeometryModel | None:
     """The GeometryModel stored under ``key``, or None (disabled, absent, or unusable: logged)."""
+    entry = load_entry(kind, name, key)
+    return None if entry is None else entry[0]
+
+
+def save_geometry(kind: str, name: str, key: str, geom: GeometryModel) -> None:
+    """Store ``geom`` under ``key`` (nothing when disabled; a failed write is logged, not raised)."""
+    save_entry(kind, name, key, geom, {})
+
+
+def load_entry(kind: str, name: str, key: str) -> tuple[GeometryModel, dict[str, NDArray]] | None:
+    """The GeometryModel and the named arrays stored under ``key``, or None (disabled, absent, or
+    unusable: logged)."""
     import pinocchio as pin
 
     path = entry_path(kind, name, key)
@@ -82,7 +110,8 @@ def load_geometry(kind: str, name: str, key: str) -> GeometryModel | None:
         with np.load(path, allow_pickle=False) as npz:
             meta = json.loads(bytes(npz["meta"]).decode())
             payload = bytes(npz["payload"])
-        expected = {"format": FORMAT_VERSION, "key": key, "sha256": hashlib.sha256(payload).hexdigest()}
+            arrays = {k[len(_ARRAY) :]: npz[k] for k in npz.files if k.startswith(_ARRAY)}
+        expected = {"format": FORMAT_VERSION, "key": key, "sha256": _checksum(payload, arrays)}
         found = {k: meta.get(k) for k in expected}
         if found != expected:
             raise ValueError(f"expected {expected}, found {found}")
@@ -94,11 +123,12 @@ def load_geometry(kind: str, name: str, key: str) -> GeometryModel | None:
         log.warning("cache entry %s is unusable (%s): rebuilding it", path, exc)
         return None
     log.debug("cache hit: %s", path)
-    return geom
+    return geom, arrays
 
 
-def save_geometry(kind: str, name: str, key: str, geom: GeometryModel) -> None:
-    """Store ``geom`` under ``key`` (nothing when disabled; a failed write is logged, not raised)."""
+def save_entry(kind: str, name: str, key: str, geom: GeometryModel, arrays: dict[str, NDArray]) -> None:
+    """Store ``geom`` and the named ``arrays`` (numeric, no objects) under ``key`` (nothing when
+    disabled; a failed write is logged, not raised)."""
     from wbr.io.atomic import atomic_open
 
     path = entry_path(kind, name, key)
@@ -108,17 +138,26 @@ def save_geometry(kind: str, name: str, key: str, geom: GeometryModel) -> None:
         with _scratch_file() as tmp:
             geom.saveToBinary(str(tmp))
             payload = tmp.read_bytes()
-        meta = {"format": FORMAT_VERSION, "key": key, "sha256": hashlib.sha256(payload).hexdigest()}
+        arrays = {k: np.asarray(v) for k, v in arrays.items()}
+        meta = {"format": FORMAT_VERSION, "key": key, "sha256": _checksum(payload, arrays)}
+        contents: dict[str, Any] = {
+            "meta": np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8),
+            "payload": np.frombuffer(payload, dtype=np.uint8),
+        }
+        contents.update({_ARRAY + k: v for k, v in arrays.items()})
         with atomic_open(path, "wb") as fh:
-            np.savez(
-                fh,
-                meta=np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8),
-                payload=np.frombuffer(payload, dtype=np.uint8),
-            )
+            np.savez(fh, **contents)
     except OSError as exc:
         log.warning("could not write the cache entry %s (%s); set %s=%s to disable the cache", path, exc, CACHE_ENV, DISABLED)
         return
     log.debug("cache entry written: %s", path)
+
+
+def _checksum(payload: bytes, arrays: dict[str, NDArray]) -> str:
+    """SHA-256 of an entry's contents: the serialised object and every array (name, type, shape, bytes)."""
+    return digest([("payload", payload)] + [
+        (f"{k} {v.dtype.str} {v.shape}", np.ascontiguousarray(v).tobytes()) for k, v in sorted(arrays.items())
+    ])
 
 
 @contextlib.contextmanager

@@ -67,6 +67,8 @@ class RobotModel:
             non-adjacent link pairs not disabled by the SRDF and not touching in the nominal pose.
         joint_names: (n,) actuated joint names in configuration order.
         q_nominal: (nq,) nominal configuration, feet on the ground (z = 0).
+        collision_key: the cache key of ``collision_model`` (``wbr.robot.cache``; what the
+            solver's own collision model is keyed on); "" when the cache is disabled.
     """
 
     problem: Problem
@@ -75,6 +77,7 @@ class RobotModel:
     collision_model: GeometryModel
     joint_names: tuple[str, ...]
     q_nominal: NDArray[np.float64]
+    collision_key: str = ""
 
     @property
     def name(self) -> str:
@@ -171,12 +174,12 @@ def load_robot(robot: str, package_dirs: tuple[str, ...] = ()) -> RobotModel:
                 raise RobotModelError(f"{problem.path} [self_collision.groups.{name}]: link '{link}' not in {urdf.name}")
     srdf = model_srdf(problem)
     q = _nominal_configuration(problem, urdf, model, srdf)
-    coll = _collision_model(problem, urdf, model, q, srdf, mesh_dirs)
+    coll, key = _collision_model(problem, urdf, model, q, srdf, mesh_dirs)
     joint_names = tuple(model.names[j] for j in range(2, model.njoints))
     if any(model.joints[j].nq != 1 for j in range(2, model.njoints)):
         raise RobotModelError(f"{urdf}: only 1-DoF actuated joints are supported")
     log.info("loaded %s: %d joints, %d collision pairs", problem.name, len(joint_names), len(coll.collisionPairs))
-    return RobotModel(problem, urdf, model, coll, joint_names, q)
+    return RobotModel(problem, urdf, model, coll, joint_names, q, key)
 
 
 def _nominal_configuration(problem: Problem, urdf: Path, model: PinModel, srdf: Path | None) -> NDArray[np.float64]:
@@ -220,10 +223,11 @@ def _collision_key(problem: Problem, urdf: Path, srdf: Path | None, mesh_dirs: l
     import coal
     import pinocchio as pin
 
-    from wbr.robot.cache import digest
+    from wbr.robot import urdf as urdf_module
+    from wbr.robot.cache import digest, source_parts
     from wbr.robot.urdf import resolve_mesh_uri
 
-    parts: list[tuple[str, bytes]] = [
+    parts: list[tuple[str, bytes]] = source_parts(sys.modules[__name__], urdf_module) + [
         ("libraries", f"pinocchio {pin.__version__} coal {coal.__version__}".encode()),
         ("problem", problem.path.read_bytes()),
         ("urdf", urdf.read_bytes()),
@@ -242,26 +246,27 @@ def _collision_key(problem: Problem, urdf: Path, srdf: Path | None, mesh_dirs: l
 
 def _collision_model(
     problem: Problem, urdf: Path, model: PinModel, q: NDArray[np.float64], srdf: Path | None, mesh_dirs: list[str]
-) -> GeometryModel:
-    """The convex-hull collision model with its pairs: from the cache (``wbr.robot.cache``) when
-    it holds one built from the same inputs, else built and stored."""
+) -> tuple[GeometryModel, str]:
+    """The convex-hull collision model with its pairs, and its cache key ("" when the cache is
+    disabled): from the cache (``wbr.robot.cache``) when it holds one built from the same inputs,
+    else built and stored."""
     from wbr.robot.cache import cache_dir, load_geometry, save_geometry
 
     if cache_dir() is None:
-        return _build_collision_model(problem, urdf, model, q, srdf, mesh_dirs)[0]
+        return _build_collision_model(problem, urdf, model, q, srdf, mesh_dirs)[0], ""
     key, hashed = _collision_key(problem, urdf, srdf, mesh_dirs)
     cached = load_geometry(COLLISION_CACHE, problem.name, key)
     if cached is not None:
-        return cached
+        return cached, key
     coll, read = _build_collision_model(problem, urdf, model, q, srdf, mesh_dirs)
     # The key must cover every file the build read: one it did not (resolved some other way
     # than ``resolve_mesh_uri``) could change without changing the key, so nothing is stored.
     unkeyed = read - hashed
     if unkeyed:
         log.warning("collision model of %s not cached: meshes outside its key: %s", problem.name, sorted(map(str, unkeyed)))
-    else:
-        save_geometry(COLLISION_CACHE, problem.name, key, coll)
-    return coll
+        return coll, ""
+    save_geometry(COLLISION_CACHE, problem.name, key, coll)
+    return coll, key
 
 
 def _build_collision_model(

@@ -4,6 +4,8 @@ Placo's self-collision constraint over the URDF meshes costs ~300 ms per solve; 
 to contain each hull (so that avoiding capsule contact avoids hull contact) and a pair list limited
 to what a human motion can bring together keep it well under a millisecond. The ground is a
 half-space attached to the universe, so the same constraint keeps every listed body above z = 0.
+Building it takes hulls and distances (a tenth of a second or more); it is kept in the disk cache
+(``wbr.robot.cache``), keyed on the robot's collision model, the margins and this code.
 """
 
 from __future__ import annotations
@@ -75,10 +77,19 @@ class SolverCollisionInfo:
     foot_points: tuple[NDArray[np.float64], ...] = field(default=(), repr=False)
 
 
+#: The solver collision models' entries in the cache (``wbr.robot.cache``).
+SOLVER_CACHE = "solver-collision"
+#: Prefix of an entry's arrays holding the points a hull was taken around (then its geometry index).
+_HULL_POINTS = "hull_points_"
+
+
 def build_solver_collision_model(
     robot: RobotModel, placo_robot: PlacoRobot, margin_m: float, swing_floor_m: float = FeetConfig().swing_floor_m
 ) -> SolverCollisionInfo:
     """Replace ``placo_robot.collision_model`` by capsules, foot hulls and a ground half-space.
+
+    Read from the cache (``wbr.robot.cache``) when it holds the model built from the same robot
+    collision model, placo model, margins and code; else built, then stored.
 
     Args:
         robot: the robot (its collision model holds the convex hulls).
@@ -88,6 +99,94 @@ def build_solver_collision_model(
         swing_floor_m: height of the raised floor a lifted swing foot keeps its lowest point
             above (``FeetConfig.swing_floor_m``), placed likewise below it.
     """
+    from wbr.robot.cache import load_entry, save_entry
+
+    key = _solver_key(robot, placo_robot, margin_m, swing_floor_m)
+    entry = load_entry(SOLVER_CACHE, robot.name, key) if key else None
+    info = _info_from_arrays(entry[1]) if entry is not None else None
+    if entry is not None and info is not None:
+        geom, arrays = entry
+        for name, pts in arrays.items():
+            if name.startswith(_HULL_POINTS):
+                geom.geometryObjects[int(name[len(_HULL_POINTS) :])].geometry = _hull_geometry(pts)
+        _replace_geometry(placo_robot.collision_model, geom)
+        log.info("solver collision model (cached): %s", info)
+        return info
+    info, hull_points = _build(robot, placo_robot, margin_m, swing_floor_m)
+    if key:
+        import coal
+
+        # pinocchio cannot serialise the hulls coal's convexHull returns: the entry holds a
+        # placeholder and the points, and the hull is taken again on loading (the same hull).
+        stored = placo_robot.collision_model.copy()
+        for gid in hull_points:
+            stored.geometryObjects[gid].geometry = coal.Sphere(1.0)
+        arrays = _info_arrays(info) | {f"{_HULL_POINTS}{gid}": pts for gid, pts in hull_points.items()}
+        save_entry(SOLVER_CACHE, robot.name, key, stored, arrays)
+    return info
+
+
+def _solver_key(robot: RobotModel, placo_robot: PlacoRobot, margin_m: float, swing_floor_m: float) -> str:
+    """The cache key of the solver collision model ("" when the robot's model has none: the cache
+    is disabled or did not cover it)."""
+    import sys
+
+    from wbr.geometry import capsules, shapes
+    from wbr.robot.cache import digest, source_parts
+    from wbr.solve import placo_robot as placo_robot_module
+
+    if not robot.collision_key:
+        return ""
+    pmodel = placo_robot.model
+    frames = "\n".join(str(f.name) for f in pmodel.frames)
+    return digest(source_parts(sys.modules[__name__], capsules, shapes, placo_robot_module) + [
+        ("robot collision model", robot.collision_key.encode()),
+        ("placo model", f"nq {pmodel.nq} nv {pmodel.nv}\n{frames}".encode()),
+        ("margin_m", repr(float(margin_m)).encode()),
+        ("swing_floor_m", repr(float(swing_floor_m)).encode()),
+    ])
+
+
+def _info_arrays(info: SolverCollisionInfo) -> dict[str, NDArray]:
+    """``info`` as arrays for the cache (``_info_from_arrays`` reads them back exactly)."""
+    arrays: dict[str, NDArray] = {
+        "counts": np.array([info.num_capsules, info.num_pairs, info.num_ground_pairs, info.num_hulls], dtype=np.int64),
+        "foot_clearance_m": np.array(info.foot_clearance_m, dtype=np.float64),
+    }
+    for i, pts in enumerate(info.foot_points):
+        arrays[f"foot_points_{i}"] = np.asarray(pts, dtype=np.float64)
+    return arrays
+
+
+def _info_from_arrays(arrays: dict[str, NDArray]) -> SolverCollisionInfo | None:
+    """The ``SolverCollisionInfo`` of ``_info_arrays``, or None if they are not such arrays."""
+    counts, clearance = arrays.get("counts"), arrays.get("foot_clearance_m")
+    if counts is None or clearance is None or counts.shape != (4,) or clearance.shape != (2,):
+        log.warning("solver collision cache entry without its counts: rebuilding it")
+        return None
+    feet = tuple(arrays[f"foot_points_{i}"] for i in range(len(clearance)) if f"foot_points_{i}" in arrays)
+    n_caps, n_pairs, n_ground, n_hulls = (int(c) for c in counts)
+    return SolverCollisionInfo(n_caps, n_pairs, n_ground, (float(clearance[0]), float(clearance[1])), n_hulls, feet)
+
+
+def _replace_geometry(dst: SolverGeometryModel, src: GeometryModel) -> None:
+    """Make ``dst`` hold ``src``'s geometries and pairs, in their order."""
+    import pinocchio as pin
+
+    for name in [str(dst.geometryObjects[i].name) for i in range(dst.ngeoms)]:
+        dst.removeGeometryObject(name)
+    dst.removeAllCollisionPairs()
+    for go in src.geometryObjects:
+        dst.addGeometryObject(go)
+    for cp in src.collisionPairs:
+        dst.addCollisionPair(pin.CollisionPair(int(cp.first), int(cp.second)))
+
+
+def _build(
+    robot: RobotModel, placo_robot: PlacoRobot, margin_m: float, swing_floor_m: float
+) -> tuple[SolverCollisionInfo, dict[int, NDArray[np.float64]]]:
+    """``build_solver_collision_model`` without the cache; also the input points of the hulls it
+    took (by geometry index, see ``_populate``)."""
     import coal
     import pinocchio as pin
 
@@ -121,7 +220,7 @@ def build_solver_collision_model(
 
     use_hull: set[tuple[int, ...]] = set()
     for _ in range(3):  # capsules first; a pair whose capsules overlap at rest but hulls do not -> hulls
-        kept, pruned, ground_ids, n_caps = _populate(robot, dst, pmodel, group_of, foot_joints, use_hull, margin_m, swing_floor_m)
+        kept, pruned, ground_ids, n_caps, hull_points = _populate(robot, dst, pmodel, group_of, foot_joints, use_hull, margin_m, swing_floor_m)
         switch = {m for pair in pruned if hull_distance(*pair) > margin_m + REST_SLACK_M for m in pair} - use_hull
         if not switch:
             break
@@ -151,7 +250,7 @@ def build_solver_collision_model(
     _add_sole_corners(robot, dst, pmodel, clearance, ground_id)
     info = SolverCollisionInfo(n_caps, len(kept), len(ground_ids), (clearance[0], clearance[1]), len(use_hull), tuple(foot_points))
     log.info("solver collision model: %s", info)
-    return info
+    return info, hull_points
 
 
 #: Pseudo-group of the links in no self-collision group: bodies paired with the ground only.
@@ -193,7 +292,7 @@ def _populate(
     use_hull: set[tuple[int, ...]],
     margin_m: float,
     swing_floor_m: float,
-) -> tuple[list[tuple[int, int]], list[tuple[tuple[int, ...], tuple[int, ...]]], list[int], int]:
+) -> tuple[list[tuple[int, int]], list[tuple[tuple[int, ...], tuple[int, ...]]], list[int], int, dict[int, NDArray[np.float64]]]:
     """Fill ``dst`` with the links' shapes (those in no group for the ground only), a ground plane last,
     and the group pairs.
 
@@ -201,7 +300,8 @@ def _populate(
     capsule containing them all, unless that body is in ``use_hull`` (then each hull is kept).
     Feet always keep their hulls. Returns the kept pairs, the body pairs pruned because they are
     within ``margin_m + REST_SLACK_M`` in the nominal pose (as tuples of source geometry indices),
-    the geometries to pair with the ground, and the capsule count.
+    the geometries to pair with the ground, the capsule count, and the points each hull made here
+    was taken around (by geometry index: ``wbr.robot.cache`` cannot store such a hull, only redo it).
     """
     import coal
     import pinocchio as pin
@@ -221,6 +321,7 @@ def _populate(
     ids[_GROUND_ONLY] = []
     ground_ids: list[int] = []
     n_caps = 0
+    hull_points: dict[int, NDArray[np.float64]] = {}
     for (joint, group), members in bodies.items():
         key = tuple(members)
         gids = []
@@ -232,6 +333,7 @@ def _populate(
             allpts = body_points(src.geometryObjects[i] for i in members)
             if joint in foot_joints or key in use_hull:  # one hull around the body's hulls
                 geom, placement = _hull_geometry(allpts), pin.SE3.Identity()
+                hull_points[dst.ngeoms] = np.asarray(allpts, dtype=np.float64)
             else:
                 geom, placement = _capsule_geometry(fit_capsule(allpts))
                 n_caps += 1
@@ -279,7 +381,7 @@ def _populate(
     dst.addGeometryObject(ground)
     floor = pin.GeometryObject(SWING_FLOOR_NAME, 0, 0, pin.SE3(np.eye(3), np.array([0.0, 0.0, swing_floor_m - margin_m - 1e-3])), coal.Halfspace(np.array([0.0, 0.0, 1.0]), 0.0))
     dst.addGeometryObject(floor)
-    return kept, pruned, ground_ids, n_caps
+    return kept, pruned, ground_ids, n_caps, hull_points
 
 
 def _bounding_capsule(geometry: CollisionGeometry, placement: Any) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
