@@ -54,9 +54,10 @@ def measure(robot: str, clip: Path, cache: str, out_dir: Path, root: Path = ROOT
     """Seconds from starting a fresh ``wbr solve`` process (the package from ``root``) to its first solved frame."""
     env = dict(os.environ, WBR_CACHE_DIR=cache)
     env["PYTHONPATH"] = os.pathsep.join([str(root), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
-    cmd = [sys.executable, "-c", CHILD, "solve", str(clip), "--robot", robot, "-q", "-o", str(out_dir / f"{robot}.npz")]
+    cmd = [sys.executable, "-c", CHILD, "solve", str(clip.resolve()), "--robot", robot, "-q", "-o", str(out_dir / f"{robot}.npz")]
     start = time.time()
-    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False)
+    # Run from ``root``: ``python -c`` puts the working directory first on sys.path.
+    proc = subprocess.run(cmd, env=env, cwd=root, capture_output=True, text=True, check=False)
     for line in proc.stdout.splitlines():
         if line.startswith("WBR_FIRST_FRAME "):
             return float(line.split()[1]) - start
@@ -73,7 +74,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     results: dict[str, dict[str, list[float]]] = {}
     with tempfile.TemporaryDirectory(prefix="wbr-bench-startup-") as tmp:
-        work = Path(tmp)
+        work = Path(tmp).resolve()
         for robot in args.robots:
             runs: dict[str, list[float]] = {"uncached": [], "cold": [], "warm": []}
             if args.before is not None:
