@@ -147,7 +147,7 @@ def save_entry(kind: str, name: str, key: str, geom: GeometryModel, arrays: dict
         contents.update({_ARRAY + k: v for k, v in arrays.items()})
         with atomic_open(path, "wb") as fh:
             np.savez(fh, **contents)
-    except OSError as exc:
+    except (OSError, RuntimeError) as exc:  # unwritable, or a shape pinocchio cannot serialise
         log.warning("could not write the cache entry %s (%s); set %s=%s to disable the cache", path, exc, CACHE_ENV, DISABLED)
         return
     log.debug("cache entry written: %s", path)
