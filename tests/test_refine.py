@@ -799,7 +799,7 @@ def test_steps_over_the_velocity_limits_fall_back_whatever_the_fallback_setting(
 ) -> None:
     """The last resort: a refined clip that still steps faster than the velocity limits (here a
     window stub leaving a 0.3 rad jump) gets per-frame frames around the jump, reported."""
-    import wbr.refine as refine_module
+    import wbr.refine.windows as windows_module  # where ``refine`` takes its window solver from
 
     fps = 60.0
     traj, targets, contacts = synthetic_clip(talos, seconds=1.0, fps=fps, noise_rad=0.0, seed=5)
@@ -811,7 +811,7 @@ def test_steps_over_the_velocity_limits_fall_back_whatever_the_fallback_setting(
             qs[30:, j] += 0.3
         return qs, ()
 
-    monkeypatch.setattr(refine_module, "refine_clip", jumping)
+    monkeypatch.setattr(windows_module, "refine_clip", jumping)
     cfg = RefineConfig(repairs=RepairsConfig(rounds=0, fallback=False))
     out = refine(traj, talos, targets, contacts, "sqp", cfg)
     assert np.max(np.abs(np.diff(out.dof_pos, axis=0)) * fps / talos.velocity_limit) <= 1.0 + 1e-6
