@@ -1,14 +1,20 @@
 """Sweep the balance modes over a mocap directory: dynamics, fidelity and the hard targets, per clip.
 
-    python examples/sweep_dynamics.py "$WBR_MOCAP_DIR/cmu" [--modes static,zmp,centroidal]
+    python examples/sweep_dynamics.py ["$WBR_MOCAP_DIR/cmu" | CLIP ...] [--modes static,zmp,centroidal]
         [--robots talos,g1] [--fps 30] [--seconds 10] [--every 1] [--jobs 1] [--json out.json]
+        [--variant NAME:KEY=VALUE,...]
 
-DIRECTORY defaults to ``$WBR_MOCAP_DIR/cmu``. Each BVH (every ``--every``-th) is resampled to about
-``--fps`` (0: its own rate), cut to its first ``--seconds``, and solved as ``wbr solve`` does
-(rotation-copy prior, sqp refinement) in each balance mode; every row is judged by
-``wbr.metrics.evaluate``, the numbers ``wbr eval`` prints. The last lines give, per robot and
-mode, the median and worst dynamically consistent fraction, the runs meeting every kinematic
-hard target, and the medians of tracking error, bone-direction cosine and solve time.
+Each path is a directory (its BVH files, every ``--every``-th) or a clip file (BVH or npz); none:
+``$WBR_MOCAP_DIR/cmu``. Each clip is resampled to about ``--fps`` (0: its own rate), cut to its
+first ``--seconds``, and solved as ``wbr solve`` does (rotation-copy prior, sqp refinement) in
+each balance mode and each ``--variant`` (a name and ``CentroidalConfig`` overrides for the
+centroidal plan, e.g. ``--variant base: --variant ankle:torque_load_g=1.3``; default: one
+variant, no overrides); every row is judged by ``wbr.metrics.evaluate``, the numbers ``wbr eval``
+prints. The last lines give, per robot, mode and variant, the median and worst dynamically
+consistent fraction, the median and worst fraction of frames over a torque limit and the largest
+torque ratio, the runs meeting every kinematic hard target, and the medians of tracking error,
+bone-direction cosine and solve time (with the median ratio of solve times to the first variant
+on the same clips, which a sweep on a shared machine needs: absolute times are contended).
 """
 
 from __future__ import annotations
@@ -26,17 +32,34 @@ from mocap_corpus import mocap_dir
 
 from wbr.metrics.targets import HARD_TARGETS, hard_target_misses
 
-KEYS = ("dyn_consistent_frac", "root_speed_max_m_s", "com_acc_max_g", "torque_over_frac", "tracking_mm", "bone_cosine",
-        *HARD_TARGETS)
+KEYS = ("dyn_consistent_frac", "root_speed_max_m_s", "com_acc_max_g", "torque_over_frac", "torque_max_ratio",
+        "tracking_mm", "bone_cosine", *HARD_TARGETS)
+
+#: One job: robot, mode, clip, seconds, fps, variant name, its CentroidalConfig overrides.
+Job = tuple[str, str, Path, float, float, str, dict[str, float]]
 
 
-def run_one(job: tuple[str, str, Path, float, float]) -> dict[str, object]:
-    """One (robot, mode, clip) row: the metrics of ``KEYS``, the seconds, the human pelvis's top speed."""
-    robot, mode, path, seconds, fps = job
+def parse_variant(text: str) -> tuple[str, dict[str, float]]:
+    """``NAME:KEY=VALUE,...`` -> (name, {key: value}) (``NAME:`` alone: no overrides)."""
+    name, _, rest = text.partition(":")
+    overrides = {}
+    for item in filter(None, rest.split(",")):
+        key, _, value = item.partition("=")
+        overrides[key.strip()] = float(value)
+    return name, overrides
+
+
+def run_one(job: Job) -> dict[str, object]:
+    """One (robot, mode, variant, clip) row: the metrics of ``KEYS``, the seconds, the human pelvis's top speed."""
+    robot, mode, path, seconds, fps, variant, overrides = job
+    from wbr import pipeline
     from wbr.io.load import load_clip
     from wbr.metrics import evaluate
     from wbr.pipeline import canonical, solve_clip
     from wbr.robot.model import load_robot
+
+    # solve_clip plans with the module's DEFAULT_CENTROIDAL: this worker's variant replaces it.
+    pipeline.DEFAULT_CENTROIDAL = dataclasses.replace(pipeline.DEFAULT_CENTROIDAL, **overrides)  # type: ignore[arg-type]
 
     clip = load_clip(path)
     step = max(1, round(clip.fps / fps)) if fps > 0 else 1
@@ -50,16 +73,16 @@ def run_one(job: tuple[str, str, Path, float, float]) -> dict[str, object]:
     values = evaluate(traj, model, human).values
     pelvis = human.positions[:, 0, :2]
     speed = np.linalg.norm(pelvis[2:] - pelvis[:-2], axis=1) * human.fps / 2.0
-    row: dict[str, object] = {"robot": robot, "mode": mode, "clip": path.name, "seconds": wall,
+    row: dict[str, object] = {"robot": robot, "mode": mode, "variant": variant, "clip": path.name, "seconds": wall,
                               "pelvis_max_m_s": float(speed.max(initial=0.0))}
     row.update({k: float(values.get(k, float("nan"))) for k in KEYS})
-    row["hard_ok"] = not hard_target_misses(values)
+    row["hard_ok"] = not hard_target_misses(dict(values))
     return row
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("directory", type=Path, nargs="?", default=None)
+    parser.add_argument("paths", type=Path, nargs="*", help="directories of BVH files or clip files")
     parser.add_argument("--modes", default="static,zmp,centroidal")
     parser.add_argument("--robots", default="talos,g1")
     parser.add_argument("--fps", type=float, default=30.0)
@@ -67,27 +90,47 @@ def main() -> None:
     parser.add_argument("--every", type=int, default=1, help="every k-th clip")
     parser.add_argument("--jobs", type=int, default=1)
     parser.add_argument("--json", type=Path, default=None)
+    parser.add_argument("--variant", action="append", default=None,
+                        help="NAME:KEY=VALUE,... CentroidalConfig overrides (repeat for several)")
     args = parser.parse_args()
-    clips = sorted(mocap_dir(args.directory, "cmu").glob("*.bvh"))[:: args.every]
-    jobs = [(r, m, c, args.seconds, args.fps) for c in clips for r in args.robots.split(",") for m in args.modes.split(",")]
+    clips: list[Path] = []
+    for path in args.paths or [None]:
+        if path is not None and path.is_file():
+            clips.append(path)
+        else:
+            clips.extend(sorted(mocap_dir(path, "cmu").glob("*.bvh"))[:: args.every])
+    variants = [parse_variant(v) for v in (args.variant or ["default:"])]
+    jobs: list[Job] = [(r, m, c, args.seconds, args.fps, name, over) for c in clips for r in args.robots.split(",")
+                       for m in args.modes.split(",") for name, over in variants]
     rows = []
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
         for row in pool.map(run_one, jobs):
             rows.append(row)
             print(" ".join(f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items()), flush=True)
     print()
-    print("| robot | mode | runs | consistent median (worst) | hard targets met | root − pelvis max m/s | tracking mm | bone cosine | s per clip |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("| robot | mode | variant | runs | consistent median (worst) | torque-over frames median (worst) "
+          "| torque ratio median (max) | hard targets met | root − pelvis max m/s | tracking mm | bone cosine "
+          "| s per clip | time ratio |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    first = variants[0][0]
     for r in args.robots.split(","):
         for m in args.modes.split(","):
-            sel = [x for x in rows if x["robot"] == r and x["mode"] == m]
-            if not sel:
-                continue
-            col = {k: np.array([float(x[k]) for x in sel]) for k in (*KEYS, "seconds", "pelvis_max_m_s")}  # type: ignore[arg-type]
-            over = col["root_speed_max_m_s"] - col["pelvis_max_m_s"]
-            print(f"| {r} | {m} | {len(sel)} | {np.median(col['dyn_consistent_frac']):.0%} ({col['dyn_consistent_frac'].min():.0%}) "
-                  f"| {sum(bool(x['hard_ok']) for x in sel)}/{len(sel)} | {np.median(over):+.2f} (max {over.max():+.2f}) "
-                  f"| {np.median(col['tracking_mm']):.1f} | {np.nanmedian(col['bone_cosine']):.3f} | {np.median(col['seconds']):.1f} |")
+            base = {x["clip"]: float(x["seconds"]) for x in rows  # type: ignore[arg-type]
+                    if x["robot"] == r and x["mode"] == m and x["variant"] == first}
+            for name, _ in variants:
+                sel = [x for x in rows if x["robot"] == r and x["mode"] == m and x["variant"] == name]
+                if not sel:
+                    continue
+                col = {k: np.array([float(x[k]) for x in sel]) for k in (*KEYS, "seconds", "pelvis_max_m_s")}  # type: ignore[arg-type]
+                over = col["root_speed_max_m_s"] - col["pelvis_max_m_s"]
+                ratio = [float(x["seconds"]) / base[str(x["clip"])] for x in sel if x["clip"] in base]  # type: ignore[arg-type]
+                print(f"| {r} | {m} | {name} | {len(sel)} | {np.median(col['dyn_consistent_frac']):.0%} "
+                      f"({col['dyn_consistent_frac'].min():.0%}) | {np.nanmedian(col['torque_over_frac']):.0%} "
+                      f"({np.nanmax(col['torque_over_frac']):.0%}) | {np.nanmedian(col['torque_max_ratio']):.2f} "
+                      f"({np.nanmax(col['torque_max_ratio']):.2f}) "
+                      f"| {sum(bool(x['hard_ok']) for x in sel)}/{len(sel)} | {np.median(over):+.2f} (max {over.max():+.2f}) "
+                      f"| {np.median(col['tracking_mm']):.1f} | {np.nanmedian(col['bone_cosine']):.3f} "
+                      f"| {np.median(col['seconds']):.1f} | {np.median(ratio) if ratio else float('nan'):.2f} |")
     if args.json is not None:
         args.json.write_text(json.dumps(rows, indent=1))
     sys.stdout.flush()

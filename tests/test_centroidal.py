@@ -9,6 +9,7 @@ runs, at the plan's own rate.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -19,6 +20,7 @@ from wbr.centroidal.support import Support
 from wbr.errors import WbrError
 from wbr.geometry.polygon import convex_hull_ccw
 from wbr.metrics.dynamics import centroidal_residual
+from wbr.robot.model import RobotModel
 
 FPS = 30.0
 MASS = 50.0
@@ -152,3 +154,103 @@ def test_the_centroidal_mode_makes_the_shipped_walk_dynamically_consistent(robot
     top = float(np.max(np.linalg.norm(pelvis[2:] - pelvis[:-2], axis=1)) * human.fps / 2.0)
     assert cen["root_speed_max_m_s"] <= top + 0.5
     assert_main_job_targets(cen)
+
+
+def _ankle_torques(robot: RobotModel, q: np.ndarray, point: np.ndarray, load_n: float) -> dict[str, float]:
+    """|τ| / effort at each ankle joint (the foot body's joint and its parent) for a vertical load
+    ``load_n`` (N) at ``point`` (3,) under the left foot, from pinocchio's Jacobians directly:
+    τ = J_pᵀ (0, 0, F) on the joint columns."""
+    import pinocchio as pin
+
+    model: Any = robot.model
+    data = model.createData()
+    foot = robot.problem.feet[0].frame
+    j = int(model.frames[model.getFrameId(foot)].parentJoint)
+    pin.computeJointJacobians(model, data, q)
+    pin.updateFramePlacements(model, data)
+    jac = pin.getJointJacobian(model, data, j, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+    arm = point - data.oMi[j].translation
+    wrench = np.concatenate([[0.0, 0.0, load_n], np.cross(arm, [0.0, 0.0, load_n])])
+    tau = jac.T @ wrench
+    out = {}
+    for k in (j, int(model.parents[j])):
+        idx = model.joints[k].idx_v
+        out[model.names[k]] = abs(float(tau[idx])) / float(model.effortLimit[idx])
+    return out
+
+
+@pytest.mark.parametrize("load_g", [1.0, 1.3])
+def test_g1_feet_keep_only_the_points_their_ankles_can_carry(g1: RobotModel, load_g: float) -> None:
+    """G1's sole reaches 14 cm ahead of the ankle, where a body weight needs 1.3 times the ankle
+    pitch's 35 N m: with ``torque_load_g`` the support keeps only the points where that load needs
+    no more than the effort limit of the ankle pitch and roll (checked with pinocchio's Jacobians),
+    drops the toe, and TALOS, whose ankles carry its weight anywhere on its sole, loses nothing."""
+    import pinocchio as pin
+    from conftest import standing
+
+    from wbr.centroidal.support import trajectory_support
+    from wbr.metrics.kinematics import compute_kinematics
+    from wbr.robot.model import load_robot
+
+    traj = standing(g1, frames=5)
+    full = trajectory_support(g1, traj)
+    cut = trajectory_support(g1, traj, torque_load_g=load_g)
+    load = load_g * full.mass * GRAVITY
+    q = compute_kinematics(g1, traj).qs[0]
+    poly_full, poly_cut = full.polygons[0], cut.polygons[0]
+    assert poly_full is not None and poly_cut is not None
+    # Every kept vertex under the left foot is within both ankle limits; the full sole is not.
+    model = g1.model
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, q)
+    left = data.oMf[model.getFrameId(g1.problem.feet[0].frame)].translation
+
+    def mine(poly: np.ndarray) -> list[np.ndarray]:
+        """The polygon's vertices under the left foot (the feet are 12 cm apart)."""
+        return [p for p in poly if abs(p[1] - left[1]) < 0.06]
+
+    ratios_cut = [max(_ankle_torques(g1, q, np.array([x, y, 0.0]), load).values()) for x, y in mine(poly_cut)]
+    ratios_full = [max(_ankle_torques(g1, q, np.array([x, y, 0.0]), load).values()) for x, y in mine(poly_full)]
+    assert ratios_cut and max(ratios_cut) <= 1.0 + 1e-9
+    assert max(ratios_full) > 1.0
+    assert poly_cut[:, 0].max() < poly_full[:, 0].max() - 0.02
+    talos = load_robot("talos")
+    t_traj = standing(talos, frames=5)
+    t_full = trajectory_support(talos, t_traj).polygons[0]
+    t_cut = trajectory_support(talos, t_traj, torque_load_g=load_g).polygons[0]
+    assert t_full is not None and t_cut is not None and np.array_equal(t_full, t_cut)
+
+
+def test_the_plan_keeps_the_centre_of_pressure_where_the_g1_ankles_hold_it(g1: RobotModel) -> None:
+    """A G1 standing on its nominal feet whose reference CoM leans 13 cm ahead of the ankles (the
+    centre of pressure at the toes): on the full footprint the plan's most forward CoP is where a
+    body weight on one foot needs more than the ankle pitch's limit; with ``torque_load_g = 1`` it
+    needs at most the limit."""
+    import pinocchio as pin
+    from conftest import standing
+
+    from wbr.centroidal.support import trajectory_support
+    from wbr.metrics.kinematics import compute_kinematics
+
+    traj = standing(g1, frames=30)
+    q = compute_kinematics(g1, traj).qs[0]
+    worst = {}
+    for load_g in (0.0, 1.0):
+        support = trajectory_support(g1, traj, torque_load_g=load_g)
+        ref = support.com.copy()
+        ref[:, 0] += np.minimum(np.arange(len(ref)) / 10.0, 1.0) * 0.13  # leaning forward over 1/3 s
+        plan = plan_centroidal(Support(ref, support.touching, support.polygons, support.ground, support.ldot,
+                                       support.mass), FPS, CentroidalConfig(torque_load_g=load_g))
+        assert plan is not None
+        # No momentum: the CoP is c_xy − c_z c̈_xy / (g + c̈_z) (module docstring of the plan).
+        cdd = (plan[2:] - 2.0 * plan[1:-1] + plan[:-2]) * FPS**2
+        cops = plan[1:-1, :2] - (plan[1:-1, 2:] - support.ground[1:-1, None]) * cdd[:, :2] / (GRAVITY + cdd[:, 2:])
+        t = int(np.argmax(cops[:, 0]))  # the most forward
+        cop = np.array([cops[t, 0], cops[t, 1], 0.0])
+        left_cop = cop.copy()
+        model = g1.model
+        data = model.createData()
+        pin.framesForwardKinematics(model, data, q)
+        left_cop[1] = data.oMf[model.getFrameId(g1.problem.feet[0].frame)].translation[1]
+        worst[load_g] = max(_ankle_torques(g1, q, left_cop, support.mass * GRAVITY).values())
+    assert worst[0.0] > 1.0 >= worst[1.0]

@@ -28,7 +28,7 @@ def plan_trajectory(
 ) -> NDArray[np.float64] | None:
     """(T, 3) the centroidal plan (m) on the support ``traj`` has, its own CoM the reference; None
     if no plan was found."""
-    support = trajectory_support(robot, traj)
+    support = trajectory_support(robot, traj, torque_load_g=config.torque_load_g)
     plan = plan_centroidal(support, traj.fps, config)
     if plan is None:
         log.warning("no centroidal plan found (OSQP); the CoM is kept where the per-frame solution has it")

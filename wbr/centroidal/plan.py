@@ -74,6 +74,10 @@ class CentroidalConfig:
             because the centre of pressure moves with the CoM's second difference: at 30 fps a
             millimetre from one frame to the next is 0.9 m/s², about 9 cm of CoP.
         max_iter: OSQP iteration limit of each QP.
+        torque_load_g: each foot's support keeps only the points where a vertical load of this many
+            body weights needs no more than the URDF effort limit at the foot's ankle joints
+            (``wbr.centroidal.support``): the centre of pressure is planned where the ankles can
+            hold it. 0: the whole footprint.
     """
 
     margin_m: float = 0.01
@@ -90,9 +94,10 @@ class CentroidalConfig:
     rate_hz: float = 30.0
     box_m: float = 5e-5
     max_iter: int = 20000
+    torque_load_g: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("margin_m", "smoothing_s", "smoothing_weight", "height_smoothing_weight", "moment_cap_m", "slack_weight", "box_m", "rate_hz", "rise_max_g"):
+        for name in ("margin_m", "smoothing_s", "smoothing_weight", "height_smoothing_weight", "moment_cap_m", "slack_weight", "box_m", "rate_hz", "rise_max_g", "torque_load_g"):
             value = getattr(self, name)
             require(value >= 0.0, f"CentroidalConfig.{name}", "a number >= 0", value)
         require(self.rate_hz > 0.0, "CentroidalConfig.rate_hz", "a number > 0", self.rate_hz)
