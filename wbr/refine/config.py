@@ -470,6 +470,32 @@ class ClearanceConfig:
 
 
 @dataclass(frozen=True)
+class TorqueConfig:
+    """The joint-torque term (``wbr.refine.terms.torque``; on when ``TermsConfig.extra`` names
+    ``"joint_torque"``): the torques inverse dynamics needs at the joints that carry no foot (arms,
+    torso, head) within their URDF effort limits.
+
+    Attributes:
+        margin: the rows keep ``|τ_j| ≤ (1 − margin) effort_j``.
+        active_ratio: a (frame, joint) gets rows only where ``|τ_j| / effort_j`` is at least this at
+            the linearisation's iterate: each row is dense over three frames' increments, and a
+            joint far from its limit cannot reach it in one trust-region step.
+        slack_scale: the SQP's merit counts a torque one effort limit over as this much constraint
+            violation (m or rad): commensurate with the contact and ground errors the merit weighs,
+            not a thousand times them.
+    """
+
+    margin: float = 0.05
+    active_ratio: float = 0.7
+    slack_scale: float = 0.01
+
+    def __post_init__(self) -> None:
+        _check(0.0 <= self.margin < 1.0, "terms.torque.margin", "a number in [0, 1)", self.margin)
+        _non_negative(self, "terms.torque", "active_ratio")
+        _positive(self, "terms.torque", "slack_scale")
+
+
+@dataclass(frozen=True)
 class TermsConfig:
     """Which terms the window QP stacks beyond the default ones, and their parameters.
 
@@ -477,10 +503,12 @@ class TermsConfig:
         extra: names of further terms (``wbr.refine.terms.TERMS``), stacked after the default
             ones in this order (sqp only: the nlp method writes the default families itself).
         clearance: parameters of the ``"swing_clearance"`` term.
+        torque: parameters of the ``"joint_torque"`` term.
     """
 
     extra: tuple[str, ...] = ()
     clearance: ClearanceConfig = field(default_factory=ClearanceConfig)
+    torque: TorqueConfig = field(default_factory=TorqueConfig)
 
     def __post_init__(self) -> None:
         _check(isinstance(self.extra, tuple) and all(isinstance(n, str) and n for n in self.extra),

@@ -9,7 +9,7 @@ point of the robot moves by ``δp + δφ × (x − p)`` under a base increment.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -49,6 +49,7 @@ class RefinePoints:
         nv: velocity dimension of the model (6 + n).
         capsules: the self-collision capsules, or None (no self-collision constraint).
         capsule_masks: (C, nv) support masks of the capsules' joints.
+        robot: the robot the points belong to (for terms that need its dynamics), or None.
     """
 
     frame_ids: NDArray[np.int64]
@@ -61,6 +62,7 @@ class RefinePoints:
     nv: int
     capsules: CapsuleSet | None = None
     capsule_masks: NDArray[np.bool_] | None = None
+    robot: RobotModel | None = field(default=None, compare=False, repr=False)
 
     @property
     def num_points(self) -> int:
@@ -224,6 +226,7 @@ def refine_points(robot: RobotModel, self_collision: bool = True) -> RefinePoint
         nv=int(model.nv),
         capsules=caps,
         capsule_masks=cap_masks,
+        robot=robot,
     )
 
 
