@@ -8,8 +8,9 @@ Each path is a directory (its BVH files, every ``--every``-th) or a clip file (B
 ``$WBR_MOCAP_DIR/cmu``. Each clip is resampled to about ``--fps`` (0: its own rate), cut to its
 first ``--seconds``, and solved as ``wbr solve`` does (rotation-copy prior, sqp refinement) in
 each balance mode and each ``--variant`` (a name and ``CentroidalConfig`` overrides for the
-centroidal plan, e.g. ``--variant base: --variant ankle:torque_load_g=1.3``; default: one
-variant, no overrides); every row is judged by ``wbr.metrics.evaluate``, the numbers ``wbr eval``
+centroidal plan or, prefixed ``refine.``, for its refinement, e.g. ``--variant base: --variant
+ankle:torque_load_g=1.3 --variant torque:refine.terms.extra=joint_torque``; default: one variant,
+no overrides); every row is judged by ``wbr.metrics.evaluate``, the numbers ``wbr eval``
 prints. The last lines give, per robot, mode and variant, the median and worst dynamically
 consistent fraction, the median and worst fraction of frames over a torque limit and the largest
 torque ratio, the runs meeting every kinematic hard target, and the medians of tracking error,
@@ -35,17 +36,26 @@ from wbr.metrics.targets import HARD_TARGETS, hard_target_misses
 KEYS = ("dyn_consistent_frac", "root_speed_max_m_s", "com_acc_max_g", "torque_over_frac", "torque_max_ratio",
         "tracking_mm", "bone_cosine", *HARD_TARGETS)
 
-#: One job: robot, mode, clip, seconds, fps, variant name, its CentroidalConfig overrides.
-Job = tuple[str, str, Path, float, float, str, dict[str, float]]
+#: One job: robot, mode, clip, seconds, fps, variant name, its overrides.
+Job = tuple[str, str, Path, float, float, str, dict[str, object]]
 
 
-def parse_variant(text: str) -> tuple[str, dict[str, float]]:
-    """``NAME:KEY=VALUE,...`` -> (name, {key: value}) (``NAME:`` alone: no overrides)."""
+def parse_variant(text: str) -> tuple[str, dict[str, object]]:
+    """``NAME:KEY=VALUE,...`` -> (name, {key: value}) (``NAME:`` alone: no overrides). Keys are
+    ``CentroidalConfig`` fields, or ``refine.`` and a dotted ``RefineConfig`` key for the centroidal
+    mode's refinement (``refine.terms.extra=joint_torque``; several names joined by ``+``)."""
     name, _, rest = text.partition(":")
-    overrides = {}
+    overrides: dict[str, object] = {}
     for item in filter(None, rest.split(",")):
         key, _, value = item.partition("=")
-        overrides[key.strip()] = float(value)
+        key = key.strip()
+        if key == "refine.terms.extra":
+            overrides[key] = tuple(filter(None, value.split("+")))
+            continue
+        try:
+            overrides[key] = float(value)
+        except ValueError:
+            overrides[key] = value
     return name, overrides
 
 
@@ -58,8 +68,12 @@ def run_one(job: Job) -> dict[str, object]:
     from wbr.pipeline import canonical, solve_clip
     from wbr.robot.model import load_robot
 
-    # solve_clip plans with the module's DEFAULT_CENTROIDAL: this worker's variant replaces it.
-    pipeline.DEFAULT_CENTROIDAL = dataclasses.replace(pipeline.DEFAULT_CENTROIDAL, **overrides)  # type: ignore[arg-type]
+    # solve_clip plans with the module's DEFAULT_CENTROIDAL and refines with its CENTROIDAL_REFINE:
+    # this worker's variant replaces them.
+    plan = {k: v for k, v in overrides.items() if not k.startswith("refine.")}
+    ref = {k.removeprefix("refine."): v for k, v in overrides.items() if k.startswith("refine.")}
+    pipeline.DEFAULT_CENTROIDAL = dataclasses.replace(pipeline.DEFAULT_CENTROIDAL, **plan)  # type: ignore[arg-type]
+    pipeline.CENTROIDAL_REFINE = pipeline.CENTROIDAL_REFINE.with_overrides(ref)
 
     clip = load_clip(path)
     step = max(1, round(clip.fps / fps)) if fps > 0 else 1
