@@ -27,6 +27,7 @@ import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from mocap_corpus import mocap_dir
@@ -59,6 +60,10 @@ def parse_variant(text: str) -> tuple[str, dict[str, object]]:
     return name, overrides
 
 
+#: The pipeline's configurations as shipped, kept by each worker before its first job changes them.
+_SHIPPED: dict[str, tuple[Any, Any]] = {}
+
+
 def run_one(job: Job) -> dict[str, object]:
     """One (robot, mode, variant, clip) row: the metrics of ``KEYS``, the seconds, the human pelvis's top speed."""
     robot, mode, path, seconds, fps, variant, overrides = job
@@ -69,11 +74,12 @@ def run_one(job: Job) -> dict[str, object]:
     from wbr.robot.model import load_robot
 
     # solve_clip plans with the module's DEFAULT_CENTROIDAL and refines with its CENTROIDAL_REFINE:
-    # this worker's variant replaces them.
+    # this job's variant replaces them, starting from the shipped ones (a worker runs many jobs).
+    shipped = _SHIPPED.setdefault("configs", (pipeline.DEFAULT_CENTROIDAL, pipeline.CENTROIDAL_REFINE))
     plan = {k: v for k, v in overrides.items() if not k.startswith("refine.")}
     ref = {k.removeprefix("refine."): v for k, v in overrides.items() if k.startswith("refine.")}
-    pipeline.DEFAULT_CENTROIDAL = dataclasses.replace(pipeline.DEFAULT_CENTROIDAL, **plan)  # type: ignore[arg-type]
-    pipeline.CENTROIDAL_REFINE = pipeline.CENTROIDAL_REFINE.with_overrides(ref)
+    pipeline.DEFAULT_CENTROIDAL = dataclasses.replace(shipped[0], **plan)
+    pipeline.CENTROIDAL_REFINE = shipped[1].with_overrides(ref)
 
     clip = load_clip(path)
     step = max(1, round(clip.fps / fps)) if fps > 0 else 1
