@@ -130,3 +130,13 @@ def test_refining_with_the_term_brings_the_arms_under_their_limits(talos: RobotM
         worst[extra] = float(np.nanmax(dyn.torque_ratio[dyn.evaluated][:, cols - 6]))
     assert worst[()] > 1.0
     assert worst[("joint_torque",)] <= 1.0 < worst[()]
+
+
+@pytest.mark.parametrize(("field", "value"), [("margin", 1.0), ("margin", -0.1), ("active_ratio", -1.0), ("slack_scale", 0.0)])
+def test_config_validation_names_the_field(field: str, value: float) -> None:
+    from wbr.errors import SolverError
+
+    with pytest.raises(SolverError, match=rf"RefineConfig\.terms\.torque\.{field}"):
+        TorqueConfig(**{field: value})
+    over = RefineConfig().with_overrides({"terms.torque.margin": 0.1, "terms.extra": ["joint_torque"]})
+    assert over.terms.torque.margin == 0.1 and over.terms.extra == ("joint_torque",)
