@@ -124,8 +124,23 @@ def test_a_fast_clip_is_planned_at_the_checks_rate() -> None:
     assert np.max(_residuals(strided, [_ground(SOLE)] * len(strided), np.zeros((len(strided), 3)), fps / 4)) <= 0.1
 
 
-@pytest.mark.parametrize(("field", "value"), [("friction", 0.0), ("load_min", 1.0), ("rate_hz", 0.0), ("box_m", -1.0)])
-def test_config_validation_names_the_field(field: str, value: float) -> None:
+def test_the_interior_point_and_osqp_plans_agree() -> None:
+    """The shake of the first test, planned with each QP solver: the same plan to a tenth of a
+    millimetre (OSQP stops at 1e-5), each consistent."""
+    n = 60
+    t = np.arange(n) / FPS
+    ref = np.column_stack([np.zeros(n), 0.1 * np.sin(2 * np.pi * 2.0 * t), np.full(n, 0.9)])
+    support = _support(ref, [convex_hull_ccw(SOLE)] * n, np.ones(n, bool), np.zeros((n, 3)))
+    plans = [plan_centroidal(support, FPS, CentroidalConfig(qp_solver=name)) for name in ("clarabel", "osqp")]
+    assert plans[0] is not None and plans[1] is not None
+    np.testing.assert_allclose(plans[0], plans[1], atol=1e-4)
+    for plan in plans:
+        assert np.max(_residuals(plan, [_ground(SOLE)] * n, np.zeros((n, 3)))) <= 0.1
+
+
+@pytest.mark.parametrize(("field", "value"), [("friction", 0.0), ("load_min", 1.0), ("rate_hz", 0.0), ("box_m", -1.0),
+                                              ("qp_solver", "ecos")])
+def test_config_validation_names_the_field(field: str, value: object) -> None:
     with pytest.raises(WbrError, match=rf"CentroidalConfig\.{field}"):
         CentroidalConfig(**{field: value})
 

@@ -31,7 +31,7 @@ def plan_trajectory(
     support = trajectory_support(robot, traj)
     plan = plan_centroidal(support, traj.fps, config)
     if plan is None:
-        log.warning("no centroidal plan found (OSQP); the CoM is kept where the per-frame solution has it")
+        log.warning("no centroidal plan found (no QP solution); the CoM is kept where the per-frame solution has it")
         return None
     shift = np.abs(plan - support.com).max(axis=0)
     if max(shift[0], shift[1]) > config.max_shift_m or shift[2] > config.max_height_shift_m:

@@ -9,7 +9,7 @@ force equivalent at the centre of pressure p on the ground (height z_g) produces
 and F lies in the friction cone, |c̈_x|, |c̈_y| ≤ μ (g + c̈_z), with g + c̈_z > 0 (the ground only
 pushes). In flight (nothing touches) the CoM is ballistic: c̈ = (0, 0, −g). For a known height
 path c_z (and L̇, measured on the motion) every condition is linear in c_xy, so the plan is two
-sparse convex QPs solved by OSQP:
+sparse convex QPs, solved by an interior-point method (Clarabel; ``CentroidalConfig.qp_solver``):
 
 1. heights: minimise Σ_t (c_z − r_z)² + w (τ² c̈_z)² subject to −(1 − load_min) g ≤ c̈_z ≤
    rise_max g on supported frames and c̈_z = −g in flight (a flight phase becomes a parabola whose
@@ -34,9 +34,13 @@ from numpy.typing import NDArray
 from wbr.centroidal.support import Support
 from wbr.config import require
 from wbr.geometry.polygon import halfplanes
-from wbr.qp import new_osqp
+from wbr.qp import new_osqp, solve_clarabel
 
 log = logging.getLogger(__name__)
+
+
+#: The QP solvers the plan can use (``CentroidalConfig.qp_solver``).
+QP_SOLVERS = ("clarabel", "osqp")
 
 
 @dataclass(frozen=True)
@@ -73,7 +77,11 @@ class CentroidalConfig:
         box_m: the refinement keeps the CoM within this distance (m, per axis) of the plan; tiny,
             because the centre of pressure moves with the CoM's second difference: at 30 fps a
             millimetre from one frame to the next is 0.9 m/s², about 9 cm of CoP.
-        max_iter: OSQP iteration limit of each QP.
+        qp_solver: "clarabel" (interior point, the default: the CoP rows, stiff at k fps², next to
+            the weak smoothing terms make OSQP take thousands of iterations, 10 s on a 9 s G1 walk
+            where Clarabel takes 18 and 0.6 s, for a plan 0.01 mm different) or "osqp" (at
+            eps 1e-5); OSQP also takes over a QP Clarabel finds no solution to.
+        max_iter: OSQP's iteration limit of each QP (Clarabel stops at 200).
     """
 
     margin_m: float = 0.01
@@ -90,6 +98,7 @@ class CentroidalConfig:
     rate_hz: float = 30.0
     box_m: float = 5e-5
     max_iter: int = 20000
+    qp_solver: str = "clarabel"
 
     def __post_init__(self) -> None:
         for name in ("margin_m", "smoothing_s", "smoothing_weight", "height_smoothing_weight", "moment_cap_m", "slack_weight", "box_m", "rate_hz", "rise_max_g"):
@@ -98,6 +107,7 @@ class CentroidalConfig:
         require(self.rate_hz > 0.0, "CentroidalConfig.rate_hz", "a number > 0", self.rate_hz)
         require(0.0 < self.friction, "CentroidalConfig.friction", "a number > 0", self.friction)
         require(0.0 <= self.load_min < 1.0, "CentroidalConfig.load_min", "a number in [0, 1)", self.load_min)
+        require(self.qp_solver in QP_SOLVERS, "CentroidalConfig.qp_solver", f"one of {QP_SOLVERS}", self.qp_solver)
         require(isinstance(self.max_iter, int) and self.max_iter > 0, "CentroidalConfig.max_iter", "a positive integer", self.max_iter)
 
 
@@ -113,7 +123,19 @@ def _second_difference(n: int, fps: float) -> sp.csr_matrix:
 
 
 def _solve(p_mat: sp.spmatrix, q: NDArray[np.float64], a_mat: sp.spmatrix, lower: NDArray[np.float64],
-           upper: NDArray[np.float64], max_iter: int) -> NDArray[np.float64] | None:
+           upper: NDArray[np.float64], config: CentroidalConfig) -> NDArray[np.float64] | None:
+    """min ½ xᵀ P x + qᵀ x, lower ≤ A x ≤ upper, with ``config.qp_solver`` (OSQP where Clarabel
+    finds no solution); None if neither does."""
+    if config.qp_solver == "clarabel":
+        x = solve_clarabel(p_mat, q, a_mat, lower, upper)
+        if x is not None:
+            return x
+        log.debug("centroidal plan: Clarabel found no solution; trying OSQP")
+    return _solve_osqp(p_mat, q, a_mat, lower, upper, config.max_iter)
+
+
+def _solve_osqp(p_mat: sp.spmatrix, q: NDArray[np.float64], a_mat: sp.spmatrix, lower: NDArray[np.float64],
+                upper: NDArray[np.float64], max_iter: int) -> NDArray[np.float64] | None:
     solver = new_osqp()
     # 1e-5: on the G1 walk the ground-projection QP takes 1,275 iterations (0.4 s) instead of
     # 8,700 at 1e-6, for a plan 28 µm different (0.03 m/s² in its second difference).
@@ -148,7 +170,7 @@ def plan_heights(
     first = sp.csr_matrix(([1.0], ([0], [0])), shape=(1, n))
     z0 = float(reference[0])
     return _solve(p_mat, -np.asarray(reference, dtype=float), sp.vstack([first, d2]),
-                  np.concatenate([[z0], lower]), np.concatenate([[z0], upper]), config.max_iter)
+                  np.concatenate([[z0], lower]), np.concatenate([[z0], upper]), config)
 
 
 def plan_centroidal(support: Support, fps: float, config: CentroidalConfig = DEFAULT_CENTROIDAL) -> NDArray[np.float64] | None:
@@ -250,7 +272,7 @@ def _plan(support: Support, fps: float, config: CentroidalConfig) -> NDArray[np.
     blocks.append(sp.hstack([acc, sp.csr_matrix((acc.shape[0], planned))]))  # friction; c̈_xy = 0 in flight
     lower.append(-bound)
     upper.append(bound)
-    x = _solve(p_mat, q, sp.vstack(blocks), np.concatenate(lower), np.concatenate(upper), config.max_iter)
+    x = _solve(p_mat, q, sp.vstack(blocks), np.concatenate(lower), np.concatenate(upper), config)
     if x is None:
         return None
     worst = float(x[2 * n :].max(initial=0.0))
