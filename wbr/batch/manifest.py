@@ -11,12 +11,13 @@ from __future__ import annotations
 import dataclasses
 import json
 import logging
-import math
 import os
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+from wbr.io.json_values import json_finite
 
 log = logging.getLogger(__name__)
 
@@ -93,7 +94,7 @@ class ClipRecord:
 
     def to_json(self) -> str:
         """The record as one line of JSON (no newline; NaN and infinities written as null)."""
-        return json.dumps(_finite(dataclasses.asdict(self)), allow_nan=False, ensure_ascii=False)
+        return json.dumps(json_finite(dataclasses.asdict(self)), allow_nan=False, ensure_ascii=False)
 
     @classmethod
     def from_json(cls, line: str) -> ClipRecord:
@@ -121,16 +122,6 @@ class ClipRecord:
         except TypeError as exc:
             raise ValueError(f"not a manifest record ({exc})") from exc
 
-
-def _finite(value: Any) -> Any:
-    """``value`` with every NaN or infinite float replaced by None, recursively."""
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_finite(v) for v in value]
-    return value
 
 
 def read_manifest(path: str | os.PathLike[str]) -> list[ClipRecord]:

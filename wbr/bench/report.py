@@ -14,6 +14,7 @@ from typing import Any
 from wbr.bench.machine import Machine
 from wbr.bench.records import PerFrameRow, Run, Startup, rate
 from wbr.io.atomic import atomic_open
+from wbr.io.json_values import json_finite
 from wbr.refine.stats import PhaseStats
 
 #: Version of the JSON layout (``BenchReport.as_dict``).
@@ -76,7 +77,7 @@ class BenchReport:
 
     def as_dict(self) -> dict[str, Any]:
         """The JSON record."""
-        return _finite({
+        return json_finite({
             "schema": SCHEMA,
             "machine": dataclasses.asdict(self.machine),
             "options": self.options,
@@ -97,16 +98,6 @@ def _per_frame_dict(row: PerFrameRow) -> dict[str, Any]:
     out["fps"] = rate(row.frames, row.best_s)
     return out
 
-
-def _finite(value: Any) -> Any:
-    """``value`` with every NaN or infinity replaced by None (JSON has neither)."""
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_finite(v) for v in value]
-    return value
 
 
 def write_json(report: BenchReport, path: str | os.PathLike[str]) -> Path:
