@@ -28,6 +28,7 @@ from wbr.learn.features import (
 from wbr.learn.graph import DirectedGraphConv, EdgeNodeGraphConv
 from wbr.learn.model import bone_vectors, create_model
 from wbr.learn.train import TrainingData, make_optimizers, train, train_step
+from wbr.priors.registry import get_prior
 from wbr.skeleton import BONES, CANONICAL_JOINTS, CANONICAL_PARENTS
 
 TINY = LearnConfig(channels=(4, 6, 8), window=16, batch_size=4, steps=6, checkpoint_every=3, log_every=1)
@@ -335,3 +336,32 @@ def test_train_command_end_to_end(tmp_path: Path) -> None:
     bad = CliRunner().invoke(cli, ["train", "--data", str(corpus), "--robot", "talos", "-o", str(tmp_path / "empty"),
                                    "--evaluate-only", "--cache-dir", str(tmp_path / "cache"), "--no-progress"])
     assert bad.exit_code == 2 and "CheckpointError" not in bad.output and "config.json" in bad.output
+
+
+def test_a_checkpoint_loads_once_per_process_until_it_changes_on_disk(talos, tmp_path: Path) -> None:
+    """Many clips through the learned prior (a batch, an evaluation) load its checkpoint once; a
+    checkpoint saved again at the same path is loaded again (other weights, other targets)."""
+    from wbr.learn.features import body_scale_m as h_of
+    from wbr.priors import learned
+    from wbr.robot.kinematics import rest_keypoints
+    from wbr.skeleton import bone_lengths
+    from wbr.types import Contacts, HumanClip
+
+    cfg = dataclasses.replace(TINY, robot="talos")
+    rest_l = tuple(bone_lengths(rest_keypoints(talos)) / h_of(bone_lengths(rest_keypoints(talos))))
+    path = save_model(tmp_path / "m", create_model(cfg), rest_l)
+    clip = HumanClip(synthetic_motion(40, 5), CANONICAL_JOINTS, np.array(CANONICAL_PARENTS), 30.0, "canonical")
+    contacts = Contacts(np.ones(40, bool), np.ones(40, bool))
+    first = get_prior("learned", str(path))(clip, talos, contacts).positions
+    loaded = learned._LOADED[learned._checkpoint_key(path)]
+    again = get_prior("learned", str(path))(clip, talos, contacts).positions
+    assert learned._LOADED[learned._checkpoint_key(path)] is loaded  # not loaded again
+    np.testing.assert_array_equal(first, again)
+    other = create_model(cfg)
+    with torch.no_grad():
+        for p in other.parameters():
+            p.add_(0.05)
+    save_model(path, other, rest_l)  # other weights, same path
+    changed = get_prior("learned", str(path))(clip, talos, contacts).positions
+    assert learned._LOADED[learned._checkpoint_key(path)] is not loaded
+    assert not np.array_equal(first, changed)

@@ -54,19 +54,22 @@ class LearnedPrior:
     def __init__(self, model_path: str | Path | None = None, chunk_frames: int = 4096) -> None:
         self.model_path = Path(model_path) if model_path is not None else None
         self.chunk_frames = chunk_frames
-        self._cache: dict[Path, LoadedModel] = {}
 
     def _load(self, robot: RobotModel) -> LoadedModel:
         path = self.model_path or default_model_path(robot.name)
-        if path not in self._cache:
+        key = _checkpoint_key(path)
+        loaded = _LOADED.get(key)
+        if loaded is None:
             loaded = load_model(path)
-            if loaded.config.robot != robot.name:
-                raise CheckpointError(
-                    f"{loaded.directory}: model trained for robot {loaded.config.robot!r}, "
-                    f"asked to retarget to {robot.name!r}"
-                )
-            self._cache[path] = loaded
-        return self._cache[path]
+            if len(_LOADED) >= 8:
+                _LOADED.pop(next(iter(_LOADED)))
+            _LOADED[key] = loaded
+        if loaded.config.robot != robot.name:
+            raise CheckpointError(
+                f"{loaded.directory}: model trained for robot {loaded.config.robot!r}, "
+                f"asked to retarget to {robot.name!r}"
+            )
+        return loaded
 
     def __call__(self, clip: HumanClip, robot: RobotModel, contacts: Contacts) -> Targets:
         """Targets (T, 18, 3), metres, world frame, in the robot's proportions."""
@@ -80,6 +83,19 @@ class LearnedPrior:
         positions = np.asarray(clip.positions, dtype=np.float64)
         out = retarget_positions(loaded.model, positions, clip.fps, rest, loaded.config.fps, self.chunk_frames)
         return Targets(out, CANONICAL_JOINTS, keypoint_weights(robot), clip.fps, self.name)
+
+
+#: Checkpoints loaded in this process (``_checkpoint_key`` -> model), so that a batch or an
+#: evaluation over many clips loads each once; a checkpoint rewritten on disk has another key.
+_LOADED: dict[tuple[object, ...], LoadedModel] = {}
+
+
+def _checkpoint_key(path: Path) -> tuple[object, ...]:
+    """The checkpoint at ``path`` (a model directory or one of its files) as its resolved directory
+    and the size and modification time of each of its files."""
+    directory = path.resolve() if path.is_dir() else path.resolve().parent
+    files = sorted(directory.iterdir()) if directory.is_dir() else []
+    return (str(directory), *((f.name, f.stat().st_size, f.stat().st_mtime_ns) for f in files if f.is_file()))
 
 
 def retarget_positions(
