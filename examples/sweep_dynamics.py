@@ -67,18 +67,19 @@ _SHIPPED: dict[str, tuple[Any, Any]] = {}
 def run_one(job: Job) -> dict[str, object]:
     """One (robot, mode, variant, clip) row: the metrics of ``KEYS``, the seconds, the human pelvis's top speed."""
     robot, mode, path, seconds, fps, variant, overrides = job
-    from wbr import pipeline
+    from wbr import centroidal, pipeline
     from wbr.io.load import load_clip
     from wbr.metrics import evaluate
     from wbr.pipeline import canonical, solve_clip
     from wbr.robot.model import load_robot
 
-    # solve_clip plans with the module's DEFAULT_CENTROIDAL and refines with its CENTROIDAL_REFINE:
-    # this job's variant replaces them, starting from the shipped ones (a worker runs many jobs).
-    shipped = _SHIPPED.setdefault("configs", (pipeline.DEFAULT_CENTROIDAL, pipeline.CENTROIDAL_REFINE))
+    # solve_clip plans with wbr.centroidal's DEFAULT_CENTROIDAL (read when it plans) and refines with
+    # the pipeline's CENTROIDAL_REFINE: this job's variant replaces them, starting from the shipped
+    # ones (a worker runs many jobs).
+    shipped = _SHIPPED.setdefault("configs", (centroidal.DEFAULT_CENTROIDAL, pipeline.CENTROIDAL_REFINE))
     plan = {k: v for k, v in overrides.items() if not k.startswith("refine.")}
     ref = {k.removeprefix("refine."): v for k, v in overrides.items() if k.startswith("refine.")}
-    pipeline.DEFAULT_CENTROIDAL = dataclasses.replace(shipped[0], **plan)
+    centroidal.DEFAULT_CENTROIDAL = dataclasses.replace(shipped[0], **plan)
     pipeline.CENTROIDAL_REFINE = shipped[1].with_overrides(ref)
 
     clip = load_clip(path)
