@@ -269,3 +269,22 @@ def test_the_plan_keeps_the_centre_of_pressure_where_the_g1_ankles_hold_it(g1: R
         left_cop[1] = data.oMf[model.getFrameId(g1.problem.feet[0].frame)].translation[1]
         worst[load_g] = max(_ankle_torques(g1, q, left_cop, support.mass * GRAVITY).values())
     assert worst[0.0] > 1.0 >= worst[1.0]
+
+
+def test_a_long_clip_is_planned_in_blended_windows() -> None:
+    """The shake of the first test, 8 s long, planned in 2 s windows overlapping by 0.5 s: every
+    frame consistent (the fades included) and within 2 cm of the plan made whole (each window starts
+    on the reference); a
+    clip no longer than one window gets exactly the whole plan."""
+    n = 240
+    t = np.arange(n) / FPS
+    ref = np.column_stack([np.zeros(n), 0.1 * np.sin(2 * np.pi * 2.0 * t), np.full(n, 0.9)])
+    support = _support(ref, [convex_hull_ccw(SOLE)] * n, np.ones(n, bool), np.zeros((n, 3)))
+    whole = plan_centroidal(support, FPS)
+    windowed = plan_centroidal(support, FPS, CentroidalConfig(window_s=2.0, window_overlap_s=0.5))
+    assert whole is not None and windowed is not None
+    assert np.max(_residuals(windowed, [_ground(SOLE)] * n, np.zeros((n, 3)))) <= 0.1
+    assert np.max(np.abs(windowed - whole)) < 0.02
+    one = plan_centroidal(support, FPS, CentroidalConfig(window_s=n / FPS))
+    assert one is not None
+    np.testing.assert_array_equal(one, whole)

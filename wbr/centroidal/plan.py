@@ -72,6 +72,10 @@ class CentroidalConfig:
         max_height_shift_m: nor one whose height is further than this from it (m): long flights
             of the solution that the human did not have (a landing foot a few frames late) make
             ballistic arcs far above any target.
+        window_s: a clip longer than this (s) is planned in windows of this length, overlapping by
+            ``window_overlap_s`` and blended across the overlap: the QPs' memory grows with their
+            length (one 10-minute G1 walk planned whole: 3.8 GB, 34 s), a window's stays bounded.
+        window_overlap_s: the windows' overlap (s).
         rate_hz: a faster clip is planned on every k-th frame, k = round(fps / rate_hz), and the
             plan interpolated (cubic spline); the dynamics check runs at the same rate.
         box_m: the refinement keeps the CoM within this distance (m, per axis) of the plan; tiny,
@@ -100,6 +104,8 @@ class CentroidalConfig:
     max_shift_m: float = 0.15
     max_height_shift_m: float = 0.05
     rate_hz: float = 30.0
+    window_s: float = 60.0
+    window_overlap_s: float = 4.0
     box_m: float = 5e-5
     max_iter: int = 20000
     torque_load_g: float = 0.0
@@ -110,6 +116,9 @@ class CentroidalConfig:
             value = getattr(self, name)
             require(value >= 0.0, f"CentroidalConfig.{name}", "a number >= 0", value)
         require(self.rate_hz > 0.0, "CentroidalConfig.rate_hz", "a number > 0", self.rate_hz)
+        require(self.window_s > 0.0, "CentroidalConfig.window_s", "a number > 0", self.window_s)
+        require(0.0 < self.window_overlap_s <= 0.5 * self.window_s, "CentroidalConfig.window_overlap_s",
+                "a number in (0, window_s / 2]", self.window_overlap_s)
         require(0.0 < self.friction, "CentroidalConfig.friction", "a number > 0", self.friction)
         require(0.0 <= self.load_min < 1.0, "CentroidalConfig.load_min", "a number in [0, 1)", self.load_min)
         require(self.qp_solver in QP_SOLVERS, "CentroidalConfig.qp_solver", f"one of {QP_SOLVERS}", self.qp_solver)
@@ -195,13 +204,38 @@ def plan_centroidal(support: Support, fps: float, config: CentroidalConfig = DEF
         # poorly, for no gain the check can see. The last (k − 1) frames past the last knot take
         # the spline's extrapolation.
         knots = np.arange(0, len(support.com), k)
-        coarse = _plan(support.frames(knots), fps / k, config)
+        coarse = _plan_windows(support.frames(knots), fps / k, config)
         if coarse is None:
             return None
         from scipy.interpolate import CubicSpline
 
         return np.asarray(CubicSpline(knots, coarse, axis=0)(np.arange(len(support.com))), dtype=float)
-    return _plan(support, fps, config)
+    return _plan_windows(support, fps, config)
+
+
+def _plan_windows(support: Support, fps: float, config: CentroidalConfig) -> NDArray[np.float64] | None:
+    """``_plan`` on windows of ``config.window_s`` overlapping by ``config.window_overlap_s``: each
+    window planned on its own (its first frame on the reference), the later one faded in across
+    the overlap with a raised cosine (a clip no longer than a window: one plan, unchanged)."""
+    n = len(support.com)
+    size = max(3, round(config.window_s * fps))
+    if n <= size:
+        return _plan(support, fps, config)
+    overlap = max(2, min(round(config.window_overlap_s * fps), size // 2))
+    out = np.empty((n, 3))
+    start, done = 0, 0
+    while done < n:
+        end = min(start + size, n)
+        part = _plan(support.frames(np.arange(start, end)), fps, config)
+        if part is None:
+            return None
+        shared = done - start  # frames the previous window planned too
+        fade = 0.5 - 0.5 * np.cos(np.pi * (np.arange(shared) + 1.0) / (shared + 1.0))
+        out[start:done] = (1.0 - fade)[:, None] * out[start:done] + fade[:, None] * part[:shared]
+        out[done:end] = part[shared:]
+        done = end
+        start = end - overlap
+    return out
 
 
 def _plan(support: Support, fps: float, config: CentroidalConfig) -> NDArray[np.float64] | None:
