@@ -39,6 +39,8 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+from wbr.metrics.targets import HARD_TARGETS  # noqa: E402
+
 ROOT = Path(__file__).resolve().parent.parent
 SHIPPED_CLIPS = ("examples/clips/walk.npz", "examples/clips/gesture.npz", "examples/clips/dance.npz")
 #: The rest of the default selection, relative to the mocap corpus ($WBR_MOCAP_DIR).
@@ -52,16 +54,9 @@ CORPUS_CLIPS = (
     "bandai-namco-1/dataset-1_bow_normal_001.bvh",
 )
 
-#: Hard targets: metric -> absolute bound (a refinement may also keep per-frame's value where
-#: per-frame already misses the bound).
-HARD = {
-    "joint_limit_max_rad": 1e-3,
-    "velocity_max_ratio": 1.0,
-    "penetration_max_m": 0.005,
-    "slip_mean_m_s": 0.02,
-    "slip_frac": 0.02,
-    "self_collision_max_m": 0.002,
-}
+#: Hard targets: metric -> absolute bound, ``wbr.metrics.targets`` (a refinement may also keep
+#: per-frame's value where per-frame already misses the bound).
+HARD = HARD_TARGETS
 #: "No worse than per-frame" allows this much (metres: 0.1 mm; slip: 1 mm/s; fractions exact).
 NO_WORSE = {
     "penetration_max_m": 1e-4,

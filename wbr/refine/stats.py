@@ -17,7 +17,8 @@ import contextlib
 import time
 from collections.abc import Iterator
 from contextvars import ContextVar
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field, fields
+from types import SimpleNamespace
 
 #: The refinement's phases, in order: set-up (targets, per-frame kinematics, the clip's rows),
 #: the windows of the first pass, the repair pass (checks and local re-solves), the fallbacks to
@@ -89,34 +90,16 @@ class RefineStats:
     def total(self) -> PhaseStats:
         """Every phase's counts and seconds summed."""
         parts = list(self.phases().values())
-        return PhaseStats(
-            seconds=sum(p.seconds for p in parts),
-            window_solves=sum(p.window_solves for p in parts),
-            iterations=sum(p.iterations for p in parts),
-            linearisations=sum(p.linearisations for p in parts),
-            chord_steps=sum(p.chord_steps for p in parts),
-            osqp_setups=sum(p.osqp_setups for p in parts),
-            osqp_solves=sum(p.osqp_solves for p in parts),
-            osqp_s=sum(p.osqp_s for p in parts),
-        )
+        return PhaseStats(**{f.name: sum(getattr(p, f.name) for p in parts) for f in fields(PhaseStats)})
 
 
-@dataclass
-class _Phase:
-    """Mutable counts of one phase (``PhaseStats`` once frozen)."""
+def _open_phase() -> SimpleNamespace:
+    """Mutable counts of one phase, ``PhaseStats``'s fields at zero (``_frozen`` makes the record)."""
+    return SimpleNamespace(**asdict(PhaseStats()))
 
-    seconds: float = 0.0
-    window_solves: int = 0
-    iterations: int = 0
-    linearisations: int = 0
-    chord_steps: int = 0
-    osqp_setups: int = 0
-    osqp_solves: int = 0
-    osqp_s: float = 0.0
 
-    def frozen(self) -> PhaseStats:
-        return PhaseStats(self.seconds, self.window_solves, self.iterations, self.linearisations,
-                          self.chord_steps, self.osqp_setups, self.osqp_solves, self.osqp_s)
+def _frozen(phase: SimpleNamespace) -> PhaseStats:
+    return PhaseStats(**vars(phase))
 
 
 @dataclass
@@ -128,7 +111,7 @@ class Counters:
     phase: str = PHASES[0]
     t0: float = field(default_factory=time.perf_counter)
     phase_t0: float = -1.0
-    by_phase: dict[str, _Phase] = field(default_factory=lambda: {p: _Phase() for p in PHASES})
+    by_phase: dict[str, SimpleNamespace] = field(default_factory=lambda: {p: _open_phase() for p in PHASES})
     windows: int = 0
     repair_passes: int = 0
     repaired_frames: int = 0
@@ -140,7 +123,7 @@ class Counters:
             self.phase_t0 = self.t0
 
     @property
-    def current(self) -> _Phase:
+    def current(self) -> SimpleNamespace:
         return self.by_phase[self.phase]
 
     def enter(self, phase: str) -> None:
@@ -154,7 +137,7 @@ class Counters:
     def frozen(self) -> RefineStats:
         """The record, the current phase ended now."""
         self.enter(self.phase)
-        p = {name: ph.frozen() for name, ph in self.by_phase.items()}
+        p = {name: _frozen(ph) for name, ph in self.by_phase.items()}
         return RefineStats(
             method=self.method, frames=self.frames, seconds=self.phase_t0 - self.t0, windows=self.windows,
             repair_passes=self.repair_passes, repaired_frames=self.repaired_frames,
