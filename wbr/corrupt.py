@@ -183,6 +183,29 @@ def corrupt_clip(clip: HumanClip, config: CorruptionConfig, where: str = "clip")
         UnknownJointError: the clip is not on the canonical skeleton.
     """
     clean = canonical_positions(clip, where)
+    held, swapped, missing, occluded = corrupt_positions(clean, config, where)
+    note = f"corrupted ({config.describe()}, seed {config.seed})"
+    out = dataclasses.replace(
+        clip, positions=held, joint_names=CANONICAL_JOINTS, parents=np.asarray(CANONICAL_PARENTS, dtype=np.int64),
+        skeleton="canonical", source=f"{clip.source}; {note}" if clip.source else note,
+    )
+    return CorruptedClip(out, swapped, missing, occluded, config)
+
+
+def corrupt_positions(
+    clean: NDArray[np.float64], config: CorruptionConfig, where: str = "clip"
+) -> tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], NDArray[np.bool_]]:
+    """The corruption of :func:`corrupt_clip` on canonical positions (training augmentation uses it too).
+
+    Args:
+        clean: (T, 18, 3) canonical positions (metres), pelvis first.
+        config: what to corrupt, and the seed.
+        where: what to name in errors.
+
+    Returns:
+        The corrupted positions (T, 18, 3), hidden samples held; the (T,) swapped frames; the
+        (T, 18) missing and occluded samples.
+    """
     t, j = clean.shape[:2]
     rng = dict(zip(_STREAMS, (np.random.default_rng(s) for s in np.random.SeedSequence(config.seed).spawn(4))))
     obs = clean.copy()
@@ -202,13 +225,7 @@ def corrupt_clip(clip: HumanClip, config: CorruptionConfig, where: str = "clip")
                              f"than the clip ({t} frames)")
         start = int(rng["occlusion"].integers(0, t - config.occlusion_frames + 1))
         occluded[start:start + config.occlusion_frames, list(ARM_JOINTS[config.occlusion_arm])] = True
-    held = hold_hidden(obs, missing | occluded, where)
-    note = f"corrupted ({config.describe()}, seed {config.seed})"
-    out = dataclasses.replace(
-        clip, positions=held, joint_names=CANONICAL_JOINTS, parents=np.asarray(CANONICAL_PARENTS, dtype=np.int64),
-        skeleton="canonical", source=f"{clip.source}; {note}" if clip.source else note,
-    )
-    return CorruptedClip(out, swapped, missing, occluded, config)
+    return hold_hidden(obs, missing | occluded, where), swapped, missing, occluded
 
 
 def swap_frames(t: int, count: int, frames: int, rng: np.random.Generator, where: str = "clip") -> NDArray[np.bool_]:
