@@ -74,6 +74,20 @@ def test_bench_on_a_shipped_clip_writes_consistent_json(tmp_path: Path) -> None:
     assert "synthetic" in res.stdout
 
 
+def test_bench_times_the_learned_prior_network_per_clip_and_batched(tmp_path: Path) -> None:
+    out = tmp_path / "bench.json"
+    res = CliRunner().invoke(cli, ["bench", str(CLIPS / "walk.npz"), str(CLIPS / "gesture.npz"), "--robots", "g1",
+                                   "--priors", "learned", "--refine", "none", "--no-synthetic", "--json", str(out)])
+    assert res.exit_code == 0, res.output
+    (row,) = json.loads(out.read_text())["prior_network"]
+    clips = json.loads(out.read_text())["options"]["clips"]
+    assert row["robot"] == "g1" and row["clips"] == 2 and row["frames"] == sum(c["frames"] for c in clips)
+    # Every whole window of every clip is in the batch, none twice.
+    assert row["windows"] == sum(c["frames"] // row["window"] for c in clips) > 0
+    assert row["single_fps"] > 0 and row["batch_fps"] > 0
+    assert "learned prior's network alone" in res.stdout
+
+
 def test_bench_per_frame_keeps_the_baseline_comparison(tmp_path: Path) -> None:
     out = tmp_path / "pf.json"
     res = CliRunner().invoke(cli, ["bench", "--per-frame", "--robots", "talos", "--seconds", "1", "--json", str(out)])

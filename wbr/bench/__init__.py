@@ -18,10 +18,12 @@ from dataclasses import asdict, dataclass
 
 from wbr.bench.clips import BenchInputError, clip_files, load_bench_clip
 from wbr.bench.machine import this_machine
+from wbr.bench.prior import PriorRow, run_prior_network
 from wbr.bench.records import PerFrameRow, Run, Startup
 from wbr.bench.report import BenchReport, text, write_json
 from wbr.bench.runs import SYNTHETIC_SECONDS, Config, run_clip, run_per_frame, run_synthetic, startup
 from wbr.bench.threads import ThreadPool, one_thread
+from wbr.priors.registry import LEARNED
 
 __all__ = ["BenchInputError", "BenchOptions", "BenchReport", "run_bench", "text", "write_json"]
 
@@ -88,8 +90,6 @@ class BenchOptions:
 def _cold_imports(priors: tuple[str, ...]) -> tuple[float, tuple[str, ...]]:
     """Seconds to import those of ``_COLD_IMPORTS`` not loaded yet (and the learned prior's
     module, torch with it, when ``priors`` name it), and their names."""
-    from wbr.priors.registry import LEARNED
-
     wanted = _COLD_IMPORTS + (("wbr.priors.learned",) if LEARNED in priors else ())
     missing = tuple(name for name in wanted if name not in sys.modules)
     t0 = time.perf_counter()
@@ -120,6 +120,7 @@ def _run(opts: BenchOptions, pools: tuple[ThreadPool, ...], say: Callable[[str],
     startups: list[Startup] = []
     runs: list[Run] = []
     per_frame: list[PerFrameRow] = []
+    prior_rows: list[PriorRow] = []
     configs = [Config(p, b, r) for p in opts.priors for b in opts.balances for r in opts.refines]
     for robot in opts.robots:
         # Robot-major: the solvers of one robot stay in ``get_solver``'s cache while its runs use them.
@@ -133,6 +134,9 @@ def _run(opts: BenchOptions, pools: tuple[ThreadPool, ...], say: Callable[[str],
             for config in configs:
                 say(f"{clip.name} ({clip.clip.num_frames} frames) on {robot}, {config.label()}")
                 runs.append(run_clip(clip, robot, config, opts.repeat, opts.outputs))
+        if LEARNED in opts.priors and clips:
+            say(f"learned prior's network on {robot}")
+            prior_rows.append(run_prior_network(robot, clips, opts.repeat))
     if opts.synthetic and not opts.per_frame:
         seconds = min(SYNTHETIC_SECONDS, opts.seconds) if opts.seconds > 0 else SYNTHETIC_SECONDS
         for robot in opts.robots:
@@ -144,4 +148,4 @@ def _run(opts: BenchOptions, pools: tuple[ThreadPool, ...], say: Callable[[str],
                               "fps": c.clip.fps, "frames": c.clip.num_frames} for c in clips]
     options_dict["imports_s"] = imports_s
     options_dict["imported"] = list(imported)
-    return BenchReport(machine, options_dict, tuple(startups), tuple(runs), tuple(per_frame))
+    return BenchReport(machine, options_dict, tuple(startups), tuple(runs), tuple(per_frame), tuple(prior_rows))

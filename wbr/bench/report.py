@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from wbr.bench.machine import Machine
+from wbr.bench.prior import PriorRow, prior_table
 from wbr.bench.records import PerFrameRow, Run, Startup, rate
 from wbr.io.atomic import atomic_open
 from wbr.io.json_values import json_finite
@@ -31,6 +32,7 @@ class BenchReport:
         startup: per robot and balance mode.
         runs: the real clips' runs, then the synthetic rows.
         per_frame: the per-frame comparison rows (``--per-frame``), else empty.
+        priors: the learned prior's network alone, per robot (when ``learned`` is among the priors).
     """
 
     machine: Machine
@@ -38,6 +40,7 @@ class BenchReport:
     startup: tuple[Startup, ...]
     runs: tuple[Run, ...]
     per_frame: tuple[PerFrameRow, ...] = ()
+    priors: tuple[PriorRow, ...] = ()
 
     def startup_s(self, robot: str, balance: str) -> float:
         """Start-up seconds of ``robot`` with ``balance`` (0 when not measured)."""
@@ -84,6 +87,8 @@ class BenchReport:
             "startup": [{**dataclasses.asdict(s), "seconds": s.seconds} for s in self.startup],
             "runs": [self.run_dict(r) for r in self.runs],
             "per_frame": [_per_frame_dict(r) for r in self.per_frame],
+            "prior_network": [{**dataclasses.asdict(r), "single_fps": r.single_fps, "batch_fps": r.batch_fps}
+                              for r in self.priors],
         })
 
 
@@ -225,6 +230,9 @@ def text(report: BenchReport) -> str:
         lines += ["", "start-up (once per process):", *startup_table(report.startup)]
     if report.runs:
         lines += ["", "runs (one core; frames/s = clip frames / seconds of the stage):", *runs_table(report)]
+    if report.priors:
+        lines += ["", "learned prior's network alone (frames/s; one clip per call, and all clips' windows in one call):",
+                  *prior_table(report.priors)]
     if report.per_frame:
         lines += ["", "per-frame solver alone (ratio: frames/s over the baseline's):", *per_frame_table(report.per_frame)]
     return "\n".join(lines)
