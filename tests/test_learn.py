@@ -16,7 +16,7 @@ import torch
 from wbr.errors import CheckpointError
 from wbr.learn import losses
 from wbr.learn.checkpoint import WEIGHTS_FILE, load_model, save_model
-from wbr.learn.config import LearnConfig
+from wbr.learn.config import AugmentConfig, LearnConfig
 from wbr.learn.dataset import sample_bodies
 from wbr.learn.evaluate import protocol_table
 from wbr.learn.features import (
@@ -161,7 +161,9 @@ def test_mean_joint_distance_is_euclidean_per_joint() -> None:
 @pytest.mark.parametrize("method,term", [("unit", "rec"), ("cyclegan", "cycle")])
 def test_a_few_training_steps_lower_the_losses(method: str, term: str) -> None:
     torch.set_num_threads(1)
-    cfg = dataclasses.replace(TINY, method=method, lr=3e-3, seed=0)
+    # Clean inputs, constant rate: 40 steps of plain reconstruction must learn something.
+    cfg = dataclasses.replace(TINY, method=method, lr=3e-3, seed=0, lr_schedule="constant",
+                              augment=AugmentConfig(mirror=False, corrupt_fraction=0.0))
     data = tiny_data(cfg)
     model = create_model(cfg)
     opt_g, opt_d = make_optimizers(model, cfg)
@@ -174,11 +176,13 @@ def test_a_few_training_steps_lower_the_losses(method: str, term: str) -> None:
 
 def test_training_is_repeatable_and_resume_continues_exactly(tmp_path: Path) -> None:
     torch.set_num_threads(1)
-    data = tiny_data(TINY)
-    a = train(TINY, data, tmp_path / "a")
-    b_half = train(dataclasses.replace(TINY, steps=3), data, tmp_path / "b")
+    # A constant learning rate: the cosine schedule's horizon is ``steps``, which this resume extends.
+    cfg = dataclasses.replace(TINY, lr_schedule="constant")
+    data = tiny_data(cfg)
+    a = train(cfg, data, tmp_path / "a")
+    b_half = train(dataclasses.replace(cfg, steps=3), data, tmp_path / "b")
     assert b_half.steps == 3
-    b = train(TINY, data, tmp_path / "b", resume=True)
+    b = train(cfg, data, tmp_path / "b", resume=True)
     assert a.steps == b.steps == 6
     wa = load_model(tmp_path / "a").model.state_dict()
     wb = load_model(tmp_path / "b").model.state_dict()

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import click
 
+from wbr.learn.config import LR_SCHEDULES
 from wbr.learn.config import METHODS as LEARN_METHODS
 
 log = logging.getLogger(__name__)
@@ -36,7 +37,13 @@ def _channels(value: str) -> tuple[int, int, int]:
 @click.option("--batch-size", type=int, default=None)
 @click.option("--window", type=int, default=None, help="Frames per training window (multiple of 8, default 64).")
 @click.option("--channels", default=None, help="Encoder channels, three integers (e.g. 16,32,64).")
-@click.option("--lr", type=float, default=None)
+@click.option("--lr", type=float, default=None, help="Initial learning rate (default from the config).")
+@click.option("--lr-schedule", type=click.Choice(LR_SCHEDULES), default=None,
+              help="Learning-rate schedule (default cosine: from --lr down to 5 % of it).")
+@click.option("--corrupt-fraction", type=click.FloatRange(0.0, 1.0), default=None,
+              help="Fraction of human windows the encoder reads corrupted like pose-estimator output "
+                   "(default 0.7; 0 trains on clean input only).")
+@click.option("--mirror/--no-mirror", default=None, help="Mirror human windows left/right (default on).")
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--threads", type=int, default=2, show_default=True, help="torch CPU threads.")
 @click.option("--cache-dir", type=click.Path(file_okay=False, path_type=Path), default=None,
@@ -55,6 +62,9 @@ def train_cmd(
     window: int | None,
     channels: str | None,
     lr: float | None,
+    lr_schedule: str | None,
+    corrupt_fraction: float | None,
+    mirror: bool | None,
     seed: int,
     threads: int,
     cache_dir: Path | None,
@@ -83,6 +93,14 @@ def train_cmd(
         overrides["channels"] = _channels(channels)
     if lr is not None:
         overrides["lr"] = lr
+    if lr_schedule is not None:
+        overrides["lr_schedule"] = lr_schedule
+    augment = cfg.augment
+    if corrupt_fraction is not None:
+        augment = dataclasses.replace(augment, corrupt_fraction=corrupt_fraction)
+    if mirror is not None:
+        augment = dataclasses.replace(augment, mirror=mirror)
+    overrides["augment"] = augment
     cfg = dataclasses.replace(cfg, **overrides)  # type: ignore[arg-type]  # the overrides are LearnConfig fields, validated by it
     if evaluate_only:
         from wbr.learn.checkpoint import load_model

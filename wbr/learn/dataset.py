@@ -23,12 +23,15 @@ from wbr.errors import ClipFormatError, WbrError
 from wbr.io.atomic import atomic_open
 from wbr.io.load import load_clip
 from wbr.learn.features import REPRESENTATION_VERSION, MotionFeatures, resample
-from wbr.pipeline import solve_clip
+from wbr.pipeline import DEFAULT_BALANCE, DEFAULT_REFINE, solve_clip
 from wbr.robot.model import RobotModel
 from wbr.skeleton import CANONICAL_JOINTS, CANONICAL_PARENTS, canonical_positions
 from wbr.types import HumanClip
 
 log = logging.getLogger(__name__)
+#: How the robot windows are made (stored in each checkpoint's metadata): the default pipeline
+#: (balance and refinement defaults) with the rotation-copy prior.
+ROBOT_SOURCE = f"solver:rotation-copy,balance={DEFAULT_BALANCE},refine={DEFAULT_REFINE}"
 #: Bone index pairs (left, right) that share one scale in a synthetic body.
 SYMMETRIC_BONES: tuple[tuple[int, int], ...] = ((0, 4), (1, 5), (2, 6), (3, 7), (11, 14), (12, 15), (13, 16))
 
@@ -189,11 +192,13 @@ def robot_keypoints_cached(
 ) -> tuple[dict[str, NDArray[np.float64]], str]:
     """Robot keypoint trajectories (T, 18, 3) for each clip, and how they were made.
 
-    Runs the whole-body solver (``wbr.pipeline.solve_clip`` with the rotation-copy prior, default
-    settings) and reads back the keypoints the robot reached: motion the robot can really execute.
-    Cached per robot, clip set and representation version.
+    Runs the default pipeline (``wbr.pipeline.solve_clip`` with the rotation-copy prior, the default
+    balance and the default whole-clip refinement, i.e. what ``wbr solve --prior rotation-copy``
+    writes: every kinematic hard constraint held and the centroidal plan's dynamics) and reads back
+    the keypoints the robot reached: motion the robot can really execute. Cached per robot, clip
+    set, pipeline and representation version.
     """
-    source = "solver:rotation-copy"
+    source = ROBOT_SOURCE
     name = robot.name
     digest = "|".join(f"{n}:{p.shape}:{float(np.sum(p)):.6f}" for n, p in clips.items())
     key = hashlib.sha256(f"v{REPRESENTATION_VERSION}|{name}|{source}|{fps}|{digest}".encode()).hexdigest()[:16]
@@ -208,7 +213,7 @@ def robot_keypoints_cached(
             positions=p, joint_names=CANONICAL_JOINTS, parents=np.array(CANONICAL_PARENTS), fps=fps,
             skeleton="canonical", source=n,
         )
-        traj = solve_clip(clip, robot, "rotation-copy", refine="none")
+        traj = solve_clip(clip, robot, "rotation-copy")
         out[n] = np.asarray(traj.keypoints, dtype=np.float64)
         log.info("robot windows: %s (%d frames, %s)", n, len(p), source)
     if cache is not None:

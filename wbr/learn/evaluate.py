@@ -217,3 +217,83 @@ def _rows(
         ProtocolRow(name, rec_train[name], rec_held[name], ret_bodies[name], ret_robot[name])
         for name in ("position copy", "rotation copy", *models)
     )
+
+
+#: The corruption presets of ``denoising_table`` (``wbr.corrupt.PRESETS``).
+DENOISE_PRESETS: tuple[str, ...] = ("jitter-1cm", "jitter-2.5cm", "missing-5%", "swap", "occlude-arm", "pose-estimator")
+
+
+@dataclass(frozen=True)
+class DenoisingTable:
+    """Root-relative pose error (mm) on the robot's body from corrupted held-out windows.
+
+    Attributes:
+        errors: method -> preset -> mean per-joint distance (mm) to the clean motion laid on the
+            robot's bones (rotation copy of the clean window); "rotation copy" copies the corrupted
+            window's bone directions, so its error is what the corruption costs a copying prior.
+        presets: the presets (columns).
+        windows: held-out windows evaluated.
+        robot: robot name.
+    """
+
+    errors: dict[str, dict[str, float]]
+    presets: tuple[str, ...]
+    windows: int
+    robot: str
+
+    def to_markdown(self) -> str:
+        """The table as GitHub markdown, lower is better, best of each column in bold."""
+        head = "| method | " + " | ".join(self.presets) + " |"
+        lines = [head, "|---|" + "---:|" * len(self.presets)]
+        best = {p: min(e[p] for e in self.errors.values()) for p in self.presets}
+        for name, errs in self.errors.items():
+            cells = [f"**{errs[p]:.1f}**" if errs[p] == best[p] else f"{errs[p]:.1f}" for p in self.presets]
+            lines.append(f"| {name} | " + " | ".join(cells) + " |")
+        lines += ["", (f"Root-relative mean per-joint distance (mm) on the {self.robot} body to the clean motion "
+                       f"laid on it, {self.windows} held-out windows, each corrupted with the preset (seed = the "
+                       "window's index, `wbr.corrupt`); clean clip on the clean row.")]
+        return "\n".join(lines)
+
+
+def denoising_table(
+    models: Mapping[str, Retargeter],
+    heldout_positions: Mapping[str, NDArray[np.float64]],
+    robot_lengths_m: NDArray[np.float64],
+    robot: str,
+    *,
+    window: int = 64,
+    fps: float = 30.0,
+    presets: tuple[str, ...] = DENOISE_PRESETS,
+) -> DenoisingTable:
+    """What each method makes of corrupted held-out windows, against the clean motion (see ``DenoisingTable``)."""
+    # Imported here: the corruption module is needed by this table only.
+    from wbr.corrupt import corrupt_positions, get_preset
+
+    clips = [np.asarray(p, dtype=np.float64) for p in heldout_positions.values() if len(p) >= window]
+    spans = [(c, s) for c in range(len(clips)) for s in range(0, len(clips[c]) - window + 1, max(window // 2, 1))]
+    h_b = float(body_scale_m(robot_lengths_m))
+    l_b = torch.as_tensor(robot_lengths_m / h_b, dtype=torch.float32)
+    errors: dict[str, dict[str, float]] = {"rotation copy": {}, **{name: {} for name in models}}
+    for preset in ("clean", *presets):
+        x_in, gt, copy = [], [], []
+        for k, (c, s) in enumerate(spans):
+            clean = clips[c][s : s + window]
+            seen = clean if preset == "clean" else corrupt_positions(clean, get_preset(preset, seed=k))[0]
+            f_in = features_from_positions(seen, fps)
+            f_gt = features_from_positions(clean, fps, yaw=f_in.yaw)
+            li = torch.as_tensor(f_in.lengths_m / body_scale_m(f_in.lengths_m), dtype=torch.float32)
+            dirs_in = torch.as_tensor(f_in.directions, dtype=torch.float32)[None]
+            root_in = torch.as_tensor(f_in.root, dtype=torch.float32)[None]
+            x_in.append(compose(dirs_in, li[None], root_in))
+            gt.append(compose(torch.as_tensor(f_gt.directions, dtype=torch.float32)[None], l_b[None], root_in))
+            copy.append(compose(dirs_in, l_b[None], root_in))
+        x = torch.cat(x_in)
+        lb = l_b[None].expand(len(x), -1).contiguous()
+        h = np.full(len(x), h_b)
+        ref = _world(torch.cat(gt).double().numpy(), np.zeros((len(x), window), np.float32), h, fps, "pose")
+        errors["rotation copy"][preset] = _mpjpe_mm(
+            _world(torch.cat(copy).double().numpy(), np.zeros((len(x), window), np.float32), h, fps, "pose"), ref)
+        for name, model in models.items():
+            pred = _run(model, x, lb)
+            errors[name][preset] = _mpjpe_mm(_world(pred, np.zeros((len(x), window), np.float32), h, fps, "pose"), ref)
+    return DenoisingTable(errors, ("clean", *presets), len(spans), robot)

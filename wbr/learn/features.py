@@ -105,15 +105,20 @@ class MotionFeatures:
     fps: float
 
 
-def features_from_positions(positions: NDArray[np.floating], fps: float) -> MotionFeatures:
+def features_from_positions(
+    positions: NDArray[np.floating], fps: float, yaw: NDArray[np.floating] | None = None
+) -> MotionFeatures:
     """The representation of a canonical motion.
 
     Args:
         positions: (T, 18, 3) canonical joint positions (metres, world frame, z up, ground z = 0).
         fps: frame rate.
+        yaw: (T,) heading to express it in (rad); ``None``: the motion's own (``heading_yaw``).
+            Training passes the heading of a corrupted copy, so that the clean target is in the
+            frame the network's input, and so its output, is turned back with.
     """
     p = np.asarray(positions, dtype=np.float64)
-    yaw = heading_yaw(p)
+    yaw = heading_yaw(p) if yaw is None else np.asarray(yaw, dtype=np.float64)
     parents = [b[0] for b in BONES]
     children = [b[1] for b in BONES]
     bones = p[:, children] - p[:, parents]

@@ -85,13 +85,21 @@ class Decoder(nn.Module):
         self.graph = nn.ModuleList(EdgeNodeGraphConv(c, 1, c, CANONICAL_PARENTS, activation) for c in c_out)
         self.out = nn.Linear(c1, 3)
 
-    def forward(self, z: torch.Tensor, lengths: torch.Tensor) -> torch.Tensor:
-        """z (B, T / 8, 18, C3), lengths (B, 17) -> x (B, T, 18, 3)."""
+    def forward(self, z: torch.Tensor, lengths: torch.Tensor, source: torch.Tensor | None = None) -> torch.Tensor:
+        """z (B, T / 8, 18, C3), lengths (B, 17) -> x (B, T, 18, 3).
+
+        With ``source`` (B, T, 18, 3), the network tensor the latent was encoded from, the output is a
+        residual on it: its unit bone directions and root channel are added to the output layer's
+        before normalisation, so a zero output is rotation copy of the source (``LearnConfig.residual``).
+        """
         for t, g in zip(self.temporal, self.graph):
             z = t(upsample_time(z, 2))
             edges = lengths[:, None, :, None].expand(-1, z.shape[1], -1, 1)
             z = g(z, edges)
         o = self.out(z)
+        if source is not None:
+            skip = nn.functional.normalize(bone_vectors(source), dim=-1, eps=1e-6)
+            o = o + torch.cat([source[:, :, :1], skip], dim=2)
         directions = nn.functional.normalize(o[:, :, 1:], dim=-1, eps=1e-6)
         return compose(directions, lengths, o[:, :, 0])
 
@@ -130,10 +138,15 @@ class Retargeter(nn.Module):
         self.encoder = Encoder(config.channels, config.activation)
         self.decoder = Decoder(config.channels, config.activation)
         self.discriminator = Discriminator(config.channels, config.activation)
+        self.residual = config.residual
+
+    def decode(self, z: torch.Tensor, lengths: torch.Tensor, source: torch.Tensor) -> torch.Tensor:
+        """dec(z, l), a residual on ``source`` (the tensor z was encoded from) when ``config.residual``."""
+        return self.decoder(z, lengths, source if self.residual else None)
 
     def translate(self, x: torch.Tensor, target_lengths: torch.Tensor) -> torch.Tensor:
         """f(x) = dec(enc(x), l_target), deterministic (the latent mean): (B, T, 18, 3) -> same."""
-        return self.decoder(self.encoder(x), target_lengths)
+        return self.decode(self.encoder(x), target_lengths, x)
 
 
 def create_model(config: LearnConfig) -> Retargeter:

@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 from wbr.errors import CheckpointError
 from wbr.io.atomic import atomic_open
 from wbr.learn import losses
+from wbr.learn.augment import human_batch
 from wbr.learn.checkpoint import load_model, load_train_state, save_model, save_train_state
 from wbr.learn.config import LearnConfig
 from wbr.learn.dataset import (
@@ -31,7 +32,6 @@ from wbr.learn.dataset import (
     load_corpus,
     make_windows,
     robot_keypoints_cached,
-    sample_bodies,
     split_clips,
 )
 from wbr.learn.features import body_scale_m, features_from_positions
@@ -73,6 +73,11 @@ class TrainingData:
     heldout_clips: tuple[str, ...]
     heldout: dict[str, NDArray[np.float64]]
     train_positions: dict[str, NDArray[np.float64]]
+
+    @property
+    def human_positions(self) -> list[NDArray[np.float64]]:
+        """(T, 18, 3) positions of each training clip, indexed like ``human.clip_index``."""
+        return list(self.train_positions.values())
     robot_source: str
     data_dir: str
 
@@ -107,22 +112,6 @@ def prepare_data(config: LearnConfig, data_dir: str | Path, cache_dir: str | Pat
     )
 
 
-def human_batch(
-    rng: np.random.Generator, windows: WindowSet, size: int, scale: tuple[float, float]
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """A batch of human windows, each on its own synthetic body (per-bone scaling).
-
-    Returns:
-        x (B, T, 18, 3) and the normalised bone lengths l (B, 17).
-    """
-    idx = rng.integers(0, len(windows), size=size)
-    lengths = sample_bodies(rng, windows.lengths_m[idx], scale)
-    norm = lengths / body_scale_m(lengths)[:, None]
-    l_t = torch.as_tensor(norm, dtype=torch.float32)
-    x = compose(torch.as_tensor(windows.directions[idx]), l_t, torch.as_tensor(windows.root[idx]))
-    return x, l_t
-
-
 def robot_batch(
     rng: np.random.Generator, windows: WindowSet, size: int, lengths: NDArray[np.float64]
 ) -> tuple[torch.Tensor, torch.Tensor]:
@@ -141,27 +130,32 @@ def generator_losses(
     xb: torch.Tensor,
     lb: torch.Tensor,
     noise: torch.Generator,
+    xa_target: torch.Tensor | None = None,
 ) -> tuple[dict[str, torch.Tensor], torch.Tensor, torch.Tensor]:
     """Generator-side loss terms of one batch, and the two translations (fake_b, fake_a).
 
     A is the human domain (many bodies), B the robot; both directions are trained, so every body is a
-    source and every body a target.
+    source and every body a target. ``xa`` is what the encoder reads, ``xa_target`` (default ``xa``)
+    the clean motion it must reconstruct: a corrupted input is denoised (``wbr.learn.augment``).
     """
-    enc, dec, disc = model.encoder, model.decoder, model.discriminator
+    enc, dec, disc = model.encoder, model.decode, model.discriminator
+    target_a = xa if xa_target is None else xa_target
     zero = torch.zeros(())
     terms = dict.fromkeys(("adv", "rec", "kl", "latent_cycle", "cycle"), zero)
     mu_a, mu_b = enc(xa), enc(xb)
     if config.method == "unit":
         za = mu_a + config.latent_noise * torch.randn(mu_a.shape, generator=noise)
         zb = mu_b + config.latent_noise * torch.randn(mu_b.shape, generator=noise)
-        fake_b, fake_a = dec(za, lb), dec(zb, la)
-        terms["rec"] = losses.pose_squared_error(dec(za, la), xa) + losses.pose_squared_error(dec(zb, lb), xb)
+        fake_b, fake_a = dec(za, lb, xa), dec(zb, la, xb)
+        terms["rec"] = losses.pose_squared_error(dec(za, la, xa), target_a) + losses.pose_squared_error(
+            dec(zb, lb, xb), xb
+        )
         terms["kl"] = losses.latent_kl_unit_variance(mu_a) + losses.latent_kl_unit_variance(mu_b)
         terms["latent_cycle"] = losses.latent_cycle(mu_a, enc(fake_b)) + losses.latent_cycle(mu_b, enc(fake_a))
     else:
-        fake_b, fake_a = dec(mu_a, lb), dec(mu_b, la)
-        terms["cycle"] = losses.pose_squared_error(dec(enc(fake_b), la), xa) + losses.pose_squared_error(
-            dec(enc(fake_a), lb), xb
+        fake_b, fake_a = dec(mu_a, lb, xa), dec(mu_b, la, xb)
+        terms["cycle"] = losses.pose_squared_error(dec(enc(fake_b), la, fake_b), target_a) + losses.pose_squared_error(
+            dec(enc(fake_a), lb, fake_a), xb
         )
     terms["adv"] = losses.lsgan_generator(disc(fake_b, lb)) + losses.lsgan_generator(disc(fake_a, la))
     return terms, fake_b, fake_a
@@ -192,18 +186,27 @@ def train_step(
     data: TrainingData,
     step: int,
 ) -> dict[str, float]:
-    """One discriminator update and one generator update; returns the loss values."""
+    """One discriminator update and one generator update at the schedule's learning rate; returns
+    the loss values."""
     rng, noise = step_generators(config, config.seed, step)
-    xa, la = human_batch(rng, data.human, config.batch_size, config.bone_scale)
+    for opt in (opt_g, opt_d):
+        for group in opt.param_groups:
+            group["lr"] = config.lr_at(step)
+    idx = rng.integers(0, len(data.human), size=config.batch_size)
+    batch = human_batch(
+        rng, data.human_positions, data.human.clip_index[idx], data.human.start[idx], data.human.lengths_m[idx],
+        config.window, config.fps, config.bone_scale, config.augment,
+    )
+    xa, la, xa_clean = batch.x_input, batch.lengths, batch.x_target
     xb, lb = robot_batch(rng, data.robot, config.batch_size, data.robot_lengths)
-    terms, fake_b, fake_a = generator_losses(model, config, xa, la, xb, lb, noise)
+    terms, fake_b, fake_a = generator_losses(model, config, xa, la, xb, lb, noise, xa_clean)
     loss_g = total_generator_loss(config, terms)
     opt_g.zero_grad()
     loss_g.backward()
     opt_g.step()
     disc = model.discriminator
     loss_d = losses.lsgan_discriminator(disc(xb, lb), disc(fake_b.detach(), lb)) + losses.lsgan_discriminator(
-        disc(xa, la), disc(fake_a.detach(), la)
+        disc(xa_clean, la), disc(fake_a.detach(), la)
     )
     opt_d.zero_grad()
     loss_d.backward()

@@ -1,0 +1,108 @@
+"""A learned prior against the copying priors through the default pipeline, on its held-out clips.
+
+Run from the repository root:
+
+    python examples/eval_learned_prior.py models/talos_unit [CMU_DIR] --corrupt pose-estimator
+
+Each held-out clip of the model (its ``split.json``) is read from CMU_DIR (default
+$WBR_MOCAP_DIR/cmu), resampled to 30 fps and cut to its first ``--seconds`` (10); every prior
+(``ik-only``, ``rotation-copy``, ``learned`` with this model) reads it clean and corrupted by each
+preset (``wbr.corrupt``, seed ``--corrupt-seed``), goes through the default pipeline (default
+balance, default refinement: what ``wbr solve`` does) and is judged against the clean clip, as
+``wbr eval --corrupt`` judges it. Writes ``solver_eval.md`` into the model directory (the card
+includes it; rewrite the card with ``wbr train ... --evaluate-only``) and prints it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import shlex
+import sys
+import time
+from pathlib import Path
+
+from mocap_corpus import mocap_dir
+from tqdm import tqdm
+
+from wbr.corrupt import CLEAN, corrupt_clip, get_preset
+from wbr.io.atomic import atomic_open
+from wbr.io.load import load_clip
+from wbr.io.resample import resample_clip
+from wbr.learn.card import SOLVER_EVAL_FILE
+from wbr.learn.checkpoint import load_model
+from wbr.metrics import evaluate
+from wbr.pipeline import DEFAULT_BALANCE, DEFAULT_REFINE, solve_clip
+from wbr.report import EvalResult
+from wbr.report.tables import aggregate_table, corruption_table
+from wbr.robot.model import load_robot
+
+PRIORS = ("ik-only", "rotation-copy", "learned")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("model", type=Path, help="model directory (models/<robot>_<method>)")
+    ap.add_argument("data", nargs="?", default=None, help="CMU clip directory (default $WBR_MOCAP_DIR/cmu)")
+    ap.add_argument("--corrupt", default="pose-estimator", help="comma-separated presets of wbr.corrupt")
+    ap.add_argument("--corrupt-seed", type=int, default=0)
+    ap.add_argument("--seconds", type=float, default=10.0, help="first seconds of each clip (0: whole)")
+    ap.add_argument("--fps", type=float, default=30.0)
+    args = ap.parse_args()
+    data_dir = mocap_dir(args.data, "cmu")
+    loaded = load_model(args.model)
+    robot_name = loaded.config.robot
+    robot = load_robot(robot_name)
+    split = json.loads((args.model / "split.json").read_text())
+    presets = [p for p in args.corrupt.split(",") if p]
+    clips = []
+    for name in split["heldout"]:
+        path = data_dir / f"{name}.bvh"
+        if not path.is_file():
+            raise SystemExit(f"error: {path}: held-out clip {name!r} of {args.model}/split.json not found")
+        clip = resample_clip(load_clip(path), args.fps)
+        if args.seconds > 0:
+            clip = dataclasses.replace(clip, positions=clip.positions[: int(round(args.seconds * args.fps))])
+        clips.append((name, clip))
+    results: list[EvalResult] = []
+    total = len(clips) * len(PRIORS) * (1 + len(presets))
+    t0 = time.perf_counter()
+    with tqdm(total=total, desc=f"{robot_name} clips x inputs x priors", unit="solve") as bar:
+        for name, clean in clips:
+            inputs = [(CLEAN, clean)] + [
+                (p, corrupt_clip(clean, get_preset(p, args.corrupt_seed), name).clip) for p in presets
+            ]
+            for inp, clip in inputs:
+                for prior in PRIORS:
+                    model = str(args.model) if prior == "learned" else None
+                    traj = solve_clip(clip, robot, prior, model_path=model)
+                    results.append(EvalResult(name, prior, evaluate(traj, robot, clean), None,
+                                              traj.wall_time_s, input=inp))
+                    bar.update(1)
+    frames = sum(len(c.positions) for _, c in clips)
+    command = "python examples/eval_learned_prior.py " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    text = "\n".join([
+        f"## Human to {robot_name} through the default pipeline (held-out clips)",
+        "",
+        f"`{command}` (CMU_DIR = `$WBR_MOCAP_DIR/cmu`): the {len(clips)} held-out clips "
+        f"({', '.join(n for n, _ in clips)}) at {args.fps:g} fps, first {args.seconds:g} s of each "
+        f"({frames} frames), every prior through the default pipeline (balance {DEFAULT_BALANCE}, "
+        f"refinement {DEFAULT_REFINE}); corrupted inputs: {', '.join(presets) or 'none'} "
+        f"(seed {args.corrupt_seed}), fidelity against the clean clip. Means over the clips; best of each "
+        f"input in bold. {time.perf_counter() - t0:.0f} s on one core.",
+        "",
+        corruption_table(results),
+        "",
+        "Every metric, clean input only (mean over the clips):",
+        "",
+        aggregate_table([r for r in results if r.input == CLEAN]),
+        "",
+    ])
+    with atomic_open(args.model / SOLVER_EVAL_FILE, "w") as fh:
+        fh.write(text)
+    print(text)
+
+
+if __name__ == "__main__":
+    main()
