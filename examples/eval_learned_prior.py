@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import shlex
 import sys
 import time
@@ -41,6 +42,14 @@ from wbr.robot.model import load_robot
 PRIORS = ("ik-only", "rotation-copy", "learned")
 
 
+def _portable(arg: str) -> str:
+    """A command-line argument as the report shows it: the corpus spelt ``$WBR_MOCAP_DIR``."""
+    root = os.environ.get("WBR_MOCAP_DIR")
+    if root and arg.startswith(root.rstrip("/") + "/"):
+        return '"$WBR_MOCAP_DIR/' + arg[len(root.rstrip("/")) + 1 :] + '"'
+    return shlex.quote(arg)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("model", type=Path, help="model directory (models/<robot>_<method>)")
@@ -49,18 +58,28 @@ def main() -> None:
     ap.add_argument("--corrupt-seed", type=int, default=0)
     ap.add_argument("--seconds", type=float, default=10.0, help="first seconds of each clip (0: whole)")
     ap.add_argument("--fps", type=float, default=30.0)
+    ap.add_argument("--clips", nargs="+", type=Path, default=None,
+                    help="clip files to evaluate instead of the model's held-out CMU clips (e.g. another corpus)")
+    ap.add_argument("-o", "--output", type=Path, default=None,
+                    help="markdown file to write (default: the model's solver_eval.md)")
     args = ap.parse_args()
-    data_dir = mocap_dir(args.data, "cmu")
     loaded = load_model(args.model)
     robot_name = loaded.config.robot
     robot = load_robot(robot_name)
     split = json.loads((args.model / "split.json").read_text())
     presets = [p for p in args.corrupt.split(",") if p]
+    if args.clips:
+        paths = list(args.clips)
+        what = "clips"
+    else:
+        data_dir = mocap_dir(args.data, "cmu")
+        paths = [data_dir / f"{name}.bvh" for name in split["heldout"]]
+        what = "held-out clips"
     clips = []
-    for name in split["heldout"]:
-        path = data_dir / f"{name}.bvh"
+    for path in paths:
+        name = path.stem
         if not path.is_file():
-            raise SystemExit(f"error: {path}: held-out clip {name!r} of {args.model}/split.json not found")
+            raise SystemExit(f"error: {path}: clip {name!r} not found")
         clip = resample_clip(load_clip(path), args.fps)
         if args.seconds > 0:
             clip = dataclasses.replace(clip, positions=clip.positions[: int(round(args.seconds * args.fps))])
@@ -81,11 +100,11 @@ def main() -> None:
                                               traj.wall_time_s, input=inp))
                     bar.update(1)
     frames = sum(len(c.positions) for _, c in clips)
-    command = "python examples/eval_learned_prior.py " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    command = "python examples/eval_learned_prior.py " + " ".join(_portable(a) for a in sys.argv[1:])
     text = "\n".join([
-        f"## Human to {robot_name} through the default pipeline (held-out clips)",
+        f"## Human to {robot_name} through the default pipeline ({what})",
         "",
-        f"`{command}` (CMU_DIR = `$WBR_MOCAP_DIR/cmu`): the {len(clips)} held-out clips "
+        f"`{command}`: the {len(clips)} {what} "
         f"({', '.join(n for n, _ in clips)}) at {args.fps:g} fps, first {args.seconds:g} s of each "
         f"({frames} frames), every prior through the default pipeline (balance {DEFAULT_BALANCE}, "
         f"refinement {DEFAULT_REFINE}); corrupted inputs: {', '.join(presets) or 'none'} "
@@ -99,7 +118,7 @@ def main() -> None:
         aggregate_table([r for r in results if r.input == CLEAN]),
         "",
     ])
-    with atomic_open(args.model / SOLVER_EVAL_FILE, "w") as fh:
+    with atomic_open(args.output or args.model / SOLVER_EVAL_FILE, "w") as fh:
         fh.write(text)
     print(text)
 

@@ -104,9 +104,11 @@ def test_residual_decoder_with_a_zero_output_layer_is_rotation_copy() -> None:
     dirs = torch.nn.functional.normalize(bone_vectors(x), dim=-1)
     assert torch.allclose(y, compose(dirs, target, x[:, :, 0]), atol=1e-5)
     # Not residual (the checkpoints before the field): the same zero layer gives no motion at all.
-    plain = create_model(TINY)
-    plain.load_state_dict(model.state_dict())
-    assert not torch.allclose(plain.translate(x, target), y, atol=1e-3)
+    plain = create_model(dataclasses.replace(TINY, residual=False))
+    with torch.no_grad():
+        plain.decoder.out.weight.zero_()
+        plain.decoder.out.bias.zero_()
+    assert torch.allclose(plain.translate(x, target), torch.zeros_like(y))
 
 
 def test_a_config_written_before_residual_existed_loads_as_not_residual() -> None:
@@ -114,3 +116,29 @@ def test_a_config_written_before_residual_existed_loads_as_not_residual() -> Non
     assert LearnConfig.from_dict(d).residual
     del d["residual"]
     assert not LearnConfig.from_dict(d).residual
+
+
+@pytest.mark.parametrize("robot", ["talos", "g1"])
+def test_shipped_model_denoises_a_held_out_clip_better_than_rotation_copy(robot: str) -> None:
+    """The shipped model on the shipped dance (CMU 05_02, held out by both models), corrupted with a
+    seed training never drew: closer to the clean motion on the robot's bones than copying the
+    corrupted clip, and near copying on the clean clip."""
+    from pathlib import Path
+
+    from wbr.io.load import load_clip
+    from wbr.learn.checkpoint import load_model
+    from wbr.priors.learned import default_model_path
+    from wbr.robot.kinematics import rest_keypoints
+    from wbr.robot.model import load_robot
+    from wbr.skeleton import bone_lengths, canonical_positions
+
+    loaded = load_model(default_model_path(robot))
+    assert "05_02" in loaded.meta["heldout_clips"]
+    clip = load_clip(Path(__file__).resolve().parents[1] / "examples" / "clips" / "dance.npz")
+    lengths = np.asarray(bone_lengths(rest_keypoints(load_robot(robot))))
+    table = denoising_table({"learned": loaded.model}, {"dance": canonical_positions(clip, "dance")}, lengths, robot,
+                            presets=("jitter-1cm", "jitter-2.5cm", "pose-estimator"))
+    learned, copy = table.errors["learned"], table.errors["rotation copy"]
+    for preset in ("jitter-1cm", "jitter-2.5cm", "pose-estimator"):
+        assert learned[preset] < copy[preset], (preset, learned, copy)
+    assert learned["clean"] < 25.0  # mm from copying the clean clip

@@ -140,7 +140,7 @@ def evaluate_and_card(out_dir: Path, data: object) -> str:
     from wbr.errors import CheckpointError
     from wbr.learn.card import write_card
     from wbr.learn.checkpoint import load_model
-    from wbr.learn.evaluate import protocol_table
+    from wbr.learn.evaluate import denoising_table, protocol_table
 
     main = load_model(out_dir)
     robot = main.config.robot
@@ -164,9 +164,23 @@ def evaluate_and_card(out_dir: Path, data: object) -> str:
         bone_scale=main.config.bone_scale,
     )
     md = table.to_markdown()
+    denoise = denoising_table(
+        {k: v.model for k, v in models.items()}, data.heldout, data.robot_lengths_m, robot,  # type: ignore[attr-defined]  # as above
+        window=main.config.window, fps=main.config.fps,
+    )
+    extra = "\n".join([
+        "## Corrupted input (held-out windows, the network alone)",
+        "",
+        denoise.to_markdown(),
+        "",
+        ("Rotation copy lays the corrupted window's bone directions on the robot's bones, so its row is what "
+         "the corruption costs a copying prior; a learned row below it on a corrupted column means the network "
+         "removed part of the corruption. `wbr eval --corrupt` measures the same through the whole-body solver "
+         "(below, when solver_eval.md is present)."),
+    ])
     for loaded in models.values():
-        write_card(loaded, md)
-    return md
+        write_card(loaded, md, extra)
+    return md + "\n\n" + denoise.to_markdown()
 
 
 COMMANDS = [train_cmd]

@@ -13,11 +13,17 @@ from wbr.learn.model import model_size
 CARD_FILE = "card.md"
 #: Optional markdown beside the model: the human -> robot comparison through the whole-body solver.
 SOLVER_EVAL_FILE = "solver_eval.md"
+#: Optional markdown beside the model: the ablations its configuration was chosen by.
+ABLATIONS_FILE = "ablations.md"
 
 CMU_ACK = (
     "The data used in this project was obtained from mocap.cs.cmu.edu. The database was created with "
     "funding from NSF EIA-0196217. BVH conversions by Bruce Hahne (cgspeed.com)."
 )
+
+
+#: Licence of each robot model's package in example-robot-data (its README's ``license:`` line).
+ROBOT_LICENCES: dict[str, str] = {"talos": "talos_data, Apache-2.0", "g1": "g1_description, BSD-3-Clause"}
 
 
 def cpu_name() -> str:
@@ -55,6 +61,18 @@ def _losses_text(loaded: LoadedModel) -> str:
     )
 
 
+def _denoise_text(c: Any) -> str:
+    a = c.augment
+    return (
+        f"Denoising: the encoder reads {a.corrupt_fraction:.0%} of the human windows corrupted as a video pose "
+        f"estimator would (`wbr.corrupt`, parameters drawn per window: jitter sigma ~ U(0, {a.jitter_max_m * 100:g} cm), "
+        f"lost joint-frames ~ U(0, {a.missing_max:.0%}) held at their last estimate, one left/right arm swap of "
+        f"2-{a.swap_frames_max} frames with probability {a.swap_prob:g}, one arm occluded for 5-"
+        f"{a.occlusion_frames_max} frames with probability {a.occlusion_prob:g}); the reconstruction target and "
+        "the discriminator's real samples are the clean window. No evaluation clip or seed is used in training."
+    )
+
+
 def render_card(loaded: LoadedModel, table_md: str, extra: str = "") -> str:
     """The card text of one model."""
     c, m = loaded.config, loaded.meta
@@ -85,6 +103,12 @@ def render_card(loaded: LoadedModel, table_md: str, extra: str = "") -> str:
         "within 40 steps (identical reconstruction and cycle losses for UNIT and CycleGAN, the "
         "discriminator stuck at 0.5 on every input), so hidden layers use leaky ReLU (slope 0.2); all "
         "output layers stay linear."),
+        *([("**Residual decoder** (`residual = true`): the input's unit bone directions and root channel are "
+            "added to the output layer's before the directions are normalised, so an untrained network is "
+            "rotation copy of its input and training learns what to change: the noise of a corrupted input "
+            "(see Losses), and what the discriminator asks to look like the other domain. The latent still "
+            "carries the temporal context (8 frames per latent step, 64-frame receptive field) the "
+            "correction is computed from.")] if c.residual else []),
         f"Parameters: encoder {size.encoder}, decoder {size.decoder}, discriminator {size.discriminator}.",
         "",
         ("**Representation.** Canonical 18 joints at 30 fps, windows of 64 frames for training (any length "
@@ -105,15 +129,26 @@ def render_card(loaded: LoadedModel, table_md: str, extra: str = "") -> str:
         f"body per window, each bone of the subject's skeleton scaled by U{tuple(c.bone_scale)} (left and "
         "right bones by the same factor). CMU terms: free for research; may be included in products, not "
         f"resold. {CMU_ACK} No Bandai-Namco data was used."),
+        *([("Augmentation: each human window is mirrored left/right with probability 1/2 (heading needs "
+            "none: the representation is in the heading frame).")] if c.augment.mirror else []),
         (f"Robot domain: {m.get('robot_windows', '?')} windows of keypoints the robot reached "
-        f"(`{m.get('robot_windows_source', '?')}`: the whole-body solver run on the training clips with "
-        "the rotation-copy prior), on the robot's bone lengths from its nominal pose."),
+        f"(`{m.get('robot_windows_source', '?')}`: "
+        + ("the default pipeline, i.e. `wbr solve --prior rotation-copy` with the default balance and "
+           "refinement, run on the training clips: motion that holds every kinematic hard constraint and "
+           "follows the centroidal plan" if "refine=" in str(m.get("robot_windows_source", "")) else
+           "the whole-body solver run on the training clips with the rotation-copy prior")
+        + f"), on the robot's bone lengths from its nominal pose. The robot model ({c.robot}) comes from "
+        f"example-robot-data ({ROBOT_LICENCES.get(c.robot, 'see its package')}); the weights derive from the "
+        "CMU clips and from the robot's motion the solver made of them, nothing else."),
         (f"Split by clip, seed {split.get('seed', c.seed)}, held-out fraction {c.heldout_fraction:g}; held-out "
         f"clips (never used in training): {', '.join(split.get('heldout', m.get('heldout_clips', [])))}."),
         "",
         "## Losses and weights",
         _losses_text(loaded),
-        (f"Adam, lr {c.lr:g}, betas (0.5, 0.999), batch {c.batch_size} windows per domain, {c.steps} steps, "
+        *([_denoise_text(c)] if c.augment.corrupts else []),
+        (f"Adam, lr {c.lr:g}"
+        + (f" on a cosine schedule down to {c.lr * c.lr_final:g} at the last step" if c.lr_schedule == "cosine" else "")
+        + f", betas (0.5, 0.999), batch {c.batch_size} windows per domain, {c.steps} steps, "
         f"seed {c.seed} (every draw derived from the seed and the step: repeatable, resumable)."),
         "",
         "## Training",
@@ -132,11 +167,12 @@ def render_card(loaded: LoadedModel, table_md: str, extra: str = "") -> str:
         "ground truth, where rotation copy was 79 mm off). Feasibility on the robot is judged through the "
         "whole-body solver instead (`wbr eval`)."),
     ]
-    solver_eval = loaded.directory / SOLVER_EVAL_FILE
-    if solver_eval.is_file():
-        lines += ["", solver_eval.read_text().rstrip()]
     if extra:
         lines += ["", extra]
+    for name in (SOLVER_EVAL_FILE, ABLATIONS_FILE):
+        path = loaded.directory / name
+        if path.is_file():
+            lines += ["", path.read_text().rstrip()]
     return "\n".join(lines) + "\n"
 
 

@@ -99,11 +99,11 @@ class LearnConfig:
     robot: str = "talos"
     channels: tuple[int, int, int] = (16, 32, 64)
     activation: str = "leaky_relu"
-    residual: bool = False
+    residual: bool = True
     window: int = 64
     fps: float = 30.0
     batch_size: int = 16
-    steps: int = 2000
+    steps: int = 4000
     lr: float = 1e-3
     lr_schedule: str = "cosine"
     lr_final: float = 0.05

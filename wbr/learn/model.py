@@ -77,13 +77,19 @@ class Decoder(nn.Module):
     l exactly, by construction.
     """
 
-    def __init__(self, channels: tuple[int, int, int], activation: str) -> None:
+    def __init__(self, channels: tuple[int, int, int], activation: str, residual: bool = False) -> None:
         super().__init__()
         c1, c2, c3 = channels
         c_in, c_out = (c3, c2, c1), (c2, c1, c1)
         self.temporal = nn.ModuleList(TemporalConv(ci, co, stride=1) for ci, co in zip(c_in, c_out))
         self.graph = nn.ModuleList(EdgeNodeGraphConv(c, 1, c, CANONICAL_PARENTS, activation) for c in c_out)
         self.out = nn.Linear(c1, 3)
+        # The residual's skip path: a learned full-rate temporal filter (5 frames, the same for every
+        # joint; one for the bone directions, one for the root channel), initialised to the identity.
+        # The latent runs at 1/8 of the frame rate, so it cannot cancel frame-to-frame noise that a
+        # plain skip would pass through; the filter can.
+        self.skip_dirs = _identity_filter() if residual else None
+        self.skip_root = _identity_filter() if residual else None
 
     def forward(self, z: torch.Tensor, lengths: torch.Tensor, source: torch.Tensor | None = None) -> torch.Tensor:
         """z (B, T / 8, 18, C3), lengths (B, 17) -> x (B, T, 18, 3).
@@ -98,10 +104,29 @@ class Decoder(nn.Module):
             z = g(z, edges)
         o = self.out(z)
         if source is not None:
+            if self.skip_dirs is None or self.skip_root is None:
+                raise ValueError("Decoder: a residual decode needs a decoder built with residual=True")
             skip = nn.functional.normalize(bone_vectors(source), dim=-1, eps=1e-6)
-            o = o + torch.cat([source[:, :, :1], skip], dim=2)
+            o = o + torch.cat([_filter_time(self.skip_root, source[:, :, :1]), _filter_time(self.skip_dirs, skip)], dim=2)
         directions = nn.functional.normalize(o[:, :, 1:], dim=-1, eps=1e-6)
         return compose(directions, lengths, o[:, :, 0])
+
+
+def _identity_filter(frames: int = 5) -> nn.Conv1d:
+    """A 3 -> 3 channel temporal convolution over ``frames`` frames (edges replicated) that starts as the identity."""
+    conv = nn.Conv1d(3, 3, kernel_size=frames, padding=frames // 2, padding_mode="replicate")
+    with torch.no_grad():
+        conv.weight.zero_()
+        conv.weight[:, :, frames // 2] = torch.eye(3)
+        conv.bias.zero_()
+    return conv
+
+
+def _filter_time(conv: nn.Conv1d, x: torch.Tensor) -> torch.Tensor:
+    """``conv`` over frames of every joint: (B, T, J, 3) -> (B, T, J, 3)."""
+    b, t, j, c = x.shape
+    y = conv(x.permute(0, 2, 3, 1).reshape(b * j, c, t))
+    return y.reshape(b, j, c, t).permute(0, 3, 1, 2)
 
 
 class Discriminator(nn.Module):
@@ -136,7 +161,7 @@ class Retargeter(nn.Module):
         super().__init__()
         self.config = config
         self.encoder = Encoder(config.channels, config.activation)
-        self.decoder = Decoder(config.channels, config.activation)
+        self.decoder = Decoder(config.channels, config.activation, config.residual)
         self.discriminator = Discriminator(config.channels, config.activation)
         self.residual = config.residual
 

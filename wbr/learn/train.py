@@ -10,6 +10,7 @@ import csv
 import io
 import json
 import logging
+import os
 import platform
 import time
 from collections.abc import Callable
@@ -108,8 +109,25 @@ def prepare_data(config: LearnConfig, data_dir: str | Path, cache_dir: str | Pat
     log.info("windows: %d human, %d robot (%s)", len(human), len(robot_w), source)
     return TrainingData(
         human, robot_w, robot_m / body_scale_m(robot_m), robot_m, tuple(train_names), tuple(held_names),
-        {n: clips[n] for n in held_names}, train, source, str(data_dir),
+        {n: clips[n] for n in held_names}, train, source, portable_dir(data_dir),
     )
+
+
+#: The environment variable that names the mocap corpus (the example scripts read it too).
+CORPUS_ENV = "WBR_MOCAP_DIR"
+
+
+def portable_dir(path: str | Path) -> str:
+    """``path`` as written into a checkpoint: below ``$WBR_MOCAP_DIR`` it is spelt with the variable,
+    so that a shipped card names no directory of the machine that trained it."""
+    root = os.environ.get(CORPUS_ENV)
+    resolved = Path(path).resolve()
+    if root:
+        try:
+            return f"${CORPUS_ENV}/{resolved.relative_to(Path(root).resolve()).as_posix()}"
+        except ValueError:
+            pass
+    return str(path)
 
 
 def robot_batch(
