@@ -40,6 +40,8 @@ def _channels(value: str) -> tuple[int, int, int]:
 @click.option("--lr", type=float, default=None, help="Initial learning rate (default from the config).")
 @click.option("--lr-schedule", type=click.Choice(LR_SCHEDULES), default=None,
               help="Learning-rate schedule (default cosine: from --lr down to 5 % of it).")
+@click.option("--lambda-adv", type=click.FloatRange(0.0), default=None,
+              help="Weight of the adversarial (GAN) generator term (default 1).")
 @click.option("--corrupt-fraction", type=click.FloatRange(0.0, 1.0), default=None,
               help="Fraction of human windows the encoder reads corrupted like pose-estimator output "
                    "(default 0.7; 0 trains on clean input only).")
@@ -63,6 +65,7 @@ def train_cmd(
     channels: str | None,
     lr: float | None,
     lr_schedule: str | None,
+    lambda_adv: float | None,
     corrupt_fraction: float | None,
     mirror: bool | None,
     seed: int,
@@ -95,6 +98,8 @@ def train_cmd(
         overrides["lr"] = lr
     if lr_schedule is not None:
         overrides["lr_schedule"] = lr_schedule
+    if lambda_adv is not None:
+        overrides["lambda_adv"] = lambda_adv
     augment = cfg.augment
     if corrupt_fraction is not None:
         augment = dataclasses.replace(augment, corrupt_fraction=corrupt_fraction)
@@ -168,16 +173,13 @@ def evaluate_and_card(out_dir: Path, data: object) -> str:
         {k: v.model for k, v in models.items()}, data.heldout, data.robot_lengths_m, robot,  # type: ignore[attr-defined]  # as above
         window=main.config.window, fps=main.config.fps,
     )
-    extra = "\n".join([
-        "## Corrupted input (held-out windows, the network alone)",
-        "",
-        denoise.to_markdown(),
-        "",
-        ("Rotation copy lays the corrupted window's bone directions on the robot's bones, so its row is what "
-         "the corruption costs a copying prior; a learned row below it on a corrupted column means the network "
-         "removed part of the corruption. `wbr eval --corrupt` measures the same through the whole-body solver "
-         "(below, when solver_eval.md is present)."),
-    ])
+    note = (
+        "Rotation copy lays the corrupted window's bone directions on the robot's bones, so its row is what "
+        "the corruption costs a copying prior; a learned row below it on a corrupted column means the network "
+        "removed part of the corruption. `wbr eval --corrupt` measures the same through the whole-body solver "
+        "(below, when solver_eval.md is present)."
+    )
+    extra = f"## Corrupted input (held-out windows, the network alone)\n\n{denoise.to_markdown()}\n\n{note}"
     for loaded in models.values():
         write_card(loaded, md, extra)
     return md + "\n\n" + denoise.to_markdown()

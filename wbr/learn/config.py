@@ -103,7 +103,7 @@ class LearnConfig:
     window: int = 64
     fps: float = 30.0
     batch_size: int = 16
-    steps: int = 4000
+    steps: int = 1000
     lr: float = 1e-3
     lr_schedule: str = "cosine"
     lr_final: float = 0.05

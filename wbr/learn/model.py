@@ -118,7 +118,8 @@ def _identity_filter(frames: int = 5) -> nn.Conv1d:
     with torch.no_grad():
         conv.weight.zero_()
         conv.weight[:, :, frames // 2] = torch.eye(3)
-        conv.bias.zero_()
+        if conv.bias is not None:  # always: Conv1d's bias is on by default
+            conv.bias.zero_()
     return conv
 
 
