@@ -188,10 +188,12 @@ def runs_table(report: BenchReport) -> list[str]:
             frames = sum(r.frames for r in rs)
             path = sum(r.path_s for r in rs)
             stage = {k: sum(r.step_s(k) for r in rs) for k in ("prior", "solve", "refine")}
+            # With --refine none the refine stage is bookkeeping only: a rate would read as millions of f/s.
+            refine_rate = f"{rate(frames, stage['refine']):.0f} f/s" if refine != "none" else "-"
             lines.append(
                 f"  {robot:<5} {prior}/{balance}/{refine}: {len(rs)} clips, {frames} frames; prior "
                 f"{rate(frames, stage['prior']):.0f} f/s, solve {rate(frames, stage['solve']):.0f} f/s, refine "
-                f"{rate(frames, stage['refine']):.0f} f/s; path {rate(frames, path):.0f} f/s, with start-up "
+                f"{refine_rate}; path {rate(frames, path):.0f} f/s, with start-up "
                 f"{rate(frames, path + report.startup_s(robot, balance)):.0f} f/s"
             )
     synthetic = [r for r in report.runs if r.synthetic]
