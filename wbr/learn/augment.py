@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 from wbr.corrupt import ARMS, CorruptionConfig, corrupt_positions
 from wbr.learn.config import AugmentConfig
 from wbr.learn.features import body_scale_m, features_from_positions, pose_from_directions, safe_normalize
-from wbr.learn.model import compose
+from wbr.learn.model import compose_one
 from wbr.skeleton import BONES, CANONICAL_JOINTS
 
 _PARENTS = [b[0] for b in BONES]
@@ -131,16 +131,8 @@ def human_batch(
                 seen = corrupt_positions(body, dataclasses.replace(drawn, missing_fraction=0.0))[0]
         f_in = features_from_positions(seen, fps)
         f_tg = features_from_positions(body, fps, yaw=f_in.yaw)
-        x_in.append(_x(f_in.directions, f_in.lengths_m / body_scale_m(f_in.lengths_m), f_in.root))
+        x_in.append(compose_one(f_in.directions, f_in.lengths_m / body_scale_m(f_in.lengths_m), f_in.root))
         l_norm.append(new_l[i] / h_new)
-        x_tg.append(_x(f_tg.directions, l_norm[-1], f_tg.root))
+        x_tg.append(compose_one(f_tg.directions, l_norm[-1], f_tg.root))
     return HumanBatch(torch.cat(x_in), torch.cat(x_tg), torch.as_tensor(np.asarray(l_norm), dtype=torch.float32))
 
-
-def _x(directions: NDArray[np.float64], lengths: NDArray[np.float64], root: NDArray[np.float64]) -> torch.Tensor:
-    """(1, T, 18, 3) network tensor of one window."""
-    return compose(
-        torch.as_tensor(directions, dtype=torch.float32)[None],
-        torch.as_tensor(lengths, dtype=torch.float32)[None],
-        torch.as_tensor(root, dtype=torch.float32)[None],
-    )

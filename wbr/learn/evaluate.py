@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 
 from wbr.learn.dataset import WindowSet, make_windows, sample_bodies
 from wbr.learn.features import body_scale_m, features_from_positions, world_from_x
-from wbr.learn.model import Retargeter, compose
+from wbr.learn.model import Retargeter, compose, compose_one
 
 
 @dataclass(frozen=True)
@@ -272,7 +272,7 @@ def denoising_table(
     clips = [np.asarray(p, dtype=np.float64) for p in heldout_positions.values() if len(p) >= window]
     spans = [(c, s) for c in range(len(clips)) for s in range(0, len(clips[c]) - window + 1, max(window // 2, 1))]
     h_b = float(body_scale_m(robot_lengths_m))
-    l_b = torch.as_tensor(robot_lengths_m / h_b, dtype=torch.float32)
+    l_b = robot_lengths_m / h_b
     errors: dict[str, dict[str, float]] = {"rotation copy": {}, **{name: {} for name in models}}
     for preset in ("clean", *presets):
         x_in, gt, copy = [], [], []
@@ -281,19 +281,15 @@ def denoising_table(
             seen = clean if preset == "clean" else corrupt_positions(clean, get_preset(preset, seed=k))[0]
             f_in = features_from_positions(seen, fps)
             f_gt = features_from_positions(clean, fps, yaw=f_in.yaw)
-            li = torch.as_tensor(f_in.lengths_m / body_scale_m(f_in.lengths_m), dtype=torch.float32)
-            dirs_in = torch.as_tensor(f_in.directions, dtype=torch.float32)[None]
-            root_in = torch.as_tensor(f_in.root, dtype=torch.float32)[None]
-            x_in.append(compose(dirs_in, li[None], root_in))
-            gt.append(compose(torch.as_tensor(f_gt.directions, dtype=torch.float32)[None], l_b[None], root_in))
-            copy.append(compose(dirs_in, l_b[None], root_in))
+            x_in.append(compose_one(f_in.directions, f_in.lengths_m / body_scale_m(f_in.lengths_m), f_in.root))
+            gt.append(compose_one(f_gt.directions, l_b, f_in.root))
+            copy.append(compose_one(f_in.directions, l_b, f_in.root))
         x = torch.cat(x_in)
-        lb = l_b[None].expand(len(x), -1).contiguous()
+        lb = torch.as_tensor(l_b, dtype=torch.float32)[None].expand(len(x), -1).contiguous()
         h = np.full(len(x), h_b)
-        ref = _world(torch.cat(gt).double().numpy(), np.zeros((len(x), window), np.float32), h, fps, "pose")
-        errors["rotation copy"][preset] = _mpjpe_mm(
-            _world(torch.cat(copy).double().numpy(), np.zeros((len(x), window), np.float32), h, fps, "pose"), ref)
+        heading = np.zeros((len(x), window), np.float32)  # root-relative poses: compared in the heading frame
+        ref = _world(torch.cat(gt).double().numpy(), heading, h, fps, "pose")
+        errors["rotation copy"][preset] = _mpjpe_mm(_world(torch.cat(copy).double().numpy(), heading, h, fps, "pose"), ref)
         for name, model in models.items():
-            pred = _run(model, x, lb)
-            errors[name][preset] = _mpjpe_mm(_world(pred, np.zeros((len(x), window), np.float32), h, fps, "pose"), ref)
+            errors[name][preset] = _mpjpe_mm(_world(_run(model, x, lb), heading, h, fps, "pose"), ref)
     return DenoisingTable(errors, ("clean", *presets), len(spans), robot)

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
+from numpy.typing import NDArray
 from torch import nn
 
 from wbr.learn.config import LearnConfig
@@ -36,6 +37,16 @@ def compose(directions: torch.Tensor, lengths: torch.Tensor, root: torch.Tensor)
     paths = torch.as_tensor(path_matrix(), dtype=directions.dtype, device=directions.device)
     rel = torch.einsum("jk,btkc->btjc", paths, directions * lengths[:, None, :, None])
     return torch.cat([root[:, :, None, :], rel[:, :, 1:, :]], dim=2)
+
+
+def compose_one(directions: NDArray[np.floating], lengths: NDArray[np.floating], root: NDArray[np.floating]) -> torch.Tensor:
+    """``compose`` of one motion given as arrays: directions (T, 17, 3), lengths (17,), root (T, 3)
+    -> (1, T, 18, 3) float32."""
+    return compose(
+        torch.as_tensor(directions, dtype=torch.float32)[None],
+        torch.as_tensor(lengths, dtype=torch.float32)[None],
+        torch.as_tensor(root, dtype=torch.float32)[None],
+    )
 
 
 def bone_vectors(x: torch.Tensor) -> torch.Tensor:

@@ -74,13 +74,13 @@ class TrainingData:
     heldout_clips: tuple[str, ...]
     heldout: dict[str, NDArray[np.float64]]
     train_positions: dict[str, NDArray[np.float64]]
+    robot_source: str
+    data_dir: str
 
     @property
     def human_positions(self) -> list[NDArray[np.float64]]:
         """(T, 18, 3) positions of each training clip, indexed like ``human.clip_index``."""
         return list(self.train_positions.values())
-    robot_source: str
-    data_dir: str
 
 
 def robot_rest_lengths(robot: RobotModel) -> NDArray[np.float64]:

@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 from wbr.errors import CheckpointError
 from wbr.learn.checkpoint import LoadedModel, load_model
 from wbr.learn.features import body_scale_m, features_from_positions, resample, rotate_z
-from wbr.learn.model import TEMPORAL_STRIDE, Retargeter, compose
+from wbr.learn.model import TEMPORAL_STRIDE, Retargeter, compose_one
 from wbr.priors.copy import keypoint_weights
 from wbr.priors.registry import LEARNED
 from wbr.robot.kinematics import rest_keypoints
@@ -130,9 +130,8 @@ def retarget_positions(
     pad = padded_t - t
     dirs = np.concatenate([feats.directions, np.repeat(feats.directions[-1:], pad, axis=0)])
     root = np.concatenate([feats.root, np.repeat(feats.root[-1:], pad, axis=0)])
-    l_a = torch.as_tensor(feats.lengths_m / h_a, dtype=torch.float32)[None]
     l_b = torch.as_tensor(robot_l / h_b, dtype=torch.float32)[None]
-    x = compose(torch.as_tensor(dirs, dtype=torch.float32)[None], l_a, torch.as_tensor(root, dtype=torch.float32)[None])
+    x = compose_one(dirs, feats.lengths_m / h_a, root)
     with torch.no_grad():
         y = _translate_chunked(model, x, l_b, chunk_frames)[0].double().numpy()[:t]
     rel = y.copy()
