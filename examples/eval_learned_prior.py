@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import os
 import shlex
 import sys
 import time
@@ -33,6 +32,7 @@ from wbr.io.load import load_clip
 from wbr.io.resample import resample_clip
 from wbr.learn.card import SOLVER_EVAL_FILE
 from wbr.learn.checkpoint import load_model
+from wbr.learn.train import CORPUS_ENV, portable_dir
 from wbr.metrics import evaluate
 from wbr.pipeline import DEFAULT_BALANCE, DEFAULT_REFINE, solve_clip
 from wbr.report import EvalResult
@@ -44,10 +44,8 @@ PRIORS = ("ik-only", "rotation-copy", "learned")
 
 def _portable(arg: str) -> str:
     """A command-line argument as the report shows it: the corpus spelt ``$WBR_MOCAP_DIR``."""
-    root = os.environ.get("WBR_MOCAP_DIR")
-    if root and arg.startswith(root.rstrip("/") + "/"):
-        return '"$WBR_MOCAP_DIR/' + arg[len(root.rstrip("/")) + 1 :] + '"'
-    return shlex.quote(arg)
+    spelt = portable_dir(arg)
+    return f'"{spelt}"' if spelt.startswith(f"${CORPUS_ENV}/") else shlex.quote(arg)
 
 
 def main() -> None:
@@ -82,7 +80,7 @@ def main() -> None:
             raise SystemExit(f"error: {path}: clip {name!r} not found")
         clip = resample_clip(load_clip(path), args.fps)
         if args.seconds > 0:
-            clip = dataclasses.replace(clip, positions=clip.positions[: int(round(args.seconds * args.fps))])
+            clip = dataclasses.replace(clip, positions=clip.positions[: round(args.seconds * args.fps)])
         clips.append((name, clip))
     results: list[EvalResult] = []
     total = len(clips) * len(PRIORS) * (1 + len(presets))
@@ -104,12 +102,12 @@ def main() -> None:
     text = "\n".join([
         f"## Human to {robot_name} through the default pipeline ({what})",
         "",
-        f"`{command}`: the {len(clips)} {what} "
+        (f"`{command}`: the {len(clips)} {what} "
         f"({', '.join(n for n, _ in clips)}) at {args.fps:g} fps, first {args.seconds:g} s of each "
         f"({frames} frames), every prior through the default pipeline (balance {DEFAULT_BALANCE}, "
         f"refinement {DEFAULT_REFINE}); corrupted inputs: {', '.join(presets) or 'none'} "
         f"(seed {args.corrupt_seed}), fidelity against the clean clip. Means over the clips; best of each "
-        f"input in bold. {time.perf_counter() - t0:.0f} s on one core.",
+        f"input in bold. {time.perf_counter() - t0:.0f} s wall time."),
         "",
         corruption_table(results),
         "",

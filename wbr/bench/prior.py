@@ -61,7 +61,7 @@ def run_prior_network(robot: str, clips: Sequence[BenchClip], repeat: int) -> Pr
 
     from wbr.learn.checkpoint import load_model
     from wbr.learn.features import body_scale_m, features_from_positions
-    from wbr.learn.model import compose
+    from wbr.learn.model import compose_one
     from wbr.priors.learned import default_model_path, retarget_positions
     from wbr.robot.kinematics import rest_keypoints
     from wbr.robot.model import load_robot
@@ -86,9 +86,7 @@ def run_prior_network(robot: str, clips: Sequence[BenchClip], repeat: int) -> Pr
         f = features_from_positions(p, c.clip.fps)
         l_a = f.lengths_m / body_scale_m(f.lengths_m)
         for s in range(0, len(p) - window + 1, window):
-            xs.append(compose(torch.as_tensor(f.directions[s : s + window], dtype=torch.float32)[None],
-                              torch.as_tensor(l_a, dtype=torch.float32)[None],
-                              torch.as_tensor(f.root[s : s + window], dtype=torch.float32)[None]))
+            xs.append(compose_one(f.directions[s : s + window], l_a, f.root[s : s + window]))
     batch_s = float("nan")
     if xs:
         x = torch.cat(xs)
