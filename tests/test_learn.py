@@ -22,6 +22,7 @@ from wbr.learn.evaluate import protocol_table
 from wbr.learn.features import (
     body_scale_m,
     features_from_positions,
+    heading_yaw,
     pose_from_directions,
     world_from_features,
 )
@@ -123,6 +124,22 @@ def test_representation_round_trip_reproduces_world_positions() -> None:
     f = features_from_positions(p, 30.0)
     back = world_from_features(f.directions, f.root, f.yaw, f.lengths_m, 30.0, f.start_m[:2])
     assert np.max(np.abs(back - p)) < 1e-9
+
+
+def test_heading_ignores_shoulders_swapped_left_for_right() -> None:
+    """A body turned to 30°: its heading is 30° from hips and shoulders together; with its arms
+    swapped (a pose estimator's left/right confusion), the shoulder line points against the hip
+    line and the heading still reads 30° (summed, the wider shoulders would turn it to 210°)."""
+    j = {name: i for i, name in enumerate(CANONICAL_JOINTS)}
+    p = np.zeros((18, 3))
+    p[j["left_hip"]], p[j["right_hip"]] = (0.0, 0.1, 0.9), (0.0, -0.1, 0.9)
+    p[j["left_shoulder"]], p[j["right_shoulder"]] = (0.0, 0.18, 1.4), (0.0, -0.18, 1.4)
+    yaw = np.radians(30.0)
+    rot = np.array([[np.cos(yaw), -np.sin(yaw), 0.0], [np.sin(yaw), np.cos(yaw), 0.0], [0.0, 0.0, 1.0]])
+    turned = p @ rot.T
+    swapped = turned.copy()
+    swapped[[j["left_shoulder"], j["right_shoulder"]]] = turned[[j["right_shoulder"], j["left_shoulder"]]]
+    assert np.degrees(heading_yaw(np.stack([turned, swapped]), smooth=1)) == pytest.approx([30.0, 30.0], abs=1e-9)
 
 
 def test_decoder_output_bone_lengths_follow_target_lengths() -> None:

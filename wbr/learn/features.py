@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 from wbr.skeleton import BONES, CANONICAL_JOINTS, JOINT_INDEX
 
 #: Bumped whenever the cached representation changes.
-REPRESENTATION_VERSION = 1
+REPRESENTATION_VERSION = 2
 NUM_BONES = len(BONES)
 _LEG = (1, 2, 5, 6)  # hip-knee, knee-ankle bones of both legs (bone index = child joint - 1)
 _TRUNK = (8, 9, 10)  # pelvis-spine, spine-neck, neck-head
@@ -49,6 +49,11 @@ def body_scale_m(lengths: NDArray[np.floating]) -> NDArray[np.float64]:
 def heading_yaw(positions: NDArray[np.floating], smooth: int = 5) -> NDArray[np.float64]:
     """Per-frame heading (rad about z) from the hip and shoulder lines, unwrapped and smoothed.
 
+    A frame whose shoulder line points against its hip line (horizontal dot product < 0: a torso
+    turned more than 90° on the pelvis, which no body does, so a pose estimator's left/right
+    confusion of the arms) takes its heading from the hips alone: summed, the wider shoulders
+    would turn the heading round by half a turn.
+
     Args:
         positions: (T, 18, 3) canonical positions (metres, z up).
         smooth: moving-average width (frames).
@@ -58,7 +63,10 @@ def heading_yaw(positions: NDArray[np.floating], smooth: int = 5) -> NDArray[np.
     """
     p = np.asarray(positions, dtype=np.float64)
     j = JOINT_INDEX
-    across = (p[:, j["left_hip"]] - p[:, j["right_hip"]]) + (p[:, j["left_shoulder"]] - p[:, j["right_shoulder"]])
+    hips = p[:, j["left_hip"]] - p[:, j["right_hip"]]
+    shoulders = p[:, j["left_shoulder"]] - p[:, j["right_shoulder"]]
+    agree = np.sum(hips[:, :2] * shoulders[:, :2], axis=1) >= 0.0
+    across = hips + shoulders * agree[:, None]
     yaw = np.unwrap(np.arctan2(-across[:, 0], across[:, 1]))
     if smooth > 1 and len(yaw) > 1:
         pad = smooth // 2
