@@ -113,7 +113,8 @@ def render_card(loaded: LoadedModel, table_md: str, extra: str = "") -> str:
         "",
         ("**Representation.** Canonical 18 joints at 30 fps, windows of 64 frames for training (any length "
         "multiple of 8 at inference, the clip is padded and cropped). Per frame: the 17 bone directions "
-        "in the heading frame (yaw from the hip and shoulder lines; from the hips alone on a frame whose shoulder line points against them, a left/right arm swap), root-relative joint positions divided by the "
+        "in the heading frame (yaw from the hip and shoulder lines; from the hips alone on a frame whose "
+        "shoulder line points against them, a left/right arm swap), root-relative joint positions divided by the "
         "body scale h = leg length + pelvis-spine-neck-head chain (the same size measure as the ik-only "
         "prior), and the root channel on the root node: horizontal root velocity in the heading frame "
         "(h/s) and root height (h). Bone lengths l (17) divided by h. The decoder outputs, for each "
