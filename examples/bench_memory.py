@@ -8,7 +8,7 @@ lasts ``--minutes``: real motion, continuous at every turn (the velocity reverse
 teleports the body. Each robot runs in a fresh Python process, one core, that solves it with
 ``wbr.pipeline.solve_clip`` and the defaults (what ``wbr solve`` runs: the prior, both per-frame
 passes and the centroidal plan, the refinement, the hard-target check) and reports its peak
-resident memory (``getrusage`` ``ru_maxrss``: the whole process, interpreter, libraries and robot
+resident memory (``wbr.batch.task.peak_rss_mb``: the whole process, interpreter, libraries and robot
 included), the wall time of each stage and the frames per second. Writes a JSON with ``--json``.
 """
 
@@ -24,19 +24,18 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 
 CHILD = """
-import json, resource, sys, time, dataclasses
+import json, sys, time, dataclasses
 import numpy as np
+from wbr.batch.task import peak_rss_mb
 from wbr.bench.threads import one_thread
-from wbr.io.load import load_clip
-from wbr.io.resample import resample_clip
+from pathlib import Path
+from wbr.bench.clips import load_bench_clip
 from wbr.pipeline import solve_clip
 from wbr.robot.model import load_robot
 from wbr.metrics.targets import hard_target_misses, hard_target_values
 
 path, robot_name, fps, minutes = sys.argv[1], sys.argv[2], float(sys.argv[3]), float(sys.argv[4])
-clip = load_clip(path)
-if path.lower().endswith(".bvh"):
-    clip = resample_clip(clip, fps)
+clip = load_bench_clip(Path(path).name, Path(path), fps).clip  # read as `wbr bench` reads it
 p = np.asarray(clip.positions)
 n = int(round(minutes * 60.0 * clip.fps))
 passes, k = [], 0
@@ -51,7 +50,7 @@ with one_thread():
     traj = solve_clip(long_clip, robot, on_stage=lambda name, s: stages.__setitem__(name, s))
     wall = time.perf_counter() - t0
 misses = hard_target_misses(hard_target_values(traj, robot))
-peak_mib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+peak_mib = peak_rss_mb()
 print(json.dumps({"robot": robot_name, "frames": n, "fps": clip.fps, "seconds_of_motion": n / clip.fps,
                   "wall_s": wall, "frames_per_s": n / wall, "stages_s": stages,
                   "peak_rss_mib": peak_mib, "hard_targets_missed": misses}))
@@ -80,10 +79,10 @@ def main() -> None:
         row = json.loads(out.stdout.strip().splitlines()[-1])
         rows.append(row)
         stages = ", ".join(f"{k} {v:.1f} s" for k, v in row["stages_s"].items())
+        peak = "n/a" if row["peak_rss_mib"] is None else f"{row['peak_rss_mib']:.0f} MiB"
         print(f"{robot}: {row['frames']} frames ({row['seconds_of_motion'] / 60:.1f} min at {row['fps']:g} fps) in "
-              f"{row['wall_s']:.1f} s = {row['frames_per_s']:.1f} frames/s ({stages}); peak RSS "
-              f"{row['peak_rss_mib']:.0f} MiB; hard targets missed: {', '.join(row['hard_targets_missed']) or 'none'}",
-              flush=True)
+              f"{row['wall_s']:.1f} s = {row['frames_per_s']:.1f} frames/s ({stages}); peak RSS {peak}; "
+              f"hard targets missed: {', '.join(row['hard_targets_missed']) or 'none'}", flush=True)
     if args.json is not None:
         from wbr.io.atomic import atomic_open
 
