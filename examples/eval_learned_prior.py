@@ -41,7 +41,7 @@ from wbr.learn.checkpoint import load_model
 from wbr.learn.train import CORPUS_ENV, portable_dir
 from wbr.metrics import evaluate
 from wbr.metrics.fidelity import bone_cosine, end_effector_error
-from wbr.pipeline import DEFAULT_BALANCE, DEFAULT_REFINE, prepare, solve_clip
+from wbr.pipeline import DEFAULT_BALANCE, DEFAULT_REFINE, canonical, solve_clip
 from wbr.report import EvalResult
 from wbr.report.tables import aggregate_table, corruption_table
 from wbr.robot.model import load_robot
@@ -131,7 +131,7 @@ def main() -> None:
     t0 = time.perf_counter()
     with tqdm(total=total, desc=f"{robot_name} runs x priors", unit="solve") as bar:
         for name, clean in clips:
-            human = prepare(clean, robot, "ik-only")[0].positions
+            human = canonical(clean).positions
             inputs = [(CLEAN, name, clean)] + [
                 (p, name if len(seeds) == 1 else f"{name}/{seed}",
                  corrupt_clip(clean, get_preset(p, seed), name).clip)
@@ -140,10 +140,10 @@ def main() -> None:
             for inp, run, clip in inputs:
                 for prior in PRIORS:
                     model = str(args.model) if prior == "learned" else None
-                    targets = prepare(clip, robot, prior, model)[2].positions
-                    target_rows.append((inp, prior, {**bone_cosine(human, targets),
-                                                     **end_effector_error(human, targets)}))
                     traj = solve_clip(clip, robot, prior, model_path=model)
+                    # The trajectory carries the planted targets its solver was given.
+                    target_rows.append((inp, prior, {**bone_cosine(human, traj.targets),
+                                                     **end_effector_error(human, traj.targets)}))
                     results.append(EvalResult(run, prior, evaluate(traj, robot, clean), None,
                                               traj.wall_time_s, input=inp))
                     bar.update(1)
