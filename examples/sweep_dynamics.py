@@ -8,7 +8,8 @@ Each path is a directory (its BVH files, every ``--every``-th) or a clip file (B
 ``$WBR_MOCAP_DIR/cmu``. Each clip is resampled to about ``--fps`` (0: its own rate), cut to its
 first ``--seconds``, and solved as ``wbr solve`` does (rotation-copy prior, sqp refinement) in
 each balance mode and each ``--variant`` (a name and ``CentroidalConfig`` overrides for the
-centroidal plan or, prefixed ``refine.``, for its refinement, e.g. ``--variant base: --variant
+centroidal plan or, prefixed ``refine.``, for its refinement, or, prefixed ``feet.``, for the
+per-frame solver's foot contacts, e.g. ``--variant base: --variant
 ankle:torque_load_g=1.3 --variant torque:refine.terms.extra=joint_torque``; default: one variant,
 no overrides); every row is judged by ``wbr.metrics.evaluate``, the numbers ``wbr eval``
 prints. The last lines give, per robot, mode and variant, the median and worst dynamically
@@ -32,9 +33,10 @@ from typing import Any
 import numpy as np
 from mocap_corpus import mocap_dir
 
+from wbr.metrics.dynamics import CAUSE_METRICS
 from wbr.metrics.targets import HARD_TARGETS, hard_target_misses
 
-KEYS = ("dyn_consistent_frac", "root_speed_max_m_s", "com_acc_max_g", "torque_over_frac", "torque_max_ratio",
+KEYS = ("dyn_consistent_frac", *CAUSE_METRICS, "root_speed_max_m_s", "com_acc_max_g", "torque_over_frac", "torque_max_ratio",
         "tracking_mm", "bone_cosine", *HARD_TARGETS)
 
 #: One job: robot, mode, clip, seconds, fps, variant name, its overrides.
@@ -43,8 +45,9 @@ Job = tuple[str, str, Path, float, float, str, dict[str, object]]
 
 def parse_variant(text: str) -> tuple[str, dict[str, object]]:
     """``NAME:KEY=VALUE,...`` -> (name, {key: value}) (``NAME:`` alone: no overrides). Keys are
-    ``CentroidalConfig`` fields, or ``refine.`` and a dotted ``RefineConfig`` key for the centroidal
-    mode's refinement (``refine.terms.extra=joint_torque``; several names joined by ``+``)."""
+    ``CentroidalConfig`` fields, ``refine.`` and a dotted ``RefineConfig`` key for the centroidal
+    mode's refinement (``refine.terms.extra=joint_torque``; several names joined by ``+``), or
+    ``feet.`` and a ``FeetConfig`` field of the per-frame solver (``feet.handover_s=0.1``)."""
     name, _, rest = text.partition(":")
     overrides: dict[str, object] = {}
     for item in filter(None, rest.split(",")):
@@ -52,6 +55,9 @@ def parse_variant(text: str) -> tuple[str, dict[str, object]]:
         key = key.strip()
         if key == "refine.terms.extra":
             overrides[key] = tuple(filter(None, value.split("+")))
+            continue
+        if value.lower() in ("true", "false"):
+            overrides[key] = value.lower() == "true"
             continue
         try:
             overrides[key] = float(value)
@@ -72,13 +78,15 @@ def run_one(job: Job) -> dict[str, object]:
     from wbr.metrics import evaluate
     from wbr.pipeline import canonical, solve_clip
     from wbr.robot.model import load_robot
+    from wbr.solve.config import FeetConfig, SolverConfig
 
     # solve_clip plans with wbr.centroidal's DEFAULT_CENTROIDAL (read when it plans) and refines with
     # the pipeline's CENTROIDAL_REFINE: this job's variant replaces them, starting from the shipped
     # ones (a worker runs many jobs).
     shipped = _SHIPPED.setdefault("configs", (centroidal.DEFAULT_CENTROIDAL, pipeline.CENTROIDAL_REFINE))
-    plan = {k: v for k, v in overrides.items() if not k.startswith("refine.")}
+    plan = {k: v for k, v in overrides.items() if not k.startswith(("refine.", "feet."))}
     ref = {k.removeprefix("refine."): v for k, v in overrides.items() if k.startswith("refine.")}
+    feet = {k.removeprefix("feet."): v for k, v in overrides.items() if k.startswith("feet.")}
     centroidal.DEFAULT_CENTROIDAL = dataclasses.replace(shipped[0], **plan)
     pipeline.CENTROIDAL_REFINE = shipped[1].with_overrides(ref)
 
@@ -88,7 +96,8 @@ def run_one(job: Job) -> dict[str, object]:
     clip = dataclasses.replace(clip, positions=clip.positions[::step][:n], fps=clip.fps / step)
     model = load_robot(robot)
     t0 = time.perf_counter()
-    traj = solve_clip(clip, model, balance=mode)
+    config = SolverConfig(balance=mode, feet=dataclasses.replace(FeetConfig(), **feet)) if feet else None
+    traj = solve_clip(clip, model, balance=mode, config=config)
     wall = time.perf_counter() - t0
     human = canonical(clip)
     values = evaluate(traj, model, human).values

@@ -54,7 +54,10 @@ def test_held_still_in_the_air_is_never_consistent(talos: RobotModel) -> None:
     assert not dyn.touching.any()
     # No contact: r = ‖(m g e_z, 0)‖ / (m g) = 1 exactly.
     np.testing.assert_allclose(dyn.residual[dyn.evaluated], 1.0, atol=1e-12)
-    assert dy.dynamics_metrics(dyn)["dyn_consistent_frac"] == 0.0
+    m = dy.dynamics_metrics(dyn)
+    assert m["dyn_consistent_frac"] == 0.0
+    assert m["dyn_airborne_frac"] == 1.0  # every frame, for want of a contact
+    assert m["dyn_force_frac"] == m["dyn_support_frac"] == m["dyn_momentum_frac"] == 0.0
 
 
 def test_constant_velocity_glide_is_consistent(talos: RobotModel) -> None:
@@ -78,6 +81,16 @@ def test_two_hertz_sideways_shake_is_mostly_not_consistent(talos: RobotModel) ->
     assert consistent_acc.max() < 0.35
     # A rigid translation has no angular momentum: the contact forces still balance the base exactly.
     assert np.nanmax(np.abs(dyn.base_residual)) < 1e-6
+    # Causes: F / (m g) = (0, a, 1) with a = |ÿ| / g lies (a − μ) / √(1 + μ²) outside the cone, over
+    # 0.1 once a > 0.822: those frames' force alone is impossible; below, the feet could push
+    # that hard but the CoP it needs is off the soles. No angular momentum, no contact lost.
+    bad = dyn.evaluated & ~dyn.consistent
+    acc = dyn.com_acc_g
+    force, support = dy.CAUSES.index("force"), dy.CAUSES.index("support")
+    assert np.all(dyn.cause[bad & (acc > 0.83)] == force) and (bad & (acc > 0.83)).any()
+    assert np.all(dyn.cause[bad & (acc < 0.81)] == support) and (bad & (acc < 0.81)).any()
+    assert np.all(dyn.cause[~bad] == -1)
+    assert m["dyn_force_frac"] + m["dyn_support_frac"] == pytest.approx(1.0 - m["dyn_consistent_frac"])
 
 
 def test_ballistic_arc_without_contact_is_consistent(talos: RobotModel) -> None:
@@ -103,6 +116,24 @@ def test_point_mass_offset_from_a_frictionless_point_by_hand(com_z: float, h: fl
                                np.array([0.0, 0.0, mass * G]), np.zeros(3), mass, cfg)
     ratio = d / h
     assert r == pytest.approx(ratio / math.sqrt(1.0 + ratio**2), abs=1e-12)
+
+
+def test_causes_of_hand_built_wrenches() -> None:
+    # A 0.2 m x 0.1 m sole under a CoM 0.9 m high, μ = 0.7, m = 50 kg.
+    mass, com = 50.0, np.array([0.0, 0.0, 0.9])
+    sole = np.array([[x, y, 0.0] for x in (-0.1, 0.1) for y in (-0.05, 0.05)])
+    weight = np.array([0.0, 0.0, mass * G])
+    assert dy.CAUSES[dy.frame_cause(np.zeros((0, 3)), com, weight, mass)] == "airborne"
+    # Pushed forward at 1 g: (1, 0, 1) is (1 − 0.7) / √1.49 = 0.25 body weights outside the cone.
+    assert dy.CAUSES[dy.frame_cause(sole, com, weight + [mass * G, 0.0, 0.0], mass)] == "force"
+    # At 0.3 g the cone holds it, but the CoP must be 0.9 · 0.3 = 0.27 m behind the CoM: off the sole.
+    pushed = weight + [0.3 * mass * G, 0.0, 0.0]
+    assert dy.centroidal_residual(sole, com, pushed, np.zeros(3), mass) > 0.1
+    assert dy.CAUSES[dy.frame_cause(sole, com, pushed, mass)] == "support"
+    # Standing still, but a moment of 0.5 m g h about y (a CoP 0.45 m off): only the momentum fails.
+    moment = np.array([0.0, 0.5 * mass * G * 0.9, 0.0])
+    assert dy.centroidal_residual(sole, com, weight, moment, mass) > 0.1
+    assert dy.CAUSES[dy.frame_cause(sole, com, weight, mass)] == "momentum"
 
 
 def test_no_contact_point_residual_is_the_wrench_over_the_weight() -> None:

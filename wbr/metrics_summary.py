@@ -45,6 +45,11 @@ def summarize(traj: RobotTrajectory, robot: RobotModel, total_s: float, out: Pat
                 f"{m['root_speed_max_m_s']:.2f} m/s, CoM acceleration up to {m['com_acc_max_g']:.1f} g, "
                 f"torque up to {m['torque_max_ratio']:.2f} x effort limit ({m['torque_over_frac']:.0%} of frames over)"
             )
+            from wbr.metrics.dynamics import CAUSE_LABELS, CAUSE_METRICS, CAUSES
+
+            causes = [(c, m[key]) for c, key in zip(CAUSES, CAUSE_METRICS) if m[key] > 0.0]
+            if causes:
+                lines.append("  inconsistent frames: " + ", ".join(f"{CAUSE_LABELS[c]} {v:.0%}" for c, v in causes))
     except Exception as exc:  # noqa: BLE001 - the summary must never fail the solve
         log.warning("summary metrics failed: %s: %s", type(exc).__name__, exc)
     if traj.relaxations:

@@ -28,6 +28,13 @@ The check, exactly (``DynamicsConfig`` holds every threshold):
    column per (point p, edge e): (e, (p - c) × e / h), h = max(c_z, 0.3 m); b = (F, τ / h).
    r = min over λ ≥ 0 of ‖A λ - b‖ / (m g); no point: r = ‖b‖ / (m g). The frame is dynamically
    consistent when r ≤ 0.1. The edges' length does not change r (λ absorbs it).
+5. Cause of an inconsistent frame (``CAUSES``), the first of: *airborne*, nothing touches (the CoM
+   is not in free fall); *force*, the force F alone is outside the friction cone (the ground would
+   have to pull, or grip harder than μ): r computed on the force rows only (every point at the CoM)
+   is over 0.1; *support*, F's line of action misses the support: r with τ = 0 is over 0.1, the
+   CoM's acceleration alone needs a centre of pressure outside the touching points; *momentum*,
+   otherwise: only the angular momentum rate τ = L̇ (the limbs' swing, the base's pitching) makes a
+   moment the support cannot carry.
 
 Cost. The non-negative least squares is Lawson and Hanson's (``scipy.optimize.nnls``'s algorithm) on
 the implicit A: 6 rows, 4 columns per point (a G1 foot mesh has 1,235 hull vertices), at most about
@@ -62,6 +69,9 @@ from wbr.metrics.spec import TOUCH_HEIGHT_M
 from wbr.robot.model import RobotModel
 
 __all__ = [
+    "CAUSES",
+    "CAUSE_LABELS",
+    "CAUSE_METRICS",
     "DEFAULT_DYNAMICS",
     "BodyPoints",
     "DynamicsAnalysis",
@@ -74,6 +84,7 @@ __all__ = [
     "centroidal_velocities",
     "contact_points",
     "dynamics_metrics",
+    "frame_cause",
     "friction_edges",
     "stride",
     "touching_bodies",
@@ -108,6 +119,18 @@ class DynamicsConfig:
 
 
 DEFAULT_DYNAMICS = DynamicsConfig()
+
+#: Why an inconsistent frame is (``DynamicsAnalysis.cause`` indexes this; step 5 of the module
+#: docstring): nothing touches; the force is outside the friction cone; the force misses the
+#: support; only the angular momentum rate does not fit.
+CAUSES = ("airborne", "force", "support", "momentum")
+
+#: The metric of each cause: the fraction of evaluated frames inconsistent for it.
+CAUSE_METRICS = tuple(f"dyn_{c}_frac" for c in CAUSES)
+
+#: Each cause in a few words, for summaries and plots.
+CAUSE_LABELS = {"airborne": "nothing touching", "force": "force outside the friction cone",
+                "support": "CoP outside the support", "momentum": "angular momentum rate"}
 
 
 def stride(fps: float, target_fps: float = DEFAULT_DYNAMICS.target_fps) -> int:
@@ -187,6 +210,34 @@ def _residual(
         return float(np.linalg.norm(b)), ()
     rho, active = _nnls_residual(pts - com, b, h, config.friction, start)
     return float(np.linalg.norm(rho)), active
+
+
+def frame_cause(
+    points: NDArray[np.float64],
+    com: NDArray[np.float64],
+    force: NDArray[np.float64],
+    mass: float,
+    config: DynamicsConfig = DEFAULT_DYNAMICS,
+) -> int:
+    """The index in ``CAUSES`` of an inconsistent frame's cause (step 5 of the module docstring).
+
+    Args:
+        points: (n, 3) contact points (m, world; n may be 0).
+        com: (3,) centre of mass (m).
+        force: (3,) F = m (c̈ + g e_z) (N).
+        mass: m (kg).
+        config: thresholds.
+    """
+    pts = np.asarray(points, dtype=np.float64)
+    if len(pts) == 0:
+        return CAUSES.index("airborne")
+    zero = np.zeros(3)
+    # Every point at the CoM: no column has a moment, so this is F's distance from the friction cone.
+    if _residual(np.asarray(com, dtype=np.float64)[None, :], com, force, zero, mass, config)[0] > config.consistent_residual:
+        return CAUSES.index("force")
+    if _residual(pts, com, force, zero, mass, config)[0] > config.consistent_residual:
+        return CAUSES.index("support")
+    return CAUSES.index("momentum")
 
 
 def _nnls_residual(
@@ -400,6 +451,8 @@ class DynamicsAnalysis:
         base_residual: (T', 6) what the contact forces leave of the floating base's generalised force
             (base frame; N, N m): zero up to the difference between the centroidal finite
             differences and RNEA's, a consistency check of the two (NaN where not evaluated).
+        cause: (T',) int8, the index in ``CAUSES`` of an inconsistent frame's cause; -1 on
+            consistent and unevaluated frames.
     """
 
     frames: NDArray[np.int64]
@@ -415,6 +468,7 @@ class DynamicsAnalysis:
     joint_names: tuple[str, ...]
     config: DynamicsConfig
     base_residual: NDArray[np.float64]
+    cause: NDArray[np.int8]
 
     @property
     def consistent(self) -> NDArray[np.bool_]:
@@ -607,9 +661,10 @@ def analyse_dynamics(
     ratio = np.full((n, nj), np.nan)
     torque = np.full((n, nj), np.nan)
     base = np.full((n, 6), np.nan)
+    cause = np.full(n, -1, dtype=np.int8)
     if n < 5:
         return DynamicsAnalysis(frames, f, evaluated, residual, root_speed, com_acc, touching, bodies.names,
-                                torque, ratio, robot.joint_names, config, base)
+                                torque, ratio, robot.joint_names, config, base, cause)
 
     # v and L on frames 1 .. n-2; a on the same frames (the torque check uses 2 .. n-3).
     vel, ang = centroidal_velocities(robot, qs, f)
@@ -631,6 +686,8 @@ def analyse_dynamics(
         same_contacts = bool(np.array_equal(touching[t], touching[t - 1]))
         residual[t], active = _residual(pts, com[t], force[i], tau_c[i], mass, config,
                                         active if same_contacts else ())
+        if residual[t] > config.consistent_residual:
+            cause[t] = frame_cause(pts, com[t], force[i], mass, config)
         tau = np.array(pin.rnea(model, data, qs[t], vel[t], acc[t]), dtype=np.float64)
         if len(pts):
             fc = _least_norm_forces(pts, com[t], force[i], tau_c[i])
@@ -646,19 +703,20 @@ def analyse_dynamics(
         base[t] = tau[:6]
         ratio[t, limited] = np.abs(tau[6:][limited]) / effort[limited]
     return DynamicsAnalysis(frames, f, evaluated, residual, root_speed, com_acc, touching, bodies.names,
-                            torque, ratio, robot.joint_names, config, base)
+                            torque, ratio, robot.joint_names, config, base, cause)
 
 
 def dynamics_metrics(an: DynamicsAnalysis) -> dict[str, float]:
     """The dynamics metrics of ``wbr.metrics.spec`` over the evaluated frames (NaN when there are none).
 
     Returns:
-        ``dyn_consistent_frac`` (fraction with r ≤ 0.1), ``dyn_residual_median``, ``dyn_residual_p95``
+        ``dyn_consistent_frac`` (fraction with r ≤ 0.1), the fraction inconsistent for each cause
+        (``CAUSE_METRICS``: ``dyn_airborne_frac`` ...), ``dyn_residual_median``, ``dyn_residual_p95``
         (body weights), ``root_speed_max_m_s``, ``com_acc_max_g``, ``torque_max_ratio`` (largest
         |τ| / effort over frames and joints) and ``torque_over_frac`` (fraction of frames with any
         ratio > 1).
     """
-    keys = ("dyn_consistent_frac", "dyn_residual_median", "dyn_residual_p95", "root_speed_max_m_s",
+    keys = ("dyn_consistent_frac", *CAUSE_METRICS, "dyn_residual_median", "dyn_residual_p95", "root_speed_max_m_s",
             "com_acc_max_g", "torque_max_ratio", "torque_over_frac")
     ev = an.evaluated
     if not ev.any():
@@ -668,6 +726,7 @@ def dynamics_metrics(an: DynamicsAnalysis) -> dict[str, float]:
     per_frame = per_frame[np.isfinite(per_frame)]  # empty when the URDF gives no effort limit
     return {
         "dyn_consistent_frac": float(np.mean(an.consistent[ev])),
+        **{key: float(np.mean(an.cause[ev] == c)) for c, key in enumerate(CAUSE_METRICS)},
         "dyn_residual_median": float(np.median(r)),
         "dyn_residual_p95": float(np.percentile(r, 95)),
         "root_speed_max_m_s": float(np.max(an.root_speed_m_s[ev])),

@@ -77,6 +77,17 @@ METRIC_SPECS: tuple[MetricSpec, ...] = (
     MetricSpec("dyn_consistent_frac", "dynamically consistent, frames", "-", "feasibility", "higher",
                "fraction of frames (strided to about 30 fps) where contact forces in the friction cone at "
                "the touching bodies produce the motion's centroidal wrench to within 0.1 body weights"),
+    MetricSpec("dyn_airborne_frac", "inconsistent: airborne, frames", "-", "feasibility", "lower",
+               "fraction of frames inconsistent with nothing touching the ground while the CoM is not in free fall"),
+    MetricSpec("dyn_force_frac", "inconsistent: outside friction cone, frames", "-", "feasibility", "lower",
+               "fraction of frames inconsistent because the force m (c'' + g) is outside the friction cone "
+               "(the ground would pull, or grip harder than mu)"),
+    MetricSpec("dyn_support_frac", "inconsistent: CoP outside support, frames", "-", "feasibility", "lower",
+               "fraction of frames inconsistent because the CoM's acceleration alone needs a centre of pressure "
+               "outside the touching points"),
+    MetricSpec("dyn_momentum_frac", "inconsistent: angular momentum, frames", "-", "feasibility", "lower",
+               "fraction of frames inconsistent only through the angular momentum rate about the CoM "
+               "(the limbs' swing makes a moment the support cannot carry)"),
     MetricSpec("dyn_residual_median", "dynamic residual, median", "bw", "feasibility", "lower",
                "median over frames of the dynamic residual: distance of the needed wrench from the "
                "contact wrench cone, in body weights (bw = m g)"),
