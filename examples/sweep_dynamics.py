@@ -8,8 +8,8 @@ Each path is a directory (its BVH files, every ``--every``-th) or a clip file (B
 ``$WBR_MOCAP_DIR/cmu``. Each clip is resampled to about ``--fps`` (0: its own rate), cut to its
 first ``--seconds``, and solved as ``wbr solve`` does (rotation-copy prior, sqp refinement) in
 each balance mode and each ``--variant`` (a name and ``CentroidalConfig`` overrides for the
-centroidal plan or, prefixed ``refine.``, for its refinement, or, prefixed ``feet.``, for the
-per-frame solver's foot contacts, e.g. ``--variant base: --variant
+centroidal plan or, prefixed ``refine.``, for its refinement, ``feet.`` for the per-frame
+solver's foot contacts, ``contacts.`` for the mode's contact detection, e.g. ``--variant base: --variant
 ankle:torque_load_g=1.3 --variant torque:refine.terms.extra=joint_torque``; default: one variant,
 no overrides); every row is judged by ``wbr.metrics.evaluate``, the numbers ``wbr eval``
 prints. The last lines give, per robot, mode and variant, the median and worst dynamically
@@ -47,7 +47,8 @@ def parse_variant(text: str) -> tuple[str, dict[str, object]]:
     """``NAME:KEY=VALUE,...`` -> (name, {key: value}) (``NAME:`` alone: no overrides). Keys are
     ``CentroidalConfig`` fields, ``refine.`` and a dotted ``RefineConfig`` key for the centroidal
     mode's refinement (``refine.terms.extra=joint_torque``; several names joined by ``+``), or
-    ``feet.`` and a ``FeetConfig`` field of the per-frame solver (``feet.handover_s=0.1``)."""
+    ``feet.`` and a ``FeetConfig`` field of the per-frame solver (``feet.descent_m_s=2``), or
+    ``contacts.`` and a ``ContactConfig`` field of the centroidal mode's contact detection."""
     name, _, rest = text.partition(":")
     overrides: dict[str, object] = {}
     for item in filter(None, rest.split(",")):
@@ -83,12 +84,15 @@ def run_one(job: Job) -> dict[str, object]:
     # solve_clip plans with wbr.centroidal's DEFAULT_CENTROIDAL (read when it plans) and refines with
     # the pipeline's CENTROIDAL_REFINE: this job's variant replaces them, starting from the shipped
     # ones (a worker runs many jobs).
-    shipped = _SHIPPED.setdefault("configs", (centroidal.DEFAULT_CENTROIDAL, pipeline.CENTROIDAL_REFINE))
-    plan = {k: v for k, v in overrides.items() if not k.startswith(("refine.", "feet."))}
+    shipped = _SHIPPED.setdefault("configs", (centroidal.DEFAULT_CENTROIDAL, pipeline.CENTROIDAL_REFINE,
+                                              pipeline.CENTROIDAL_CONTACTS))
+    plan = {k: v for k, v in overrides.items() if not k.startswith(("refine.", "feet.", "contacts."))}
     ref = {k.removeprefix("refine."): v for k, v in overrides.items() if k.startswith("refine.")}
     feet = {k.removeprefix("feet."): v for k, v in overrides.items() if k.startswith("feet.")}
+    cts = {k.removeprefix("contacts."): v for k, v in overrides.items() if k.startswith("contacts.")}
     centroidal.DEFAULT_CENTROIDAL = dataclasses.replace(shipped[0], **plan)
     pipeline.CENTROIDAL_REFINE = shipped[1].with_overrides(ref)
+    pipeline.CENTROIDAL_CONTACTS = dataclasses.replace(shipped[2], **cts)
 
     clip = load_clip(path)
     step = max(1, round(clip.fps / fps)) if fps > 0 else 1

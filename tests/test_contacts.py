@@ -97,3 +97,26 @@ def test_the_shipped_walk_gets_double_support_at_every_step() -> None:
         steps = np.flatnonzero(np.diff(c[:, 0].astype(int)) == 1) + 1  # left landings
         runs = [int(both[s - 4 : s + 4].sum()) for s in steps if 4 <= s < len(c) - 4]
         assert runs and (min(runs) >= least if least else min(runs) <= 1), (cfg, runs)
+
+
+def test_a_runs_rolling_stance_foot_is_in_contact_at_the_bodys_speed_ratio() -> None:
+    """The shipped leap (CMU 49_04) starts with a run: its stance foot rolls heel to toe at up to a
+    third of the body's speed, over the 0.35 m/s threshold, so at 30 fps the absolute thresholds
+    end each stance a frame or two early. With ``stance_speed_ratio`` every stance is at least as
+    long, some longer, the leap's own 14-frame flight stays, and the slow shipped clips keep
+    their contacts to the frame."""
+    from wbr.pipeline import CENTROIDAL_CONTACTS
+
+    leap = load_clip_npz(CLIPS / "leap.npz")
+    leap = dataclasses.replace(leap, positions=leap.positions[::4], fps=leap.fps / 4)
+    relative = dataclasses.replace(CENTROIDAL_CONTACTS, stance_speed_ratio=0.35)
+    before = detect_contacts(leap, CENTROIDAL_CONTACTS).as_array()
+    after = detect_contacts(leap, relative).as_array()
+    assert np.all(after[before])  # no contact frame lost
+    assert after.sum() >= before.sum() + 3
+    flight = "".join("f" if x else "." for x in ~after.any(axis=1))
+    assert max(len(r) for r in flight.split(".")) >= 14  # the leap
+    for name in ("walk", "gesture", "dance"):
+        c = load_clip_npz(CLIPS / f"{name}.npz")
+        np.testing.assert_array_equal(detect_contacts(c, relative).as_array(),
+                                      detect_contacts(c, CENTROIDAL_CONTACTS).as_array())

@@ -84,6 +84,23 @@ def test_with_no_other_foot_planted_a_nearly_down_foot_is_planted_at_once() -> N
     assert feet2.pending[0] and not feet2.active[0]  # 8 cm: pending
 
 
+def test_a_foot_snapped_down_from_a_few_centimetres_is_on_the_ground_after_one_frame() -> None:
+    """A run's landing foot is planted while still up to ``snap_height_m`` (5 cm) in the air (no
+    other foot holds the robot); it must carry load on its next frame, not four frames later: the
+    settling target it is held at reaches the ground (lowest point under the dynamics check's
+    1 cm) one frame after it was frozen."""
+    feet = _state(contacts=np.array([[True, False]] * 5))
+    up = _pose(*LEFT_AT, 0.045)
+    cmds = feet.step(_frame(0, True, False), [up, _pose(*RIGHT_AT, 0.3)])
+    assert feet.active[0] and np.allclose(cmds[0].sole_pose, up)  # held where it was frozen
+    cmds = feet.step(_frame(1, True, False), [up, _pose(*RIGHT_AT, 0.3)])
+    assert feet.lowest_m(cmds[0].sole_pose, 0) < 0.01
+    slow = _state(FeetConfig(settle_m_s=0.3), contacts=np.array([[True, False]] * 5))
+    slow.step(_frame(0, True, False), [up, _pose(*RIGHT_AT, 0.3)])
+    cmds = slow.step(_frame(1, True, False), [up, _pose(*RIGHT_AT, 0.3)])
+    assert slow.lowest_m(cmds[0].sole_pose, 0) > 0.03  # the old speed: 1 cm a frame
+
+
 def test_a_tilted_frozen_foot_settles_flat_over_frames_then_is_held_at_its_pose() -> None:
     feet = _state()
     tilted = _pose(*LEFT_AT, 0.0, pitch=0.3)

@@ -8,7 +8,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.ndimage import gaussian_filter1d, minimum_filter1d, percentile_filter
 
-from wbr.skeleton import LEFT_FOOT, RIGHT_FOOT
+from wbr.skeleton import JOINT_INDEX, LEFT_FOOT, RIGHT_FOOT
 from wbr.types import Contacts, HumanClip
 
 
@@ -43,6 +43,14 @@ class ContactConfig:
             turns it on).
         landing_gap_s: the longest gap (s) between two feet's contacts closed that way; longer
             gaps are flights and stay.
+        stance_speed_ratio: in fast motion the stance foot rolls from heel to toe and its low
+            joint moves at a fraction of the body's speed, over the absolute thresholds: a
+            contact also starts below this fraction of the pelvis's horizontal speed (smoothed
+            over ``body_speed_s``), and ends only above ``stance_speed_ratio_off`` of it (and
+            above ``speed_off_m_s``). 0: off (the default: on the CMU sweep it keeps runs'
+            stances longer but costs fidelity, docs/benchmarks.md).
+        stance_speed_ratio_off: see ``stance_speed_ratio``.
+        body_speed_s: standard deviation (s) of the Gaussian that smooths the pelvis's speed.
     """
 
     height_on_m: float = 0.03
@@ -56,6 +64,9 @@ class ContactConfig:
     smoothing_s: float = 0.05
     double_support_s: float = 0.0
     landing_gap_s: float = 0.035
+    stance_speed_ratio: float = 0.0
+    stance_speed_ratio_off: float = 0.5
+    body_speed_s: float = 0.2
 
 
 def jitter_m(z: NDArray[np.float64]) -> float:
@@ -94,10 +105,12 @@ def _remove_short(mask: NDArray[np.bool_], min_len: int) -> NDArray[np.bool_]:
     return m
 
 
-def _foot_contacts(pts: NDArray[np.float64], fps: float, cfg: ContactConfig, filtered: bool) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+def _foot_contacts(pts: NDArray[np.float64], fps: float, cfg: ContactConfig, filtered: bool,
+                   body_speed: NDArray[np.float64] | None = None) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
     """(T,) contacts of one foot from its (T, 2, 3) ankle and toe positions, and (T,) the frames
     where it may be landing: under ``height_on_m`` above its standing level and slower than
-    ``speed_off_m_s`` (a heel strike the contact's speed threshold does not take yet)."""
+    ``speed_off_m_s`` (a heel strike the contact's speed threshold does not take yet).
+    ``body_speed``: (T,) the body's smoothed horizontal speed (m/s), for ``stance_speed_ratio``."""
     if filtered:
         pts = gaussian_filter1d(pts, sigma=max(1.0, cfg.smoothing_s * fps), axis=0, mode="nearest")
     # Standing level of each joint: its lowest height within ±floor_window_s/2 (recorded
@@ -116,8 +129,13 @@ def _foot_contacts(pts: NDArray[np.float64], fps: float, cfg: ContactConfig, fil
     height = rel[rows, low]
     vel = np.gradient(pts[:, :, :2], 1.0 / fps, axis=0)
     speed = np.linalg.norm(vel[rows, low], axis=1)
-    on = (height < cfg.height_on_m) & (speed < cfg.speed_on_m_s)
-    off = (height > cfg.height_off_m) | (speed > cfg.speed_off_m_s)
+    speed_on: NDArray[np.float64] | float = cfg.speed_on_m_s
+    speed_off: NDArray[np.float64] | float = cfg.speed_off_m_s
+    if body_speed is not None and cfg.stance_speed_ratio > 0.0:
+        speed_on = np.maximum(speed_on, cfg.stance_speed_ratio * body_speed)
+        speed_off = np.maximum(speed_off, cfg.stance_speed_ratio_off * body_speed)
+    on = (height < cfg.height_on_m) & (speed < speed_on)
+    off = (height > cfg.height_off_m) | (speed > speed_off)
     # Where the foot could be landing: low, and slower than a swing (its heel strike).
     landing = (height < cfg.height_on_m) & (speed < cfg.speed_off_m_s)
     return _remove_short(_hysteresis(on, off), max(1, round(cfg.min_duration_s * fps))), landing
@@ -164,6 +182,16 @@ def with_double_support(
     return out[0], out[1]
 
 
+def _body_speed(clip: HumanClip, cfg: ContactConfig) -> NDArray[np.float64]:
+    """(T,) the pelvis's horizontal speed (m/s), Gaussian-smoothed over ``cfg.body_speed_s``: the
+    body's travel, not the bob of each stride."""
+    pelvis = clip.positions[:, JOINT_INDEX["pelvis"], :2]
+    if len(pelvis) < 2:
+        return np.zeros(len(pelvis))
+    speed = np.linalg.norm(np.gradient(pelvis, 1.0 / clip.fps, axis=0), axis=1)
+    return np.asarray(gaussian_filter1d(speed, sigma=max(1.0, cfg.body_speed_s * clip.fps), mode="nearest"), dtype=np.float64)
+
+
 def detect_contacts(clip: HumanClip, config: ContactConfig | None = None) -> Contacts:
     """Detect foot contacts of a canonical clip (metres, z up, ground at z = 0).
 
@@ -176,12 +204,13 @@ def detect_contacts(clip: HumanClip, config: ContactConfig | None = None) -> Con
         Contacts with (T,) bool arrays for the left and right foot.
     """
     cfg = config or ContactConfig()
+    body = _body_speed(clip, cfg) if cfg.stance_speed_ratio > 0.0 else None
     out, landings = [], []
     for foot in (LEFT_FOOT, RIGHT_FOOT):
         pts = clip.positions[:, list(foot), :]  # (T, 2, 3): ankle, toe
-        mask, landing = _foot_contacts(pts, clip.fps, cfg, filtered=False)
+        mask, landing = _foot_contacts(pts, clip.fps, cfg, filtered=False, body_speed=body)
         if max(jitter_m(pts[:, 0, 2]), jitter_m(pts[:, 1, 2])) * clip.fps > cfg.noise_m_s:
-            smooth, smooth_landing = _foot_contacts(pts, clip.fps, cfg, filtered=True)
+            smooth, smooth_landing = _foot_contacts(pts, clip.fps, cfg, filtered=True, body_speed=body)
             if smooth.sum() > 1.5 * mask.sum():
                 mask, landing = smooth, smooth_landing
         out.append(mask)

@@ -44,6 +44,9 @@ class FeetConfig:
             is planted at once (the floating base must not jump).
         settle_m_s / settle_rad_s / settle_xy_m_s: speeds at which a frozen foot settles onto its
             flat pose: vertically, in rotation, and horizontally (slid clear of the other foot).
+            Vertically 2 m/s: a foot frozen up to 5 cm above the ground (``snap_height_m``) is down
+            within a frame at 30 fps; at 0.3 m/s it took four or five, most of a run's stance,
+            on which it carried nothing (docs/benchmarks.md, the settling speed).
         swing_floor_m: height (m) the lowest point of a lifted swing foot keeps above the ground
             (the raised floor plane of the collision model).
         low_band_m: the low band reaches this far (m) above the swing floor: below it a foot's
@@ -69,7 +72,7 @@ class FeetConfig:
     freeze_height_m: float = 0.015
     descent_m_s: float = 1.0
     snap_height_m: float = 0.05
-    settle_m_s: float = 0.3
+    settle_m_s: float = 2.0
     settle_rad_s: float = 3.0
     settle_xy_m_s: float = 0.08
     swing_floor_m: float = 0.015
@@ -85,7 +88,7 @@ class FeetConfig:
     band_relaxed_scale: float = 10.0
 
     def __post_init__(self) -> None:
-        _check_positive(self, allow_zero=("band_hysteresis_m", "feet_gap_slack_m.replant_height_m", "band_aloft_frames"))
+        _check_positive(self, allow_zero=("band_hysteresis_m", "feet_gap_slack_m", "replant_height_m", "band_aloft_frames"))
         require(isinstance(self.band_aloft_frames, int), "FeetConfig.band_aloft_frames", "an integer", self.band_aloft_frames)
 
 
@@ -222,7 +225,7 @@ class SolverConfig:
 
     def __post_init__(self) -> None:
         require(self.balance in BALANCE_MODES, "SolverConfig.balance", f"one of {BALANCE_MODES}", self.balance)
-        _check_positive(self, allow_zero=("balance_margin_m", "ground_margin_m.damping", "zmp_box_m"))
+        _check_positive(self, allow_zero=("balance_margin_m", "ground_margin_m", "damping", "zmp_box_m"))
         require(0.0 < self.velocity_safety <= 1.0, "SolverConfig.velocity_safety", "in (0, 1]", self.velocity_safety)
         require(
             self.max_substeps_crossing >= self.max_substeps, "SolverConfig.max_substeps_crossing", ">= max_substeps", self.max_substeps_crossing
