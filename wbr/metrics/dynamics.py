@@ -128,7 +128,7 @@ CAUSES = ("airborne", "force", "support", "momentum")
 #: The metric of each cause: the fraction of evaluated frames inconsistent for it.
 CAUSE_METRICS = tuple(f"dyn_{c}_frac" for c in CAUSES)
 
-#: Each cause in a few words, for summaries and plots.
+#: Each cause in a few words, for the `wbr solve` summary.
 CAUSE_LABELS = {"airborne": "nothing touching", "force": "force outside the friction cone",
                 "support": "CoP outside the support", "momentum": "angular momentum rate"}
 
