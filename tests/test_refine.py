@@ -885,3 +885,35 @@ def test_touch_repairs_find_swing_feet_brought_down_to_touching(talos: RobotMode
     # Nothing to repair where the per-frame solution touched too, or where the refined one is clear.
     assert len(touch_repairs(talos, q, q, 0.01)[1]) == 0
     assert len(touch_repairs(talos, lifted, lifted, 0.01)[1]) == 0
+
+
+@pytest.mark.parametrize("gap", [True, False])
+def test_window_qp_meets_its_tolerances_with_or_without_the_duality_gap_check(talos: RobotModel, gap: bool) -> None:
+    """A real window QP solved at the refinement's tolerances (``QpConfig``), with osqp >= 1.0's
+    duality-gap check or without it (osqp 0.x's test: the primal and dual residuals alone): every
+    row holds to the absolute tolerance plus the relative one, and the solution is the optimum's
+    (the QP solved to 1e-9) to a small part of the step."""
+    import osqp
+
+    cfg = RefineConfig()
+    traj, targets, contacts = synthetic_clip(talos, seconds=1.0, fps=30.0, noise_rad=0.01, seed=5)
+    pts = refine_points(talos)
+    data = clip_data(talos, pts, trajectory_configurations(talos, traj), targets.positions, targets.weights,
+                     contacts.as_array(), traj.fps, cfg)
+    problem = window_problem(talos, pts, data, data.q_ref, 0, traj.num_frames, 0, cfg)
+    q0 = problem.q_init
+    kin = evaluate(talos, pts, q0, jacobians=True, coll_active=np.isfinite(problem.coll_min))
+    qp = build_qp(problem, pts, q0, kin, 0.3, None, (0.5, 0.01))
+    exact, _ = qp.solve_hinted(1e-9, activation=0.03, polish=False, eps_rel=1e-9)
+    x, hint = qp.solve_hinted(cfg.qp.eps, activation=cfg.qp.activation, polish=False, eps_rel=cfg.qp.eps_rel,
+                              max_iter=cfg.qp.max_iter, check_dualgap=gap)
+    assert exact is not None and x is not None and hint is not None
+    if not osqp.__version__.startswith("0."):
+        assert bool(hint.factor.solver.settings.check_dualgap) is gap
+    tol = cfg.qp.eps + cfg.qp.eps_rel
+    assert np.max(qp.G @ x - qp.h, initial=0.0) <= tol
+    assert np.max(np.abs(qp.A @ x - qp.b), initial=0.0) <= tol
+    assert np.all(x >= qp.lb - tol) and np.all(x <= qp.ub + tol)
+    step = float(np.max(np.abs(exact)))
+    assert step > 1e-3
+    assert float(np.max(np.abs(x - exact))) <= 0.05 * step

@@ -32,6 +32,9 @@ log = logging.getLogger(__name__)
 #: of the per-frame solution's, which follows the ZMP plan (``RefineConfig.com_box_m``).
 ZMP_REFINE_BOX_M = 5e-5
 
+#: The static mode's refinement (and the refinement with no balance): the defaults.
+STATIC_REFINE = RefineConfig()
+
 #: The zmp mode's refinement: the CoM on the per-frame solution's, which follows the ZMP plan.
 ZMP_REFINE = RefineConfig(balance=BalanceConfig(com_box_m=ZMP_REFINE_BOX_M))
 
@@ -223,7 +226,7 @@ def solve_clip(
     stage_done("solve")
     clock.restart()
     if refine != "none":
-        refine_cfg = CENTROIDAL_REFINE if centroidal else ZMP_REFINE if cfg.balance == "zmp" else None
+        refine_cfg = CENTROIDAL_REFINE if centroidal else ZMP_REFINE if cfg.balance == "zmp" else STATIC_REFINE
         refined: list[RefineStats] = []
         traj = refine_trajectory(traj, model, targets, contacts, method=refine, config=refine_cfg,
                                  on_stats=None if on_step is None else refined.append)

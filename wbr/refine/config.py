@@ -377,6 +377,12 @@ class QpConfig:
             ~1e-2 m) still close to ~1e-5 m.
         polish: let OSQP polish its solution (an extra KKT solve on the guessed active set;
             on these QPs it mostly fails and costs a factorisation).
+        check_dualgap: also wait for the duality gap to close below the tolerances before
+            stopping (osqp >= 1.0 does by default; osqp 0.x stopped on the primal and dual
+            residuals alone, as here). On these QPs the gap closes last: with the check OSQP
+            runs a third more iterations, and at 120 fps QPs whose residuals are within the
+            tolerances run on to ``max_iter`` and count as having no solution (CMU 16_21's
+            refinement: 168 s with it, 39 s without). Ignored with osqp 0.x.
         max_iter: OSQP's iteration limit per QP; a QP that reaches it counts as having no
             solution (the trust region grows, then the window stops). The QPs that reach it are
             the infeasible ones (ADMM's step size at its cap).
@@ -396,6 +402,7 @@ class QpConfig:
     eps: float = 1e-4
     eps_rel: float | None = 1e-3
     polish: bool = False
+    check_dualgap: bool = False
     max_iter: int = 6000
     max_rounds: int = 8
     activation: float = 0.03

@@ -367,6 +367,7 @@ class RefineQP:
         hint: QPHint | None = None,
         eps_rel: float | None = None,
         max_iter: int = 20000,
+        check_dualgap: bool = False,
     ) -> tuple[NDArray[np.float64] | None, QPHint | None]:
         """Solve with OSQP; (None, None) when OSQP finds no solution.
 
@@ -380,7 +381,8 @@ class RefineQP:
         does not change the optimum of a convex QP.
 
         ``eps`` is OSQP's absolute tolerance, ``eps_rel`` its relative one (default ``eps``);
-        ``max_iter`` its iteration limit per solve (reaching it: no solution).
+        ``max_iter`` its iteration limit per solve (reaching it: no solution);
+        ``check_dualgap`` whether OSQP (>= 1.0) also waits for the duality gap (``QpConfig``).
         ``hint``, the ``QPHint`` of the previous QP of the same window (an earlier SQP
         iteration): its velocity/acceleration rows and bounds enter the first QP too, with its
         multipliers and OSQP step size as a warm start, so that the rows an earlier iteration
@@ -397,7 +399,10 @@ class RefineQP:
         import osqp
 
         # The setting was renamed in osqp 1.0 (the old name still works there, with a warning).
-        polish_key = "polish" if str(getattr(osqp, "__version__", "1")).startswith("0.") else "polishing"
+        old = str(getattr(osqp, "__version__", "1")).startswith("0.")
+        polish_key = "polish" if old else "polishing"
+        # osqp 0.x has no duality-gap check (nor the setting).
+        gap = {} if old else {"check_dualgap": check_dualgap}
         fixed = self.lb >= self.ub
         var = np.flatnonzero(~fixed)
         x_fix = np.where(fixed, 0.5 * (self.lb + self.ub), 0.0)
@@ -442,7 +447,7 @@ class RefineQP:
             osqp_setup(
                 solver, p_vv, q_v, cons, lower, upper, eps_abs=eps,
                 eps_rel=eps if eps_rel is None else eps_rel, check_termination=5,
-                max_iter=max_iter, verbose=False, **{polish_key: polish}, **extra,
+                max_iter=max_iter, verbose=False, **{polish_key: polish}, **gap, **extra,
             )
             if x0 is not None or rnd or usable:
                 # The duals of the previous pass (or QP) on the rows it had, zero on the new ones.

@@ -129,6 +129,7 @@ def solve_window_sqp(
             x, new_hint = qp.solve_hinted(
                 config.qp.eps, initvals=x_warm, activation=config.qp.activation, polish=config.qp.polish,
                 hint=hint, eps_rel=config.qp.eps_rel, max_iter=config.qp.max_iter, max_rounds=config.qp.max_rounds,
+                check_dualgap=config.qp.check_dualgap,
             )
         if x is None:
             if radius >= config.sqp.max_trust_radius:
