@@ -8,8 +8,8 @@ Each path is a directory (its BVH files, every ``--every``-th) or a clip file (B
 ``$WBR_MOCAP_DIR/cmu``. Each clip is resampled to about ``--fps`` (0: its own rate), cut to its
 first ``--seconds``, and solved as ``wbr solve`` does (rotation-copy prior, sqp refinement) in
 each balance mode and each ``--variant`` (a name and ``CentroidalConfig`` overrides for the
-centroidal plan or, prefixed ``refine.``, for its refinement, ``feet.`` for the per-frame
-solver's foot contacts, ``contacts.`` for the mode's contact detection, e.g. ``--variant base: --variant
+centroidal plan or, prefixed ``refine.``, for every mode's refinement, ``feet.`` for the per-frame
+solver's foot contacts, ``solver.`` for its other options, ``contacts.`` for the mode's contact detection, e.g. ``--variant base: --variant
 ankle:torque_load_g=1.3 --variant torque:refine.terms.extra=joint_torque``; default: one variant,
 no overrides); every row is judged by ``wbr.metrics.evaluate``, the numbers ``wbr eval``
 prints. The last lines give, per robot, mode and variant, the median and worst dynamically
@@ -45,16 +45,18 @@ Job = tuple[str, str, Path, float, float, str, dict[str, object]]
 
 def parse_variant(text: str) -> tuple[str, dict[str, object]]:
     """``NAME:KEY=VALUE,...`` -> (name, {key: value}) (``NAME:`` alone: no overrides). Keys are
-    ``CentroidalConfig`` fields, ``refine.`` and a dotted ``RefineConfig`` key for the centroidal
+    ``CentroidalConfig`` fields, ``refine.`` and a dotted ``RefineConfig`` key for each balance
     mode's refinement (``refine.terms.extra=joint_torque``; several names joined by ``+``), or
     ``feet.`` and a ``FeetConfig`` field of the per-frame solver (``feet.descent_m_s=2``), or
-    ``contacts.`` and a ``ContactConfig`` field of the centroidal mode's contact detection."""
+    ``solver.`` and a ``SolverConfig`` field (``solver.extra_components=foot_clearance``; several
+    names joined by ``+``), or ``contacts.`` and a ``ContactConfig`` field of the centroidal mode's
+    contact detection."""
     name, _, rest = text.partition(":")
     overrides: dict[str, object] = {}
     for item in filter(None, rest.split(",")):
         key, _, value = item.partition("=")
         key = key.strip()
-        if key == "refine.terms.extra":
+        if key in ("refine.terms.extra", "solver.extra_components"):
             overrides[key] = tuple(filter(None, value.split("+")))
             continue
         if value.lower() in ("true", "false"):
@@ -82,16 +84,20 @@ def run_one(job: Job) -> dict[str, object]:
     from wbr.solve.config import FeetConfig, SolverConfig
 
     # solve_clip plans with wbr.centroidal's DEFAULT_CENTROIDAL (read when it plans) and refines with
-    # the pipeline's CENTROIDAL_REFINE: this job's variant replaces them, starting from the shipped
-    # ones (a worker runs many jobs).
+    # the pipeline's CENTROIDAL_REFINE, ZMP_REFINE or STATIC_REFINE: this job's variant replaces them,
+    # starting from the shipped ones (a worker runs many jobs).
     shipped = _SHIPPED.setdefault("configs", (centroidal.DEFAULT_CENTROIDAL, pipeline.CENTROIDAL_REFINE,
-                                              pipeline.CENTROIDAL_CONTACTS))
-    plan = {k: v for k, v in overrides.items() if not k.startswith(("refine.", "feet.", "contacts."))}
+                                              pipeline.CENTROIDAL_CONTACTS, pipeline.ZMP_REFINE,
+                                              pipeline.STATIC_REFINE))
+    plan = {k: v for k, v in overrides.items() if not k.startswith(("refine.", "feet.", "contacts.", "solver."))}
     ref = {k.removeprefix("refine."): v for k, v in overrides.items() if k.startswith("refine.")}
     feet = {k.removeprefix("feet."): v for k, v in overrides.items() if k.startswith("feet.")}
     cts = {k.removeprefix("contacts."): v for k, v in overrides.items() if k.startswith("contacts.")}
+    top = {k.removeprefix("solver."): v for k, v in overrides.items() if k.startswith("solver.")}
     centroidal.DEFAULT_CENTROIDAL = dataclasses.replace(shipped[0], **plan)
     pipeline.CENTROIDAL_REFINE = shipped[1].with_overrides(ref)
+    pipeline.ZMP_REFINE = shipped[3].with_overrides(ref)
+    pipeline.STATIC_REFINE = shipped[4].with_overrides(ref)
     pipeline.CENTROIDAL_CONTACTS = dataclasses.replace(shipped[2], **cts)
 
     clip = load_clip(path)
@@ -100,8 +106,10 @@ def run_one(job: Job) -> dict[str, object]:
     clip = dataclasses.replace(clip, positions=clip.positions[::step][:n], fps=clip.fps / step)
     model = load_robot(robot)
     t0 = time.perf_counter()
-    config = SolverConfig(balance=mode, feet=dataclasses.replace(FeetConfig(), **feet)) if feet else None
-    traj = solve_clip(clip, model, balance=mode, config=config)
+    config = (SolverConfig(balance=mode, feet=dataclasses.replace(FeetConfig(), **feet), **top)
+              if feet or top else None)
+    steps: list[str] = []
+    traj = solve_clip(clip, model, balance=mode, config=config, on_step=lambda s: steps.append(s.name))
     wall = time.perf_counter() - t0
     human = canonical(clip)
     values = evaluate(traj, model, human).values
@@ -111,6 +119,9 @@ def run_one(job: Job) -> dict[str, object]:
                               "pelvis_max_m_s": float(speed.max(initial=0.0))}
     row.update({k: float(values.get(k, float("nan"))) for k in KEYS})
     row["hard_ok"] = not hard_target_misses(dict(values))
+    # The centroidal mode used its plan (the pass on it ran) / fell back to static balance.
+    row["planned"] = "solve.second" in steps
+    row["fell_back"] = "fallback" in steps
     return row
 
 
