@@ -197,6 +197,8 @@ class SolverConfig:
             (``wbr.solve.constraints.registry``), e.g. ``("foot_clearance",)``.
         foot_clearance_m: with the "foot_clearance" component, the height (m) a swing foot's
             lowest point keeps above the ground in mid-swing.
+        com_speed_margin_m_s: with the "com_speed" component, how much faster (m/s) than the
+            clip's fastest pelvis target the CoM may move horizontally.
         feet, substeps, first_frame, relax: the nested options above.
     """
 
@@ -218,6 +220,7 @@ class SolverConfig:
     velocity_safety: float = 0.97
     extra_components: tuple[str, ...] = ()
     foot_clearance_m: float = 0.03
+    com_speed_margin_m_s: float = 0.5
     feet: FeetConfig = field(default_factory=FeetConfig)
     substeps: SubstepConfig = field(default_factory=SubstepConfig)
     first_frame: FirstFrameConfig = field(default_factory=FirstFrameConfig)
@@ -225,7 +228,8 @@ class SolverConfig:
 
     def __post_init__(self) -> None:
         require(self.balance in BALANCE_MODES, "SolverConfig.balance", f"one of {BALANCE_MODES}", self.balance)
-        _check_positive(self, allow_zero=("balance_margin_m", "ground_margin_m", "damping", "zmp_box_m"))
+        _check_positive(self, allow_zero=("balance_margin_m", "ground_margin_m", "damping", "zmp_box_m",
+                                          "com_speed_margin_m_s"))
         require(0.0 < self.velocity_safety <= 1.0, "SolverConfig.velocity_safety", "in (0, 1]", self.velocity_safety)
         require(
             self.max_substeps_crossing >= self.max_substeps, "SolverConfig.max_substeps_crossing", ">= max_substeps", self.max_substeps_crossing
