@@ -260,3 +260,23 @@ class ComponentBase:
     def enforced_contacts(self) -> tuple[bool, ...] | None:
         """No contacts enforced."""
         return None
+
+
+class OneStageRelax:
+    """``relax`` / ``tighten`` for a component relaxed in one stage, hard to soft: ``_hard`` says
+    which it is now, ``_relaxable`` whether this frame has anything to relax. Listed before
+    ``ComponentBase`` among the bases, so that these replace its defaults."""
+
+    _hard: bool = True
+
+    def _relaxable(self) -> bool:
+        return True
+
+    def relax(self) -> bool:
+        if not self._hard or not self._relaxable():
+            return False
+        self._hard = False
+        return True
+
+    def tighten(self) -> None:
+        self._hard = True

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from wbr.solve.component import ClipInput, ComponentBase, ComponentState, FrameInput, SwingFeet
+from wbr.solve.component import ClipInput, ComponentBase, ComponentState, FrameInput, OneStageRelax, SwingFeet
 from wbr.solve.constraints import registry
 from wbr.solve.placo_types import KinematicsSolver, PlacoRobot
 
@@ -21,7 +21,7 @@ from wbr.solve.placo_types import KinematicsSolver, PlacoRobot
 PLANE_NAME = "wbr_clearance_floor"
 
 
-class FootClearance(ComponentBase):
+class FootClearance(OneStageRelax, ComponentBase):
     """A swing foot in mid-swing keeps its lowest point at least ``clearance_m`` above the ground.
 
     Args:
@@ -82,14 +82,8 @@ class FootClearance(ComponentBase):
             cm.addCollisionPair(pin.CollisionPair(a, b))
         self._held = want
 
-    def relax(self) -> bool:
-        if not self._hard or not any(self._mid):
-            return False
-        self._hard = False
-        return True
-
-    def tighten(self) -> None:
-        self._hard = True
+    def _relaxable(self) -> bool:
+        return any(self._mid)
 
     def export_state(self) -> ComponentState:
         return {

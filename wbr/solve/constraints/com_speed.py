@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from wbr.solve.component import ClipInput, ComponentBase, ComponentState
+from wbr.solve.component import ClipInput, ComponentBase, ComponentState, OneStageRelax
 from wbr.solve.constraints import registry
 from wbr.solve.placo_types import KinematicsSolver, PlacoRobot
 
@@ -58,7 +58,7 @@ def octagon(centre: NDArray[np.float64], radius: float) -> list[NDArray[np.float
     return [np.asarray(centre, dtype=float) + radius * np.array([np.cos(a), np.sin(a)]) for a in angles]
 
 
-class ComSpeed(ComponentBase):
+class ComSpeed(OneStageRelax, ComponentBase):
     """Each QP moves the CoM (horizontally) at most ``v`` times the QP's time step.
 
     Args:
@@ -119,14 +119,8 @@ class ComSpeed(ComponentBase):
         else:
             c.configure("com_speed", "soft", self._weight)
 
-    def relax(self) -> bool:
-        if not self._hard or self._first:
-            return False
-        self._hard = False
-        return True
-
-    def tighten(self) -> None:
-        self._hard = True
+    def _relaxable(self) -> bool:
+        return not self._first
 
     def export_state(self) -> ComponentState:
         return {"hard": np.array(self._hard), "first": np.array(self._first)}
