@@ -106,6 +106,11 @@ def test_wbr_solve_reads_a_config_file_and_records_it(tmp_path) -> None:
     out = tmp_path / "out.npz"
     res = CliRunner().invoke(cli, ["solve", str(clip), "--refine", "none", "-q", "--config", str(bad), "-o", str(out)])
     assert res.exit_code == 2 and "FeetConfig.lock_s: expected a value > 0" in res.output and not out.exists()
+    misspelt = tmp_path / "misspelt.toml"
+    misspelt.write_text("extra_components = ['com_sped']\n")
+    res = CliRunner().invoke(cli, ["solve", str(clip), "--refine", "none", "-q", "--config", str(misspelt), "-o", str(out)])
+    assert res.exit_code == 2 and "misspelt.toml" in res.output and "'com_sped'" in res.output, res.output
+    assert "com_speed" in res.output and not out.exists()
     good = tmp_path / "good.toml"
     good.write_text("balance = 'zmp'\n[feet]\nlock_s = 0.12\n")
     res = CliRunner().invoke(cli, ["solve", str(clip), "-r", "g1", "--refine", "none", "-q", "--config", str(good), "-o", str(out)])

@@ -234,6 +234,13 @@ def solver_config_from_options(balance: str, config_path: Path | None) -> Any:
         cfg = from_toml(SolverConfig, Path(config_path).read_text(), str(config_path))
     except ConfigError as e:
         raise click.BadParameter(str(e), param_hint="--config") from e
+    # Component names are known only once every component module has registered itself.
+    from wbr.solve.constraints import registry
+
+    unknown = [n for n in cfg.extra_components if n not in registry.names()]
+    if unknown:
+        raise click.BadParameter(f"{config_path}: extra_components: unknown component(s) {', '.join(map(repr, unknown))}; "
+                                 f"expected names from {registry.names()}", param_hint="--config")
     if click.get_current_context().get_parameter_source("balance") != click.core.ParameterSource.DEFAULT:
         cfg = dataclasses.replace(cfg, balance=balance)
     return cfg
