@@ -11,14 +11,18 @@ check's "floating-base speed within the human pelvis's maximum + 0.5 m/s").
 
 The bound is a second placo CoM polygon constraint, set before each QP (after the convergence
 onto the first frame): the regular octagon inscribed in the circle of radius ``v dt`` around the
-CoM at the QP's start (every point of it within ``v dt``), ``dt`` the QP's time step (the frame's
-sub-steps' add up to at most the frame's), ``v`` the clip's largest horizontal pelvis target
-speed (central differences) plus ``SolverConfig.com_speed_margin_m_s``. A bound around the
-previous frame's CoM instead is not enough: from a robot far behind its targets the linearised
-step is long (the base turning too), and the true CoM lands far outside the bound the step met
-in the QP. The current CoM is inside, so the bound never makes a QP infeasible on its own; where it conflicts with the balance (a
-planned mode's CoM box far from the robot) or a planted foot's target (a landing point far from
-the robot), those are relaxed first; it is relaxed to soft itself only before the ground.
+CoM at the QP's start (every point of it within ``v dt``), ``dt`` the QP's time step, ``v`` the
+clip's largest horizontal pelvis target speed (central differences) plus
+``SolverConfig.com_speed_margin_m_s``. A frame's sub-steps share its time, so its CoM moves at
+most ``v / fps``, to the linearisation's error; the correction passes after a relaxation can add
+a little time (within twice the bound in ``tests/test_com_speed.py``). A bound around the previous
+frame's CoM instead is not enough: from a robot far behind its targets the linearised step is
+long (the base turning too), and the true CoM lands far outside the bound the step met in the QP.
+
+The current CoM is inside, so the bound never makes a QP infeasible on its own; where it
+conflicts with the balance (a planned mode's CoM box far from the robot) or a planted foot's
+target (a landing point far from the robot), those are relaxed first; it is relaxed to soft
+itself only before the ground.
 """
 
 from __future__ import annotations
