@@ -17,7 +17,7 @@ from wbr.solve.placo_types import ComPolygonConstraint, CoMTask, KinematicsSolve
 log = logging.getLogger(__name__)
 
 #: A 200 m square: the polygon of a constraint that bounds nothing (no foot in contact).
-_FREE_POLYGON = [np.array([-100.0, 100.0]), np.array([100.0, 100.0]), np.array([100.0, -100.0]), np.array([-100.0, -100.0])]
+FREE_POLYGON = [np.array([-100.0, 100.0]), np.array([100.0, 100.0]), np.array([100.0, -100.0]), np.array([-100.0, -100.0])]
 
 #: CoMs kept in the history (the re-plan reads the last one).
 _HISTORY = 64
@@ -70,7 +70,7 @@ class Balance(ComponentBase):
         # Always attached and hard; with no foot in contact its polygon is a 200 m square, i.e.
         # inactive. (A zero-weight soft constraint leaves placo's QP a free slack variable, which
         # it reports as infeasible; removing and re-adding constraints is not safe in placo.)
-        c = solver.add_com_polygon_constraint(_FREE_POLYGON, 0.0)
+        c = solver.add_com_polygon_constraint(FREE_POLYGON, 0.0)
         c.configure("com_polygon", "hard", 1.0)
         self._constraint = c
         if self._mode == "centroidal":
@@ -187,7 +187,7 @@ class Balance(ComponentBase):
         self._cached_version = self._feet.version
         poly = self._feet.support_polygon()
         if len(poly) < 3:
-            c.polygon = _FREE_POLYGON
+            c.polygon = FREE_POLYGON
             return
         pts = np.asarray(poly)
         centre = pts.mean(axis=0)

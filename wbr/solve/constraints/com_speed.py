@@ -34,10 +34,8 @@ from numpy.typing import NDArray
 
 from wbr.solve.component import ClipInput, ComponentBase, ComponentState, OneStageRelax
 from wbr.solve.constraints import registry
+from wbr.solve.constraints.balance import FREE_POLYGON
 from wbr.solve.placo_types import KinematicsSolver, PlacoRobot
-
-#: The inactive polygon (m): a 200 m square.
-_FREE = [np.array([-100.0, 100.0]), np.array([100.0, 100.0]), np.array([100.0, -100.0]), np.array([-100.0, -100.0])]
 
 #: The smallest bound (m) a QP is given.
 _MIN_RADIUS_M = 1e-6
@@ -95,7 +93,7 @@ class ComSpeed(OneStageRelax, ComponentBase):
         return self._speed
 
     def attach(self, solver: KinematicsSolver, robot: PlacoRobot) -> None:
-        c = solver.add_com_polygon_constraint(_FREE, 0.0)
+        c = solver.add_com_polygon_constraint(FREE_POLYGON, 0.0)
         c.configure("com_speed", "hard", 1.0)
         self._constraint, self._solver, self._robot = c, solver, robot
 
@@ -109,7 +107,7 @@ class ComSpeed(OneStageRelax, ComponentBase):
         c, solver, robot = self._constraint, self._solver, self._robot
         assert c is not None and solver is not None and robot is not None  # attached
         if self._first or not solver.dt > 0:
-            c.polygon = _FREE
+            c.polygon = FREE_POLYGON
         else:
             # Around the CoM at this QP's start: a trust region of the CoM, like placo's joint
             # velocity limits (|dq| <= v dt), so the linearised step stays short and the true CoM
